@@ -1,0 +1,52 @@
+//! Typed errors at the library boundary.
+//!
+//! Every error names what was wrong (file, row, field, key) and, where there is one, the fix.
+//! [`Error::is_bad_input`] separates the user's mistakes (exit code 2 in the binary) from solves
+//! that failed (exit code 1).
+
+use thiserror::Error;
+
+/// Errors of the pwc library.
+#[derive(Debug, Error, Clone, PartialEq)]
+pub enum Error {
+    /// A value in a problem, a signal or an argument is not acceptable.
+    #[error("{field}: {message}")]
+    Input { field: String, message: String },
+
+    /// A cell or row of a CSV file is not acceptable.
+    #[error("{file}: row {row}, column '{column}': {message}")]
+    Csv { file: String, row: usize, column: String, message: String },
+
+    /// A file could not be read or written.
+    #[error("{path}: {message}")]
+    Io { path: String, message: String },
+
+    /// The model has no value at this point (for example an ocean current on land, below the
+    /// seafloor, outside the grid or outside the model's time span).
+    #[error("model: {0}")]
+    Model(String),
+
+    /// A state became NaN or infinite while integrating.
+    #[error("integration: state '{state}' became {value} at t = {t_s} s (check the model and the control there)")]
+    NonFinite { t_s: f64, state: String, value: f64 },
+
+    /// A solve ran but could not produce a result.
+    #[error("solve failed: {0}")]
+    Solve(String),
+}
+
+impl Error {
+    /// Shorthand for [`Error::Input`].
+    pub fn input(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Error::Input { field: field.into(), message: message.into() }
+    }
+
+    /// True for mistakes in what the user gave (bad file, bad value, model without data there);
+    /// false for a solve that ran and failed.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(self, Error::Solve(_) | Error::NonFinite { .. })
+    }
+}
+
+/// Result with the library's [`Error`].
+pub type Result<T> = std::result::Result<T, Error>;

@@ -1,0 +1,366 @@
+//! Numerical integration of x' = F(x, u(t), t) under zero-order-hold controls, and exact
+//! sensitivities of the final state of a PWC control.
+//!
+//! Integration runs segment by segment between the knots of the control (PWC switching times and
+//! reference breakpoints), so no step ever crosses a discontinuity of u. Two methods:
+//! fixed-step classical RK4 (each segment split into equal steps no longer than `step_s`; the
+//! default, and the one the NLP uses because the discrete map is then smooth in the switching times),
+//! and adaptive Dormand-Prince 5(4) with step-size control (written here: the crates with DOPRI
+//! either pull a second nalgebra or cannot restart cleanly at every control knot with our augmented
+//! sensitivity state; the method is 40 lines).
+//!
+//! Sensitivities (for the NLP of Section III.B): on piece i with constant u_i the state transition
+//! matrix Phi' = A Phi and the control sensitivity Psi' = A Psi + B (A = dF/dx, B = dF/du exact, by
+//! dual numbers) are integrated with the state. Then
+//!   dx(T)/du_i = Phi(T, t_{i+1}) Psi_i(t_{i+1}),
+//!   dx(T)/dt_i = Phi(T, t_i) (F(x(t_i), u_{i-1}, t_i) - F(x(t_i), u_i, t_i)).
+//! Integrated by the same Runge-Kutta scheme as the state, these are the exact derivatives of the
+//! discrete map with respect to the values (internal differentiation), and accurate to the
+//! integration error with respect to the times.
+
+use crate::error::{Error, Result};
+use crate::signal::{Pwc, Signal};
+use crate::system::{eval, jacobians, System};
+use nalgebra::{DMatrix, DVector};
+
+/// Integration method (solver settings, kept apart from problem data).
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Method {
+    /// Classical RK4 with steps of at most `step_s` seconds inside each control segment.
+    Rk4 { step_s: f64 },
+    /// Dormand-Prince 5(4), relative and absolute tolerances, first step and maximum step (s).
+    Dopri { rtol: f64, atol: f64, max_step_s: f64 },
+}
+
+impl Method {
+    /// Checks the settings.
+    pub fn check(&self) -> Result<()> {
+        match *self {
+            Method::Rk4 { step_s } if !(step_s > 0.0 && step_s.is_finite()) => {
+                Err(Error::input("integrator.step_s", format!("must be a positive number of seconds, got {step_s}")))
+            }
+            Method::Dopri { rtol, atol, max_step_s } if !(rtol > 0.0 && atol > 0.0 && max_step_s > 0.0) => {
+                Err(Error::input("integrator", "rtol, atol and max_step_s must be positive"))
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// A trajectory: the state at every step point, with F there for cubic-Hermite dense output.
+#[derive(Debug, Clone, Default)]
+pub struct Trajectory {
+    /// Step points (s), strictly increasing; every control knot up to the end is one of them.
+    pub t: Vec<f64>,
+    /// States at `t`.
+    pub x: Vec<Vec<f64>>,
+    /// F at `t[k]` with the control of the step that starts there (the last entry: of the step that ends there).
+    pub f_start: Vec<Vec<f64>>,
+    /// F at `t[k]` with the control of the step that ends there (the first entry: of the step that starts there).
+    pub f_end: Vec<Vec<f64>>,
+}
+
+impl Trajectory {
+    /// The final state.
+    pub fn final_state(&self) -> &[f64] {
+        self.x.last().unwrap()
+    }
+
+    /// The state at time `t` by cubic Hermite interpolation inside the step holding it
+    /// (accurate to O(h^4)); clamped to the ends.
+    pub fn sample(&self, t: f64) -> Vec<f64> {
+        let k = self.t.partition_point(|&s| s <= t);
+        if k == 0 {
+            return self.x[0].clone();
+        }
+        if k >= self.t.len() {
+            return self.final_state().to_vec();
+        }
+        let (t0, t1) = (self.t[k - 1], self.t[k]);
+        let h = t1 - t0;
+        let s = (t - t0) / h;
+        let (s2, s3) = (s * s, s * s * s);
+        let (h00, h10, h01, h11) = (2.0 * s3 - 3.0 * s2 + 1.0, s3 - 2.0 * s2 + s, -2.0 * s3 + 3.0 * s2, s3 - s2);
+        (0..self.x[0].len())
+            .map(|i| h00 * self.x[k - 1][i] + h10 * h * self.f_start[k - 1][i] + h01 * self.x[k][i] + h11 * h * self.f_end[k][i])
+            .collect()
+    }
+
+    /// States on a time grid.
+    pub fn sample_grid(&self, times: &[f64]) -> Vec<Vec<f64>> {
+        times.iter().map(|&t| self.sample(t)).collect()
+    }
+}
+
+/// The segments [a, b] of [0, t_end] between consecutive knots of the given signals.
+pub fn segments(t_end: f64, knot_sets: &[&[f64]]) -> Vec<(f64, f64)> {
+    let mut ts: Vec<f64> = knot_sets.iter().flat_map(|k| k.iter().copied()).filter(|&t| t > 0.0 && t < t_end).collect();
+    ts.push(0.0);
+    ts.push(t_end);
+    ts.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    ts.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * t_end.max(1.0));
+    ts.windows(2).map(|w| (w[0], w[1])).collect()
+}
+
+fn check_finite(y: &[f64], n: usize, t: f64, names: &dyn Fn(usize) -> String) -> Result<()> {
+    if let Some(i) = y[..n].iter().position(|v| !v.is_finite()) {
+        return Err(Error::NonFinite { t_s: t, state: names(i), value: y[i] });
+    }
+    Ok(())
+}
+
+/// One classical RK4 step of y' = rhs(t, y) from (t, y) with step h; `k1` is rhs(t, y) already
+/// computed. Returns y(t + h).
+fn rk4_step<R>(rhs: &mut R, t: f64, y: &[f64], k1: &[f64], h: f64) -> Result<Vec<f64>>
+where
+    R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
+{
+    let d = y.len();
+    let mut k2 = vec![0.0; d];
+    let mut k3 = vec![0.0; d];
+    let mut k4 = vec![0.0; d];
+    let mut tmp: Vec<f64> = (0..d).map(|i| y[i] + 0.5 * h * k1[i]).collect();
+    rhs(t + 0.5 * h, &tmp, &mut k2)?;
+    for i in 0..d {
+        tmp[i] = y[i] + 0.5 * h * k2[i];
+    }
+    rhs(t + 0.5 * h, &tmp, &mut k3)?;
+    for i in 0..d {
+        tmp[i] = y[i] + h * k3[i];
+    }
+    rhs(t + h, &tmp, &mut k4)?;
+    Ok((0..d).map(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])).collect())
+}
+
+// Dormand-Prince 5(4) tableau.
+const DP_C: [f64; 7] = [0.0, 0.2, 0.3, 0.8, 8.0 / 9.0, 1.0, 1.0];
+const DP_A: [[f64; 6]; 7] = [
+    [0.0; 6],
+    [0.2, 0.0, 0.0, 0.0, 0.0, 0.0],
+    [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
+    [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
+    [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0, 0.0],
+    [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0, 0.0],
+    [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+];
+// 5th-order weights are DP_A[6] (FSAL); error weights = b5 - b4.
+const DP_E: [f64; 7] = [
+    71.0 / 57600.0,
+    0.0,
+    -71.0 / 16695.0,
+    71.0 / 1920.0,
+    -17253.0 / 339200.0,
+    22.0 / 525.0,
+    -1.0 / 40.0,
+];
+
+/// One Dormand-Prince attempt: returns (y_new, f_new, error norm scaled by the tolerances).
+fn dopri_try<R>(rhs: &mut R, t: f64, y: &[f64], k1: &[f64], h: f64, rtol: f64, atol: f64) -> Result<(Vec<f64>, Vec<f64>, f64)>
+where
+    R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
+{
+    let d = y.len();
+    let mut k: Vec<Vec<f64>> = vec![k1.to_vec()];
+    let mut tmp = vec![0.0; d];
+    for s in 1..7 {
+        for i in 0..d {
+            let mut acc = y[i];
+            for (j, kj) in k.iter().enumerate() {
+                acc += h * DP_A[s][j] * kj[i];
+            }
+            tmp[i] = acc;
+        }
+        let mut ks = vec![0.0; d];
+        rhs(t + DP_C[s] * h, &tmp, &mut ks)?;
+        k.push(ks);
+    }
+    // tmp now holds the 5th-order solution (stage 7 is evaluated at it: FSAL).
+    let mut err = 0.0;
+    for i in 0..d {
+        let e: f64 = h * (0..7).map(|s| DP_E[s] * k[s][i]).sum::<f64>();
+        let sc = atol + rtol * y[i].abs().max(tmp[i].abs());
+        err += (e / sc).powi(2);
+    }
+    let err = (err / d as f64).sqrt();
+    Ok((tmp, k.pop().unwrap(), err))
+}
+
+/// Integrates y' = rhs(t, y) over [a, b] (one control segment) with `method`, calling
+/// `record(t, y, f_end_of_step)` after every step. Returns y(b).
+fn integrate_segment<R, C>(rhs: &mut R, a: f64, b: f64, y0: Vec<f64>, method: Method, mut record: C) -> Result<Vec<f64>>
+where
+    R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
+    C: FnMut(f64, &[f64], &[f64]) -> Result<()>,
+{
+    let d = y0.len();
+    let mut y = y0;
+    let mut f = vec![0.0; d];
+    rhs(a, &y, &mut f)?;
+    match method {
+        Method::Rk4 { step_s } => {
+            let len = b - a;
+            let steps = ((len / step_s) - 1e-9).ceil().max(1.0) as usize;
+            let h = len / steps as f64;
+            for s in 0..steps {
+                let t = a + s as f64 * h;
+                y = rk4_step(rhs, t, &y, &f, h)?;
+                let t1 = if s + 1 == steps { b } else { a + (s + 1) as f64 * h };
+                rhs(t1, &y, &mut f)?;
+                record(t1, &y, &f)?;
+            }
+        }
+        Method::Dopri { rtol, atol, max_step_s } => {
+            let mut t = a;
+            let mut h = (b - a).min(max_step_s).min(0.01 * (b - a).max(1e-3));
+            let mut rejects = 0usize;
+            while t < b {
+                let last = t + h >= b - 1e-12 * b.abs().max(1.0);
+                let hh = if last { b - t } else { h };
+                let (yn, fnew, err) = dopri_try(rhs, t, &y, &f, hh, rtol, atol)?;
+                let fac = if err > 0.0 { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) } else { 5.0 };
+                if err <= 1.0 || hh < 1e-12 * (b - a).max(1.0) {
+                    t = if last { b } else { t + hh };
+                    y = yn;
+                    f = fnew;
+                    record(t, &y, &f)?;
+                    h = (hh * fac).min(max_step_s);
+                    rejects = 0;
+                } else {
+                    h = hh * fac;
+                    rejects += 1;
+                    if rejects > 50 {
+                        return Err(Error::Solve(format!("adaptive integration could not meet its tolerance at t = {t} s")));
+                    }
+                }
+            }
+        }
+    }
+    Ok(y)
+}
+
+fn state_namer<S: System + ?Sized>(sys: &S) -> impl Fn(usize) -> String {
+    let names: Vec<String> = sys.states().into_iter().map(|q| q.name).collect();
+    move |i| names.get(i).cloned().unwrap_or_else(|| format!("sensitivity component {i}"))
+}
+
+/// Simulates x' = F(x, u(t), t) from x(0) = x0 on [0, t_end] under the zero-order-hold control `u`.
+pub fn simulate<S: System + ?Sized>(sys: &S, x0: &[f64], u: &Signal, t_end: f64, method: Method) -> Result<Trajectory> {
+    method.check()?;
+    if !(t_end > 0.0 && t_end.is_finite()) {
+        return Err(Error::input("horizon", format!("must be a positive number of seconds, got {t_end}")));
+    }
+    u.check_covers(t_end, "control")?;
+    let n = sys.n_states();
+    if x0.len() != n {
+        return Err(Error::input("x0", format!("has {} entries, the model has {n} states", x0.len())));
+    }
+    let names = state_namer(sys);
+    check_finite(x0, n, 0.0, &names)?;
+    let mut tr = Trajectory::default();
+    let mut x = x0.to_vec();
+    for (a, b) in segments(t_end, &[&u.knots]) {
+        let uv = u.value_at(0.5 * (a + b)).to_vec();
+        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| sys.rhs(y, &uv, t, dy);
+        let mut f0 = vec![0.0; n];
+        rhs(a, &x, &mut f0)?;
+        if tr.t.is_empty() {
+            tr.t.push(a);
+            tr.x.push(x.clone());
+            tr.f_end.push(f0.clone());
+            tr.f_start.push(f0);
+        } else {
+            *tr.f_start.last_mut().unwrap() = f0;
+        }
+        x = integrate_segment(&mut rhs, a, b, x, method, |t, y, f| {
+            check_finite(y, n, t, &names)?;
+            tr.t.push(t);
+            tr.x.push(y.to_vec());
+            tr.f_start.push(f.to_vec());
+            tr.f_end.push(f.to_vec());
+            Ok(())
+        })?;
+    }
+    Ok(tr)
+}
+
+/// The final state x(T) of a PWC control and its exact derivatives.
+#[derive(Debug, Clone)]
+pub struct Sensitivity {
+    /// x(T).
+    pub x_final: DVector<f64>,
+    /// dx(T)/dt_i, n x sigma (column i: switching time i).
+    pub d_times: DMatrix<f64>,
+    /// dx(T)/du_{i,j}, n x ((sigma + 1) m) (column i m + j: component j of value i).
+    pub d_values: DMatrix<f64>,
+    /// The state at each knot 0, t_1, ..., t_sigma, T.
+    pub x_knots: Vec<DVector<f64>>,
+}
+
+/// x(T) of the PWC control `pwc` from x0, with dx(T)/d(switching times) and dx(T)/d(values).
+pub fn final_sensitivities<S: System + ?Sized>(sys: &S, x0: &[f64], pwc: &Pwc, method: Method) -> Result<Sensitivity> {
+    method.check()?;
+    let n = sys.n_states();
+    let m = sys.n_controls();
+    if x0.len() != n {
+        return Err(Error::input("x0", format!("has {} entries, the model has {n} states", x0.len())));
+    }
+    let knots = pwc.knots();
+    let pieces = pwc.values.len();
+    let names = state_namer(sys);
+    let d = n + n * n + n * m;
+    let mut x = DVector::from_column_slice(x0);
+    let mut x_knots = vec![x.clone()];
+    let mut phis = Vec::with_capacity(pieces);
+    let mut psis = Vec::with_capacity(pieces);
+    let mut jumps = Vec::with_capacity(pieces.saturating_sub(1));
+    let mut f_prev_end: Option<DVector<f64>> = None;
+    for i in 0..pieces {
+        let (a, b) = (knots[i], knots[i + 1]);
+        let ui = &pwc.values[i];
+        if ui.len() != m {
+            return Err(Error::input(format!("values[{i}]"), format!("has {} components, the model has {m} controls", ui.len())));
+        }
+        let f_start = eval(sys, x.as_slice(), ui, a)?;
+        if let Some(fe) = f_prev_end.take() {
+            jumps.push(fe - &f_start);
+        }
+        // Augmented state y = (x, vec(Phi) column-major, vec(Psi) column-major).
+        let mut y0 = vec![0.0; d];
+        y0[..n].copy_from_slice(x.as_slice());
+        for k in 0..n {
+            y0[n + k * n + k] = 1.0;
+        }
+        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
+            let (f, am, bm) = jacobians(sys, &y[..n], ui, t)?;
+            dy[..n].copy_from_slice(f.as_slice());
+            let phi = nalgebra::DMatrixView::from_slice(&y[n..n + n * n], n, n);
+            let psi = nalgebra::DMatrixView::from_slice(&y[n + n * n..], n, m);
+            let dphi = &am * phi;
+            let dpsi = &am * psi + bm;
+            dy[n..n + n * n].copy_from_slice(dphi.as_slice());
+            dy[n + n * n..].copy_from_slice(dpsi.as_slice());
+            Ok(())
+        };
+        let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| check_finite(y, d, t, &names))?;
+        x = DVector::from_column_slice(&y[..n]);
+        phis.push(DMatrix::from_column_slice(n, n, &y[n..n + n * n]));
+        psis.push(DMatrix::from_column_slice(n, m, &y[n + n * n..]));
+        x_knots.push(x.clone());
+        if i + 1 < pieces {
+            f_prev_end = Some(eval(sys, x.as_slice(), ui, b)?);
+        }
+    }
+    // Backward pass: P = Phi(T, t_{i+1}).
+    let sigma = pieces - 1;
+    let mut d_times = DMatrix::zeros(n, sigma);
+    let mut d_values = DMatrix::zeros(n, pieces * m);
+    let mut p = DMatrix::<f64>::identity(n, n);
+    for i in (0..pieces).rev() {
+        d_values.columns_mut(i * m, m).copy_from(&(&p * &psis[i]));
+        p = &p * &phis[i];
+        if i >= 1 {
+            d_times.set_column(i - 1, &(&p * &jumps[i - 1]));
+        }
+    }
+    Ok(Sensitivity { x_final: x, d_times, d_values, x_knots })
+}

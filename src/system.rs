@@ -1,0 +1,174 @@
+//! Control systems x' = F(x, u, t) (paper, eq. 1 and its non-affine generalisation).
+//!
+//! A model is written once, generic over the scalar type [`Scalar`] (f64 or a forward-mode dual
+//! number of `num-dual`), so that the Jacobians dF/dx and dF/du come exactly from automatic
+//! differentiation ([`jacobians`]), never from finite differences. A control-affine system
+//! x' = f(x) + g(x) u (eq. 1) says so with [`System::is_control_affine`]; then g(x) = dF/du(x, u) for
+//! every u, which is what eqs. (14)-(19) use ([`input_matrix`]).
+
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use num_dual::{Dual64, DualNum};
+
+/// The scalar types a model is evaluated with: `f64` and the dual numbers used for Jacobians.
+pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
+impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
+
+/// A named quantity with its unit, e.g. `b1` in `m`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Quantity {
+    pub name: String,
+    pub unit: String,
+}
+
+impl Quantity {
+    pub fn new(name: impl Into<String>, unit: impl Into<String>) -> Self {
+        Quantity { name: name.into(), unit: unit.into() }
+    }
+}
+
+/// A control system x' = F(x, u, t) with x in R^n and u in a box U of R^m.
+///
+/// `rhs` is generic over the scalar so one piece of code gives F, dF/dx and dF/du.
+/// Time `t` is in seconds from the start of the problem.
+pub trait System: Sync {
+    /// Short model name as the report shows it (`odin`, `float`, `linear`, ...).
+    fn name(&self) -> String;
+    /// The states, in order, with units.
+    fn states(&self) -> Vec<Quantity>;
+    /// The controls, in order, with units.
+    fn controls(&self) -> Vec<Quantity>;
+    /// The default control box U = [lower, upper] (componentwise).
+    fn control_bounds(&self) -> (Vec<f64>, Vec<f64>);
+    /// Writes F(x, u, t) into `dx`. Fails where the model has no value (e.g. no ocean data).
+    fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()>;
+    /// True if F(x, u, t) = f(x, t) + g(x, t) u (eq. 1).
+    fn is_control_affine(&self) -> bool {
+        false
+    }
+
+    /// Number of states n.
+    fn n_states(&self) -> usize {
+        self.states().len()
+    }
+    /// Number of controls m.
+    fn n_controls(&self) -> usize {
+        self.controls().len()
+    }
+}
+
+/// F(x, u, t) in f64.
+pub fn eval<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result<DVector<f64>> {
+    let mut dx = vec![0.0; x.len()];
+    sys.rhs(x, u, t, &mut dx)?;
+    Ok(DVector::from_vec(dx))
+}
+
+/// F(x, u, t) and its exact Jacobians A = dF/dx (n x n) and B = dF/du (n x m), by forward-mode
+/// dual numbers: one evaluation per input direction (n + m evaluations).
+pub fn jacobians<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    let (n, m) = (x.len(), u.len());
+    let mut xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
+    let mut ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
+    let mut out = vec![Dual64::from(0.0); n];
+    let mut f = DVector::zeros(n);
+    let mut a = DMatrix::zeros(n, n);
+    let mut b = DMatrix::zeros(n, m);
+    for j in 0..n + m {
+        if j < n {
+            xd[j].eps = 1.0;
+        } else {
+            ud[j - n].eps = 1.0;
+        }
+        sys.rhs(&xd, &ud, t, &mut out)?;
+        for i in 0..n {
+            if j < n {
+                a[(i, j)] = out[i].eps;
+            } else {
+                b[(i, j - n)] = out[i].eps;
+            }
+        }
+        if j == 0 {
+            for i in 0..n {
+                f[i] = out[i].re;
+            }
+        }
+        if j < n {
+            xd[j].eps = 0.0;
+        } else {
+            ud[j - n].eps = 0.0;
+        }
+    }
+    if n + m == 0 {
+        return Err(Error::input("model", "has no states and no controls"));
+    }
+    if n == 0 {
+        f = eval(sys, x, u, t)?;
+    }
+    Ok((f, a, b))
+}
+
+/// dF/dx (n x n) at (x, u, t), exactly.
+pub fn state_jacobian<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result<DMatrix<f64>> {
+    let n = x.len();
+    let mut xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
+    let ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
+    let mut out = vec![Dual64::from(0.0); n];
+    let mut a = DMatrix::zeros(n, n);
+    for j in 0..n {
+        xd[j].eps = 1.0;
+        sys.rhs(&xd, &ud, t, &mut out)?;
+        for i in 0..n {
+            a[(i, j)] = out[i].eps;
+        }
+        xd[j].eps = 0.0;
+    }
+    Ok(a)
+}
+
+/// g(x, t) = dF/du for a control-affine system (eq. 1); for other systems the local input matrix
+/// at (x, u, t).
+pub fn input_matrix<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result<DMatrix<f64>> {
+    let n = x.len();
+    let m = u.len();
+    let xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
+    let mut ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
+    let mut out = vec![Dual64::from(0.0); n];
+    let mut b = DMatrix::zeros(n, m);
+    for j in 0..m {
+        ud[j].eps = 1.0;
+        sys.rhs(&xd, &ud, t, &mut out)?;
+        for i in 0..n {
+            b[(i, j)] = out[i].eps;
+        }
+        ud[j].eps = 0.0;
+    }
+    Ok(b)
+}
+
+/// Checks a control box: same length as the model's controls, finite, lower <= upper.
+pub fn check_box(lower: &[f64], upper: &[f64], m: usize) -> Result<()> {
+    if lower.len() != m {
+        return Err(Error::input("control.lower", format!("has {} entries, the model has {m} controls", lower.len())));
+    }
+    if upper.len() != m {
+        return Err(Error::input("control.upper", format!("has {} entries, the model has {m} controls", upper.len())));
+    }
+    for j in 0..m {
+        if !lower[j].is_finite() || !upper[j].is_finite() {
+            return Err(Error::input(format!("control.lower/upper[{j}]"), "must be finite numbers"));
+        }
+        if lower[j] > upper[j] {
+            return Err(Error::input(
+                format!("control.lower[{j}]"),
+                format!("lower bound {} is above upper bound {}: swap them", lower[j], upper[j]),
+            ));
+        }
+    }
+    Ok(())
+}
