@@ -11,7 +11,9 @@
 
 pub mod error;
 pub mod integrate;
+pub mod lsq;
 pub mod models;
+pub mod qp;
 pub mod signal;
 pub mod system;
 
