@@ -9,10 +9,14 @@
 //! Modules follow the paper: [`system`] (eq. 1), [`signal`] (u*, u~), [`integrate`]
 //! (trajectories and exact sensitivities).
 
+pub mod bound;
 pub mod error;
+pub mod guess;
 pub mod integrate;
+pub mod lognorm;
 pub mod lsq;
 pub mod models;
+pub mod optimize;
 pub mod qp;
 pub mod signal;
 pub mod system;

@@ -1,0 +1,665 @@
+//! PWC synthesis with a fixed number of switchings (paper, Section III.B): from the initial
+//! guesses of [`crate::guess`], nonlinear programming over all switching times and constant values
+//! together, minimising the weighted final-state error ||W (x~(T) - x*(T))||, then the bounds of
+//! [`crate::bound`] for the result.
+//!
+//! The NLP is a least-squares problem with n residuals and exact Jacobians
+//! ([`crate::integrate::final_sensitivities`]), solved by the constrained Levenberg-Marquardt
+//! method of [`crate::lsq`]: values in the box U, switching times ordered with a minimum dwell
+//! (linear inequalities t_1 >= d, t_{i+1} - t_i >= d, t_sigma <= T - d). Several deterministic
+//! starts run in parallel (rayon): eq. (19) values on evenly spaced times, on the optimal
+//! segmentation and on the reference's largest jumps; the sampled reference (the paper's naive
+//! guess); the paper's "opposite" guesses (zero and full actuation); seeded random values; and an
+//! optional warm start. The best is kept, all are reported.
+
+use crate::bound::{eq16, theorem1, Theorem1};
+use crate::error::{Error, Result};
+use crate::guess::{
+    enforce_dwell, even_times, largest_jump_times, sampled_reference, segmentation_times,
+    values_for_times,
+};
+use crate::integrate::{final_sensitivities, simulate, Method, Trajectory};
+use crate::lognorm::Norm;
+use crate::lsq::{solve_lsq, Bounds, LinearConstraint, LsqSettings};
+use crate::signal::{Pwc, Signal};
+use crate::system::{check_box, System};
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Problem data: what to approximate, over which horizon, with how many switchings.
+#[derive(Debug, Clone)]
+pub struct PwcProblem {
+    /// Initial state (model units).
+    pub x0: Vec<f64>,
+    /// Horizon T (s).
+    pub horizon_s: f64,
+    /// The reference control u* (ZOH), covering [0, T].
+    pub reference: Signal,
+    /// Number of switchings sigma (the PWC control has sigma + 1 pieces).
+    pub sigma: usize,
+    /// The control box U.
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    /// Minimum length of each piece (s).
+    pub min_dwell_s: f64,
+    /// Final-state error weights W (one per state, >= 0, not all zero).
+    pub weights: Vec<f64>,
+    /// The norm of the bounds.
+    pub norm: Norm,
+}
+
+impl PwcProblem {
+    /// A problem with the model's box, unit weights, the 2-norm and no dwell constraint.
+    pub fn new<S: System + ?Sized>(
+        sys: &S,
+        x0: Vec<f64>,
+        horizon_s: f64,
+        reference: Signal,
+        sigma: usize,
+    ) -> Self {
+        let (lower, upper) = sys.control_bounds();
+        PwcProblem {
+            weights: vec![1.0; x0.len()],
+            x0,
+            horizon_s,
+            reference,
+            sigma,
+            lower,
+            upper,
+            min_dwell_s: 0.0,
+            norm: Norm::Two,
+        }
+    }
+
+    /// Checks the problem against the model (lengths, box, horizon, reference, dwell, weights).
+    pub fn validate<S: System + ?Sized>(&self, sys: &S) -> Result<()> {
+        let (n, m) = (sys.n_states(), sys.n_controls());
+        if self.x0.len() != n {
+            return Err(Error::input(
+                "problem.x0",
+                format!("has {} entries, the model has {n} states", self.x0.len()),
+            ));
+        }
+        if let Some(i) = self.x0.iter().position(|v| !v.is_finite()) {
+            return Err(Error::input(
+                format!("problem.x0[{i}]"),
+                "is not a finite number",
+            ));
+        }
+        if !(self.horizon_s.is_finite() && self.horizon_s > 0.0) {
+            return Err(Error::input(
+                "problem.horizon",
+                format!(
+                    "must be a positive number of seconds, got {}",
+                    self.horizon_s
+                ),
+            ));
+        }
+        check_box(&self.lower, &self.upper, m)?;
+        if self.reference.dim() != m {
+            return Err(Error::input(
+                "reference",
+                format!(
+                    "has {} control columns, the model has {m} controls",
+                    self.reference.dim()
+                ),
+            ));
+        }
+        self.reference.check_covers(self.horizon_s, "reference")?;
+        if !(self.min_dwell_s >= 0.0 && self.min_dwell_s.is_finite()) {
+            return Err(Error::input(
+                "control.min_dwell",
+                format!("must be >= 0 s, got {}", self.min_dwell_s),
+            ));
+        }
+        if (self.sigma + 1) as f64 * self.min_dwell_s > self.horizon_s {
+            return Err(Error::input(
+                "problem.switchings",
+                format!(
+                    "{} pieces of at least {} s (control.min_dwell) do not fit in the horizon {} s: use at most {} switchings or a shorter min_dwell",
+                    self.sigma + 1,
+                    self.min_dwell_s,
+                    self.horizon_s,
+                    ((self.horizon_s / self.min_dwell_s).floor() as usize).saturating_sub(1)
+                ),
+            ));
+        }
+        if self.weights.len() != n {
+            return Err(Error::input(
+                "objective.weights",
+                format!(
+                    "has {} entries, the model has {n} states",
+                    self.weights.len()
+                ),
+            ));
+        }
+        if self.weights.iter().any(|w| !(w.is_finite() && *w >= 0.0))
+            || self.weights.iter().all(|w| *w == 0.0)
+        {
+            return Err(Error::input(
+                "objective.weights",
+                "must be finite, >= 0 and not all zero",
+            ));
+        }
+        self.norm.check(n)?;
+        Ok(())
+    }
+}
+
+/// Solver settings (kept apart from the problem data).
+#[derive(Debug, Clone)]
+pub struct SolveSettings {
+    /// Integration method for every trajectory and sensitivity.
+    pub method: Method,
+    /// Maximum Levenberg-Marquardt iterations per start.
+    pub max_iter: usize,
+    /// Number of seeded random starts (in addition to the deterministic ones).
+    pub random_starts: usize,
+    /// Seed of the random starts.
+    pub seed: u64,
+    /// An extra start (e.g. the solution for sigma - 1, refined).
+    pub warm_start: Option<Pwc>,
+    /// Samples per piece for eq. (19).
+    pub guess_samples: usize,
+    /// Uniform grid steps for the Theorem-1 bound (plus every knot).
+    pub bound_grid: usize,
+    /// Run the starts in parallel.
+    pub parallel: bool,
+}
+
+impl Default for SolveSettings {
+    fn default() -> Self {
+        SolveSettings {
+            method: Method::Rk4 { step_s: 0.0 },
+            max_iter: 60,
+            random_starts: 2,
+            seed: 1,
+            warm_start: None,
+            guess_samples: 40,
+            bound_grid: 400,
+            parallel: true,
+        }
+    }
+}
+
+impl SolveSettings {
+    /// The method with an RK4 step of 0 replaced by horizon / 400.
+    pub fn method_for(&self, horizon: f64) -> Method {
+        match self.method {
+            Method::Rk4 { step_s } if step_s <= 0.0 => Method::Rk4 {
+                step_s: horizon / 400.0,
+            },
+            m => m,
+        }
+    }
+}
+
+/// Progress of a solve: `done` of `total` starts finished.
+#[derive(Debug, Clone)]
+pub struct Progress {
+    pub done: usize,
+    pub total: usize,
+    pub message: String,
+}
+
+/// What one start gave.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StartOutcome {
+    pub label: String,
+    /// Euclidean final-state error of the start before optimisation.
+    pub initial_error_norm: f64,
+    /// ... and after.
+    pub final_error_norm: f64,
+    pub iterations: usize,
+    pub seconds: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    #[serde(skip)]
+    pub pwc: Option<Pwc>,
+    /// Weighted objective 0.5 ||W e||^2 after optimisation.
+    #[serde(skip)]
+    pub cost: f64,
+}
+
+/// The result of [`solve`].
+#[derive(Debug, Clone)]
+pub struct Solution {
+    pub pwc: Pwc,
+    pub final_state: Vec<f64>,
+    pub reference_final_state: Vec<f64>,
+    /// final_state - reference_final_state.
+    pub final_error: Vec<f64>,
+    /// Euclidean norm of final_error (unweighted).
+    pub final_error_norm: f64,
+    /// Eq. (3) at the horizon for the returned control.
+    pub bound_theorem1: f64,
+    /// Eq. (16) for the returned switching times.
+    pub bound_eq16: f64,
+    pub theorem1: Theorem1,
+    pub starts: Vec<StartOutcome>,
+    pub best_start: String,
+    /// Iterations of the best start.
+    pub iterations: usize,
+    pub solve_seconds: f64,
+    pub reference_trajectory: Trajectory,
+    pub trajectory: Trajectory,
+}
+
+/// SplitMix64: a tiny deterministic generator for the seeded random starts (a dependency for
+/// ten lines was not worth it).
+struct SplitMix(u64);
+impl SplitMix {
+    fn next_f64(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D049BB133111EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+}
+
+/// Packs a PWC control as NLP parameters p = (t_1..t_sigma, u_0, ..., u_sigma).
+pub fn pack(pwc: &Pwc) -> Vec<f64> {
+    let mut p = pwc.switching_times.clone();
+    for v in &pwc.values {
+        p.extend_from_slice(v);
+    }
+    p
+}
+
+/// The inverse of [`pack`].
+pub fn unpack(p: &[f64], sigma: usize, m: usize, horizon: f64) -> Pwc {
+    let values = (0..=sigma)
+        .map(|i| p[sigma + i * m..sigma + (i + 1) * m].to_vec())
+        .collect();
+    Pwc {
+        switching_times: p[..sigma].to_vec(),
+        values,
+        horizon,
+    }
+}
+
+/// The NLP's feasible set: times ordered with the dwell, values in the box.
+fn nlp_bounds(problem: &PwcProblem, m: usize) -> Bounds {
+    let (s, t, d) = (
+        problem.sigma,
+        problem.horizon_s,
+        problem.min_dwell_s.max(1e-9 * problem.horizon_s),
+    );
+    let mut lower = vec![d; s];
+    let mut upper = vec![t - d; s];
+    for _ in 0..=s {
+        lower.extend_from_slice(&problem.lower);
+        upper.extend_from_slice(&problem.upper);
+    }
+    debug_assert_eq!(lower.len(), s + (s + 1) * m);
+    let constraints = (1..s)
+        .map(|i| LinearConstraint {
+            coeffs: vec![(i - 1, 1.0), (i, -1.0)],
+            rhs: -d,
+        })
+        .collect();
+    Bounds {
+        lower,
+        upper,
+        constraints,
+    }
+}
+
+/// Optimises one start. Returns the optimised control, its weighted cost and iterations.
+fn optimise_start<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    x_ref_t: &DVector<f64>,
+    start: &Pwc,
+    method: Method,
+    max_iter: usize,
+) -> Result<(Pwc, f64, usize)> {
+    let (sigma, m) = (problem.sigma, problem.lower.len());
+    let w = DVector::from_column_slice(&problem.weights);
+    let bounds = nlp_bounds(problem, m);
+    let f = |p: &[f64]| -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let pwc = unpack(p, sigma, m, problem.horizon_s);
+        let s = final_sensitivities(sys, &problem.x0, &pwc, method)?;
+        let r = (&s.x_final - x_ref_t).component_mul(&w);
+        let mut j = DMatrix::zeros(r.len(), p.len());
+        j.columns_mut(0, sigma).copy_from(&s.d_times);
+        j.columns_mut(sigma, (sigma + 1) * m).copy_from(&s.d_values);
+        for i in 0..r.len() {
+            j.row_mut(i).scale_mut(w[i]);
+        }
+        Ok((r, j))
+    };
+    let out = solve_lsq(
+        f,
+        &pack(start),
+        &bounds,
+        &LsqSettings {
+            max_iter,
+            ..Default::default()
+        },
+    )?;
+    Ok((
+        unpack(&out.p, sigma, m, problem.horizon_s),
+        out.cost,
+        out.iterations,
+    ))
+}
+
+/// Euclidean norm of x(T; pwc) - x*(T).
+fn error_norm<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    x_ref_t: &DVector<f64>,
+    pwc: &Pwc,
+    method: Method,
+) -> Result<f64> {
+    let names = problem.reference.names.clone();
+    let tr = simulate(
+        sys,
+        &problem.x0,
+        &pwc.to_signal(&names),
+        problem.horizon_s,
+        method,
+    )?;
+    Ok((DVector::from_column_slice(tr.final_state()) - x_ref_t).norm())
+}
+
+/// The labelled starts of a solve (see the module doc).
+pub fn starts<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    xr: &Trajectory,
+) -> Vec<(String, Result<Pwc>)> {
+    let (s, t, d) = (problem.sigma, problem.horizon_s, problem.min_dwell_s);
+    let (lo, hi) = (&problem.lower, &problem.upper);
+    let ur = &problem.reference;
+    let mut even = even_times(s, t);
+    let _ = enforce_dwell(&mut even, t, d);
+    let eq19 = |times: &[f64]| {
+        values_for_times(
+            sys,
+            &problem.norm,
+            xr,
+            ur,
+            times,
+            t,
+            lo,
+            hi,
+            settings.guess_samples,
+        )
+    };
+    let constant = |v: Vec<f64>| Pwc::new(even.clone(), vec![v; s + 1], t);
+    let mut out: Vec<(String, Result<Pwc>)> = vec![
+        ("eq19-even".into(), eq19(&even)),
+        (
+            "eq19-segmentation".into(),
+            segmentation_times(sys, &problem.norm, xr, ur, s, t, d).and_then(|ts| eq19(&ts)),
+        ),
+        (
+            "eq19-largest-jumps".into(),
+            eq19(&largest_jump_times(ur, s, t, lo, hi, d)),
+        ),
+        (
+            "sampled-reference".into(),
+            sampled_reference(ur, s, t, lo, hi).and_then(|mut p| {
+                let _ = enforce_dwell(&mut p.switching_times, t, d);
+                Ok(p)
+            }),
+        ),
+        (
+            "zero".into(),
+            constant((0..lo.len()).map(|j| 0.0f64.clamp(lo[j], hi[j])).collect()),
+        ),
+        ("full".into(), constant(hi.clone())),
+    ];
+    let mut rng = SplitMix(settings.seed);
+    for k in 0..settings.random_starts {
+        let values = (0..=s)
+            .map(|_| {
+                (0..lo.len())
+                    .map(|j| lo[j] + (hi[j] - lo[j]) * rng.next_f64())
+                    .collect()
+            })
+            .collect();
+        out.push((
+            format!("random-{}", k + 1),
+            Pwc::new(even.clone(), values, t),
+        ));
+    }
+    if let Some(w) = &settings.warm_start {
+        if w.sigma() == s && (w.horizon - t).abs() <= 1e-9 * t {
+            out.push(("warm-start".into(), Ok(w.clone())));
+        }
+    }
+    out
+}
+
+/// Solves the PWC problem: all starts, the best kept, with its bounds.
+pub fn solve<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Solution> {
+    let clock = Instant::now();
+    problem.validate(sys)?;
+    let method = settings.method_for(problem.horizon_s);
+    method.check()?;
+    let xr = simulate(
+        sys,
+        &problem.x0,
+        &problem.reference,
+        problem.horizon_s,
+        method,
+    )?;
+    let x_ref_t = DVector::from_column_slice(xr.final_state());
+    let list = starts(sys, problem, settings, &xr);
+    let total = list.len();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let run = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
+        let t0 = Instant::now();
+        let mut o = StartOutcome {
+            label: label.clone(),
+            initial_error_norm: f64::NAN,
+            final_error_norm: f64::NAN,
+            iterations: 0,
+            seconds: 0.0,
+            error: None,
+            pwc: None,
+            cost: f64::INFINITY,
+        };
+        let res = start.clone().and_then(|st| {
+            o.initial_error_norm =
+                error_norm(sys, problem, &x_ref_t, &st, method).unwrap_or(f64::NAN);
+            optimise_start(sys, problem, &x_ref_t, &st, method, settings.max_iter)
+        });
+        match res {
+            Ok((pwc, cost, it)) => {
+                o.final_error_norm =
+                    error_norm(sys, problem, &x_ref_t, &pwc, method).unwrap_or(f64::NAN);
+                o.cost = cost;
+                o.iterations = it;
+                o.pwc = Some(pwc);
+            }
+            Err(e) => o.error = Some(e.to_string()),
+        }
+        o.seconds = t0.elapsed().as_secs_f64();
+        let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+        progress(Progress {
+            done: k,
+            total,
+            message: format!(
+                "start {label}: final error {:.4e} ({} iterations)",
+                o.final_error_norm, o.iterations
+            ),
+        });
+        o
+    };
+    let outcomes: Vec<StartOutcome> = if settings.parallel {
+        list.par_iter().map(run).collect()
+    } else {
+        list.iter().map(run).collect()
+    };
+    let best = outcomes
+        .iter()
+        .filter(|o| o.pwc.is_some() && o.cost.is_finite())
+        .min_by(|a, b| a.cost.partial_cmp(&b.cost).unwrap())
+        .ok_or_else(|| {
+            Error::Solve(format!(
+                "every start failed; first error: {}",
+                outcomes
+                    .iter()
+                    .find_map(|o| o.error.clone())
+                    .unwrap_or_default()
+            ))
+        })?;
+    let pwc = best.pwc.clone().unwrap();
+    let names = problem.reference.names.clone();
+    let up = pwc.to_signal(&names);
+    let xp = simulate(sys, &problem.x0, &up, problem.horizon_s, method)?;
+    let th1 = theorem1(
+        sys,
+        &problem.norm,
+        &xr,
+        &problem.reference,
+        &xp,
+        &up,
+        problem.horizon_s,
+        settings.bound_grid,
+    )?;
+    let b16 = eq16(
+        sys,
+        &problem.norm,
+        &xr,
+        &problem.reference,
+        &pwc.switching_times,
+        problem.horizon_s,
+        settings.guess_samples,
+    )?;
+    let final_state = xp.final_state().to_vec();
+    let reference_final_state = xr.final_state().to_vec();
+    let final_error: Vec<f64> = final_state
+        .iter()
+        .zip(&reference_final_state)
+        .map(|(a, b)| a - b)
+        .collect();
+    let final_error_norm = Norm::Two.vector(&final_error);
+    Ok(Solution {
+        final_state,
+        reference_final_state,
+        final_error,
+        final_error_norm,
+        bound_theorem1: th1.final_bound(),
+        bound_eq16: b16,
+        theorem1: th1,
+        best_start: best.label.clone(),
+        iterations: best.iterations,
+        starts: outcomes.clone(),
+        solve_seconds: clock.elapsed().as_secs_f64(),
+        reference_trajectory: xr,
+        trajectory: xp,
+        pwc,
+    })
+}
+
+/// A control with one more switching and the same trajectory: the longest piece split in two.
+pub fn refine(pwc: &Pwc) -> Pwc {
+    let k = pwc.knots();
+    let i = (0..pwc.values.len())
+        .max_by(|&a, &b| (k[a + 1] - k[a]).partial_cmp(&(k[b + 1] - k[b])).unwrap())
+        .unwrap();
+    let mut times = pwc.switching_times.clone();
+    times.insert(i, 0.5 * (k[i] + k[i + 1]));
+    let mut values = pwc.values.clone();
+    values.insert(i, pwc.values[i].clone());
+    Pwc {
+        switching_times: times,
+        values,
+        horizon: pwc.horizon,
+    }
+}
+
+/// One solve per switching count, in parallel, then a pass in increasing sigma that re-solves a
+/// count from the refined solution of sigma - 1 whenever that is better, so that the best error
+/// never increases with sigma.
+pub fn sweep<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    sigmas: &[usize],
+    settings: &SolveSettings,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Vec<(usize, Result<Solution>)> {
+    let mut sorted = sigmas.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let done = std::sync::atomic::AtomicUsize::new(0);
+    let total = sorted.len();
+    let inner = SolveSettings {
+        parallel: false,
+        ..settings.clone()
+    };
+    let mut results: Vec<(usize, Result<Solution>)> = sorted
+        .par_iter()
+        .map(|&s| {
+            let p = PwcProblem {
+                sigma: s,
+                ..problem.clone()
+            };
+            let r = solve(sys, &p, &inner, &|_| {});
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            progress(Progress {
+                done: k,
+                total,
+                message: format!(
+                    "sigma = {s}: {}",
+                    r.as_ref()
+                        .map(|x| format!("final error {:.4e}", x.final_error_norm))
+                        .unwrap_or_else(|e| e.to_string())
+                ),
+            });
+            (s, r)
+        })
+        .collect();
+    for k in 1..results.len() {
+        let (prev_s, cur_s) = (results[k - 1].0, results[k].0);
+        let prev = match &results[k - 1].1 {
+            Ok(p) => p.clone(),
+            Err(_) => continue,
+        };
+        let worse = match &results[k].1 {
+            Ok(c) => c.final_error_norm > prev.final_error_norm,
+            Err(_) => true,
+        };
+        if worse {
+            let mut w = prev.pwc.clone();
+            for _ in prev_s..cur_s {
+                w = refine(&w);
+            }
+            if let Some(()) = enforce_dwell(&mut w.switching_times, w.horizon, problem.min_dwell_s)
+            {
+                let p = PwcProblem {
+                    sigma: cur_s,
+                    ..problem.clone()
+                };
+                let st = SolveSettings {
+                    warm_start: Some(w),
+                    ..inner.clone()
+                };
+                if let Ok(sol) = solve(sys, &p, &st, &|_| {}) {
+                    if results[k]
+                        .1
+                        .as_ref()
+                        .map(|c| sol.final_error_norm < c.final_error_norm)
+                        .unwrap_or(true)
+                    {
+                        results[k].1 = Ok(sol);
+                    }
+                }
+            }
+        }
+    }
+    results
+}

@@ -1,0 +1,339 @@
+//! PWC synthesis (Section III): recovery of a PWC reference, brute force on a linear system,
+//! monotonicity in sigma, bounds that hold, bad input.
+use nalgebra::{DMatrix, DVector};
+use pwc::bound::theorem1;
+use pwc::integrate::{simulate, Method};
+use pwc::lognorm::Norm;
+use pwc::models::{Linear, Pendulum};
+use pwc::optimize::{solve, sweep, PwcProblem, SolveSettings};
+use pwc::qp::{solve_qp, Qp};
+use pwc::signal::{Pwc, Signal};
+
+fn quiet(_: pwc::optimize::Progress) {}
+
+/// A 6-state chain with one input: enough states that a 2-switching PWC control is identifiable.
+fn chain() -> Linear {
+    #[rustfmt::skip]
+    let a = DMatrix::from_row_slice(6, 6, &[
+        -0.2, 1.0, 0.0, 0.0, 0.0, 0.0,
+        -1.0, -0.1, 0.0, 0.0, 0.0, 0.0,
+        0.5, 0.0, -0.3, 2.0, 0.0, 0.0,
+        0.0, 0.0, -2.0, -0.3, 0.0, 0.0,
+        0.0, 0.3, 0.0, 0.0, -0.5, 0.0,
+        0.0, 0.0, 0.0, 1.0, 0.0, -1.0,
+    ]);
+    let b = DMatrix::from_row_slice(6, 1, &[0.0, 1.0, 0.0, 1.0, 0.5, 0.0]);
+    Linear::new(a, b).unwrap()
+}
+
+#[test]
+fn a_pwc_reference_is_recovered() {
+    let sys = chain();
+    let truth = Pwc::new(vec![1.3, 2.9], vec![vec![0.8], vec![-0.6], vec![0.3]], 4.0).unwrap();
+    let reference = truth.to_signal(&["u1".to_string()]);
+    let problem = PwcProblem::new(&sys, vec![0.1, 0.0, -0.2, 0.0, 0.0, 0.3], 4.0, reference, 2);
+    let settings = SolveSettings {
+        method: Method::Rk4 { step_s: 0.01 },
+        ..Default::default()
+    };
+    let sol = solve(&sys, &problem, &settings, &quiet).unwrap();
+    assert!(
+        sol.final_error_norm < 1e-8,
+        "error {:e} from {}",
+        sol.final_error_norm,
+        sol.best_start
+    );
+    for (a, b) in sol.pwc.switching_times.iter().zip(&truth.switching_times) {
+        assert!((a - b).abs() < 1e-6, "times {:?}", sol.pwc.switching_times);
+    }
+    for (a, b) in sol.pwc.values.iter().zip(&truth.values) {
+        assert!((a[0] - b[0]).abs() < 1e-6, "values {:?}", sol.pwc.values);
+    }
+    // Recovered from a start that is not the truth: the zero start alone.
+    let far = SolveSettings {
+        random_starts: 0,
+        ..settings
+    };
+    let sol = solve(&sys, &problem, &far, &quiet).unwrap();
+    let zero = sol.starts.iter().find(|s| s.label == "zero").unwrap();
+    assert!(
+        zero.initial_error_norm > 0.1 && zero.final_error_norm < 1e-8,
+        "{zero:?}"
+    );
+}
+
+/// e^{A d} and int_0^d e^{A s} B ds, by one augmented matrix exponential.
+fn exp_pair(a: &DMatrix<f64>, b: &DMatrix<f64>, d: f64) -> (DMatrix<f64>, DMatrix<f64>) {
+    let (n, m) = (a.nrows(), b.ncols());
+    let mut aug = DMatrix::zeros(n + m, n + m);
+    aug.view_mut((0, 0), (n, n)).copy_from(a);
+    aug.view_mut((0, n), (n, m)).copy_from(b);
+    let e = (aug * d).exp();
+    (
+        e.view((0, 0), (n, n)).into_owned(),
+        e.view((0, n), (n, m)).into_owned(),
+    )
+}
+
+/// Brute force for sigma = 1 on a linear system: for each t1 on a fine grid, x(T) = Phi x0 + M(t1) v
+/// is linear in the values v, so the best v in the box is a QP; keep the best t1.
+fn brute_force_sigma1(
+    sys: &Linear,
+    x0: &[f64],
+    t_end: f64,
+    target: &[f64],
+    lo: f64,
+    hi: f64,
+) -> (f64, f64) {
+    let n = sys.a.nrows();
+    let mut best = (f64::INFINITY, 0.0);
+    let steps = 3000;
+    for k in 1..steps {
+        let t1 = t_end * k as f64 / steps as f64;
+        let (e0, g0) = exp_pair(&sys.a, &sys.b, t1);
+        let (e1, g1) = exp_pair(&sys.a, &sys.b, t_end - t1);
+        let mut m = DMatrix::zeros(n, 2);
+        m.set_column(0, &(&e1 * &g0).column(0));
+        m.set_column(1, &g1.column(0));
+        let free = &e1 * &e0 * DVector::from_column_slice(x0) - DVector::from_column_slice(target);
+        let mtm = m.transpose() * &m;
+        let q = m.transpose() * &free;
+        let qp = Qp {
+            n: 2,
+            p: vec![
+                (0, 0, mtm[(0, 0)]),
+                (0, 1, mtm[(0, 1)]),
+                (1, 1, mtm[(1, 1)]),
+            ],
+            q: q.as_slice().to_vec(),
+            lower: vec![lo; 2],
+            upper: vec![hi; 2],
+            ..Default::default()
+        };
+        let v = solve_qp(&qp).unwrap();
+        let r = &m * DVector::from_row_slice(&v) + free;
+        if r.norm() < best.0 {
+            best = (r.norm(), t1);
+        }
+    }
+    best
+}
+
+#[test]
+fn sigma1_optimum_matches_brute_force_on_a_linear_system() {
+    // A chain of four integrators with one input: one switching cannot reach a generic target.
+    #[rustfmt::skip]
+    let a = DMatrix::from_row_slice(4, 4, &[0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, -0.5]);
+    let sys = Linear::new(a, DMatrix::from_row_slice(4, 1, &[0.0, 0.0, 0.0, 1.0])).unwrap();
+    let n = 300;
+    let t_end = 3.0;
+    let knots: Vec<f64> = (0..=n).map(|k| t_end * k as f64 / n as f64).collect();
+    let values: Vec<Vec<f64>> = (0..n)
+        .map(|k| vec![if (k / 40) % 2 == 0 { 1.0 } else { -0.6 }])
+        .collect();
+    let reference = Signal::new(vec!["u1".into()], knots, values).unwrap();
+    let x0 = vec![0.0, 0.5, 0.0, 0.0];
+    let mut problem = PwcProblem::new(&sys, x0.clone(), t_end, reference.clone(), 1);
+    problem.lower = vec![-0.8];
+    problem.upper = vec![0.9];
+    let method = Method::Rk4 { step_s: 0.002 };
+    let settings = SolveSettings {
+        method,
+        random_starts: 4,
+        ..Default::default()
+    };
+    let sol = solve(&sys, &problem, &settings, &quiet).unwrap();
+    let target = simulate(&sys, &x0, &reference, t_end, method)
+        .unwrap()
+        .final_state()
+        .to_vec();
+    let (bf, bf_t1) = brute_force_sigma1(&sys, &x0, t_end, &target, -0.8, 0.9);
+    assert!(
+        bf > 1e-3,
+        "the test needs an unreachable target, brute force reached {bf}"
+    );
+    let v = &sol.pwc.values;
+    assert!(
+        (v[0][0] - v[1][0]).abs() > 0.1,
+        "degenerate test: both values equal {v:?}"
+    );
+    assert!(
+        sol.final_error_norm <= bf * (1.0 + 1e-4) + 1e-9,
+        "solve {} vs brute force {bf} at t1 = {bf_t1}",
+        sol.final_error_norm
+    );
+    assert!(
+        sol.final_error_norm >= bf * (1.0 - 1e-3),
+        "solve {} beat brute force {bf}: the brute force is wrong",
+        sol.final_error_norm
+    );
+    assert!(
+        (sol.pwc.switching_times[0] - bf_t1).abs() < 2.0 * t_end / 3000.0,
+        "t1 {:?} vs {bf_t1}",
+        sol.pwc.switching_times
+    );
+}
+
+#[test]
+fn more_switchings_never_increase_the_best_error() {
+    let sys = Pendulum::default();
+    let t_end = 4.0;
+    let n = 200;
+    let knots: Vec<f64> = (0..=n).map(|k| t_end * k as f64 / n as f64).collect();
+    let values: Vec<Vec<f64>> = (0..n)
+        .map(|k| vec![2.0 * (3.0 * knots[k]).sin().signum() * (knots[k] / t_end)])
+        .collect();
+    let reference = Signal::new(vec!["u".into()], knots, values).unwrap();
+    let problem = PwcProblem::new(&sys, vec![0.3, 0.0], t_end, reference, 1);
+    let settings = SolveSettings {
+        method: Method::Rk4 { step_s: 0.01 },
+        ..Default::default()
+    };
+    let res = sweep(&sys, &problem, &[0, 1, 2, 3, 4], &settings, &quiet);
+    let errs: Vec<f64> = res
+        .iter()
+        .map(|(_, r)| r.as_ref().unwrap().final_error_norm)
+        .collect();
+    for w in errs.windows(2) {
+        assert!(w[1] <= w[0] * (1.0 + 1e-9) + 1e-12, "errors {errs:?}");
+    }
+    // And the bounds hold for every count.
+    for (s, r) in &res {
+        let sol = r.as_ref().unwrap();
+        assert!(
+            sol.bound_theorem1.is_finite() && sol.bound_theorem1 >= sol.final_error_norm,
+            "sigma {s}: {} < {}",
+            sol.bound_theorem1,
+            sol.final_error_norm
+        );
+        assert!(sol.bound_eq16.is_finite() && sol.bound_eq16 > 0.0);
+    }
+}
+
+#[test]
+fn theorem1_bound_holds_at_every_time_for_any_control() {
+    // Property: for random PWC controls (not only optimised ones) the bound dominates the error.
+    let sys = Pendulum::default();
+    let t_end = 3.0;
+    let reference = Pwc::new(
+        vec![0.4, 0.9, 1.7, 2.2],
+        vec![vec![2.0], vec![-2.0], vec![1.0], vec![-0.5], vec![2.0]],
+        t_end,
+    )
+    .unwrap()
+    .to_signal(&["u".into()]);
+    let m = Method::Rk4 { step_s: 0.005 };
+    let xr = simulate(&sys, &[0.5, -0.2], &reference, t_end, m).unwrap();
+    let mut seed = 7u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for norm in [
+        Norm::Two,
+        Norm::One,
+        Norm::Inf,
+        Norm::Weighted2(vec![1.0, 0.3]),
+    ] {
+        for _ in 0..5 {
+            let t1 = 0.2 + 2.5 * rnd();
+            let pwc = Pwc::new(
+                vec![t1],
+                vec![vec![4.0 * rnd() - 2.0], vec![4.0 * rnd() - 2.0]],
+                t_end,
+            )
+            .unwrap();
+            let up = pwc.to_signal(&["u".into()]);
+            // Start the PWC trajectory off the reference too (rho > 0).
+            let xp = simulate(&sys, &[0.45, -0.1], &up, t_end, m).unwrap();
+            let th = theorem1(&sys, &norm, &xr, &reference, &xp, &up, t_end, 300).unwrap();
+            for (k, (b, a)) in th.bound.iter().zip(&th.actual).enumerate() {
+                assert!(
+                    b.is_finite() && *b >= *a * (1.0 - 1e-9),
+                    "{norm:?} t = {}: bound {b} < actual {a}",
+                    th.t[k]
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn bad_problems_get_clear_errors() {
+    let sys = Linear::double_integrator();
+    let reference = Pwc::new(vec![1.0], vec![vec![1.0], vec![-1.0]], 2.0)
+        .unwrap()
+        .to_signal(&["u1".into()]);
+    let base = PwcProblem::new(&sys, vec![0.0, 0.0], 2.0, reference, 1);
+    let check = |p: PwcProblem, expect: &str| {
+        let e = solve(&sys, &p, &SolveSettings::default(), &quiet).unwrap_err();
+        assert!(e.is_bad_input() && e.to_string().contains(expect), "{e}");
+    };
+    check(
+        PwcProblem {
+            sigma: 5,
+            min_dwell_s: 0.5,
+            ..base.clone()
+        },
+        "problem.switchings",
+    );
+    check(
+        PwcProblem {
+            horizon_s: 3.0,
+            ..base.clone()
+        },
+        "before the horizon",
+    );
+    check(
+        PwcProblem {
+            horizon_s: 0.0,
+            ..base.clone()
+        },
+        "problem.horizon",
+    );
+    check(
+        PwcProblem {
+            horizon_s: -1.0,
+            ..base.clone()
+        },
+        "problem.horizon",
+    );
+    check(
+        PwcProblem {
+            weights: vec![1.0],
+            ..base.clone()
+        },
+        "objective.weights",
+    );
+    check(
+        PwcProblem {
+            weights: vec![1.0, -1.0],
+            ..base.clone()
+        },
+        "objective.weights",
+    );
+    check(
+        PwcProblem {
+            x0: vec![0.0],
+            ..base.clone()
+        },
+        "problem.x0",
+    );
+    check(
+        PwcProblem {
+            x0: vec![f64::NAN, 0.0],
+            ..base.clone()
+        },
+        "problem.x0",
+    );
+    check(
+        PwcProblem {
+            lower: vec![1.0],
+            upper: vec![0.0],
+            ..base.clone()
+        },
+        "control.lower",
+    );
+}
