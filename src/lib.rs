@@ -6,8 +6,17 @@
 //! Theorem 1 (eq. 3) and eq. (16) of "Reducing Actuator Switchings for Motion Control of
 //! Autonomous Underwater Vehicles".
 //!
-//! Modules follow the paper: [`system`] (eq. 1), [`signal`] (u*, u~), [`integrate`]
-//! (trajectories and exact sensitivities).
+//! Modules follow the paper:
+//! - [`system`]: control systems x' = F(x, u, t), eq. (1), with exact dual-number Jacobians;
+//! - [`signal`]: the reference u* and the PWC control u~ (zero-order-hold signals, CSV/JSON);
+//! - [`integrate`]: trajectories and exact final-state sensitivities;
+//! - [`lognorm`]: logarithmic norms, eq. (2);
+//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16);
+//! - [`guess`]: the initial guess, eq. (19), and switching-time placements;
+//! - [`optimize`]: the NLP over switching times and values (multi-start), sweeps over sigma;
+//!   [`lsq`] and [`qp`] are its solvers;
+//! - [`report`]: the JSON report of `specs/interface.md`;
+//! - [`models`]: the built-in systems, ODIN (Section IV.A) and the float (Section IV.B).
 
 pub mod bound;
 pub mod error;
@@ -18,6 +27,7 @@ pub mod lsq;
 pub mod models;
 pub mod optimize;
 pub mod qp;
+pub mod report;
 pub mod signal;
 pub mod system;
 

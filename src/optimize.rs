@@ -232,6 +232,8 @@ pub struct Solution {
     pub final_error: Vec<f64>,
     /// Euclidean norm of final_error (unweighted).
     pub final_error_norm: f64,
+    /// ||W final_error||_2: the NLP's objective.
+    pub weighted_error_norm: f64,
     /// Eq. (3) at the horizon for the returned control.
     pub bound_theorem1: f64,
     /// Eq. (16) for the returned switching times.
@@ -547,7 +549,9 @@ pub fn solve<S: System + ?Sized>(
         .map(|(a, b)| a - b)
         .collect();
     let final_error_norm = Norm::Two.vector(&final_error);
+    let weighted_error_norm = Norm::Weighted2(problem.weights.clone()).vector(&final_error);
     Ok(Solution {
+        weighted_error_norm,
         final_state,
         reference_final_state,
         final_error,
@@ -630,7 +634,7 @@ pub fn sweep<S: System + ?Sized>(
             Err(_) => continue,
         };
         let worse = match &results[k].1 {
-            Ok(c) => c.final_error_norm > prev.final_error_norm,
+            Ok(c) => c.weighted_error_norm > prev.weighted_error_norm,
             Err(_) => true,
         };
         if worse {

@@ -1,0 +1,115 @@
+//! The solve report (JSON), with the keys of `specs/interface.md` (extended, never renamed).
+//!
+//! Model-specific keys (the float's lon/lat and miss distances, ODIN's generalized forces) go in
+//! `extra`, flattened into the same JSON object.
+
+use crate::optimize::{PwcProblem, Solution, StartOutcome};
+use crate::system::System;
+use serde::Serialize;
+
+/// The report of one solve.
+#[derive(Debug, Clone, Serialize)]
+pub struct Report {
+    pub model: String,
+    pub horizon_s: f64,
+    pub switchings: usize,
+    /// Strictly increasing, inside (0, horizon) (s).
+    pub switching_times_s: Vec<f64>,
+    /// [sigma + 1][m]: the constant control on each piece, inside the box.
+    pub values: Vec<Vec<f64>>,
+    pub control_names: Vec<String>,
+    pub control_units: Vec<String>,
+    pub state_names: Vec<String>,
+    pub state_units: Vec<String>,
+    pub x0: Vec<f64>,
+    pub reference_final_state: Vec<f64>,
+    pub final_state: Vec<f64>,
+    /// final_state - reference_final_state.
+    pub final_error: Vec<f64>,
+    /// Euclidean norm of final_error (unweighted, as the paper reports it).
+    pub final_error_norm: f64,
+    /// ||W final_error||_2: the NLP's objective.
+    pub weighted_final_error_norm: f64,
+    /// The norm of the bounds ("1", "2", "inf", "weighted 2").
+    pub bound_norm: String,
+    /// final_error in the bound norm.
+    pub final_error_in_bound_norm: f64,
+    /// Eq. (3) at t = horizon for the returned control.
+    pub bound_theorem1: f64,
+    /// Eq. (16) for the returned switching times.
+    pub bound_eq16: f64,
+    /// bound / actual error (both in the bound norm): how tight each bound is.
+    pub bound_theorem1_ratio: f64,
+    pub bound_eq16_ratio: f64,
+    /// Instants (s) where some reference component jumps by more than 1% of its range.
+    pub reference_switchings: Vec<f64>,
+    pub reference_switching_count: usize,
+    pub solve_seconds: f64,
+    /// Levenberg-Marquardt iterations of the best start.
+    pub iterations: usize,
+    /// Every start: label, error before and after, iterations, seconds.
+    pub starts: Vec<StartOutcome>,
+    /// The start that won.
+    pub best_start: String,
+    pub min_dwell_s: f64,
+    pub weights: Vec<f64>,
+    #[serde(flatten)]
+    pub extra: serde_json::Map<String, serde_json::Value>,
+}
+
+/// Builds the report of a solution.
+pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Solution) -> Report {
+    let states = sys.states();
+    let controls = sys.controls();
+    let in_norm = problem.norm.vector(&sol.final_error);
+    let ratio = |b: f64| {
+        if in_norm > 0.0 {
+            b / in_norm
+        } else {
+            f64::INFINITY
+        }
+    };
+    let sw = problem
+        .reference
+        .truncate(problem.horizon_s)
+        .switchings(&problem.lower, &problem.upper);
+    Report {
+        model: sys.name(),
+        horizon_s: problem.horizon_s,
+        switchings: sol.pwc.sigma(),
+        switching_times_s: sol.pwc.switching_times.clone(),
+        values: sol.pwc.values.clone(),
+        control_names: controls.iter().map(|q| q.name.clone()).collect(),
+        control_units: controls.iter().map(|q| q.unit.clone()).collect(),
+        state_names: states.iter().map(|q| q.name.clone()).collect(),
+        state_units: states.iter().map(|q| q.unit.clone()).collect(),
+        x0: problem.x0.clone(),
+        reference_final_state: sol.reference_final_state.clone(),
+        final_state: sol.final_state.clone(),
+        final_error: sol.final_error.clone(),
+        final_error_norm: sol.final_error_norm,
+        weighted_final_error_norm: sol.weighted_error_norm,
+        bound_norm: problem.norm.label(),
+        final_error_in_bound_norm: in_norm,
+        bound_theorem1: sol.bound_theorem1,
+        bound_eq16: sol.bound_eq16,
+        bound_theorem1_ratio: ratio(sol.bound_theorem1),
+        bound_eq16_ratio: ratio(sol.bound_eq16),
+        reference_switching_count: sw.len(),
+        reference_switchings: sw,
+        solve_seconds: sol.solve_seconds,
+        iterations: sol.iterations,
+        starts: sol.starts.clone(),
+        best_start: sol.best_start.clone(),
+        min_dwell_s: problem.min_dwell_s,
+        weights: problem.weights.clone(),
+        extra: serde_json::Map::new(),
+    }
+}
+
+impl Report {
+    /// Pretty JSON. Non-finite numbers (an infinite ratio) become null, as JSON requires.
+    pub fn to_json(&self) -> String {
+        serde_json::to_string_pretty(self).unwrap_or_else(|e| format!("{{\"error\": \"{e}\"}}"))
+    }
+}
