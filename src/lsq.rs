@@ -53,6 +53,12 @@ pub struct LsqSettings {
     pub xtol: f64,
     /// Initial damping relative to max(diag(J'J)).
     pub lambda0: f64,
+    /// Hybrid Gauss-Newton / BFGS (Fletcher and Xu): the model Hessian is J'J after a step that
+    /// cut the cost by 20% or more, otherwise a BFGS update of the previous one. For problems whose
+    /// optimum keeps a residual (a PWC control cannot reach the reference's final state), where
+    /// plain Gauss-Newton ignores the curvature that decides the optimum and crawls. The steps are
+    /// dense in the parameters: meant for tens, not thousands, of parameters.
+    pub hybrid: bool,
 }
 
 impl Default for LsqSettings {
@@ -62,6 +68,7 @@ impl Default for LsqSettings {
             ftol: 1e-12,
             xtol: 1e-10,
             lambda0: 1e-3,
+            hybrid: false,
         }
     }
 }
@@ -145,6 +152,55 @@ fn lm_step(
     Ok(DVector::from_iterator(np, z[..np].iter().map(|v| v * s)))
 }
 
+/// The damped step of the hybrid method: min g' dp + 0.5 dp' (B + lambda D^2) dp over the
+/// feasible set at p + dp.
+fn dense_step(
+    bm: &DMatrix<f64>,
+    g: &DVector<f64>,
+    d2: &[f64],
+    lambda: f64,
+    p: &[f64],
+    b: &Bounds,
+) -> Result<DVector<f64>> {
+    let np = p.len();
+    let mut h = bm.clone();
+    for c in 0..np {
+        h[(c, c)] += lambda * d2[c];
+    }
+    if let Some(ch) = h.clone().cholesky() {
+        let dp = -ch.solve(g);
+        let trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
+        if b.feasible(&trial, 1e-12) {
+            return Ok(dp);
+        }
+    }
+    let scale = (0..np)
+        .map(|c| h[(c, c)].abs())
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    let mut qp = Qp {
+        n: np,
+        q: g.iter().map(|v| v / scale).collect(),
+        lower: vec![0.0; np],
+        upper: vec![0.0; np],
+        ..Default::default()
+    };
+    for i in 0..np {
+        qp.lower[i] = b.lower[i] - p[i];
+        qp.upper[i] = b.upper[i] - p[i];
+        for j in i..np {
+            if h[(i, j)] != 0.0 {
+                qp.p.push((i, j, h[(i, j)] / scale));
+            }
+        }
+    }
+    for c in &b.constraints {
+        let ap: f64 = c.coeffs.iter().map(|&(jj, a)| a * p[jj]).sum();
+        qp.ineq.push((c.coeffs.clone(), c.rhs - ap));
+    }
+    Ok(DVector::from_vec(solve_qp(&qp)?))
+}
+
 /// Minimises 0.5 ||r(p)||^2 over `bounds` from `p0` (projected onto the box first).
 /// `f(p)` returns (r(p), dr/dp); an error at a trial point rejects that step, at p0 it is returned.
 pub fn solve_lsq<F>(
@@ -172,6 +228,12 @@ where
     let mut lambda = -1.0;
     let mut iterations = 0;
     let mut nu = 2.0;
+    let mut grad = j.transpose() * &r;
+    let mut bm = if settings.hybrid {
+        j.transpose() * &j
+    } else {
+        DMatrix::zeros(0, 0)
+    };
     while iterations < settings.max_iter && cost > 0.0 {
         iterations += 1;
         for c in 0..np {
@@ -180,15 +242,23 @@ where
         if lambda < 0.0 {
             lambda = settings.lambda0 * d2.iter().cloned().fold(0.0, f64::max);
         }
-        let dp = match lm_step(&j, &r, &d2, lambda, &p, bounds) {
+        let step = if settings.hybrid {
+            dense_step(&bm, &grad, &d2, lambda, &p, bounds)
+        } else {
+            lm_step(&j, &r, &d2, lambda, &p, bounds)
+        };
+        let dp = match step {
             Ok(dp) => dp,
             Err(_) => {
                 lambda *= 10.0;
                 continue;
             }
         };
-        let pred_r = &j * &dp + &r;
-        let pred = cost - 0.5 * pred_r.norm_squared();
+        let pred = if settings.hybrid {
+            -(grad.dot(&dp) + 0.5 * dp.dot(&(&bm * &dp)))
+        } else {
+            cost - 0.5 * (&j * &dp + &r).norm_squared()
+        };
         let mut trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
         clamp(&mut trial, bounds);
         let step_norm = (0..np).map(|c| d2[c] * dp[c] * dp[c]).sum::<f64>().sqrt();
@@ -204,6 +274,22 @@ where
                 if rho > 1e-4 {
                     let rel_actual = (cost - ct) / cost;
                     let rel_pred = pred / cost;
+                    let grad_new = jt.transpose() * &rt;
+                    if settings.hybrid {
+                        if rel_actual >= 0.2 {
+                            bm = jt.transpose() * &jt;
+                        } else {
+                            let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
+                            let yv = &grad_new - &grad;
+                            let sy = sv.dot(&yv);
+                            let bs = &bm * &sv;
+                            let sbs = sv.dot(&bs);
+                            if sy > 1e-12 * sv.norm() * yv.norm() && sbs > 0.0 {
+                                bm += &yv * yv.transpose() / sy - &bs * bs.transpose() / sbs;
+                            }
+                        }
+                    }
+                    grad = grad_new;
                     p = trial;
                     r = rt;
                     j = jt;

@@ -339,6 +339,7 @@ fn optimise_start<S: System + ?Sized>(
         &bounds,
         &LsqSettings {
             max_iter,
+            hybrid: true,
             ..Default::default()
         },
     )?;
