@@ -154,6 +154,11 @@ pub struct SolveSettings {
     pub method: Method,
     /// Maximum Levenberg-Marquardt iterations per start.
     pub max_iter: usize,
+    /// Racing: every start first runs this many iterations, then only the `keep` best go on
+    /// to `max_iter` (most starts end in poor local minima; screening saves their cost).
+    pub screen_iter: usize,
+    /// How many starts go on after screening.
+    pub keep: usize,
     /// Number of seeded random starts (in addition to the deterministic ones).
     pub random_starts: usize,
     /// Seed of the random starts.
@@ -172,7 +177,9 @@ impl Default for SolveSettings {
     fn default() -> Self {
         SolveSettings {
             method: Method::Rk4 { step_s: 0.0 },
-            max_iter: 60,
+            max_iter: 300,
+            screen_iter: 15,
+            keep: 3,
             random_starts: 2,
             seed: 1,
             warm_start: None,
@@ -184,11 +191,11 @@ impl Default for SolveSettings {
 }
 
 impl SolveSettings {
-    /// The method with an RK4 step of 0 replaced by horizon / 400.
+    /// The method with an RK4 step of 0 replaced by horizon / 200.
     pub fn method_for(&self, horizon: f64) -> Method {
         match self.method {
             Method::Rk4 { step_s } if step_s <= 0.0 => Method::Rk4 {
-                step_s: horizon / 400.0,
+                step_s: horizon / 200.0,
             },
             m => m,
         }
@@ -220,6 +227,8 @@ pub struct StartOutcome {
     /// Weighted objective 0.5 ||W e||^2 after optimisation.
     #[serde(skip)]
     pub cost: f64,
+    /// True if the start survived screening and was optimised to the end.
+    pub continued: bool,
 }
 
 /// The result of [`solve`].
@@ -462,8 +471,26 @@ pub fn solve<S: System + ?Sized>(
     let list = starts(sys, problem, settings, &xr);
     let total = list.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
-    let run = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
+    // One phase of one start: optimise from `from` for `iters` iterations.
+    let run = |o: &mut StartOutcome, from: &Pwc, iters: usize| {
         let t0 = Instant::now();
+        match optimise_start(sys, problem, &x_ref_t, from, method, iters) {
+            Ok((pwc, cost, it)) => {
+                o.final_error_norm =
+                    error_norm(sys, problem, &x_ref_t, &pwc, method).unwrap_or(f64::NAN);
+                o.cost = cost;
+                o.iterations += it;
+                o.pwc = Some(pwc);
+            }
+            Err(e) => {
+                o.error = Some(e.to_string());
+                o.cost = f64::INFINITY;
+            }
+        }
+        o.seconds += t0.elapsed().as_secs_f64();
+    };
+    let screen = settings.screen_iter.min(settings.max_iter);
+    let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
         let mut o = StartOutcome {
             label: label.clone(),
             initial_error_norm: f64::NAN,
@@ -473,39 +500,61 @@ pub fn solve<S: System + ?Sized>(
             error: None,
             pwc: None,
             cost: f64::INFINITY,
+            continued: false,
         };
-        let res = start.clone().and_then(|st| {
-            o.initial_error_norm =
-                error_norm(sys, problem, &x_ref_t, &st, method).unwrap_or(f64::NAN);
-            optimise_start(sys, problem, &x_ref_t, &st, method, settings.max_iter)
-        });
-        match res {
-            Ok((pwc, cost, it)) => {
-                o.final_error_norm =
-                    error_norm(sys, problem, &x_ref_t, &pwc, method).unwrap_or(f64::NAN);
-                o.cost = cost;
-                o.iterations = it;
-                o.pwc = Some(pwc);
+        match start {
+            Ok(st) => {
+                o.initial_error_norm =
+                    error_norm(sys, problem, &x_ref_t, st, method).unwrap_or(f64::NAN);
+                run(&mut o, st, screen);
             }
             Err(e) => o.error = Some(e.to_string()),
         }
-        o.seconds = t0.elapsed().as_secs_f64();
         let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
         progress(Progress {
             done: k,
             total,
-            message: format!(
-                "start {label}: final error {:.4e} ({} iterations)",
-                o.final_error_norm, o.iterations
-            ),
+            message: format!("screened start {label}: error {:.4e}", o.final_error_norm),
         });
         o
     };
-    let outcomes: Vec<StartOutcome> = if settings.parallel {
-        list.par_iter().map(run).collect()
+    let mut outcomes: Vec<StartOutcome> = if settings.parallel {
+        list.par_iter().map(screened).collect()
     } else {
-        list.iter().map(run).collect()
+        list.iter().map(screened).collect()
     };
+    // The best `keep` go on.
+    let mut order: Vec<usize> = (0..outcomes.len())
+        .filter(|&i| outcomes[i].cost.is_finite())
+        .collect();
+    order.sort_by(|&a, &b| outcomes[a].cost.partial_cmp(&outcomes[b].cost).unwrap());
+    order.truncate(settings.keep.max(1));
+    let rest = settings.max_iter.saturating_sub(screen);
+    if rest > 0 {
+        let finish = |mut o: StartOutcome| -> StartOutcome {
+            let from = o.pwc.clone().unwrap();
+            o.continued = true;
+            run(&mut o, &from, rest);
+            progress(Progress {
+                done: total,
+                total,
+                message: format!(
+                    "start {}: final error {:.4e} ({} iterations)",
+                    o.label, o.final_error_norm, o.iterations
+                ),
+            });
+            o
+        };
+        let chosen: Vec<StartOutcome> = order.iter().map(|&i| outcomes[i].clone()).collect();
+        let finished: Vec<StartOutcome> = if settings.parallel {
+            chosen.into_par_iter().map(finish).collect()
+        } else {
+            chosen.into_iter().map(finish).collect()
+        };
+        for (&i, o) in order.iter().zip(finished) {
+            outcomes[i] = o;
+        }
+    }
     let best = outcomes
         .iter()
         .filter(|o| o.pwc.is_some() && o.cost.is_finite())
