@@ -7,8 +7,9 @@
 //! every u, which is what eqs. (14)-(19) use ([`input_matrix`]).
 
 use crate::error::{Error, Result};
+use nalgebra::SVector;
 use nalgebra::{DMatrix, DVector};
-use num_dual::{Dual64, DualNum};
+use num_dual::{Derivative, Dual64, DualNum, DualSVec64};
 
 /// The scalar types a model is evaluated with: `f64` and the dual numbers used for Jacobians.
 pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
@@ -67,8 +68,13 @@ pub fn eval<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result
     Ok(DVector::from_vec(dx))
 }
 
+/// Directions differentiated at once by [`jacobians`] (the lanes of one vector dual number).
+const LANES: usize = 8;
+type Lanes = DualSVec64<LANES>;
+
 /// F(x, u, t) and its exact Jacobians A = dF/dx (n x n) and B = dF/du (n x m), by forward-mode
-/// dual numbers: one evaluation per input direction (n + m evaluations).
+/// vector dual numbers: one evaluation per 8 input directions (ceil((n + m) / 8) evaluations,
+/// against n + m with scalar duals: 3 instead of 20 for ODIN).
 pub fn jacobians<S: System + ?Sized>(
     sys: &S,
     x: &[f64],
@@ -76,42 +82,51 @@ pub fn jacobians<S: System + ?Sized>(
     t: f64,
 ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
     let (n, m) = (x.len(), u.len());
-    let mut xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
-    let mut ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
-    let mut out = vec![Dual64::from(0.0); n];
     let mut f = DVector::zeros(n);
     let mut a = DMatrix::zeros(n, n);
     let mut b = DMatrix::zeros(n, m);
-    for j in 0..n + m {
-        if j < n {
-            xd[j].eps = 1.0;
-        } else {
-            ud[j - n].eps = 1.0;
+    let mut xd: Vec<Lanes> = x.iter().map(|&v| Lanes::from_re(v)).collect();
+    let mut ud: Vec<Lanes> = u.iter().map(|&v| Lanes::from_re(v)).collect();
+    let mut out = vec![Lanes::from_re(0.0); n];
+    let chunks = (n + m).div_ceil(LANES).max(1);
+    for c in 0..chunks {
+        let seed = |k: usize| {
+            Derivative::some(SVector::<f64, LANES>::from_fn(|i, _| {
+                if i == k {
+                    1.0
+                } else {
+                    0.0
+                }
+            }))
+        };
+        for (j, v) in xd.iter_mut().enumerate() {
+            v.eps = if j / LANES == c {
+                seed(j % LANES)
+            } else {
+                Derivative::none()
+            };
+        }
+        for (j, v) in ud.iter_mut().enumerate() {
+            v.eps = if (n + j) / LANES == c {
+                seed((n + j) % LANES)
+            } else {
+                Derivative::none()
+            };
         }
         sys.rhs(&xd, &ud, t, &mut out)?;
         for i in 0..n {
-            if j < n {
-                a[(i, j)] = out[i].eps;
-            } else {
-                b[(i, j - n)] = out[i].eps;
+            f[i] = out[i].re;
+            if let Some(d) = &out[i].eps.0 {
+                for k in 0..LANES {
+                    let j = c * LANES + k;
+                    if j < n {
+                        a[(i, j)] = d[k];
+                    } else if j < n + m {
+                        b[(i, j - n)] = d[k];
+                    }
+                }
             }
         }
-        if j == 0 {
-            for i in 0..n {
-                f[i] = out[i].re;
-            }
-        }
-        if j < n {
-            xd[j].eps = 0.0;
-        } else {
-            ud[j - n].eps = 0.0;
-        }
-    }
-    if n + m == 0 {
-        return Err(Error::input("model", "has no states and no controls"));
-    }
-    if n == 0 {
-        f = eval(sys, x, u, t)?;
     }
     Ok((f, a, b))
 }
