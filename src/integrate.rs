@@ -20,7 +20,7 @@
 
 use crate::error::{Error, Result};
 use crate::signal::{Pwc, Signal};
-use crate::system::{eval, jacobians, System};
+use crate::system::{eval, tangents, System};
 use nalgebra::{DMatrix, DVector};
 
 /// Integration method (solver settings, kept apart from problem data).
@@ -438,16 +438,15 @@ pub fn final_sensitivities<S: System + ?Sized>(
         for k in 0..n {
             y0[n + k * n + k] = 1.0;
         }
+        // Directions: the columns of Phi and Psi in x, (0 | I) in u; their tangents are
+        // exactly (A Phi | A Psi + B).
+        let mut du = vec![0.0; m * (n + m)];
+        for j in 0..m {
+            du[(n + j) * m + j] = 1.0;
+        }
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
-            let (f, am, bm) = jacobians(sys, &y[..n], ui, t)?;
-            dy[..n].copy_from_slice(f.as_slice());
-            let phi = nalgebra::DMatrixView::from_slice(&y[n..n + n * n], n, n);
-            let psi = nalgebra::DMatrixView::from_slice(&y[n + n * n..], n, m);
-            let dphi = &am * phi;
-            let dpsi = &am * psi + bm;
-            dy[n..n + n * n].copy_from_slice(dphi.as_slice());
-            dy[n + n * n..].copy_from_slice(dpsi.as_slice());
-            Ok(())
+            let (head, tail) = dy.split_at_mut(n);
+            tangents(sys, &y[..n], ui, t, &y[n..], &du, head, tail)
         };
         let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
             check_finite(y, d, t, &names)

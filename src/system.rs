@@ -131,6 +131,56 @@ pub fn jacobians<S: System + ?Sized>(
     Ok((f, a, b))
 }
 
+/// F(x, u, t) and the directional derivatives A dx_k + B du_k for k directions, by the same
+/// 8-lane dual numbers as [`jacobians`] but seeded with the directions themselves, so the
+/// variational equations Phi' = A Phi, Psi' = A Psi + B need no Jacobian and no matrix product.
+/// `dx` is n x k and `du` is m x k, both column-major; `out` receives n x k, column-major.
+pub fn tangents<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+    dx: &[f64],
+    du: &[f64],
+    f: &mut [f64],
+    out: &mut [f64],
+) -> Result<()> {
+    let (n, m) = (x.len(), u.len());
+    let k = if n > 0 { dx.len() / n } else { 0 };
+    let mut xd: Vec<Lanes> = x.iter().map(|&v| Lanes::from_re(v)).collect();
+    let mut ud: Vec<Lanes> = u.iter().map(|&v| Lanes::from_re(v)).collect();
+    let mut res = vec![Lanes::from_re(0.0); n];
+    for c in 0..k.div_ceil(LANES).max(1) {
+        let lanes = (k - (c * LANES).min(k)).min(LANES);
+        for i in 0..n {
+            xd[i].eps = Derivative::some(SVector::from_fn(|l, _| {
+                if l < lanes {
+                    dx[(c * LANES + l) * n + i]
+                } else {
+                    0.0
+                }
+            }));
+        }
+        for j in 0..m {
+            ud[j].eps = Derivative::some(SVector::from_fn(|l, _| {
+                if l < lanes {
+                    du[(c * LANES + l) * m + j]
+                } else {
+                    0.0
+                }
+            }));
+        }
+        sys.rhs(&xd, &ud, t, &mut res)?;
+        for i in 0..n {
+            f[i] = res[i].re;
+            for l in 0..lanes {
+                out[(c * LANES + l) * n + i] = res[i].eps.0.as_ref().map_or(0.0, |d| d[l]);
+            }
+        }
+    }
+    Ok(())
+}
+
 /// dF/dx (n x n) at (x, u, t), exactly.
 pub fn state_jacobian<S: System + ?Sized>(
     sys: &S,
