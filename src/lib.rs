@@ -12,6 +12,7 @@
 pub mod error;
 pub mod integrate;
 pub mod models;
+pub mod ocean;
 pub mod signal;
 pub mod system;
 
