@@ -13,6 +13,7 @@ pub mod error;
 pub mod integrate;
 pub mod models;
 pub mod ocean;
+pub mod planner;
 pub mod signal;
 pub mod system;
 

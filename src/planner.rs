@@ -1,0 +1,477 @@
+//! The float's reference planner (the paper's Section IV.B and its ref. [22]; spec `float.md`).
+//!
+//! Two levels, like the waypoint planner + low-level actuator-decision algorithm the paper
+//! compares against:
+//!
+//! 1. **Waypoints by a graph search over the time-varying currents.** The graph is
+//!    time-expanded: a node is a position reached at a decision time (every
+//!    `decision_interval_s`, default 1 h), an edge is one candidate depth held for one interval
+//!    (the position it leads to is simulated exactly, RK4 with `step_s`), so every edge costs one
+//!    interval and the search runs layer by layer (Dijkstra on this DAG). Positions are merged
+//!    per `cell_m` square cell (default 1 km; the node closest to the cell centre is kept, its
+//!    position stays exact, so the path found is an exact trajectory) and nodes that could not
+//!    come back to the goal at the fastest current seen are pruned. The goal node is the
+//!    position at the horizon closest to the goal; the waypoints are the path's positions at
+//!    the decision times.
+//!
+//!    Why not the fastest-arrival A* of ref. [22]: on the shipped MET Norway currents a
+//!    fastest-arrival route reaches the default goal after about 46 h, and from then on every
+//!    depth carries the float away (at 170 m/h or more, no depth can hold it), so it misses by
+//!    about 4 km at 72 h. With a fixed horizon the search must aim at the goal *at the
+//!    horizon*, which the time-expanded search does.
+//! 2. **Depth choice every decision interval**: among the candidate depths (the model's depth
+//!    levels in the box and their midpoints, limited to depths above the local seafloor) the one
+//!    whose predicted drift over the interval ends closest to the next waypoint; in the last
+//!    interval, closest to the goal (the distance at the horizon is minimised).
+//!
+//! The output is a zero-order-hold [`Signal`] of depths ("depth", m) with knots every decision
+//! interval on [0, horizon] (s), the track predicted by [`simulate`] and the final miss (m; grid
+//! metres on projected grids). Like the paper's reference (45 switchings in 62 h) it switches
+//! often: on the default scenario 47 switchings in 72 h, 174 m from the goal.
+
+use crate::error::{Error, Result};
+use crate::integrate::{simulate, Method};
+use crate::models::float::Float;
+use crate::ocean::{format_utc, parse_utc, CurrentField, GridKind, OceanModel, EARTH_RADIUS_M};
+use crate::signal::Signal;
+
+/// A float scenario: where and when it starts, where it must be at the horizon.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct FloatScenario {
+    /// Start position (lon, lat) in degrees.
+    pub start_lonlat: [f64; 2],
+    /// Goal position (lon, lat) in degrees.
+    pub goal_lonlat: [f64; 2],
+    /// Start time, ISO-8601 UTC ("2016-02-01T12:00:00Z"): t = 0 of the model.
+    pub start_time: String,
+    /// Horizon T (s).
+    pub horizon_s: f64,
+    /// Goal tolerance (m).
+    pub tolerance_m: f64,
+    /// Depth box (m, positive down).
+    pub depth_min_m: f64,
+    pub depth_max_m: f64,
+    /// Planner decision interval (s).
+    pub decision_interval_s: f64,
+    /// Cell size (m) of the time-expanded search: one exact position is kept per cell and decision time.
+    pub cell_m: f64,
+    /// RK4 step (s) for the planner's predictions and the simulated track.
+    pub step_s: f64,
+}
+
+impl Default for FloatScenario {
+    /// The spec's default: 2016-02-01 12:00 UTC at (10.637 E, 68.746 N), 72 h, goal
+    /// (10.555 E, 68.886 N), tolerance 400 m, depths [0, 2000] m; decisions every hour, A* nodes
+    /// 1.5 km apart, 10-minute RK4 steps.
+    fn default() -> Self {
+        FloatScenario {
+            start_lonlat: [10.637, 68.746],
+            goal_lonlat: [10.555, 68.886],
+            start_time: "2016-02-01T12:00:00Z".into(),
+            horizon_s: 72.0 * 3600.0,
+            tolerance_m: 400.0,
+            depth_min_m: 0.0,
+            depth_max_m: 2000.0,
+            decision_interval_s: 3600.0,
+            cell_m: 1000.0,
+            step_s: 600.0,
+        }
+    }
+}
+
+impl FloatScenario {
+    /// Checks the numbers.
+    pub fn check(&self) -> Result<()> {
+        let pos = |v: f64, key: &str| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::input(
+                    key,
+                    format!("must be a positive number, got {v}"),
+                ))
+            }
+        };
+        pos(self.horizon_s, "problem.horizon")?;
+        pos(self.tolerance_m, "problem.tolerance_m")?;
+        pos(self.decision_interval_s, "reference.decision_interval_s")?;
+        pos(self.cell_m, "reference.cell_m")?;
+        pos(self.step_s, "integrator.step_s")?;
+        parse_utc(&self.start_time)?;
+        Ok(())
+    }
+
+    /// Start time (UTC s since 1970).
+    pub fn start_unix_s(&self) -> Result<f64> {
+        parse_utc(&self.start_time)
+    }
+}
+
+/// The planner's result.
+#[derive(Debug, Clone)]
+pub struct FloatReference {
+    /// The reference depth control u* (name "depth", m), knots every decision interval on [0, T] (s).
+    pub depths: Signal,
+    /// A* waypoints (state coordinates), the goal last.
+    pub waypoints: Vec<[f64; 2]>,
+    /// The same as (lon, lat) in degrees.
+    pub waypoints_lonlat: Vec<[f64; 2]>,
+    /// Nodes of the time-expanded search graph that were expanded.
+    pub search_nodes: usize,
+    /// Predicted track: times (s) and states, from RK4 with the scenario's step.
+    pub track_t: Vec<f64>,
+    pub track_x: Vec<[f64; 2]>,
+    /// Final state and position (lon, lat in deg).
+    pub final_state: [f64; 2],
+    pub final_lonlat: [f64; 2],
+    /// Distance (m) from the final position to the goal (grid metres on projected grids).
+    pub miss_m: f64,
+    /// Number of depth switchings of `depths` (jumps by more than 1% of the depth range).
+    pub switchings: usize,
+}
+
+/// RK4 drift from `p` at depth `z` (m) over [t, t + dt] (s from the epoch), steps <= `step` (s).
+fn drift<C: CurrentField>(
+    float: &Float<C>,
+    p: [f64; 2],
+    z: f64,
+    t: f64,
+    dt: f64,
+    step: f64,
+) -> Result<[f64; 2]> {
+    let n = ((dt / step) - 1e-9).ceil().max(1.0) as usize;
+    let h = dt / n as f64;
+    let mut y = p;
+    for s in 0..n {
+        let ts = t + s as f64 * h;
+        let k1 = float.drift(&y, z, ts)?;
+        let k2 = float.drift(
+            &[y[0] + 0.5 * h * k1[0], y[1] + 0.5 * h * k1[1]],
+            z,
+            ts + 0.5 * h,
+        )?;
+        let k3 = float.drift(
+            &[y[0] + 0.5 * h * k2[0], y[1] + 0.5 * h * k2[1]],
+            z,
+            ts + 0.5 * h,
+        )?;
+        let k4 = float.drift(&[y[0] + h * k3[0], y[1] + h * k3[1]], z, ts + h)?;
+        for i in 0..2 {
+            y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+    }
+    Ok(y)
+}
+
+/// Candidate depths (m): the model's levels in the box, their midpoints and the box ends.
+pub fn candidate_depths(levels: &[f64], lo: f64, hi: f64) -> Vec<f64> {
+    let mut c: Vec<f64> = vec![lo, hi];
+    for (k, &z) in levels.iter().enumerate() {
+        c.push(z);
+        if k + 1 < levels.len() {
+            c.push(0.5 * (z + levels[k + 1]));
+        }
+    }
+    c.retain(|&z| z >= lo - 1e-9 && z <= hi + 1e-9);
+    c.sort_by(|a, b| a.partial_cmp(b).unwrap());
+    c.dedup_by(|a, b| (*a - *b).abs() < 1e-6);
+    c
+}
+
+/// Local east/north metres of a state relative to `origin` (projected: grid metres).
+struct Frame {
+    kind: GridKind,
+    origin: [f64; 2],
+    coslat: f64,
+}
+
+impl Frame {
+    fn to_m(&self, p: [f64; 2]) -> [f64; 2] {
+        match self.kind {
+            GridKind::Projected => [p[0] - self.origin[0], p[1] - self.origin[1]],
+            GridKind::LonLat => {
+                let k = EARTH_RADIUS_M * std::f64::consts::PI / 180.0;
+                [
+                    (p[0] - self.origin[0]) * k * self.coslat,
+                    (p[1] - self.origin[1]) * k,
+                ]
+            }
+        }
+    }
+}
+
+/// One node of the time-expanded search graph: an exact position reached at a decision time.
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    /// State (grid coordinates).
+    p: [f64; 2],
+    /// Index of the parent node in the previous layer (u32::MAX for the start).
+    parent: u32,
+}
+
+/// Time-expanded graph search (see the module doc): returns the waypoints, one per decision
+/// time after the start (the last one the position at the horizon closest to the goal), and the
+/// number of graph nodes expanded.
+fn search<C: CurrentField>(
+    float: &Float<C>,
+    start: [f64; 2],
+    goal: [f64; 2],
+    sc: &FloatScenario,
+    depths: &[f64],
+    progress: &dyn Fn(&str),
+) -> Result<(Vec<[f64; 2]>, usize)> {
+    let cur = &float.currents;
+    let coslat = cur
+        .to_lonlat(start)
+        .map(|ll| ll[1].to_radians().cos())
+        .unwrap_or(1.0)
+        .max(1e-3);
+    let fr = Frame {
+        kind: cur.grid_kind(),
+        origin: start,
+        coslat,
+    };
+    let n_dec = ((sc.horizon_s / sc.decision_interval_s) - 1e-9)
+        .ceil()
+        .max(1.0) as usize;
+    let mut layers: Vec<Vec<Node>> = vec![vec![Node {
+        p: start,
+        parent: u32::MAX,
+    }]];
+    let mut vmax: f64 = 0.0;
+    let mut expanded = 0usize;
+    let mut best_final: Option<(f64, u32, f64, [f64; 2])> = None;
+    for k in 0..n_dec {
+        let t = k as f64 * sc.decision_interval_s;
+        let dt = (sc.horizon_s - t).min(sc.decision_interval_s);
+        let t_next = t + dt;
+        let last = k + 1 == n_dec;
+        let mut cells: std::collections::HashMap<(i64, i64), usize> =
+            std::collections::HashMap::new();
+        let mut next: Vec<Node> = vec![];
+        for (idx, node) in layers[k].iter().enumerate() {
+            let Ok(floor) = cur.deepest_valid_depth(node.p) else {
+                continue;
+            };
+            expanded += 1;
+            for &z in depths.iter().filter(|&&z| z <= floor) {
+                let Ok(q) = drift(float, node.p, z, t, dt, sc.step_s) else {
+                    continue;
+                };
+                let step = cur.distance_m(node.p, q);
+                vmax = vmax.max(step / dt);
+                let dg = cur.distance_m(q, goal);
+                if last {
+                    if best_final.is_none_or(|b| dg < b.0) {
+                        best_final = Some((dg, idx as u32, z, q));
+                    }
+                    continue;
+                }
+                // Prune what cannot come back to the goal by the horizon.
+                if dg > 1.5 * vmax * (sc.horizon_s - t_next) + 2.0 * sc.cell_m {
+                    continue;
+                }
+                let m = fr.to_m(q);
+                let key = (
+                    (m[0] / sc.cell_m).floor() as i64,
+                    (m[1] / sc.cell_m).floor() as i64,
+                );
+                let centre = [
+                    (key.0 as f64 + 0.5) * sc.cell_m,
+                    (key.1 as f64 + 0.5) * sc.cell_m,
+                ];
+                let off = (m[0] - centre[0]).powi(2) + (m[1] - centre[1]).powi(2);
+                let cand = Node {
+                    p: q,
+                    parent: idx as u32,
+                };
+                match cells.get(&key) {
+                    Some(&j) => {
+                        let mj = fr.to_m(next[j].p);
+                        if off < (mj[0] - centre[0]).powi(2) + (mj[1] - centre[1]).powi(2) {
+                            next[j] = cand;
+                        }
+                    }
+                    None => {
+                        cells.insert(key, next.len());
+                        next.push(cand);
+                    }
+                }
+            }
+        }
+        if !last {
+            if next.is_empty() {
+                return Err(Error::Model(format!(
+                    "planner: no depth schedule keeps the float in the ocean data after {:.0} h ({})",
+                    t_next / 3600.0,
+                    format_utc(float.epoch_unix_s + t_next)
+                )));
+            }
+            if k % 12 == 11 {
+                progress(&format!(
+                    "planner: search at {:.0} h of {:.0} h, {} reachable cells",
+                    t_next / 3600.0,
+                    sc.horizon_s / 3600.0,
+                    next.len()
+                ));
+            }
+            layers.push(next);
+        }
+    }
+    let Some((_, mut idx, _, qf)) = best_final else {
+        return Err(Error::Model(
+            "planner: no depth schedule stays in the ocean data until the horizon".into(),
+        ));
+    };
+    let mut wps = vec![qf];
+    for k in (1..n_dec).rev() {
+        let node = layers[k][idx as usize];
+        wps.push(node.p);
+        idx = node.parent;
+    }
+    wps.reverse();
+    Ok((wps, expanded))
+}
+
+/// Plans a reference depth control for `float` from state `start` to state `goal` over the
+/// scenario's horizon (see the module doc). `progress` receives one-line status messages.
+pub fn plan<C: CurrentField>(
+    float: &Float<C>,
+    start: [f64; 2],
+    goal: [f64; 2],
+    sc: &FloatScenario,
+    progress: &dyn Fn(&str),
+) -> Result<FloatReference> {
+    sc.check()?;
+    let cur = &float.currents;
+    let depths = candidate_depths(
+        &cur.depth_levels(),
+        float.depth_min_m.max(sc.depth_min_m),
+        float.depth_max_m.min(sc.depth_max_m),
+    );
+    if depths.is_empty() {
+        return Err(Error::input(
+            "control.lower/upper",
+            "no model depth level inside the depth box",
+        ));
+    }
+    progress(&format!(
+        "planner: graph search over {} depths, cells {:.1} km",
+        depths.len(),
+        sc.cell_m / 1e3
+    ));
+    let (wps, expanded) = search(float, start, goal, sc, &depths, progress)?;
+    let dist = |a: [f64; 2], b: [f64; 2]| cur.distance_m(a, b);
+    progress(&format!(
+        "planner: {} waypoints from {expanded} graph nodes, predicted miss {:.0} m",
+        wps.len(),
+        dist(*wps.last().unwrap(), goal)
+    ));
+    // Low level: every interval the depth whose drift ends closest to the next waypoint (the
+    // goal in the last interval).
+    let n_dec = wps.len();
+    let mut knots = Vec::with_capacity(n_dec + 1);
+    let mut values = Vec::with_capacity(n_dec);
+    let mut p = start;
+    for (d, &w) in wps.iter().enumerate() {
+        let t = d as f64 * sc.decision_interval_s;
+        let dt = (sc.horizon_s - t).min(sc.decision_interval_s);
+        let target = if d + 1 == n_dec { goal } else { w };
+        let floor_here = cur.deepest_valid_depth(p)?;
+        let mut best: Option<(f64, f64, [f64; 2])> = None;
+        for &z in depths.iter().filter(|&&z| z <= floor_here) {
+            if let Ok(q) = drift(float, p, z, t, dt, sc.step_s) {
+                let s = dist(q, target);
+                if best.is_none_or(|b| s < b.1) {
+                    best = Some((z, s, q));
+                }
+            }
+        }
+        let Some((z, _, q)) = best else {
+            let ll = cur.to_lonlat(p).unwrap_or([f64::NAN; 2]);
+            return Err(Error::Model(format!(
+                "planner: no depth has ocean data for the next {:.0} s at lon {:.4} E, lat {:.4} N, {}",
+                dt,
+                ll[0],
+                ll[1],
+                format_utc(float.epoch_unix_s + t)
+            )));
+        };
+        p = q;
+        knots.push(t);
+        values.push(vec![z]);
+    }
+    knots.push(sc.horizon_s);
+    let signal = Signal::new(vec!["depth".into()], knots, values)?;
+    let tr = simulate(
+        float,
+        &start,
+        &signal,
+        sc.horizon_s,
+        Method::Rk4 { step_s: sc.step_s },
+    )?;
+    let xf = tr.final_state();
+    let final_state = [xf[0], xf[1]];
+    let (lo, hi) = (float.depth_min_m, float.depth_max_m);
+    let switchings = signal.switchings(&[lo], &[hi]).len();
+    let miss_m = dist(final_state, goal);
+    progress(&format!(
+        "planner: {switchings} switchings, final miss {miss_m:.0} m ({})",
+        cur.distance_kind()
+    ));
+    Ok(FloatReference {
+        waypoints_lonlat: wps
+            .iter()
+            .map(|&w| cur.to_lonlat(w).unwrap_or([f64::NAN; 2]))
+            .collect(),
+        waypoints: wps,
+        search_nodes: expanded,
+        track_t: tr.t.clone(),
+        track_x: tr.x.iter().map(|x| [x[0], x[1]]).collect(),
+        final_state,
+        final_lonlat: cur.to_lonlat(final_state)?,
+        miss_m,
+        switchings,
+        depths: signal,
+    })
+}
+
+/// Builds the float model over `currents` and its planner reference for the scenario.
+pub fn build<C: CurrentField>(
+    sc: &FloatScenario,
+    currents: C,
+    progress: &dyn Fn(&str),
+) -> Result<(Float<C>, FloatReference)> {
+    sc.check()?;
+    let float = Float::with_depths(currents, sc.start_unix_s()?, sc.depth_min_m, sc.depth_max_m)?;
+    let (t0, t1) = float.currents.time_span();
+    let end = float.epoch_unix_s + sc.horizon_s;
+    if end > t1 || float.epoch_unix_s < t0 {
+        return Err(Error::input(
+            "problem.horizon",
+            format!(
+                "the scenario runs {} .. {}, the currents cover {} .. {}",
+                sc.start_time,
+                format_utc(end),
+                format_utc(t0),
+                format_utc(t1)
+            ),
+        ));
+    }
+    let start = float
+        .currents
+        .from_lonlat(sc.start_lonlat)
+        .map_err(|e| Error::input("problem.start", e.to_string()))?;
+    let goal = float
+        .currents
+        .from_lonlat(sc.goal_lonlat)
+        .map_err(|e| Error::input("problem.goal", e.to_string()))?;
+    let reference = plan(&float, start, goal, sc, progress)?;
+    Ok((float, reference))
+}
+
+/// The default scenario on the shipped MET Norway currents (see [`FloatScenario::default`]).
+pub fn build_default(progress: &dyn Fn(&str)) -> Result<(Float<OceanModel>, FloatReference)> {
+    build(&FloatScenario::default(), OceanModel::arctic20()?, progress)
+}
