@@ -914,6 +914,22 @@ fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Ocean
         .variables()
         .map_err(|e| io(format!("cannot list the variables: {e}")))?
         .to_vec();
+    // A classic file shorter than its header declares is truncated, even if the variables read
+    // here happen to be intact (the last variable's padding, < 4 bytes, may be absent).
+    if nc.as_classic().is_some() {
+        let need = vars
+            .iter()
+            .filter(|v| !v.is_record_var)
+            .map(|v| v.data_offset.saturating_add(v._data_size))
+            .max()
+            .unwrap_or(0);
+        if need > bytes.len() as u64 + 3 {
+            return Err(io(format!(
+                "truncated NetCDF file: its header declares {need} bytes of data, the file has {} bytes",
+                bytes.len()
+            )));
+        }
+    }
     let var_list = || {
         vars.iter()
             .map(|v| v.name.clone())
@@ -1223,7 +1239,7 @@ pub struct ShearedCurrent {
 }
 
 impl Default for ShearedCurrent {
-    /// 0.25 m/s at the surface decaying over 500 m to 0.05 m/s, half a turn per 1000 m, steady,
+    /// 0.25 m/s at the surface (0.2 m/s decaying over 500 m, plus 0.05 m/s), half a turn per 1000 m, steady,
     /// depths 0..2000 m, times 2016-02-01 12:00 UTC + 10 days, origin (10.637 E, 68.746 N).
     fn default() -> Self {
         let t0 = 1_454_328_000.0;

@@ -1,0 +1,639 @@
+//! Tests of the ocean currents (src/ocean.rs), the float model (src/models/float.rs, eqs. 21-22)
+//! and the reference planner (src/planner.rs), on the shipped MET Norway file and on small
+//! NetCDF-3 files written here.
+
+use pwc::error::Error;
+use pwc::integrate::{simulate, Method};
+use pwc::models::float::Float;
+use pwc::ocean::*;
+use pwc::planner::*;
+use pwc::signal::Signal;
+use pwc::system::{eval, jacobians};
+
+// ---------------------------------------------------------------------------------------------
+// A minimal NetCDF-3 classic (CDF-1) writer for test files.
+
+enum Att {
+    Text(&'static str),
+    F64(f64),
+}
+enum Data {
+    F64(Vec<f64>),
+    I16(Vec<i16>),
+}
+struct Var {
+    name: &'static str,
+    dims: Vec<usize>,
+    atts: Vec<(&'static str, Att)>,
+    data: Data,
+}
+
+fn put_u32(b: &mut Vec<u8>, v: u32) {
+    b.extend_from_slice(&v.to_be_bytes());
+}
+fn put_name(b: &mut Vec<u8>, s: &str) {
+    put_u32(b, s.len() as u32);
+    b.extend_from_slice(s.as_bytes());
+    while b.len() % 4 != 0 {
+        b.push(0);
+    }
+}
+fn pad(b: &mut Vec<u8>) {
+    while b.len() % 4 != 0 {
+        b.push(0);
+    }
+}
+
+fn write_cdf(dims: &[(&str, usize)], vars: &[Var]) -> Vec<u8> {
+    let header = |offsets: &[u32]| {
+        let mut b = b"CDF\x01".to_vec();
+        put_u32(&mut b, 0);
+        put_u32(&mut b, 0x0A);
+        put_u32(&mut b, dims.len() as u32);
+        for (n, l) in dims {
+            put_name(&mut b, n);
+            put_u32(&mut b, *l as u32);
+        }
+        put_u32(&mut b, 0);
+        put_u32(&mut b, 0);
+        put_u32(&mut b, 0x0B);
+        put_u32(&mut b, vars.len() as u32);
+        for (k, v) in vars.iter().enumerate() {
+            put_name(&mut b, v.name);
+            put_u32(&mut b, v.dims.len() as u32);
+            for d in &v.dims {
+                put_u32(&mut b, *d as u32);
+            }
+            if v.atts.is_empty() {
+                put_u32(&mut b, 0);
+                put_u32(&mut b, 0);
+            } else {
+                put_u32(&mut b, 0x0C);
+                put_u32(&mut b, v.atts.len() as u32);
+                for (n, a) in &v.atts {
+                    put_name(&mut b, n);
+                    match a {
+                        Att::Text(s) => {
+                            put_u32(&mut b, 2);
+                            put_u32(&mut b, s.len() as u32);
+                            b.extend_from_slice(s.as_bytes());
+                            pad(&mut b);
+                        }
+                        Att::F64(x) => {
+                            // Written with the variable's type where it matters (_FillValue).
+                            if matches!(v.data, Data::I16(_)) && *n == "_FillValue" {
+                                put_u32(&mut b, 3);
+                                put_u32(&mut b, 1);
+                                b.extend_from_slice(&(*x as i16).to_be_bytes());
+                                pad(&mut b);
+                            } else {
+                                put_u32(&mut b, 6);
+                                put_u32(&mut b, 1);
+                                b.extend_from_slice(&x.to_be_bytes());
+                            }
+                        }
+                    }
+                }
+            }
+            let (ty, size) = match &v.data {
+                Data::F64(d) => (6, d.len() * 8),
+                Data::I16(d) => (3, (d.len() * 2).div_ceil(4) * 4),
+            };
+            put_u32(&mut b, ty);
+            put_u32(&mut b, size as u32);
+            put_u32(&mut b, offsets[k]);
+        }
+        b
+    };
+    let hlen = header(&vec![0; vars.len()]).len();
+    let mut offsets = vec![];
+    let mut off = hlen;
+    for v in vars {
+        offsets.push(off as u32);
+        off += match &v.data {
+            Data::F64(d) => d.len() * 8,
+            Data::I16(d) => (d.len() * 2).div_ceil(4) * 4,
+        };
+    }
+    let mut b = header(&offsets);
+    for v in vars {
+        match &v.data {
+            Data::F64(d) => d.iter().for_each(|x| b.extend_from_slice(&x.to_be_bytes())),
+            Data::I16(d) => {
+                d.iter().for_each(|x| b.extend_from_slice(&x.to_be_bytes()));
+                pad(&mut b);
+            }
+        }
+    }
+    b
+}
+
+// Linear test field on a regular lon/lat grid (latitudes written decreasing, as many files do).
+const LONS: [f64; 3] = [10.0, 10.5, 11.0];
+const LATS: [f64; 4] = [69.5, 69.0, 68.5, 68.0];
+const DEPTHS: [f64; 3] = [0.0, 10.0, 100.0];
+const HOURS: [f64; 3] = [0.0, 6.0, 24.0];
+const EPOCH: f64 = 1_454_328_000.0; // 2016-02-01T12:00:00Z
+
+fn lin_u(lon: f64, lat: f64, z: f64, t: f64) -> f64 {
+    0.1 + 0.02 * (lon - 10.0) - 0.03 * (lat - 68.0) + 0.001 * z + 2e-6 * (t - EPOCH)
+}
+fn lin_v(lon: f64, lat: f64, z: f64, t: f64) -> f64 {
+    -0.05 + 0.01 * (lon - 10.0) + 0.04 * (lat - 68.0) - 0.0005 * z - 1e-6 * (t - EPOCH)
+}
+
+/// A lon/lat file with linear u (double) and v (int16, scale 1e-4); `fill` puts _FillValue at
+/// lon 11, lat 69.5, depth 100 m, every time; `with_u` false drops u.
+fn linear_file(fill: bool, with_u: bool) -> Vec<u8> {
+    let (nt, nz, ny, nx) = (3, 3, 4, 3);
+    let mut u = vec![];
+    let mut v = vec![];
+    for h in HOURS {
+        for z in DEPTHS {
+            for lat in LATS {
+                for lon in LONS {
+                    let t = EPOCH + h * 3600.0;
+                    let hole = fill && lon == 11.0 && lat == 69.5 && z == 100.0;
+                    u.push(if hole { -999.0 } else { lin_u(lon, lat, z, t) });
+                    v.push(if hole {
+                        -32767
+                    } else {
+                        (lin_v(lon, lat, z, t) / 1e-4).round() as i16
+                    });
+                }
+            }
+        }
+    }
+    assert_eq!(u.len(), nt * nz * ny * nx);
+    let mut vars = vec![
+        Var {
+            name: "lon",
+            dims: vec![0],
+            atts: vec![
+                ("standard_name", Att::Text("longitude")),
+                ("units", Att::Text("degrees_east")),
+            ],
+            data: Data::F64(LONS.to_vec()),
+        },
+        Var {
+            name: "lat",
+            dims: vec![1],
+            atts: vec![
+                ("standard_name", Att::Text("latitude")),
+                ("units", Att::Text("degrees_north")),
+            ],
+            data: Data::F64(LATS.to_vec()),
+        },
+        Var {
+            name: "depth",
+            dims: vec![2],
+            atts: vec![
+                ("units", Att::Text("m")),
+                ("positive", Att::Text("down")),
+                ("axis", Att::Text("Z")),
+            ],
+            data: Data::F64(DEPTHS.to_vec()),
+        },
+        Var {
+            name: "time",
+            dims: vec![3],
+            atts: vec![
+                ("units", Att::Text("hours since 2016-02-01 12:00:00")),
+                ("axis", Att::Text("T")),
+            ],
+            data: Data::F64(HOURS.to_vec()),
+        },
+    ];
+    if with_u {
+        vars.push(Var {
+            name: "uo",
+            dims: vec![3, 2, 1, 0],
+            atts: vec![
+                ("standard_name", Att::Text("eastward_sea_water_velocity")),
+                ("_FillValue", Att::F64(-999.0)),
+            ],
+            data: Data::F64(u),
+        });
+    }
+    vars.push(Var {
+        name: "vo",
+        dims: vec![3, 2, 1, 0],
+        atts: vec![
+            ("standard_name", Att::Text("northward_sea_water_velocity")),
+            ("_FillValue", Att::F64(-32767.0)),
+            ("scale_factor", Att::F64(1e-4)),
+        ],
+        data: Data::I16(v),
+    });
+    write_cdf(
+        &[("lon", nx), ("lat", ny), ("depth", nz), ("time", nt)],
+        &vars,
+    )
+}
+
+fn arctic() -> OceanModel {
+    OceanModel::arctic20().expect("the shipped file reads")
+}
+
+// ---------------------------------------------------------------------------------------------
+
+#[test]
+fn interpolation_is_exact_on_a_linear_field() {
+    let m = OceanModel::from_bytes(
+        &linear_file(false, true),
+        "linear.nc",
+        &VariableNames::default(),
+    )
+    .unwrap();
+    assert_eq!(m.grid_kind(), GridKind::LonLat);
+    assert_eq!(
+        m.times()[1],
+        EPOCH + 6.0 * 3600.0,
+        "CF units 'hours since' parsed"
+    );
+    let mut s = 0.123f64;
+    let mut rnd = || {
+        s = (s * 9301.0 + 49297.0) % 233280.0;
+        s / 233280.0
+    };
+    for _ in 0..200 {
+        let (lon, lat, z, t) = (
+            10.0 + rnd(),
+            68.0 + 1.5 * rnd(),
+            100.0 * rnd(),
+            EPOCH + 86_400.0 * rnd(),
+        );
+        let w = m.velocity([lon, lat], z, t).unwrap();
+        assert!(
+            (w[0] - lin_u(lon, lat, z, t)).abs() < 1e-12,
+            "u at {lon} {lat} {z} {t}: {} vs {}",
+            w[0],
+            lin_u(lon, lat, z, t)
+        );
+        assert!(
+            (w[1] - lin_v(lon, lat, z, t)).abs() < 1e-4,
+            "v (int16, scale 1e-4) at {lon} {lat} {z} {t}"
+        );
+    }
+    // Exact derivative in depth through the dual numbers: du/dz = 0.001 (m/s per m).
+    let zd = num_dual::Dual64::new(37.0, 1.0);
+    let w = m
+        .velocity(
+            [num_dual::Dual64::from(10.3), num_dual::Dual64::from(68.7)],
+            zd,
+            EPOCH + 1000.0,
+        )
+        .unwrap();
+    assert!(
+        (w[0].eps - 0.001).abs() < 1e-12 && (w[1].eps + 0.0005).abs() < 1e-6,
+        "{:?}",
+        w
+    );
+    // Outside the depth range, the grid or the time span: an error, never an extrapolation.
+    assert!(matches!(
+        m.velocity([10.3, 68.7], 101.0, EPOCH),
+        Err(Error::Model(_))
+    ));
+    assert!(matches!(
+        m.velocity([11.01, 68.7], 5.0, EPOCH),
+        Err(Error::Model(_))
+    ));
+    assert!(matches!(
+        m.velocity([10.3, 68.7], 5.0, EPOCH + 25.0 * 3600.0),
+        Err(Error::Model(_))
+    ));
+}
+
+#[test]
+fn analytic_sheared_current_turns_with_depth() {
+    let c = ShearedCurrent::default();
+    let w0 = c.velocity([0.0f64, 0.0], 0.0, c.t0).unwrap();
+    let w1 = c.velocity([0.0f64, 0.0], 1000.0, c.t0).unwrap();
+    assert!(
+        (w0[0] - 0.25).abs() < 1e-12 && w0[1].abs() < 1e-12,
+        "{w0:?}"
+    );
+    assert!(
+        w1[0] < 0.0 && w1[1].abs() < 1e-9,
+        "half a turn at 1000 m: {w1:?}"
+    );
+    assert!(c.velocity([0.0f64, 0.0], 2500.0, c.t0).is_err());
+    // The float integrates it exactly: held at 0 m for 1 h it moves 0.25 * 3600 m along x.
+    let f = Float::new(c, ShearedCurrent::default().t0).unwrap();
+    let s = Signal::new(vec!["depth".into()], vec![0.0, 3600.0], vec![vec![0.0]]).unwrap();
+    let tr = simulate(&f, &[0.0, 0.0], &s, 3600.0, Method::Rk4 { step_s: 600.0 }).unwrap();
+    assert!((tr.final_state()[0] - 900.0).abs() < 1e-9 && tr.final_state()[1].abs() < 1e-9);
+}
+
+#[test]
+fn fill_values_give_an_error_naming_position_depth_and_time() {
+    let m = OceanModel::from_bytes(
+        &linear_file(true, true),
+        "holes.nc",
+        &VariableNames::default(),
+    )
+    .unwrap();
+    // Far from the hole: fine.
+    assert!(m.velocity([10.2, 68.2], 50.0, EPOCH + 3600.0).is_ok());
+    // Shallow near the hole: the cell above 10 m is complete.
+    assert!(m.velocity([10.8, 69.3], 5.0, EPOCH + 3600.0).is_ok());
+    // A cell with the hole as a corner.
+    let err = m.velocity([10.8, 69.3], 50.0, EPOCH + 3600.0).unwrap_err();
+    let msg = err.to_string();
+    assert!(matches!(err, Error::Model(_)), "{msg}");
+    for part in [
+        "lon 10.8000 E",
+        "lat 69.3000 N",
+        "depth 50.0 m",
+        "2016-02-01T13:00:00Z",
+    ] {
+        assert!(msg.contains(part), "'{part}' missing in: {msg}");
+    }
+    assert_eq!(m.deepest_valid_depth([10.8, 69.3]).unwrap(), 10.0);
+    assert_eq!(m.deepest_valid_depth([10.2, 68.2]).unwrap(), 100.0);
+}
+
+#[test]
+fn cf_time_units_and_iso_times() {
+    assert_eq!(
+        parse_cf_time_units("seconds since 1970-01-01 00:00:00").unwrap(),
+        (1.0, 0.0)
+    );
+    assert_eq!(
+        parse_cf_time_units("days since 2016-02-01T12:00:00Z").unwrap(),
+        (86_400.0, EPOCH)
+    );
+    assert_eq!(
+        parse_cf_time_units("hours since 2016-2-1 12:00").unwrap(),
+        (3600.0, EPOCH)
+    );
+    assert_eq!(
+        parse_cf_time_units("minutes since 2016-02-01 13:00:00 +01:00").unwrap(),
+        (60.0, EPOCH)
+    );
+    assert_eq!(
+        parse_cf_time_units("seconds since 2016-02-01").unwrap().1,
+        EPOCH - 43_200.0
+    );
+    assert!(parse_cf_time_units("months since 2016-02-01").is_err());
+    assert!(parse_cf_time_units("seconds after 2016-02-01").is_err());
+    assert!(parse_cf_time_units("seconds since 2016-13-01").is_err());
+    assert_eq!(parse_utc("2016-02-01T12:00:00Z").unwrap(), EPOCH);
+    assert!(parse_utc("2016-02-01T25:00:00Z").is_err());
+    assert_eq!(
+        format_utc(EPOCH + 86_400.0 * 3.0 + 61.0),
+        "2016-02-04T12:01:01Z"
+    );
+    // The shipped file: 5 daily times from 2016-02-01 12:00 UTC.
+    let m = arctic();
+    assert_eq!(m.times().len(), 5);
+    assert_eq!(m.time_span(), (EPOCH, EPOCH + 4.0 * 86_400.0));
+}
+
+#[test]
+fn lonlat_and_grid_xy_round_trip_on_the_real_grid() {
+    let m = arctic();
+    let mut worst: f64 = 0.0;
+    for i in 0..12 {
+        for j in 0..12 {
+            let ll = [0.0 + 3.0 * i as f64, 66.0 + 1.0 * j as f64];
+            let Ok(p) = m.from_lonlat(ll) else { continue };
+            let back = m.to_lonlat(p).unwrap();
+            worst = worst.max(haversine_m(ll, back));
+            let p2 = m.from_lonlat(back).unwrap();
+            worst = worst.max(((p2[0] - p[0]).powi(2) + (p2[1] - p[1]).powi(2)).sqrt());
+        }
+    }
+    assert!(worst < 1.0, "round trip error {worst} m");
+    // Grid nodes map to their own lon/lat, and grid X/Y are metres (20 km spacing).
+    let (x, y) = (m.x_axis(), m.y_axis());
+    assert!((x[1] - x[0] - 20_000.0).abs() < 1.0 && (y[1] - y[0] - 20_000.0).abs() < 1.0);
+    let start = m.from_lonlat([10.637, 68.746]).unwrap();
+    let ll = m.to_lonlat(start).unwrap();
+    assert!(haversine_m(ll, [10.637, 68.746]) < 0.01);
+    assert!(m.from_lonlat([10.0, 60.0]).is_err(), "south of the grid");
+}
+
+fn held(m: &OceanModel, depth: f64, hours: f64) -> pwc::Result<[f64; 2]> {
+    let f = Float::new(m.clone(), EPOCH).unwrap();
+    let x0 = f.state_of_lonlat([10.637, 68.746]).unwrap();
+    let s = Signal::new(
+        vec!["depth".into()],
+        vec![0.0, hours * 3600.0],
+        vec![vec![depth]],
+    )
+    .unwrap();
+    let tr = simulate(&f, &x0, &s, hours * 3600.0, Method::Rk4 { step_s: 600.0 })?;
+    Ok([
+        (tr.final_state()[0] - x0[0]) / 1e3,
+        (tr.final_state()[1] - x0[1]) / 1e3,
+    ])
+}
+
+#[test]
+fn readme_drift_check_on_the_real_file() {
+    let m = arctic();
+    for (z, want) in [
+        (0.0, [34.0, 50.0]),
+        (150.0, [9.0, 6.0]),
+        (500.0, [13.0, -23.0]),
+    ] {
+        let d = held(&m, z, 72.0).unwrap();
+        assert!(
+            (d[0] - want[0]).abs() < 1.5 && (d[1] - want[1]).abs() < 1.5,
+            "held at {z} m: drift {d:?} km, README says {want:?}"
+        );
+    }
+}
+
+#[test]
+fn single_depths_miss_the_default_goal_by_6_km_or_more() {
+    let m = arctic();
+    let f = Float::new(m.clone(), EPOCH).unwrap();
+    let x0 = f.state_of_lonlat([10.637, 68.746]).unwrap();
+    let sc = FloatScenario::default();
+    let mut best = f64::INFINITY;
+    for z in candidate_depths(&m.depth_levels(), 0.0, 2000.0) {
+        let s = Signal::new(vec!["depth".into()], vec![0.0, sc.horizon_s], vec![vec![z]]).unwrap();
+        if let Ok(tr) = simulate(&f, &x0, &s, sc.horizon_s, Method::Rk4 { step_s: 600.0 }) {
+            best = best.min(f.miss_m(tr.final_state(), sc.goal_lonlat).unwrap());
+        }
+    }
+    assert!(
+        best >= 6000.0 && best.is_finite(),
+        "best single-depth miss {best} m"
+    );
+}
+
+#[test]
+fn a_file_without_u_names_the_missing_variable() {
+    let err = OceanModel::from_bytes(
+        &linear_file(false, false),
+        "no_u.nc",
+        &VariableNames::default(),
+    )
+    .unwrap_err();
+    let msg = err.to_string();
+    assert!(
+        msg.contains("model.u") && msg.contains("no_u.nc") && msg.contains("eastward"),
+        "{msg}"
+    );
+    // An explicit name that is not in the file is named too.
+    let names = VariableNames {
+        v: Some("vvel".into()),
+        ..Default::default()
+    };
+    let msg = OceanModel::from_bytes(&linear_file(false, true), "f.nc", &names)
+        .unwrap_err()
+        .to_string();
+    assert!(msg.contains("model.v") && msg.contains("vvel"), "{msg}");
+    // ... and explicit names that are there work.
+    let names = VariableNames {
+        u: Some("uo".into()),
+        v: Some("vo".into()),
+        time: Some("time".into()),
+        ..Default::default()
+    };
+    assert!(OceanModel::from_bytes(&linear_file(false, true), "f.nc", &names).is_ok());
+}
+
+#[test]
+fn a_truncated_file_gives_an_error_not_a_panic() {
+    let path = std::env::temp_dir().join(format!("pwc_truncated_{}.nc", std::process::id()));
+    std::fs::write(&path, &ARCTIC20_BYTES[..1000]).unwrap();
+    let r = OceanModel::open(&path, &VariableNames::default());
+    std::fs::remove_file(&path).ok();
+    let msg = r.unwrap_err().to_string();
+    assert!(msg.contains("pwc_truncated"), "{msg}");
+    for n in [
+        0,
+        3,
+        4,
+        100,
+        6448,
+        500_000,
+        2_000_000,
+        ARCTIC20_BYTES.len() - 100,
+    ] {
+        assert!(
+            OceanModel::from_bytes(&ARCTIC20_BYTES[..n], "cut.nc", &VariableNames::default())
+                .is_err(),
+            "{n} bytes"
+        );
+    }
+    let missing = OceanModel::open(
+        std::path::Path::new("/nonexistent/currents.nc"),
+        &VariableNames::default(),
+    );
+    assert!(matches!(missing, Err(Error::Io { .. })));
+}
+
+#[test]
+fn planner_reaches_the_default_goal_and_switches_often() {
+    let t = std::time::Instant::now();
+    let (f, r) = build_default(&|_| {}).unwrap();
+    let secs = t.elapsed().as_secs_f64();
+    let sc = FloatScenario::default();
+    assert!(r.miss_m <= 400.0, "miss {} m", r.miss_m);
+    assert!(r.switchings >= 15, "{} switchings", r.switchings);
+    assert_eq!(r.depths.names, vec!["depth".to_string()]);
+    assert_eq!(r.depths.knots.len(), 73);
+    assert!(r
+        .depths
+        .knots
+        .windows(2)
+        .all(|w| (w[1] - w[0] - 3600.0).abs() < 1e-9));
+    assert!(r
+        .depths
+        .values
+        .iter()
+        .all(|v| (0.0..=2000.0).contains(&v[0])));
+    // Replaying the signal reproduces the reported final state and miss.
+    let x0 = f.state_of_lonlat(sc.start_lonlat).unwrap();
+    let tr = simulate(
+        &f,
+        &x0,
+        &r.depths,
+        sc.horizon_s,
+        Method::Rk4 { step_s: 600.0 },
+    )
+    .unwrap();
+    assert!((tr.final_state()[0] - r.final_state[0]).abs() < 1e-6);
+    assert!((f.miss_m(tr.final_state(), sc.goal_lonlat).unwrap() - r.miss_m).abs() < 1e-6);
+    assert!(haversine_m(r.final_lonlat, sc.goal_lonlat) < 400.0);
+    eprintln!(
+        "planner: {secs:.2} s, miss {:.0} m, {} switchings",
+        r.miss_m, r.switchings
+    );
+}
+
+#[test]
+fn planner_on_the_analytic_current() {
+    // Surface goes +x, 1000 m goes -x (slower), 500 m goes +y: a goal at (10 km, 5 km) after 24 h.
+    let c = ShearedCurrent::default();
+    let t0 = c.t0;
+    let sc = FloatScenario {
+        horizon_s: 24.0 * 3600.0,
+        start_time: format_utc(t0),
+        ..Default::default()
+    };
+    let f = Float::new(c, t0).unwrap();
+    let r = plan(&f, [0.0, 0.0], [10_000.0, 5_000.0], &sc, &|_| {}).unwrap();
+    assert!(r.miss_m < 400.0, "miss {} m", r.miss_m);
+}
+
+fn check_jacobians<C: CurrentField>(f: &Float<C>, x: &[f64], z: f64, t: f64, hx: f64) {
+    let (fx, a, b) = jacobians(f, x, &[z], t).unwrap();
+    let f0 = eval(f, x, &[z], t).unwrap();
+    assert!((fx[0] - f0[0]).abs() < 1e-15);
+    for j in 0..3 {
+        let h = if j < 2 { hx } else { 0.01 };
+        let (mut xp, mut xm, mut zp, mut zm) = (x.to_vec(), x.to_vec(), z, z);
+        if j < 2 {
+            xp[j] += h;
+            xm[j] -= h;
+        } else {
+            zp += h;
+            zm -= h;
+        }
+        let fp = eval(f, &xp, &[zp], t).unwrap();
+        let fm = eval(f, &xm, &[zm], t).unwrap();
+        for i in 0..2 {
+            let fd = (fp[i] - fm[i]) / (2.0 * h);
+            let ad = if j < 2 { a[(i, j)] } else { b[(i, 0)] };
+            assert!(
+                (fd - ad).abs() <= 1e-7 * ad.abs().max(1e-6),
+                "dF{i}/d{j} at {x:?}, z {z}: dual {ad}, finite difference {fd}"
+            );
+        }
+    }
+}
+
+#[test]
+fn float_jacobians_match_finite_differences() {
+    let m = arctic();
+    let f = Float::new(m.clone(), EPOCH).unwrap();
+    let x0 = f.state_of_lonlat([10.637, 68.746]).unwrap();
+    for (dx, dy, z, t) in [
+        (0.0, 0.0, 37.0, 5000.0),
+        (3000.0, -7000.0, 420.0, 90_000.0),
+        (12_000.0, 21_000.0, 1234.0, 200_000.0),
+    ] {
+        check_jacobians(&f, &[x0[0] + dx, x0[1] + dy], z, t, 1.0);
+    }
+    let b = jacobians(&f, &x0, &[37.0], 5000.0).unwrap().2;
+    assert!(b[(0, 0)].abs() > 1e-6, "the current depends on depth: {b}");
+    // On a lon/lat grid (deg/s, with the cos(lat) factor).
+    let ll = OceanModel::from_bytes(
+        &linear_file(false, true),
+        "linear.nc",
+        &VariableNames::default(),
+    )
+    .unwrap();
+    let f = Float::new(ll, EPOCH).unwrap();
+    check_jacobians(&f, &[10.3, 68.7], 42.0, 3000.0, 1e-5);
+    // Analytic current.
+    let c = ShearedCurrent::default();
+    let f = Float::new(c.clone(), c.t0).unwrap();
+    check_jacobians(&f, &[100.0, -50.0], 700.0, 10.0, 1.0);
+}
