@@ -16,7 +16,8 @@
 //!   Norway file). Positions on a projected grid are grid metres; lon/lat are mapped to X/Y by
 //!   Newton's method on the bilinear interpolation of the 2-D arrays, and back by bilinear
 //!   interpolation (the `proj4_string` attribute is never used: for the shipped file it disagrees
-//!   with the arrays by about 10 km).
+//!   with the arrays by about 10 km). East/north velocities on a projected grid are rotated to
+//!   the grid axes at read time, with the axis directions taken from the lon/lat arrays.
 //!
 //! Missing data is never invented: a point where any of the 16 interpolation corners is missing
 //! (land, below the seafloor), outside the grid, the time span or the depth range gives
@@ -616,6 +617,79 @@ impl OceanModel {
         [wrap180(lon), lat]
     }
 
+    /// Unit vectors (east, north components) of the grid's +X and +Y axes at grid position `p`
+    /// (m), from the derivatives of the bilinear lon/lat map. Lon/lat grids: east and north.
+    fn axes_at(&self, p: [f64; 2]) -> [[f64; 2]; 2] {
+        if self.kind == GridKind::LonLat {
+            return [[1.0, 0.0], [0.0, 1.0]];
+        }
+        let (hx, hy) = (
+            1e-3 * (self.x[1] - self.x[0]).abs(),
+            1e-3 * (self.y[1] - self.y[0]).abs(),
+        );
+        let ll = |q: [f64; 2]| {
+            self.bilinear_lonlat(frac_index(&self.x, q[0]), frac_index(&self.y, q[1]))
+        };
+        let c = ll(p);
+        let k = EARTH_RADIUS_M * std::f64::consts::PI / 180.0;
+        let dir = |q: [f64; 2]| {
+            let d = ll(q);
+            let e = [
+                wrap180(d[0] - c[0]) * k * c[1].to_radians().cos(),
+                (d[1] - c[1]) * k,
+            ];
+            let n = (e[0] * e[0] + e[1] * e[1]).sqrt();
+            [e[0] / n, e[1] / n]
+        };
+        // One-sided differences towards the inside of the grid.
+        let sx = if p[0] + hx <= *self.x.last().unwrap() {
+            1.0
+        } else {
+            -1.0
+        };
+        let sy = if p[1] + hy <= *self.y.last().unwrap() {
+            1.0
+        } else {
+            -1.0
+        };
+        let ex = dir([p[0] + sx * hx, p[1]]);
+        let ey = dir([p[0], p[1] + sy * hy]);
+        [[sx * ex[0], sx * ex[1]], [sy * ey[0], sy * ey[1]]]
+    }
+
+    /// A grid-relative velocity `w` (m/s along +X, +Y) at grid position `p` as (east, north) (m/s);
+    /// the identity on lon/lat grids. The axes come from the 2-D lon/lat arrays.
+    pub fn grid_to_east_north(&self, p: [f64; 2], w: [f64; 2]) -> [f64; 2] {
+        let [ex, ey] = self.axes_at(p);
+        [w[0] * ex[0] + w[1] * ey[0], w[0] * ex[1] + w[1] * ey[1]]
+    }
+
+    /// An (east, north) velocity (m/s) at grid position `p` as grid-relative (m/s along +X, +Y).
+    pub fn east_north_to_grid(&self, p: [f64; 2], w: [f64; 2]) -> [f64; 2] {
+        let [ex, ey] = self.axes_at(p);
+        let det = ex[0] * ey[1] - ey[0] * ex[1];
+        [
+            (w[0] * ey[1] - ey[0] * w[1]) / det,
+            (ex[0] * w[1] - w[0] * ex[1]) / det,
+        ]
+    }
+
+    /// Turns east/north velocities read on a projected grid into grid-relative ones, node by node.
+    fn rotate_east_north_to_grid(&mut self) {
+        let (nt, nz, ny, nx) = self.nodes();
+        for iy in 0..ny {
+            for ix in 0..nx {
+                let p = [self.x[ix], self.y[iy]];
+                for it in 0..nt {
+                    for iz in 0..nz {
+                        let k = ((it * nz + iz) * ny + iy) * nx + ix;
+                        self.uv[k] = self.east_north_to_grid(p, self.uv[k]);
+                    }
+                }
+            }
+        }
+    }
+
     fn no_data(&self, p: [f64; 2], depth: f64, t: f64, why: &str) -> Error {
         Error::Model(format!(
             "no ocean current at {}, depth {:.1} m, {}: {why} ({})",
@@ -1140,12 +1214,6 @@ fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Ocean
     let horizontal = if is_lon(xvar) && xvar.dimensions.len() == 1 {
         Horizontal::LonLat { lon: xs, lat: ys }
     } else {
-        if eastward {
-            return Err(Error::input(
-                "model.u",
-                format!("{label}: '{}' is eastward ({u_std}) on a projected grid; only grid-relative velocities (x_sea_water_velocity) are supported on projected grids", u.name),
-            ));
-        }
         let unit_scale = |var: &netcdf_reader::NcVariable| match attr_str(var, "units")
             .unwrap_or_default()
             .to_ascii_lowercase()
@@ -1211,7 +1279,11 @@ fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Ocean
     };
     let uu = read_f64(u)?;
     let vv = read_f64(v)?;
-    OceanModel::new(horizontal, depths, times, uu, vv, label)
+    let mut model = OceanModel::new(horizontal, depths, times, uu, vv, label)?;
+    if eastward && model.kind == GridKind::Projected {
+        model.rotate_east_north_to_grid();
+    }
+    Ok(model)
 }
 
 // ---------------------------------------------------------------------------------------------

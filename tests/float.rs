@@ -637,3 +637,26 @@ fn float_jacobians_match_finite_differences() {
     let f = Float::new(c.clone(), c.t0).unwrap();
     check_jacobians(&f, &[100.0, -50.0], 700.0, 10.0, 1.0);
 }
+
+#[test]
+fn grid_axes_match_the_readme_rotation() {
+    // README: east = u cos(theta) - v sin(theta), north = u sin(theta) + v cos(theta), theta = 58 deg - lon.
+    let m = arctic();
+    for ll in [[10.637, 68.746], [0.0, 72.0], [20.0, 76.0]] {
+        let p = m.from_lonlat(ll).unwrap();
+        let th = (58.0 - ll[0]).to_radians();
+        for w in [[1.0, 0.0], [0.0, 1.0], [0.3, -0.2]] {
+            let en = m.grid_to_east_north(p, w);
+            let want = [
+                w[0] * th.cos() - w[1] * th.sin(),
+                w[0] * th.sin() + w[1] * th.cos(),
+            ];
+            assert!(
+                (en[0] - want[0]).abs() < 0.01 && (en[1] - want[1]).abs() < 0.01,
+                "at {ll:?}: {en:?} vs {want:?}"
+            );
+            let back = m.east_north_to_grid(p, en);
+            assert!((back[0] - w[0]).abs() < 1e-12 && (back[1] - w[1]).abs() < 1e-12);
+        }
+    }
+}
