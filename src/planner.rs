@@ -129,6 +129,9 @@ pub struct FloatReference {
     pub miss_m: f64,
     /// Number of depth switchings of `depths` (jumps by more than 1% of the depth range).
     pub switchings: usize,
+    /// The scenario's goal tolerance (m) and whether `miss_m` is within it.
+    pub tolerance_m: f64,
+    pub reached: bool,
 }
 
 /// RK4 drift from `p` at depth `z` (m) over [t, t + dt] (s from the epoch), steps <= `step` (s).
@@ -434,6 +437,8 @@ pub fn plan<C: CurrentField>(
         miss_m,
         switchings,
         depths: signal,
+        tolerance_m: sc.tolerance_m,
+        reached: miss_m <= sc.tolerance_m,
     })
 }
 

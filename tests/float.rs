@@ -660,3 +660,59 @@ fn grid_axes_match_the_readme_rotation() {
         }
     }
 }
+
+#[test]
+fn planner_on_a_lonlat_grid() {
+    // The linear lon/lat field: from (10.2, 68.6), 12 h, to where 6 h at 0 m then 6 h at 100 m ends.
+    let m = OceanModel::from_bytes(
+        &linear_file(false, true),
+        "linear.nc",
+        &VariableNames::default(),
+    )
+    .unwrap();
+    let f = Float::new(m, EPOCH).unwrap();
+    let s = Signal::new(
+        vec!["depth".into()],
+        vec![0.0, 21_600.0, 43_200.0],
+        vec![vec![0.0], vec![100.0]],
+    )
+    .unwrap();
+    let tr = simulate(
+        &f,
+        &[10.2, 68.6],
+        &s,
+        43_200.0,
+        Method::Rk4 { step_s: 600.0 },
+    )
+    .unwrap();
+    let goal = [tr.final_state()[0], tr.final_state()[1]];
+    let moved = haversine_m([10.2, 68.6], goal);
+    assert!(moved > 3000.0, "{moved}");
+    let sc = FloatScenario {
+        horizon_s: 43_200.0,
+        cell_m: 250.0,
+        ..Default::default()
+    };
+    let r = plan(&f, [10.2, 68.6], goal, &sc, &|_| {}).unwrap();
+    assert!(r.reached && r.miss_m < 400.0, "miss {} m", r.miss_m);
+    assert!(
+        (r.miss_m - haversine_m(r.final_lonlat, goal)).abs() < 1e-6,
+        "lon/lat grids measure haversine metres"
+    );
+}
+
+#[test]
+fn durations() {
+    assert_eq!(
+        parse_duration_s("72h", "problem.horizon").unwrap(),
+        259_200.0
+    );
+    assert_eq!(parse_duration_s("3600", "h").unwrap(), 3600.0);
+    assert_eq!(parse_duration_s("1.5 d", "h").unwrap(), 129_600.0);
+    assert_eq!(parse_duration_s("90min", "h").unwrap(), 5400.0);
+    let e = parse_duration_s("72 parsecs", "problem.horizon")
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("problem.horizon"), "{e}");
+    assert!(parse_duration_s("-3h", "h").is_err());
+}
