@@ -8,7 +8,8 @@
 //!    `decision_interval_s`, default 1 h), an edge is one candidate depth held for one interval
 //!    (the position it leads to is simulated exactly, RK4 with `step_s`), so every edge costs one
 //!    interval and the search runs layer by layer (Dijkstra on this DAG). Positions are merged
-//!    per `cell_m` square cell (default 1 km; the node closest to the cell centre is kept, its
+//!    per `cell_m` square cell (default 1 km, halved once if the goal is missed; the node closest
+//!    to the cell centre is kept, its
 //!    position stays exact, so the path found is an exact trajectory) and nodes that could not
 //!    come back to the goal at the fastest current seen are pruned. The goal node is the
 //!    position at the horizon closest to the goal; the waypoints are the path's positions at
@@ -222,6 +223,7 @@ fn search<C: CurrentField>(
     goal: [f64; 2],
     sc: &FloatScenario,
     depths: &[f64],
+    cell_m: f64,
     progress: &dyn Fn(&str),
 ) -> Result<(Vec<[f64; 2]>, usize)> {
     let cur = &float.currents;
@@ -271,19 +273,12 @@ fn search<C: CurrentField>(
                     }
                     continue;
                 }
-                // Prune what cannot come back to the goal by the horizon.
-                if dg > 1.5 * vmax * (sc.horizon_s - t_next) + 2.0 * sc.cell_m {
-                    continue;
-                }
                 let m = fr.to_m(q);
                 let key = (
-                    (m[0] / sc.cell_m).floor() as i64,
-                    (m[1] / sc.cell_m).floor() as i64,
+                    (m[0] / cell_m).floor() as i64,
+                    (m[1] / cell_m).floor() as i64,
                 );
-                let centre = [
-                    (key.0 as f64 + 0.5) * sc.cell_m,
-                    (key.1 as f64 + 0.5) * sc.cell_m,
-                ];
+                let centre = [(key.0 as f64 + 0.5) * cell_m, (key.1 as f64 + 0.5) * cell_m];
                 let off = (m[0] - centre[0]).powi(2) + (m[1] - centre[1]).powi(2);
                 let cand = Node {
                     p: q,
@@ -304,6 +299,22 @@ fn search<C: CurrentField>(
             }
         }
         if !last {
+            // Prune what cannot come back to the goal by the horizon at the fastest drift seen
+            // (with a margin), but never everything: then keep the nodes closest to the goal.
+            let bound = 1.5 * vmax * (sc.horizon_s - t_next) + 2.0 * cell_m;
+            let dgs: Vec<f64> = next.iter().map(|n| cur.distance_m(n.p, goal)).collect();
+            if dgs.iter().any(|&d| d <= bound) {
+                next = next
+                    .into_iter()
+                    .zip(&dgs)
+                    .filter(|(_, &d)| d <= bound)
+                    .map(|(n, _)| n)
+                    .collect();
+            } else if next.len() > 64 {
+                let mut order: Vec<usize> = (0..next.len()).collect();
+                order.sort_by(|&a, &b| dgs[a].total_cmp(&dgs[b]));
+                next = order[..64].iter().map(|&i| next[i]).collect();
+            }
             if next.is_empty() {
                 return Err(Error::Model(format!(
                     "planner: no depth schedule keeps the float in the ocean data after {:.0} h ({})",
@@ -359,18 +370,32 @@ pub fn plan<C: CurrentField>(
             "no model depth level inside the depth box",
         ));
     }
-    progress(&format!(
-        "planner: graph search over {} depths, cells {:.1} km",
-        depths.len(),
-        sc.cell_m / 1e3
-    ));
-    let (wps, expanded) = search(float, start, goal, sc, &depths, progress)?;
     let dist = |a: [f64; 2], b: [f64; 2]| cur.distance_m(a, b);
-    progress(&format!(
-        "planner: {} waypoints from {expanded} graph nodes, predicted miss {:.0} m",
-        wps.len(),
-        dist(*wps.last().unwrap(), goal)
-    ));
+    // The search, refined once with cells half as large if it misses the tolerance.
+    let mut found: Option<(Vec<[f64; 2]>, usize)> = None;
+    for cell_m in [sc.cell_m, 0.5 * sc.cell_m] {
+        progress(&format!(
+            "planner: graph search over {} depths, cells {:.2} km",
+            depths.len(),
+            cell_m / 1e3
+        ));
+        let (w, n) = search(float, start, goal, sc, &depths, cell_m, progress)?;
+        let miss = dist(*w.last().unwrap(), goal);
+        progress(&format!(
+            "planner: {} waypoints from {n} graph nodes, predicted miss {miss:.0} m",
+            w.len()
+        ));
+        let better = found
+            .as_ref()
+            .is_none_or(|(fw, _)| miss < dist(*fw.last().unwrap(), goal));
+        if better {
+            found = Some((w, n));
+        }
+        if miss <= sc.tolerance_m {
+            break;
+        }
+    }
+    let (wps, expanded) = found.expect("at least one search ran");
     // Low level: every interval the depth whose drift ends closest to the next waypoint (the
     // goal in the last interval).
     let n_dec = wps.len();
