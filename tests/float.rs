@@ -716,3 +716,108 @@ fn durations() {
     assert!(e.contains("problem.horizon"), "{e}");
     assert!(parse_duration_s("-3h", "h").is_err());
 }
+
+#[test]
+fn eastward_velocities_on_a_projected_grid_are_rotated_to_the_grid() {
+    // A 4 x 4 block of the real grid around the start, written with east/north velocities.
+    let m = arctic();
+    let start = m.from_lonlat([10.637, 68.746]).unwrap();
+    let (xa, ya) = (m.x_axis(), m.y_axis());
+    let i0 = xa.partition_point(|&x| x < start[0]) - 2;
+    let j0 = ya.partition_point(|&y| y < start[1]) - 2;
+    let (xs, ys) = (&xa[i0..i0 + 4], &ya[j0..j0 + 4]);
+    let (depths, times) = ([75.0, 100.0, 150.0], &m.times()[..2]); // consecutive levels of the file
+    let (mut lon, mut lat, mut u, mut v) = (vec![], vec![], vec![], vec![]);
+    for &y in ys {
+        for &x in xs {
+            let ll = m.to_lonlat([x, y]).unwrap();
+            lon.push(ll[0]);
+            lat.push(ll[1]);
+        }
+    }
+    for &t in times {
+        for z in depths {
+            for &y in ys {
+                for &x in xs {
+                    let en = m.grid_to_east_north([x, y], m.velocity([x, y], z, t).unwrap());
+                    u.push(en[0]);
+                    v.push(en[1]);
+                }
+            }
+        }
+    }
+    let km = |a: &[f64]| a.iter().map(|x| x / 1000.0).collect::<Vec<_>>();
+    let t_s = times.iter().map(|t| t - EPOCH).collect::<Vec<_>>();
+    let vars = vec![
+        Var {
+            name: "X",
+            dims: vec![0],
+            atts: vec![
+                ("axis", Att::Text("X")),
+                ("standard_name", Att::Text("projection_x_coordinate")),
+                ("units", Att::Text("km")),
+            ],
+            data: Data::F64(km(xs)),
+        },
+        Var {
+            name: "Y",
+            dims: vec![1],
+            atts: vec![
+                ("axis", Att::Text("Y")),
+                ("standard_name", Att::Text("projection_y_coordinate")),
+                ("units", Att::Text("km")),
+            ],
+            data: Data::F64(km(ys)),
+        },
+        Var {
+            name: "depth",
+            dims: vec![2],
+            atts: vec![("units", Att::Text("m"))],
+            data: Data::F64(depths.to_vec()),
+        },
+        Var {
+            name: "time",
+            dims: vec![3],
+            atts: vec![("units", Att::Text("seconds since 2016-02-01T12:00:00Z"))],
+            data: Data::F64(t_s),
+        },
+        Var {
+            name: "longitude",
+            dims: vec![1, 0],
+            atts: vec![("standard_name", Att::Text("longitude"))],
+            data: Data::F64(lon),
+        },
+        Var {
+            name: "latitude",
+            dims: vec![1, 0],
+            atts: vec![("standard_name", Att::Text("latitude"))],
+            data: Data::F64(lat),
+        },
+        Var {
+            name: "ue",
+            dims: vec![3, 2, 1, 0],
+            atts: vec![("standard_name", Att::Text("eastward_sea_water_velocity"))],
+            data: Data::F64(u),
+        },
+        Var {
+            name: "vn",
+            dims: vec![3, 2, 1, 0],
+            atts: vec![("standard_name", Att::Text("northward_sea_water_velocity"))],
+            data: Data::F64(v),
+        },
+    ];
+    let bytes = write_cdf(&[("X", 4), ("Y", 4), ("depth", 3), ("time", 2)], &vars);
+    let sub = OceanModel::from_bytes(&bytes, "east.nc", &VariableNames::default()).unwrap();
+    assert_eq!(sub.grid_kind(), GridKind::Projected);
+    let p = [
+        0.5 * (xs[1] + xs[2]) + 1234.0,
+        0.5 * (ys[1] + ys[2]) - 2345.0,
+    ];
+    for (z, t) in [(90.0, EPOCH + 3600.0), (120.0, EPOCH + 50_000.0)] {
+        let (a, b) = (m.velocity(p, z, t).unwrap(), sub.velocity(p, z, t).unwrap());
+        assert!(
+            (a[0] - b[0]).abs() < 1e-9 && (a[1] - b[1]).abs() < 1e-9,
+            "{a:?} vs {b:?}"
+        );
+    }
+}
