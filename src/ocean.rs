@@ -96,9 +96,9 @@ pub trait CurrentField: Sync + Send {
     /// First and last time (UTC s since 1970).
     fn time_span(&self) -> (f64, f64);
     /// Grid position to (lon, lat) in degrees.
-    fn to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]>;
+    fn grid_to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]>;
     /// (lon, lat) in degrees to grid position.
-    fn from_lonlat(&self, lonlat: [f64; 2]) -> Result<[f64; 2]>;
+    fn lonlat_to_grid(&self, lonlat: [f64; 2]) -> Result<[f64; 2]>;
     /// Distance (m) between two grid positions: grid metres on projected grids, haversine on lon/lat grids.
     fn distance_m(&self, a: [f64; 2], b: [f64; 2]) -> f64;
     /// Which distance [`CurrentField::distance_m`] measures, for reports.
@@ -848,7 +848,7 @@ impl CurrentField for OceanModel {
         (self.times[0], *self.times.last().unwrap())
     }
 
-    fn to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]> {
+    fn grid_to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]> {
         match self.kind {
             GridKind::LonLat => Ok(p),
             GridKind::Projected => {
@@ -868,7 +868,7 @@ impl CurrentField for OceanModel {
         }
     }
 
-    fn from_lonlat(&self, ll: [f64; 2]) -> Result<[f64; 2]> {
+    fn lonlat_to_grid(&self, ll: [f64; 2]) -> Result<[f64; 2]> {
         if !(ll[0].is_finite() && ll[1].is_finite() && ll[1].abs() <= 90.0) {
             return Err(Error::input(
                 "position",
@@ -931,18 +931,17 @@ impl CurrentField for OceanModel {
                     let dj = (-f[0] * j21 + f[1] * j11) / det;
                     fi -= di.clamp(-2.0, 2.0);
                     fj -= dj.clamp(-2.0, 2.0);
-                    if di.abs() < 1e-12 && dj.abs() < 1e-12 {
+                    if di.abs() < 1e-10 && dj.abs() < 1e-10 {
                         converged = true;
                         break;
                     }
                 }
                 let tol = 1e-9;
-                if !converged
-                    || !(fi >= -tol
-                        && fj >= -tol
-                        && fi <= (nx - 1) as f64 + tol
-                        && fj <= (ny - 1) as f64 + tol)
-                {
+                let inside = fi >= -tol
+                    && fj >= -tol
+                    && fi <= (nx - 1) as f64 + tol
+                    && fj <= (ny - 1) as f64 + tol;
+                if !converged || !inside {
                     return Err(Error::Model(format!(
                         "lon {:.4} E, lat {:.4} N is outside the model grid ({})",
                         ll[0], ll[1], self.source
@@ -1273,7 +1272,7 @@ fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Ocean
             };
             coords_attr
                 .split_whitespace()
-                .filter_map(|c| by_name(c))
+                .filter_map(by_name)
                 .find(|v| on_grid(v) && std_ok(v))
                 .or_else(|| vars.iter().find(|v| on_grid(v) && std_ok(v)))
                 .ok_or_else(|| Error::input(format!("model.{key}"), format!("{label}: projected grid without a 2-D {std}(y, x) variable: set model.{key} = \"<variable name>\"")))
@@ -1395,14 +1394,14 @@ impl CurrentField for ShearedCurrent {
     fn time_span(&self) -> (f64, f64) {
         (self.t0, self.t1)
     }
-    fn to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]> {
+    fn grid_to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]> {
         let k = 180.0 / std::f64::consts::PI / EARTH_RADIUS_M;
         Ok([
             self.origin_lon + p[0] * k / self.origin_lat.to_radians().cos(),
             self.origin_lat + p[1] * k,
         ])
     }
-    fn from_lonlat(&self, ll: [f64; 2]) -> Result<[f64; 2]> {
+    fn lonlat_to_grid(&self, ll: [f64; 2]) -> Result<[f64; 2]> {
         let k = std::f64::consts::PI / 180.0 * EARTH_RADIUS_M;
         Ok([
             wrap180(ll[0] - self.origin_lon) * k * self.origin_lat.to_radians().cos(),
@@ -1457,7 +1456,7 @@ mod tests {
         assert_eq!(m.grid_kind(), GridKind::Projected);
         assert_eq!(m.depth_levels().len(), 17);
         assert_eq!(m.time_span().0, 1_454_328_000.0);
-        let p = m.from_lonlat([10.637, 68.746]).unwrap();
+        let p = m.lonlat_to_grid([10.637, 68.746]).unwrap();
         let f = m.deepest_valid_depth(p).unwrap();
         assert!(f >= 2000.0, "{f}");
         let w = m.velocity(p, 0.0, m.time_span().0).unwrap();

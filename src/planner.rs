@@ -228,7 +228,7 @@ fn search<C: CurrentField>(
 ) -> Result<(Vec<[f64; 2]>, usize)> {
     let cur = &float.currents;
     let coslat = cur
-        .to_lonlat(start)
+        .grid_to_lonlat(start)
         .map(|ll| ll[1].to_radians().cos())
         .unwrap_or(1.0)
         .max(1e-3);
@@ -417,7 +417,7 @@ pub fn plan<C: CurrentField>(
             }
         }
         let Some((z, _, q)) = best else {
-            let ll = cur.to_lonlat(p).unwrap_or([f64::NAN; 2]);
+            let ll = cur.grid_to_lonlat(p).unwrap_or([f64::NAN; 2]);
             return Err(Error::Model(format!(
                 "planner: no depth has ocean data for the next {:.0} s at lon {:.4} E, lat {:.4} N, {}",
                 dt,
@@ -451,14 +451,14 @@ pub fn plan<C: CurrentField>(
     Ok(FloatReference {
         waypoints_lonlat: wps
             .iter()
-            .map(|&w| cur.to_lonlat(w).unwrap_or([f64::NAN; 2]))
+            .map(|&w| cur.grid_to_lonlat(w).unwrap_or([f64::NAN; 2]))
             .collect(),
         waypoints: wps,
         search_nodes: expanded,
         track_t: tr.t.clone(),
         track_x: tr.x.iter().map(|x| [x[0], x[1]]).collect(),
         final_state,
-        final_lonlat: cur.to_lonlat(final_state)?,
+        final_lonlat: cur.grid_to_lonlat(final_state)?,
         miss_m,
         switchings,
         depths: signal,
@@ -491,11 +491,11 @@ pub fn build<C: CurrentField>(
     }
     let start = float
         .currents
-        .from_lonlat(sc.start_lonlat)
+        .lonlat_to_grid(sc.start_lonlat)
         .map_err(|e| Error::input("problem.start", e.to_string()))?;
     let goal = float
         .currents
-        .from_lonlat(sc.goal_lonlat)
+        .lonlat_to_grid(sc.goal_lonlat)
         .map_err(|e| Error::input("problem.goal", e.to_string()))?;
     let reference = plan(&float, start, goal, sc, progress)?;
     Ok((float, reference))

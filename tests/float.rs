@@ -34,12 +34,12 @@ fn put_u32(b: &mut Vec<u8>, v: u32) {
 fn put_name(b: &mut Vec<u8>, s: &str) {
     put_u32(b, s.len() as u32);
     b.extend_from_slice(s.as_bytes());
-    while b.len() % 4 != 0 {
+    while !b.len().is_multiple_of(4) {
         b.push(0);
     }
 }
 fn pad(b: &mut Vec<u8>) {
-    while b.len() % 4 != 0 {
+    while !b.len().is_multiple_of(4) {
         b.push(0);
     }
 }
@@ -397,10 +397,12 @@ fn lonlat_and_grid_xy_round_trip_on_the_real_grid() {
     for i in 0..12 {
         for j in 0..12 {
             let ll = [0.0 + 3.0 * i as f64, 66.0 + 1.0 * j as f64];
-            let Ok(p) = m.from_lonlat(ll) else { continue };
-            let back = m.to_lonlat(p).unwrap();
+            let Ok(p) = m.lonlat_to_grid(ll) else {
+                continue;
+            };
+            let back = m.grid_to_lonlat(p).unwrap();
             worst = worst.max(haversine_m(ll, back));
-            let p2 = m.from_lonlat(back).unwrap();
+            let p2 = m.lonlat_to_grid(back).unwrap();
             worst = worst.max(((p2[0] - p[0]).powi(2) + (p2[1] - p[1]).powi(2)).sqrt());
         }
     }
@@ -408,10 +410,10 @@ fn lonlat_and_grid_xy_round_trip_on_the_real_grid() {
     // Grid nodes map to their own lon/lat, and grid X/Y are metres (20 km spacing).
     let (x, y) = (m.x_axis(), m.y_axis());
     assert!((x[1] - x[0] - 20_000.0).abs() < 1.0 && (y[1] - y[0] - 20_000.0).abs() < 1.0);
-    let start = m.from_lonlat([10.637, 68.746]).unwrap();
-    let ll = m.to_lonlat(start).unwrap();
+    let start = m.lonlat_to_grid([10.637, 68.746]).unwrap();
+    let ll = m.grid_to_lonlat(start).unwrap();
     assert!(haversine_m(ll, [10.637, 68.746]) < 0.01);
-    assert!(m.from_lonlat([10.0, 60.0]).is_err(), "south of the grid");
+    assert!(m.lonlat_to_grid([10.0, 60.0]).is_err(), "south of the grid");
 }
 
 fn held(m: &OceanModel, depth: f64, hours: f64) -> pwc::Result<[f64; 2]> {
@@ -643,7 +645,7 @@ fn grid_axes_match_the_readme_rotation() {
     // README: east = u cos(theta) - v sin(theta), north = u sin(theta) + v cos(theta), theta = 58 deg - lon.
     let m = arctic();
     for ll in [[10.637, 68.746], [0.0, 72.0], [20.0, 76.0]] {
-        let p = m.from_lonlat(ll).unwrap();
+        let p = m.lonlat_to_grid(ll).unwrap();
         let th = (58.0 - ll[0]).to_radians();
         for w in [[1.0, 0.0], [0.0, 1.0], [0.3, -0.2]] {
             let en = m.grid_to_east_north(p, w);
@@ -721,7 +723,7 @@ fn durations() {
 fn eastward_velocities_on_a_projected_grid_are_rotated_to_the_grid() {
     // A 4 x 4 block of the real grid around the start, written with east/north velocities.
     let m = arctic();
-    let start = m.from_lonlat([10.637, 68.746]).unwrap();
+    let start = m.lonlat_to_grid([10.637, 68.746]).unwrap();
     let (xa, ya) = (m.x_axis(), m.y_axis());
     let i0 = xa.partition_point(|&x| x < start[0]) - 2;
     let j0 = ya.partition_point(|&y| y < start[1]) - 2;
@@ -730,7 +732,7 @@ fn eastward_velocities_on_a_projected_grid_are_rotated_to_the_grid() {
     let (mut lon, mut lat, mut u, mut v) = (vec![], vec![], vec![], vec![]);
     for &y in ys {
         for &x in xs {
-            let ll = m.to_lonlat([x, y]).unwrap();
+            let ll = m.grid_to_lonlat([x, y]).unwrap();
             lon.push(ll[0]);
             lat.push(ll[1]);
         }

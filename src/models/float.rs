@@ -89,18 +89,18 @@ impl<C: CurrentField> Float<C> {
 
     /// The state (grid X/Y in m, or lon/lat in deg) of a (lon, lat) position (deg).
     pub fn state_of_lonlat(&self, lonlat: [f64; 2]) -> Result<Vec<f64>> {
-        Ok(self.currents.from_lonlat(lonlat)?.to_vec())
+        Ok(self.currents.lonlat_to_grid(lonlat)?.to_vec())
     }
 
     /// (lon, lat) in degrees of a state.
     pub fn lonlat_of_state(&self, x: &[f64]) -> Result<[f64; 2]> {
-        self.currents.to_lonlat([x[0], x[1]])
+        self.currents.grid_to_lonlat([x[0], x[1]])
     }
 
     /// Distance (m) from the state `x` to the goal (lon, lat in deg): grid metres on projected
     /// grids, haversine metres on lon/lat grids ([`CurrentField::distance_m`]).
     pub fn miss_m(&self, x: &[f64], goal_lonlat: [f64; 2]) -> Result<f64> {
-        let g = self.currents.from_lonlat(goal_lonlat)?;
+        let g = self.currents.lonlat_to_grid(goal_lonlat)?;
         Ok(self.currents.distance_m([x[0], x[1]], g))
     }
 
