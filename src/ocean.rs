@@ -53,7 +53,7 @@ pub struct VariableNames {
     pub u: Option<String>,
     /// y / northward velocity (m/s), same dimensions as `u`.
     pub v: Option<String>,
-    /// Time coordinate (CF units "<unit> since <date>").
+    /// Time coordinate (CF units `"<unit> since <date>"`).
     pub time: Option<String>,
     /// Depth coordinate (m; `positive = "up"` is turned positive down).
     pub depth: Option<String>,
@@ -291,7 +291,7 @@ pub fn format_utc(t_unix_s: f64) -> String {
     )
 }
 
-/// Parses CF time units "<unit> since <date-time>" into (seconds per unit, epoch as UTC seconds
+/// Parses CF time units `"<unit> since <date-time>"` into (seconds per unit, epoch as UTC seconds
 /// since 1970). Units: seconds, minutes, hours, days, weeks (and their abbreviations); months and
 /// years are ambiguous in CF and refused.
 pub fn parse_cf_time_units(units: &str) -> Result<(f64, f64)> {
@@ -330,7 +330,7 @@ pub enum Horizontal {
     /// Regular grid: longitudes and latitudes (deg), strictly monotonic.
     LonLat { lon: Vec<f64>, lat: Vec<f64> },
     /// Projected grid: X and Y (m), strictly monotonic, with longitude and latitude (deg) of
-    /// every node, row-major (Y, X): `lon[j * nx + i]` at (x_m[i], y_m[j]).
+    /// every node, row-major (Y, X): `lon[j * nx + i]` at (`x_m[i]`, `y_m[j]`).
     Projected {
         x_m: Vec<f64>,
         y_m: Vec<f64>,

@@ -1,4 +1,4 @@
-//! The float's reference planner (the paper's Section IV.B and its ref. [22]; spec `float.md`).
+//! The float's reference planner (the paper's Section IV.B and its ref. \[22\]; spec `float.md`).
 //!
 //! Two levels, like the waypoint planner + low-level actuator-decision algorithm the paper
 //! compares against:
@@ -15,7 +15,7 @@
 //!    position at the horizon closest to the goal; the waypoints are the path's positions at
 //!    the decision times.
 //!
-//!    Why not the fastest-arrival A* of ref. [22]: on the shipped MET Norway currents a
+//!    Why not the fastest-arrival A* of ref. \[22\]: on the shipped MET Norway currents a
 //!    fastest-arrival route reaches the default goal after about 46 h, and from then on every
 //!    depth carries the float away (at 170 m/h or more, no depth can hold it), so it misses by
 //!    about 4 km at 72 h. With a fixed horizon the search must aim at the goal *at the
