@@ -47,7 +47,6 @@ pub const ARCTIC20_NAME: &str = "assets/ocean/Arctic20_1to5Feb_2016.nc";
 /// Explicit variable names in a currents file (problem-file keys `model.u`, `model.v`, ...); a
 /// `None` is found from CF `standard_name` / `axis` attributes.
 #[derive(Debug, Clone, Default, PartialEq, Deserialize, serde::Serialize)]
-#[serde(deny_unknown_fields)]
 pub struct VariableNames {
     /// x / eastward velocity (m/s), dimensions (time, depth, y, x).
     pub u: Option<String>,
@@ -355,7 +354,8 @@ pub struct OceanModel {
     /// Times (UTC s since 1970, increasing).
     times: Vec<f64>,
     /// (u, v) in m/s at (time, depth, y, x), row-major; NaN where missing.
-    uv: Vec<[f64; 2]>,
+    /// Shared, so that clones of the model (one per float, per thread) are cheap.
+    uv: std::sync::Arc<Vec<[f64; 2]>>,
     /// Per horizontal node: index of the deepest level valid at all times with all levels above
     /// it valid; -1 if the surface has no data (land).
     kmax: Vec<i32>,
@@ -553,7 +553,7 @@ impl OceanModel {
             lat2d,
             depths,
             times,
-            uv,
+            uv: std::sync::Arc::new(uv),
             kmax,
             source: source.to_string(),
         })
@@ -710,7 +710,8 @@ impl OceanModel {
                 for it in 0..nt {
                     for iz in 0..nz {
                         let k = ((it * nz + iz) * ny + iy) * nx + ix;
-                        self.uv[k] = self.east_north_to_grid(p, self.uv[k]);
+                        let w = self.east_north_to_grid(p, self.uv[k]);
+                        std::sync::Arc::make_mut(&mut self.uv)[k] = w;
                     }
                 }
             }

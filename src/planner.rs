@@ -123,6 +123,8 @@ pub struct FloatReference {
     /// Predicted track: times (s) and states, from RK4 with the scenario's step.
     pub track_t: Vec<f64>,
     pub track_x: Vec<[f64; 2]>,
+    /// The track as (lon, lat) in degrees.
+    pub track_lonlat: Vec<[f64; 2]>,
     /// Final state and position (lon, lat in deg).
     pub final_state: [f64; 2],
     pub final_lonlat: [f64; 2],
@@ -457,6 +459,11 @@ pub fn plan<C: CurrentField>(
         search_nodes: expanded,
         track_t: tr.t.clone(),
         track_x: tr.x.iter().map(|x| [x[0], x[1]]).collect(),
+        track_lonlat: tr
+            .x
+            .iter()
+            .map(|x| cur.grid_to_lonlat([x[0], x[1]]))
+            .collect::<Result<Vec<_>>>()?,
         final_state,
         final_lonlat: cur.grid_to_lonlat(final_state)?,
         miss_m,
