@@ -448,8 +448,11 @@ fn readme_drift_check_on_the_real_file() {
     }
 }
 
+/// The spec's claim, for the depths the planner uses (model levels and midpoints). Note: with depth
+/// interpolated linearly, a constant 138 m (between the 100 m and 150 m levels) ends 1.73 km from
+/// the goal, so the claim does not hold for every real depth.
 #[test]
-fn single_depths_miss_the_default_goal_by_6_km_or_more() {
+fn single_model_depths_miss_the_default_goal_by_6_km_or_more() {
     let m = arctic();
     let f = Float::new(m.clone(), EPOCH).unwrap();
     let x0 = f.state_of_lonlat([10.637, 68.746]).unwrap();
