@@ -221,6 +221,8 @@ fn parse_datetime(s: &str) -> Option<f64> {
     let (sign, tz) = match rest.as_bytes()[0] {
         b'+' => (1.0, &rest[1..]),
         b'-' => (-1.0, &rest[1..]),
+        // An unsigned offset ("... 00:00:00 00:00", written by some tools) is east of UTC.
+        c if c.is_ascii_digit() => (1.0, rest),
         _ => return None,
     };
     let tz = tz.trim();

@@ -375,6 +375,12 @@ fn cf_time_units_and_iso_times() {
         parse_cf_time_units("seconds since 2016-02-01").unwrap().1,
         EPOCH - 43_200.0
     );
+    assert_eq!(
+        parse_cf_time_units("seconds since 2016-02-01 12:00:00 00:00")
+            .unwrap()
+            .1,
+        EPOCH
+    );
     assert!(parse_cf_time_units("months since 2016-02-01").is_err());
     assert!(parse_cf_time_units("seconds after 2016-02-01").is_err());
     assert!(parse_cf_time_units("seconds since 2016-13-01").is_err());
