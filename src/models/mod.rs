@@ -6,6 +6,8 @@
 //! - [`odin`]: the ODIN 6-DOF AUV of the paper's Section IV.A.
 //! - [`float`]: the profiling float of Section IV.B (not control-affine).
 
+pub mod odin;
+
 use crate::error::{Error, Result};
 use crate::system::{Quantity, Scalar, System};
 use nalgebra::DMatrix;
