@@ -14,6 +14,7 @@ pub mod integrate;
 pub mod lsq;
 pub mod models;
 pub mod qp;
+pub mod reference;
 pub mod signal;
 pub mod system;
 

@@ -1,0 +1,524 @@
+//! The time-optimal reference control u* (paper, Section IV.A): the minimum time T* to steer
+//! x' = F(x, u) (for ODIN, eq. (20) with the box of `specs/odin.md`) from x0 to a target state, and
+//! a control that does it.
+//!
+//! Direct method. The control is a zero-order hold on a grid of N equal intervals of [0, T]
+//! (N m values in the box U). For a fixed horizon T the *miss*
+//!
+//! ```text
+//!   miss(T) = min over the grid values p in U^N of || W (x(T; p) - target) ||
+//! ```
+//!
+//! is a box-constrained nonlinear least squares ([`crate::lsq::solve_lsq`], Jacobian
+//! W dx(T)/dp exact from [`crate::integrate::final_sensitivities`]). miss(T) is positive for
+//! T < T* and zero for T >= T*, so T* is a root-bracketing problem on T:
+//!
+//! - the bracket (T_lo, T_hi] holds the largest horizon found infeasible and the smallest found
+//!   feasible (final-state error norm <= `reach_tol`);
+//! - from T_lo a Newton step on miss(T) predicts T*; its slope comes for free from the envelope
+//!   theorem, d miss/dT = r . W dx(T)/dT / |r| at the optimal p, with dx(T)/dT (the grid stretched
+//!   with T) = F(x(T), u_N) + sum_k (k/N) dx(T)/dt_k from the switching-time sensitivities;
+//! - probes just below T_hi (and bisection as a safeguard) pull T_lo up, until
+//!   T_hi - T_lo <= rel_tol T_hi;
+//! - every solve is warm-started from the solution at the nearest horizon tried so far.
+//!
+//! The returned control is the solution at T_hi: it reaches the target to `reach_tol`, and since
+//! the time-optimal control has bang arcs (thrusters at +-tmax), singular arcs and many switchings
+//! (the paper's Fig. 1), so does this grid control.
+//!
+//! Why not a free-final-time NLP: the bisection only needs the box-constrained least squares the
+//! rest of pwc already uses, each feasible solve is a certificate that T_hi is achievable, and
+//! the target is met to the least-squares tolerance, not to an NLP's constraint tolerance.
+
+use crate::error::{Error, Result};
+use crate::integrate::{final_sensitivities, simulate, Method};
+use crate::lsq::{solve_lsq, Bounds, LsqSettings};
+use crate::models::odin::Odin;
+use crate::signal::{Pwc, Signal};
+use crate::system::{check_box, eval, System};
+use nalgebra::{DMatrix, DVector};
+use std::time::Instant;
+
+/// The paper's manoeuvre: eta = (5 m, 4 m, 1.3 m, 0, 0, 0 rad) at rest (nu = 0), from rest at
+/// the origin.
+pub const ODIN_PAPER_TARGET: [f64; 12] =
+    [5.0, 4.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0];
+
+/// The paper's minimum time of that manoeuvre (s).
+pub const ODIN_PAPER_TIME_S: f64 = 17.39;
+
+/// Solver settings of [`time_optimal`] (kept apart from the problem data x0, target, box).
+#[derive(Debug, Clone)]
+pub struct TimeOptimalSettings {
+    /// Number N of equal control intervals on [0, T]; the grid has N m values.
+    pub intervals: usize,
+    /// Classical RK4 steps per control interval.
+    pub substeps: usize,
+    /// First horizon tried (s).
+    pub t_guess_s: f64,
+    /// Horizon cap (s): a target not reached by then counts as unreachable.
+    pub t_cap_s: f64,
+    /// Relative width of the final bracket: T_hi - T_lo <= rel_tol T_hi.
+    pub rel_tol: f64,
+    /// A horizon is feasible when the final-state error norm (state units, unweighted) is at most
+    /// this.
+    pub reach_tol: f64,
+    /// Weights W of the final-state error, one per state; `None`: 1 for every state whose unit
+    /// is not a rate, `rate_weight_s` for rates (units ending in `/s`).
+    pub weights: Option<Vec<f64>>,
+    /// Weight of rate states (s): a velocity error of 1 m/s counts like a position error of this
+    /// many metres.
+    pub rate_weight_s: f64,
+    /// At most this many least-squares solves (bracketing steps).
+    pub max_solves: usize,
+    /// Settings of each least-squares solve.
+    pub lsq: LsqSettings,
+}
+
+impl Default for TimeOptimalSettings {
+    fn default() -> Self {
+        TimeOptimalSettings {
+            intervals: 80,
+            substeps: 4,
+            t_guess_s: 10.0,
+            t_cap_s: 1000.0,
+            rel_tol: 1e-3,
+            reach_tol: 1e-5,
+            weights: None,
+            rate_weight_s: 2.0,
+            max_solves: 40,
+            lsq: LsqSettings::default(),
+        }
+    }
+}
+
+/// A time-optimal reference control and how it was found.
+#[derive(Debug, Clone)]
+pub struct TimeOptimal {
+    /// The control u* (zero-order hold, the model's control names, N + 1 knots on [0, T*]).
+    pub signal: Signal,
+    /// The minimum time T* (s): the smallest horizon found feasible (T_hi).
+    pub t_min_s: f64,
+    /// The largest horizon found infeasible (s), 0 if none: T* lies in (lower_bound_s, t_min_s].
+    pub lower_bound_s: f64,
+    /// x(T*) under `signal` (state units).
+    pub final_state: Vec<f64>,
+    /// || x(T*) - target || (state units, unweighted).
+    pub miss: f64,
+    /// Number of bracketing steps (one least-squares solve each).
+    pub iterations: usize,
+    /// Levenberg-Marquardt iterations over all solves.
+    pub lsq_iterations: usize,
+    /// Wall-clock time of the whole solve (s).
+    pub seconds: f64,
+}
+
+/// One least-squares solve at a fixed horizon.
+struct Trial {
+    t: f64,
+    p: Vec<f64>,
+    /// Weighted miss |W (x(T) - target)|.
+    miss_w: f64,
+    /// Unweighted miss |x(T) - target|.
+    miss: f64,
+    /// d miss_w / dT (envelope theorem), NaN when miss_w = 0.
+    slope: f64,
+    iterations: usize,
+}
+
+struct Problem<'a, S: System> {
+    sys: &'a S,
+    x0: &'a [f64],
+    target: &'a [f64],
+    weights: Vec<f64>,
+    bounds: Bounds,
+    n_int: usize,
+    substeps: usize,
+    lsq: &'a LsqSettings,
+}
+
+impl<S: System> Problem<'_, S> {
+    fn method(&self, t: f64) -> Method {
+        Method::Rk4 {
+            step_s: t / (self.n_int * self.substeps) as f64,
+        }
+    }
+
+    fn pwc(&self, t: f64, p: &[f64]) -> Pwc {
+        let m = self.sys.n_controls();
+        let h = t / self.n_int as f64;
+        Pwc {
+            switching_times: (1..self.n_int).map(|k| k as f64 * h).collect(),
+            values: p.chunks(m).map(|c| c.to_vec()).collect(),
+            horizon: t,
+        }
+    }
+
+    fn residual_and_jacobian(&self, t: f64, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let pwc = self.pwc(t, p);
+        let s = final_sensitivities(self.sys, self.x0, &pwc, self.method(t))?;
+        let n = self.x0.len();
+        let r = DVector::from_fn(n, |i, _| self.weights[i] * (s.x_final[i] - self.target[i]));
+        let mut jac = s.d_values;
+        for i in 0..n {
+            jac.row_mut(i).scale_mut(self.weights[i]);
+        }
+        Ok((r, jac))
+    }
+
+    fn solve_at(&self, t: f64, p0: &[f64]) -> Result<Trial> {
+        let out = solve_lsq(
+            |p: &[f64]| self.residual_and_jacobian(t, p),
+            p0,
+            &self.bounds,
+            self.lsq,
+        )?;
+        // Miss and its slope in T at the solution (one more sensitivity pass).
+        let pwc = self.pwc(t, &out.p);
+        let s = final_sensitivities(self.sys, self.x0, &pwc, self.method(t))?;
+        let n = self.x0.len();
+        let x_final: Vec<f64> = s.x_final.iter().copied().collect();
+        let err: Vec<f64> = (0..n).map(|i| x_final[i] - self.target[i]).collect();
+        let miss = err.iter().map(|e| e * e).sum::<f64>().sqrt();
+        let r: Vec<f64> = (0..n).map(|i| self.weights[i] * err[i]).collect();
+        let miss_w = r.iter().map(|e| e * e).sum::<f64>().sqrt();
+        let last = pwc.values.last().expect("at least one interval");
+        let mut dxdt = eval(self.sys, &x_final, last, t)?;
+        for k in 1..self.n_int {
+            dxdt += s.d_times.column(k - 1) * (k as f64 / self.n_int as f64);
+        }
+        let slope = if miss_w > 0.0 {
+            (0..n)
+                .map(|i| r[i] * self.weights[i] * dxdt[i])
+                .sum::<f64>()
+                / miss_w
+        } else {
+            f64::NAN
+        };
+        Ok(Trial {
+            t,
+            p: out.p,
+            miss_w,
+            miss,
+            slope,
+            iterations: out.iterations,
+        })
+    }
+}
+
+fn check_state(v: &[f64], n: usize, field: &str) -> Result<()> {
+    if v.len() != n {
+        return Err(Error::input(
+            field,
+            format!("has {} entries, the model has {n} states", v.len()),
+        ));
+    }
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(Error::input(
+            format!("{field}[{i}]"),
+            "is not a finite number",
+        ));
+    }
+    Ok(())
+}
+
+fn check_settings(s: &TimeOptimalSettings, n: usize) -> Result<()> {
+    if !(2..=100_000).contains(&s.intervals) {
+        return Err(Error::input(
+            "reference.intervals",
+            format!("must be between 2 and 100000, got {}", s.intervals),
+        ));
+    }
+    if !(1..=1000).contains(&s.substeps) {
+        return Err(Error::input(
+            "reference.substeps",
+            format!("must be between 1 and 1000, got {}", s.substeps),
+        ));
+    }
+    if !(s.t_guess_s > 0.0 && s.t_guess_s.is_finite()) {
+        return Err(Error::input(
+            "reference.t_guess_s",
+            format!("must be a positive number of seconds, got {}", s.t_guess_s),
+        ));
+    }
+    if !(s.t_cap_s.is_finite() && s.t_cap_s >= s.t_guess_s) {
+        return Err(Error::input(
+            "reference.t_cap_s",
+            format!(
+                "must be a finite number of seconds at least the first guess {} s, got {}",
+                s.t_guess_s, s.t_cap_s
+            ),
+        ));
+    }
+    if !(s.rel_tol > 0.0 && s.rel_tol < 0.5) {
+        return Err(Error::input(
+            "reference.rel_tol",
+            format!("must be in (0, 0.5), got {}", s.rel_tol),
+        ));
+    }
+    if !(s.reach_tol > 0.0 && s.reach_tol.is_finite()) {
+        return Err(Error::input(
+            "reference.reach_tol",
+            format!("must be a positive number, got {}", s.reach_tol),
+        ));
+    }
+    if !(s.rate_weight_s > 0.0 && s.rate_weight_s.is_finite()) {
+        return Err(Error::input(
+            "reference.rate_weight_s",
+            format!(
+                "must be a positive number of seconds, got {}",
+                s.rate_weight_s
+            ),
+        ));
+    }
+    if s.max_solves == 0 {
+        return Err(Error::input("reference.max_solves", "must be at least 1"));
+    }
+    if let Some(w) = &s.weights {
+        if w.len() != n {
+            return Err(Error::input(
+                "reference.weights",
+                format!("has {} entries, the model has {n} states", w.len()),
+            ));
+        }
+        if let Some(i) = w.iter().position(|x| !(x.is_finite() && *x > 0.0)) {
+            return Err(Error::input(
+                format!("reference.weights[{i}]"),
+                format!("must be a positive number, got {}", w[i]),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The minimum-time control from `x0` to `target` (both in the model's state units) within the
+/// model's control box, by the direct method of the module doc. `progress` gets one line per
+/// bracketing step.
+///
+/// Errors: bad input ([`Error::Input`]: lengths, non-finite values, target = x0, bad settings);
+/// [`Error::Solve`] when the target is not reached within `t_cap_s` or the bracket does not close
+/// within `max_solves`; model errors from the integration.
+pub fn time_optimal<S: System>(
+    sys: &S,
+    x0: &[f64],
+    target: &[f64],
+    settings: &TimeOptimalSettings,
+    progress: &dyn Fn(&str),
+) -> Result<TimeOptimal> {
+    let start = Instant::now();
+    let n = sys.n_states();
+    let m = sys.n_controls();
+    check_state(x0, n, "problem.x0")?;
+    check_state(target, n, "reference.target")?;
+    check_settings(settings, n)?;
+    let dist = x0
+        .iter()
+        .zip(target)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    if dist <= settings.reach_tol {
+        return Err(Error::input(
+            "reference.target",
+            "equals x0: the minimum time is 0 s, there is nothing to steer",
+        ));
+    }
+    let (lower, upper) = sys.control_bounds();
+    check_box(&lower, &upper, m)?;
+    let weights = match &settings.weights {
+        Some(w) => w.clone(),
+        None => sys
+            .states()
+            .iter()
+            .map(|q| {
+                if q.unit.ends_with("/s") {
+                    settings.rate_weight_s
+                } else {
+                    1.0
+                }
+            })
+            .collect(),
+    };
+    let n_int = settings.intervals;
+    let bounds = Bounds {
+        lower: (0..n_int).flat_map(|_| lower.iter().copied()).collect(),
+        upper: (0..n_int).flat_map(|_| upper.iter().copied()).collect(),
+        constraints: vec![],
+    };
+    let prob = Problem {
+        sys,
+        x0,
+        target,
+        weights,
+        bounds,
+        n_int,
+        substeps: settings.substeps,
+        lsq: &settings.lsq,
+    };
+
+    let tol = settings.rel_tol;
+    let cap = settings.t_cap_s;
+    let mut lo: Option<Trial> = None; // largest infeasible horizon
+    let mut hi: Option<Trial> = None; // smallest feasible horizon
+    let mut t_next = settings.t_guess_s;
+    let mut probe_scale = 1.0; // grows while probes below T_hi keep being feasible
+    let mut iterations = 0;
+    let mut lsq_iterations = 0;
+    let mut last_was_probe = false;
+    loop {
+        if iterations >= settings.max_solves {
+            return Err(Error::Solve(match (&lo, &hi) {
+                (_, None) => format!(
+                    "time-optimal: no feasible horizon found in {} solves (largest tried {:.4} s): the target may be unreachable with this control box",
+                    iterations,
+                    lo.as_ref().map_or(0.0, |l| l.t)
+                ),
+                (l, Some(h)) => format!(
+                    "time-optimal: the bracket ({:.4}, {:.4}] s did not close to rel_tol {} in {} solves: raise reference.max_solves or rel_tol",
+                    l.as_ref().map_or(0.0, |l| l.t),
+                    h.t,
+                    tol,
+                    iterations
+                ),
+            }));
+        }
+        // Warm start from the solution at the nearest horizon tried so far.
+        let warm: Vec<f64> = match (&lo, &hi) {
+            (Some(l), Some(h)) => {
+                if (t_next - l.t).abs() <= (h.t - t_next).abs() {
+                    l.p.clone()
+                } else {
+                    h.p.clone()
+                }
+            }
+            (Some(l), None) => l.p.clone(),
+            (None, Some(h)) => h.p.clone(),
+            (None, None) => (0..n_int)
+                .flat_map(|_| (0..m).map(|j| 0.5 * (lower[j] + upper[j])))
+                .collect(),
+        };
+        let trial = prob.solve_at(t_next, &warm)?;
+        iterations += 1;
+        lsq_iterations += trial.iterations;
+        let feasible = trial.miss <= settings.reach_tol;
+        if feasible {
+            if last_was_probe {
+                probe_scale *= 4.0;
+            }
+            if hi.as_ref().is_none_or(|h| trial.t < h.t) {
+                // A feasible horizon below T_lo means T_lo's solve stopped at a local minimum.
+                if lo.as_ref().is_some_and(|l| l.t >= trial.t) {
+                    lo = None;
+                }
+                hi = Some(trial);
+            }
+        } else {
+            probe_scale = 1.0;
+            let below_hi = hi.as_ref().is_none_or(|h| trial.t < h.t);
+            if below_hi && lo.as_ref().is_none_or(|l| trial.t > l.t) {
+                lo = Some(trial);
+            }
+        }
+        let (lo_t, hi_t) = (lo.as_ref().map_or(0.0, |l| l.t), hi.as_ref().map(|h| h.t));
+        progress(&format!(
+            "time-optimal step {iterations}: T = {t_next:.4} s, miss {:.3e} ({}), bracket ({lo_t:.4}, {}] s, {} LM iterations, {:.2} s",
+            if feasible { hi.as_ref().filter(|h| h.t == t_next).map_or(0.0, |h| h.miss) } else { lo.as_ref().filter(|l| l.t == t_next).map_or(f64::NAN, |l| l.miss) },
+            if feasible { "reached" } else { "not reached" },
+            hi_t.map_or("-".to_string(), |t| format!("{t:.4}")),
+            lsq_iterations,
+            start.elapsed().as_secs_f64()
+        ));
+        last_was_probe = false;
+        // Next horizon.
+        t_next = match (&lo, &hi) {
+            (None, None) => unreachable!("every solve sets lo or hi"),
+            (None, Some(h)) => 0.6 * h.t,
+            (Some(l), None) => {
+                if l.t >= cap * (1.0 - 1e-12) {
+                    return Err(Error::Solve(format!(
+                        "time-optimal: the target is not reached within the horizon cap {cap} s (miss {:.3e} at T = {:.4} s): it may be unreachable with this control box, or raise reference.t_cap_s",
+                        l.miss, l.t
+                    )));
+                }
+                let newton = newton_from(l, tol);
+                let t = if newton.is_finite() {
+                    newton.clamp(1.02 * l.t, 2.0 * l.t)
+                } else {
+                    2.0 * l.t
+                };
+                t.min(cap)
+            }
+            (Some(l), Some(h)) => {
+                let width = h.t - l.t;
+                if width <= tol * h.t {
+                    break;
+                }
+                let newton = newton_from(l, tol);
+                if newton.is_finite() && newton > l.t + 0.02 * width && newton < h.t * (1.0 - tol) {
+                    newton
+                } else {
+                    // Probe below T_hi: a step of tol/2 relative, growing 4x while probes keep
+                    // being feasible, never below the midpoint of the bracket.
+                    last_was_probe = true;
+                    let step = (0.5 * tol * h.t * probe_scale)
+                        .max(0.25 * width)
+                        .min(0.5 * width);
+                    h.t - step
+                }
+            }
+        };
+    }
+    let best = hi.expect("loop ends with a feasible horizon");
+    let lower_bound_s = lo.as_ref().map_or(0.0, |l| l.t);
+    let names: Vec<String> = sys.controls().into_iter().map(|q| q.name).collect();
+    let signal = prob.pwc(best.t, &best.p).to_signal(&names);
+    // Final state by plain simulation with the same integrator (it equals the solve's x(T)).
+    let traj = simulate(sys, x0, &signal, best.t, prob.method(best.t))?;
+    let final_state = traj.final_state().to_vec();
+    let miss = final_state
+        .iter()
+        .zip(target)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    debug_assert!(
+        (miss - best.miss).abs() < 1e-9 + 1e-6 * best.miss,
+        "{} vs {}",
+        miss,
+        best.miss
+    );
+    Ok(TimeOptimal {
+        signal,
+        t_min_s: best.t,
+        lower_bound_s,
+        final_state,
+        miss,
+        iterations,
+        lsq_iterations,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// The Newton prediction of T* from an infeasible horizon: T + miss / (-slope), with a small
+/// overshoot (tol/4 relative) so that it lands on the feasible side; NaN if the slope is useless.
+fn newton_from(l: &Trial, tol: f64) -> f64 {
+    if l.slope.is_finite() && l.slope < 0.0 {
+        (l.t + l.miss_w / -l.slope) * (1.0 + 0.25 * tol)
+    } else {
+        f64::NAN
+    }
+}
+
+/// The paper's ODIN reference (Section IV.A): minimum time from rest at the origin to
+/// [`ODIN_PAPER_TARGET`] with the box of `odin`, first guess 15 s.
+pub fn odin_paper_reference(
+    odin: &Odin,
+    settings: Option<TimeOptimalSettings>,
+    progress: &dyn Fn(&str),
+) -> Result<TimeOptimal> {
+    let settings = settings.unwrap_or(TimeOptimalSettings {
+        t_guess_s: 15.0,
+        ..Default::default()
+    });
+    time_optimal(odin, &[0.0; 12], &ODIN_PAPER_TARGET, &settings, progress)
+}
