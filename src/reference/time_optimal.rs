@@ -20,7 +20,8 @@
 //!   with T) = F(x(T), u_N) + sum_k (k/N) dx(T)/dt_k from the switching-time sensitivities;
 //! - probes just below T_hi (and bisection as a safeguard) pull T_lo up, until
 //!   T_hi - T_lo <= rel_tol T_hi;
-//! - every solve is warm-started from the solution at the nearest horizon tried so far.
+//! - every solve is warm-started from the best-miss solution at T_lo (the closest to the bang
+//!   structure of the time-optimal control), or from the feasible one before there is a T_lo.
 //!
 //! The returned control is the solution at T_hi: it reaches the target to `reach_tol`, and since
 //! the time-optimal control has bang arcs (thrusters at +-tmax), singular arcs and many switchings
@@ -382,16 +383,11 @@ pub fn time_optimal<S: System>(
                 ),
             }));
         }
-        // Warm start from the solution at the nearest horizon tried so far.
+        // Warm start from the best-miss solution below T* if there is one: it is closest to the
+        // bang structure of the time-optimal control (starting from the feasible solution above
+        // T* tends to end in worse local minima of the miss); else from the feasible one.
         let warm: Vec<f64> = match (&lo, &hi) {
-            (Some(l), Some(h)) => {
-                if (t_next - l.t).abs() <= (h.t - t_next).abs() {
-                    l.p.clone()
-                } else {
-                    h.p.clone()
-                }
-            }
-            (Some(l), None) => l.p.clone(),
+            (Some(l), _) => l.p.clone(),
             (None, Some(h)) => h.p.clone(),
             (None, None) => (0..n_int)
                 .flat_map(|_| (0..m).map(|j| 0.5 * (lower[j] + upper[j])))
@@ -401,6 +397,7 @@ pub fn time_optimal<S: System>(
         iterations += 1;
         lsq_iterations += trial.iterations;
         let feasible = trial.miss <= settings.reach_tol;
+        let tried_miss = trial.miss;
         if feasible {
             if last_was_probe {
                 probe_scale *= 4.0;
@@ -422,7 +419,7 @@ pub fn time_optimal<S: System>(
         let (lo_t, hi_t) = (lo.as_ref().map_or(0.0, |l| l.t), hi.as_ref().map(|h| h.t));
         progress(&format!(
             "time-optimal step {iterations}: T = {t_next:.4} s, miss {:.3e} ({}), bracket ({lo_t:.4}, {}] s, {} LM iterations, {:.2} s",
-            if feasible { hi.as_ref().filter(|h| h.t == t_next).map_or(0.0, |h| h.miss) } else { lo.as_ref().filter(|l| l.t == t_next).map_or(f64::NAN, |l| l.miss) },
+            tried_miss,
             if feasible { "reached" } else { "not reached" },
             hi_t.map_or("-".to_string(), |t| format!("{t:.4}")),
             lsq_iterations,
