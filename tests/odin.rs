@@ -291,3 +291,24 @@ fn unreachable_and_invalid_targets_are_errors() {
         );
     }
 }
+
+#[test]
+fn odin_target_beyond_the_horizon_cap_is_a_solve_error() {
+    // The paper's manoeuvre needs about 17 s; with a cap of 8 s it is unreachable (coarse grid:
+    // 10 intervals, so this test stays cheap).
+    let odin = Odin::default();
+    let s = TimeOptimalSettings {
+        intervals: 10,
+        substeps: 2,
+        t_guess_s: 5.0,
+        t_cap_s: 8.0,
+        ..Default::default()
+    };
+    let err = odin_paper_reference(&odin, Some(s), &quiet).unwrap_err();
+    assert!(matches!(err, Error::Solve(_)), "{err}");
+    let msg = err.to_string();
+    assert!(
+        msg.contains("horizon cap 8 s") && !msg.contains("NaN"),
+        "{msg}"
+    );
+}

@@ -259,6 +259,7 @@ pub fn coriolis<D: Scalar>(p: &OdinParams, nu: &[D; 6]) -> [D; 6] {
 /// The thruster matrix B (6x8) of the spec's layout: horizontal thrusters j = 1..4 at azimuth
 /// 45 deg + 90 deg (j-1) pushing tangentially, vertical thrusters j = 5..8 at azimuth 90 deg (j-5)
 /// pushing along +z; all on the equator at radius r (m). Column j is (e_j; p_j x e_j).
+#[allow(clippy::needless_range_loop)]
 fn thruster_columns(r: f64) -> [[f64; 8]; 6] {
     let mut b = [[0.0; 8]; 6];
     for j in 0..8 {
@@ -382,8 +383,8 @@ impl System for Odin {
         let mdiag = self.mass_diagonal();
         for i in 0..6 {
             let mut bt = D::from(0.0);
-            for j in 0..8 {
-                bt += u[j] * self.b[i][j];
+            for (uj, bij) in u.iter().zip(&self.b[i]) {
+                bt += *uj * *bij;
             }
             dx[6 + i] = (bt - c[i] - d[i] - g[i]) / mdiag[i];
         }
