@@ -6,9 +6,9 @@
 //!   M nu' + C(nu) nu + D(nu) nu + g(eta) = B T
 //! ```
 //!
-//! - state x = (eta, nu) in R^12: eta = (b1, b2, b3 [m], phi, theta, psi [rad]) in an inertial NED
-//!   frame (z down), nu = (v1, v2, v3 [m/s], w1, w2, w3 [rad/s]) in the body frame;
-//! - control: the eight thruster forces T = (T1..T8) [N] in the box [-tmax, tmax]^8; the
+//! - state x = (eta, nu) in R^12: eta = (b1, b2, b3 in m; phi, theta, psi in rad) in an inertial NED
+//!   frame (z down), nu = (v1, v2, v3 in m/s; w1, w2, w3 in rad/s) in the body frame;
+//! - control: the eight thruster forces T = (T1..T8) in N, in the box `[-tmax, tmax]^8`; the
 //!   generalized forces of eq. (20) are u = B T ([`Odin::thruster_matrix`], 6x8);
 //! - M = diag(m + ma, m + ma, m + ma, ixx, iyy, izz) (a sphere has no rotational added inertia);
 //! - C(nu) nu = [(m + ma) w x v; w x (I w)] ([`coriolis`]);

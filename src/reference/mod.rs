@@ -1,7 +1,7 @@
 //! Reference controls u* (the paper's Section IV): controls that steer a system well but that no
 //! actuator can follow, which pwc then approximates with a few switchings.
 //!
-//! - [`time_optimal`]: the minimum-time control between two states under the model's control box,
+//! - [`time_optimal()`]: the minimum-time control between two states under the model's control box,
 //!   computed by a direct method (the ODIN reference of Section IV.A, eq. (20) and `specs/odin.md`:
 //!   bang arcs, singular arcs, many switchings, as in the paper's Fig. 1).
 

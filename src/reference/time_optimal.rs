@@ -27,6 +27,14 @@
 //! the time-optimal control has bang arcs (thrusters at +-tmax), singular arcs and many switchings
 //! (the paper's Fig. 1), so does this grid control.
 //!
+//! Measured on the paper's manoeuvre with the spec's model (N = 80, 4 RK4 steps per interval,
+//! first guess 15 s): T* = 17.16 s, 1.3% below the paper's 17.39 s, final-state error 2e-6 under
+//! an independent adaptive integration, about 5 s in release on 2 cores. The miss is not convex
+//! and this is a local method: other grids and first guesses end in other local optima between
+//! 17.06 s and 17.66 s. The faster ones roll and pitch the vehicle by up to ~45 deg so that the
+//! vertical thrusters (4 tmax = 23.3 N) add to the horizontal ones (at most 16.5 N): the spec's
+//! model admits controls faster than the 17.39 s (17.405 s by collocation) it was calibrated to.
+//!
 //! Why not a free-final-time NLP: the bisection only needs the box-constrained least squares the
 //! rest of pwc already uses, each feasible solve is a certificate that T_hi is achievable, and
 //! the target is met to the least-squares tolerance, not to an NLP's constraint tolerance.
