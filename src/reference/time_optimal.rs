@@ -108,7 +108,8 @@ pub struct TimeOptimal {
     pub signal: Signal,
     /// The minimum time T* (s): the smallest horizon found feasible (T_hi).
     pub t_min_s: f64,
-    /// The largest horizon found infeasible (s), 0 if none: T* lies in (lower_bound_s, t_min_s].
+    /// The largest horizon found infeasible (s), 0 if none: T* lies in (lower_bound_s, t_min_s]
+    /// for the local optimum the method follows (infeasibility is a local verdict of the LSQ).
     pub lower_bound_s: f64,
     /// x(T*) under `signal` (state units).
     pub final_state: Vec<f64>,
