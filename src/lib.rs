@@ -31,6 +31,7 @@ pub mod ocean;
 pub mod optimize;
 pub mod planner;
 pub mod qp;
+pub mod reference;
 pub mod report;
 pub mod signal;
 pub mod system;

@@ -7,6 +7,7 @@
 //! - [`float`]: the profiling float of Section IV.B (not control-affine).
 
 pub mod float;
+pub mod odin;
 
 use crate::error::{Error, Result};
 use crate::system::{Quantity, Scalar, System};
