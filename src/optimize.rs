@@ -47,6 +47,9 @@ pub struct PwcProblem {
     pub weights: Vec<f64>,
     /// The norm of the bounds.
     pub norm: Norm,
+    /// The final state to aim at in place of the reference's x*(T) (e.g. the float's goal);
+    /// None: x*(T), as in the paper. The bounds always compare with the reference trajectory.
+    pub target: Option<Vec<f64>>,
 }
 
 impl PwcProblem {
@@ -69,6 +72,7 @@ impl PwcProblem {
             upper,
             min_dwell_s: 0.0,
             norm: Norm::Two,
+            target: None,
         }
     }
 
@@ -143,6 +147,14 @@ impl PwcProblem {
             ));
         }
         self.norm.check(n)?;
+        if let Some(t) = &self.target {
+            if t.len() != n || t.iter().any(|v| !v.is_finite()) {
+                return Err(Error::input(
+                    "objective.target",
+                    format!("needs {n} finite numbers (one per state), got {}", t.len()),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -171,6 +183,9 @@ pub struct SolveSettings {
     pub bound_grid: usize,
     /// Run the starts in parallel.
     pub parallel: bool,
+    /// Only the starts with these labels (empty: all), e.g. `["sampled-reference"]` for the
+    /// paper's naive-guess experiment.
+    pub only_starts: Vec<String>,
 }
 
 impl Default for SolveSettings {
@@ -186,6 +201,7 @@ impl Default for SolveSettings {
             guess_samples: 40,
             bound_grid: 400,
             parallel: true,
+            only_starts: vec![],
         }
     }
 }
@@ -467,8 +483,17 @@ pub fn solve<S: System + ?Sized>(
         problem.horizon_s,
         method,
     )?;
-    let x_ref_t = DVector::from_column_slice(xr.final_state());
-    let list = starts(sys, problem, settings, &xr);
+    let x_ref_t = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
+    let mut list = starts(sys, problem, settings, &xr);
+    if !settings.only_starts.is_empty() {
+        list.retain(|(label, _)| settings.only_starts.contains(label));
+        if list.is_empty() {
+            return Err(Error::input(
+                "solver.starts",
+                format!("no start is named {:?}", settings.only_starts),
+            ));
+        }
+    }
     let total = list.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     // One phase of one start: optimise from `from` for `iters` iterations.

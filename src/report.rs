@@ -53,6 +53,9 @@ pub struct Report {
     pub best_start: String,
     pub min_dwell_s: f64,
     pub weights: Vec<f64>,
+    /// The final state aimed at when it is not the reference's (objective.target).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_state: Option<Vec<f64>>,
     #[serde(flatten)]
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
@@ -103,6 +106,7 @@ pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Sol
         best_start: sol.best_start.clone(),
         min_dwell_s: problem.min_dwell_s,
         weights: problem.weights.clone(),
+        target_state: problem.target.clone(),
         extra: serde_json::Map::new(),
     }
 }

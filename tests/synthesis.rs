@@ -337,3 +337,39 @@ fn bad_problems_get_clear_errors() {
         "control.lower",
     );
 }
+
+#[test]
+fn an_explicit_target_replaces_the_reference_final_state() {
+    // Double integrator from rest: reach (1, 0) in 3 s with one switching (bang-bang in the box).
+    let sys = Linear::double_integrator();
+    let reference = Pwc::new(vec![], vec![vec![0.0]], 3.0)
+        .unwrap()
+        .to_signal(&["u1".into()]);
+    let mut problem = PwcProblem::new(&sys, vec![0.0, 0.0], 3.0, reference, 1);
+    problem.target = Some(vec![1.0, 0.0]);
+    let sol = solve(
+        &sys,
+        &problem,
+        &SolveSettings {
+            method: Method::Rk4 { step_s: 0.01 },
+            ..Default::default()
+        },
+        &quiet,
+    )
+    .unwrap();
+    assert!(
+        (sol.final_state[0] - 1.0).abs() < 1e-8 && sol.final_state[1].abs() < 1e-8,
+        "{:?}",
+        sol.final_state
+    );
+    // final_error still compares with the reference's final state (the origin here).
+    assert!((sol.final_error_norm - 1.0).abs() < 1e-8);
+    let bad = PwcProblem {
+        target: Some(vec![1.0]),
+        ..problem
+    };
+    assert!(solve(&sys, &bad, &SolveSettings::default(), &quiet)
+        .unwrap_err()
+        .to_string()
+        .contains("objective.target"));
+}
