@@ -3,8 +3,8 @@
 //!
 //! Integration runs segment by segment between the knots of the control (PWC switching times and
 //! reference breakpoints), so no step ever crosses a discontinuity of u. Two methods:
-//! fixed-step classical RK4 (each segment split into equal steps no longer than `step_s`; the
-//! default, and the one the NLP uses because the discrete map is then smooth in the switching times),
+//! fixed-step classical RK4 (steps on the global grid k * step_s, cut at the knots; the default,
+//! and the one the NLP uses because the discrete map is then continuous in the switching times),
 //! and adaptive Dormand-Prince 5(4) with step-size control (written here: the crates with DOPRI
 //! either pull a second nalgebra or cannot restart cleanly at every control knot with our augmented
 //! sensitivity state; the method is 40 lines).
@@ -264,19 +264,26 @@ where
     rhs(a, &y, &mut f)?;
     match method {
         Method::Rk4 { step_s } => {
-            let len = b - a;
-            let steps = ((len / step_s) - 1e-9).ceil().max(1.0) as usize;
-            let h = len / steps as f64;
-            for s in 0..steps {
-                let t = a + s as f64 * h;
-                y = rk4_step(rhs, t, &y, &f, h)?;
-                let t1 = if s + 1 == steps {
-                    b
-                } else {
-                    a + (s + 1) as f64 * h
-                };
+            // Steps on the global grid k * step_s, cut at the segment's ends: as a knot moves,
+            // the two steps beside it change length continuously (a step shrinking to zero
+            // vanishes), so the discrete map is continuous in the switching times; equal steps
+            // per segment would jump whenever their count changed.
+            let tol = 1e-9 * step_s;
+            let mut t = a;
+            let mut k = (a / step_s).floor() + 1.0;
+            while t < b {
+                let mut t1 = (k * step_s).min(b);
+                k += 1.0;
+                if t1 <= t + tol && t1 < b {
+                    continue;
+                }
+                if b - t1 <= tol {
+                    t1 = b;
+                }
+                y = rk4_step(rhs, t, &y, &f, t1 - t)?;
                 rhs(t1, &y, &mut f)?;
                 record(t1, &y, &f)?;
+                t = t1;
             }
         }
         Method::Dopri {
