@@ -269,6 +269,8 @@ pub struct Solution {
     /// Iterations of the best start.
     pub iterations: usize,
     pub solve_seconds: f64,
+    /// Wall-clock seconds per phase: reference, guesses, nlp, bounds.
+    pub phase_seconds: Vec<(String, f64)>,
     pub reference_trajectory: Trajectory,
     pub trajectory: Trajectory,
 }
@@ -484,7 +486,12 @@ pub fn solve<S: System + ?Sized>(
         method,
     )?;
     let x_ref_t = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
+    let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
     let mut list = starts(sys, problem, settings, &xr);
+    phases.push((
+        "guesses".into(),
+        clock.elapsed().as_secs_f64() - phases[0].1,
+    ));
     if !settings.only_starts.is_empty() {
         list.retain(|(label, _)| settings.only_starts.contains(label));
         if list.is_empty() {
@@ -597,6 +604,11 @@ pub fn solve<S: System + ?Sized>(
     let names = problem.reference.names.clone();
     let up = pwc.to_signal(&names);
     let xp = simulate(sys, &problem.x0, &up, problem.horizon_s, method)?;
+    let t_nlp = clock.elapsed().as_secs_f64();
+    phases.push((
+        "nlp".into(),
+        t_nlp - phases.iter().map(|p| p.1).sum::<f64>(),
+    ));
     let th1 = theorem1(
         sys,
         &problem.norm,
@@ -638,6 +650,10 @@ pub fn solve<S: System + ?Sized>(
         iterations: best.iterations,
         starts: outcomes.clone(),
         solve_seconds: clock.elapsed().as_secs_f64(),
+        phase_seconds: {
+            phases.push(("bounds".into(), clock.elapsed().as_secs_f64() - t_nlp));
+            phases
+        },
         reference_trajectory: xr,
         trajectory: xp,
         pwc,

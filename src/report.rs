@@ -45,6 +45,8 @@ pub struct Report {
     pub reference_switchings: Vec<f64>,
     pub reference_switching_count: usize,
     pub solve_seconds: f64,
+    /// Seconds per phase of the solve: reference, guesses, nlp, bounds.
+    pub phase_seconds: serde_json::Map<String, serde_json::Value>,
     /// Levenberg-Marquardt iterations of the best start.
     pub iterations: usize,
     /// Every start: label, error before and after, iterations, seconds.
@@ -101,6 +103,11 @@ pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Sol
         reference_switching_count: sw.len(),
         reference_switchings: sw,
         solve_seconds: sol.solve_seconds,
+        phase_seconds: sol
+            .phase_seconds
+            .iter()
+            .map(|(k, v)| (k.clone(), serde_json::json!(v)))
+            .collect(),
         iterations: sol.iterations,
         starts: sol.starts.clone(),
         best_start: sol.best_start.clone(),
