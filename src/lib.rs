@@ -22,6 +22,7 @@
 
 pub mod bound;
 pub mod error;
+pub mod experiments;
 pub mod guess;
 pub mod integrate;
 pub mod lognorm;

@@ -1,0 +1,393 @@
+//! The paper's two applications end to end (Section IV), as library functions that the
+//! `pwc demo` commands, the benchmarks and the tests share.
+//!
+//! - [`odin`]: ODIN (Section IV.A): the time-optimal reference, PWC controls with a few
+//!   switchings at the reference's minimum time, a sweep over sigma, and the paper's claim that
+//!   "opposite" initial guesses (zero thrust, full thrust) end within about 9.3% of each other.
+//! - [`float`]: the profiling float (Section IV.B): the planner's reference, a PWC depth
+//!   schedule, a sweep over sigma (aimed at the reference's final state as in the paper, and at the
+//!   goal itself to find the fewest switchings that reach 400, 200 and 100 m), and the paper's
+//!   initial-guess experiment (the evenly sampled reference against the eq. (19) guess).
+
+use crate::error::Result;
+use crate::integrate::Method;
+use crate::models::float::Float;
+use crate::models::odin::Odin;
+use crate::ocean::OceanModel;
+use crate::optimize::{solve, sweep, Progress, PwcProblem, Solution, SolveSettings};
+use crate::planner::{FloatReference, FloatScenario};
+use crate::reference::time_optimal::{odin_paper_reference, TimeOptimal, ODIN_PAPER_TIME_S};
+use crate::report::{build_report, Report};
+use serde_json::{json, Map, Value};
+
+/// One row of a sweep over the number of switchings.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct SweepRow {
+    pub switchings: usize,
+    /// Euclidean final-state error against the aim (reference final state or goal).
+    pub final_error_norm: f64,
+    /// For the float: distance (m) from the final position to the goal.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub miss_m: Option<f64>,
+    pub bound_theorem1: f64,
+    pub bound_eq16: f64,
+    pub solve_seconds: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+fn sweep_rows<S: crate::system::System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    sigmas: &[usize],
+    settings: &SolveSettings,
+    miss: &dyn Fn(&Solution) -> Option<f64>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Vec<(SweepRow, Option<Solution>)> {
+    sweep(sys, problem, sigmas, settings, progress)
+        .into_iter()
+        .map(|(s, r)| match r {
+            Ok(sol) => (
+                SweepRow {
+                    switchings: s,
+                    final_error_norm: sol.final_error_norm,
+                    miss_m: miss(&sol),
+                    bound_theorem1: sol.bound_theorem1,
+                    bound_eq16: sol.bound_eq16,
+                    solve_seconds: sol.solve_seconds,
+                    error: None,
+                },
+                Some(sol),
+            ),
+            Err(e) => (
+                SweepRow {
+                    switchings: s,
+                    final_error_norm: f64::NAN,
+                    miss_m: None,
+                    bound_theorem1: f64::NAN,
+                    bound_eq16: f64::NAN,
+                    solve_seconds: 0.0,
+                    error: Some(e.to_string()),
+                },
+                None,
+            ),
+        })
+        .collect()
+}
+
+/// What the paper's "opposite initial guesses" claim gives here.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct OppositeGuesses {
+    pub switchings: usize,
+    /// Final error norm of the optimised control from zero thrust, and from full thrust.
+    pub zero_final_error_norm: f64,
+    pub full_final_error_norm: f64,
+    /// |zero - full| / min(zero, full), in percent (the paper: 9.3%).
+    pub relative_difference_percent: f64,
+}
+
+/// Everything `pwc demo odin` computes.
+pub struct OdinExperiment {
+    pub odin: Odin,
+    pub reference: TimeOptimal,
+    /// (problem, solution, report) for each requested sigma, the first one the headline.
+    pub solves: Vec<(PwcProblem, Solution, Report)>,
+    pub sweep: Vec<SweepRow>,
+    pub opposite: Option<OppositeGuesses>,
+}
+
+/// Solver settings for ODIN: RK4 with 0.2 s steps (the final state agrees with 0.01 s steps to
+/// about 1e-5 m).
+pub fn odin_settings() -> SolveSettings {
+    SolveSettings {
+        method: Method::Rk4 { step_s: 0.2 },
+        ..Default::default()
+    }
+}
+
+/// The ODIN keys of the report: generalized forces u = B T per piece, the reference's minimum
+/// time, and the final error in the paper's units.
+pub fn odin_extras(odin: &Odin, reference: &TimeOptimal, sol: &Solution) -> Map<String, Value> {
+    let e = &sol.final_error;
+    let cm = |i: usize| e[i] * 100.0;
+    let deg = |i: usize| e[i].to_degrees();
+    let norm3 = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+    let mut m = Map::new();
+    m.insert(
+        "generalized_forces".into(),
+        json!(sol
+            .pwc
+            .values
+            .iter()
+            .map(|t| odin.generalized_forces(t).to_vec())
+            .collect::<Vec<_>>()),
+    );
+    m.insert(
+        "generalized_force_names".into(),
+        json!(["X [N]", "Y [N]", "Z [N]", "K [N m]", "M [N m]", "N [N m]"]),
+    );
+    m.insert("reference_time_optimal_s".into(), json!(reference.t_min_s));
+    m.insert("paper_time_optimal_s".into(), json!(ODIN_PAPER_TIME_S));
+    m.insert("reference_target_miss".into(), json!(reference.miss));
+    m.insert(
+        "final_error_paper_units".into(),
+        json!({
+            "position_cm": [cm(0), cm(1), cm(2)],
+            "attitude_deg": [deg(3), deg(4), deg(5)],
+            "velocity_cm_s": [cm(6), cm(7), cm(8)],
+            "rate_deg_s": [deg(9), deg(10), deg(11)],
+            "position_norm_cm": norm3([cm(0), cm(1), cm(2)]),
+            "attitude_norm_deg": norm3([deg(3), deg(4), deg(5)]),
+            "velocity_norm_cm_s": norm3([cm(6), cm(7), cm(8)]),
+            "rate_norm_deg_s": norm3([deg(9), deg(10), deg(11)]),
+        }),
+    );
+    m
+}
+
+/// Runs the ODIN experiment: the reference, one solve per `sigmas`, the sweep over
+/// `sweep_sigmas` (empty: none) and, if `opposite`, the opposite-guesses check at sigmas[0].
+pub fn odin(
+    odin: Odin,
+    sigmas: &[usize],
+    sweep_sigmas: &[usize],
+    opposite: bool,
+    settings: &SolveSettings,
+    log: &(dyn Fn(&str) + Sync),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<OdinExperiment> {
+    let reference = odin_paper_reference(&odin, None, &|s| log(s))?;
+    log(&format!(
+        "time-optimal reference: T* = {:.3} s (paper {ODIN_PAPER_TIME_S} s), {:.2} s",
+        reference.t_min_s, reference.seconds
+    ));
+    let base = PwcProblem::new(
+        &odin,
+        vec![0.0; 12],
+        reference.t_min_s,
+        reference.signal.clone(),
+        sigmas.first().copied().unwrap_or(2),
+    );
+    let mut solves = vec![];
+    for &s in sigmas {
+        let problem = PwcProblem {
+            sigma: s,
+            ..base.clone()
+        };
+        let sol = solve(&odin, &problem, settings, progress)?;
+        log(&format!(
+            "sigma = {s}: final error {:.4} in {:.2} s (best start {})",
+            sol.final_error_norm, sol.solve_seconds, sol.best_start
+        ));
+        let mut report = build_report(&odin, &problem, &sol);
+        report.extra = odin_extras(&odin, &reference, &sol);
+        solves.push((problem, sol, report));
+    }
+    let sweep = if sweep_sigmas.is_empty() {
+        vec![]
+    } else {
+        sweep_rows(&odin, &base, sweep_sigmas, settings, &|_| None, progress)
+            .into_iter()
+            .map(|(r, _)| r)
+            .collect()
+    };
+    let opposite = if opposite && !sigmas.is_empty() {
+        let problem = PwcProblem {
+            sigma: sigmas[0],
+            ..base.clone()
+        };
+        let one = |label: &str| -> Result<f64> {
+            let st = SolveSettings {
+                only_starts: vec![label.to_string()],
+                keep: 1,
+                ..settings.clone()
+            };
+            Ok(solve(&odin, &problem, &st, &|_| {})?.final_error_norm)
+        };
+        let (z, f) = (one("zero")?, one("full")?);
+        Some(OppositeGuesses {
+            switchings: sigmas[0],
+            zero_final_error_norm: z,
+            full_final_error_norm: f,
+            relative_difference_percent: 100.0 * (z - f).abs() / z.min(f),
+        })
+    } else {
+        None
+    };
+    Ok(OdinExperiment {
+        odin,
+        reference,
+        solves,
+        sweep,
+        opposite,
+    })
+}
+
+/// The float keys of the report (positions in lon/lat degrees, distances in grid metres).
+pub fn float_extras(
+    float: &Float<OceanModel>,
+    sc: &FloatScenario,
+    reference: &FloatReference,
+    sol: &Solution,
+) -> Result<Map<String, Value>> {
+    let mut m = Map::new();
+    m.insert("start_lonlat".into(), json!(sc.start_lonlat));
+    m.insert("goal_lonlat".into(), json!(sc.goal_lonlat));
+    m.insert(
+        "final_lonlat".into(),
+        json!(float.lonlat_of_state(&sol.final_state)?),
+    );
+    m.insert(
+        "miss_m".into(),
+        json!(float.miss_m(&sol.final_state, sc.goal_lonlat)?),
+    );
+    m.insert("reference_miss_m".into(), json!(reference.miss_m));
+    m.insert(
+        "reference_final_lonlat".into(),
+        json!(reference.final_lonlat),
+    );
+    m.insert("tolerance_m".into(), json!(sc.tolerance_m));
+    m.insert(
+        "depths_m".into(),
+        json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
+    );
+    m.insert(
+        "distance_kind".into(),
+        json!(crate::ocean::CurrentField::distance_kind(&float.currents)),
+    );
+    m.insert(
+        "currents".into(),
+        json!(crate::ocean::CurrentField::describe(&float.currents)),
+    );
+    Ok(m)
+}
+
+/// The paper's initial-guess experiment: the evenly sampled reference against eq. (19).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct GuessExperiment {
+    pub switchings: usize,
+    /// Miss (m) to the goal after optimising from each guess alone.
+    pub sampled_reference_miss_m: f64,
+    pub eq19_miss_m: f64,
+    /// ... and the final-state error (m) against the reference's final state.
+    pub sampled_reference_error_m: f64,
+    pub eq19_error_m: f64,
+}
+
+/// Everything `pwc demo float` computes.
+pub struct FloatExperiment {
+    pub float: Float<OceanModel>,
+    pub scenario: FloatScenario,
+    pub reference: FloatReference,
+    pub problem: PwcProblem,
+    pub solution: Solution,
+    pub report: Report,
+    /// Aimed at the reference's final state (the paper) and at the goal.
+    pub sweep_reference: Vec<SweepRow>,
+    pub sweep_goal: Vec<SweepRow>,
+    /// Fewest switchings whose schedule (aimed at the goal) ends within 400, 200, 100 m.
+    pub fewest: Vec<(f64, Option<usize>)>,
+    pub guesses: Option<GuessExperiment>,
+}
+
+/// Runs the float experiment on a scenario: planner reference, a solve with `sigma`, sweeps over
+/// `sweep_sigmas` and the initial-guess experiment with `guess_sigma` switchings.
+#[allow(clippy::too_many_arguments)]
+pub fn float(
+    scenario: FloatScenario,
+    currents: OceanModel,
+    sigma: usize,
+    sweep_sigmas: &[usize],
+    guess_sigma: Option<usize>,
+    settings: &SolveSettings,
+    log: &(dyn Fn(&str) + Sync),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<FloatExperiment> {
+    let (float, reference) = crate::planner::build(&scenario, currents, &|s| log(s))?;
+    log(&format!(
+        "planner reference: {} switchings, miss {:.0} m",
+        reference.switchings, reference.miss_m
+    ));
+    let x0 = float.state_of_lonlat(scenario.start_lonlat)?;
+    let goal = float.state_of_lonlat(scenario.goal_lonlat)?;
+    let problem = PwcProblem::new(
+        &float,
+        x0,
+        scenario.horizon_s,
+        reference.depths.clone(),
+        sigma,
+    );
+    let solution = solve(&float, &problem, settings, progress)?;
+    let mut report = build_report(&float, &problem, &solution);
+    report.extra = float_extras(&float, &scenario, &reference, &solution)?;
+    let miss = |s: &Solution| float.miss_m(&s.final_state, scenario.goal_lonlat).ok();
+    let (sweep_reference, sweep_goal) = if sweep_sigmas.is_empty() {
+        (vec![], vec![])
+    } else {
+        let r = sweep_rows(&float, &problem, sweep_sigmas, settings, &miss, progress)
+            .into_iter()
+            .map(|(r, _)| r)
+            .collect();
+        let aimed = PwcProblem {
+            target: Some(goal.clone()),
+            ..problem.clone()
+        };
+        let g = sweep_rows(&float, &aimed, sweep_sigmas, settings, &miss, progress)
+            .into_iter()
+            .map(|(r, _)| r)
+            .collect();
+        (r, g)
+    };
+    let fewest = [400.0, 200.0, 100.0]
+        .iter()
+        .map(|&d| {
+            (
+                d,
+                sweep_goal
+                    .iter()
+                    .filter(|r: &&SweepRow| r.miss_m.is_some_and(|m| m <= d))
+                    .map(|r| r.switchings)
+                    .min(),
+            )
+        })
+        .collect();
+    let guesses = match guess_sigma {
+        Some(gs) => {
+            let p = PwcProblem {
+                sigma: gs,
+                ..problem.clone()
+            };
+            let one = |label: &str| -> Result<(f64, f64)> {
+                let st = SolveSettings {
+                    only_starts: vec![label.to_string()],
+                    keep: 1,
+                    ..settings.clone()
+                };
+                let s = solve(&float, &p, &st, &|_| {})?;
+                Ok((miss(&s).unwrap_or(f64::NAN), s.final_error_norm))
+            };
+            let (nm, ne) = one("sampled-reference")?;
+            let (em, ee) = one("eq19-even")?;
+            Some(GuessExperiment {
+                switchings: gs,
+                sampled_reference_miss_m: nm,
+                eq19_miss_m: em,
+                sampled_reference_error_m: ne,
+                eq19_error_m: ee,
+            })
+        }
+        None => None,
+    };
+    Ok(FloatExperiment {
+        float,
+        scenario,
+        reference,
+        problem,
+        solution,
+        report,
+        sweep_reference,
+        sweep_goal,
+        fewest,
+        guesses,
+    })
+}
