@@ -12,7 +12,7 @@
 //! lambda follows the gain ratio (Nielsen's rule); D is Moré's running column scaling.
 
 use crate::error::{Error, Result};
-use crate::qp::{solve_qp, Qp, Row};
+use crate::qp::{box_qp, solve_qp, Qp, Row};
 use nalgebra::{DMatrix, DVector};
 
 /// A linear inequality sum_j c_j p_j <= rhs.
@@ -172,6 +172,15 @@ fn dense_step(
         let trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
         if b.feasible(&trial, 1e-12) {
             return Ok(dp);
+        }
+    }
+    // Box only (the time-ordering rows are rarely active): the exact active-set box QP.
+    let lo: Vec<f64> = (0..np).map(|c| b.lower[c] - p[c]).collect();
+    let hi: Vec<f64> = (0..np).map(|c| b.upper[c] - p[c]).collect();
+    if let Some(dp) = box_qp(&h, g, &lo, &hi) {
+        let trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
+        if b.feasible(&trial, 1e-12) {
+            return Ok(DVector::from_vec(dp));
         }
     }
     let scale = (0..np)
