@@ -367,6 +367,9 @@ fn optimise_start<S: System + ?Sized>(
         &LsqSettings {
             max_iter,
             hybrid: true,
+            // Stop when a step gains less than 1e-7 of the cost: the error norm has then
+            // converged to about 4 digits (1e-12 took 2x the time for the same ODIN result).
+            ftol: 1e-7,
             ..Default::default()
         },
     )?;
