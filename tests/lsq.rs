@@ -1,6 +1,8 @@
 //! The constrained Levenberg-Marquardt solver on problems with known minima.
 use nalgebra::{DMatrix, DVector};
-use pwc::lsq::{solve_lsq, Bounds, LinearConstraint, LsqSettings};
+use pwc::lsq::{
+    box_step, box_step_by, box_step_qp, solve_lsq, Bounds, BoxMethod, LinearConstraint, LsqSettings,
+};
 
 fn rosenbrock(p: &[f64]) -> pwc::Result<(DVector<f64>, DMatrix<f64>)> {
     let r = DVector::from_vec(vec![10.0 * (p[1] - p[0] * p[0]), 1.0 - p[0]]);
@@ -87,4 +89,279 @@ fn more_parameters_than_residuals_reaches_zero() {
     };
     let out = solve_lsq(f, &vec![0.0; 50], &b, &LsqSettings::default()).unwrap();
     assert!(out.residual.norm() < 1e-10);
+}
+
+/// SplitMix64: reproducible random problems without a dependency.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    }
+    /// Uniform in [a, b).
+    fn uniform(&mut self, a: f64, b: f64) -> f64 {
+        a + (b - a) * self.next()
+    }
+}
+
+struct BoxProblem {
+    j: DMatrix<f64>,
+    r: DVector<f64>,
+    d2: Vec<f64>,
+    lambda: f64,
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+}
+
+/// A step subproblem as the LM sees it: p at its bounds for most parameters (lo = 0 or hi = 0),
+/// a residual that pushes many of them against those bounds, a few tight boxes.
+fn random_box_problem(rng: &mut Rng, n: usize, p: usize) -> BoxProblem {
+    let j = DMatrix::from_fn(n, p, |_, _| rng.uniform(-1.0, 1.0));
+    let r = DVector::from_fn(n, |_, _| {
+        rng.uniform(-1.0, 1.0) * 10f64.powf(rng.uniform(-3.0, 1.0))
+    });
+    let d2: Vec<f64> = (0..p)
+        .map(|c| j.column(c).norm_squared() * rng.uniform(1.0, 3.0))
+        .collect();
+    let lambda = 10f64.powf(rng.uniform(-8.0, 0.0)) * d2.iter().cloned().fold(0.0, f64::max);
+    let (mut lo, mut hi) = (vec![0.0; p], vec![0.0; p]);
+    for c in 0..p {
+        let w = rng.uniform(0.0, 2.0) * r.norm() / p as f64 * 5.0;
+        match (rng.next() * 4.0) as usize {
+            0 => hi[c] = w,  // at the lower bound
+            1 => lo[c] = -w, // at the upper bound
+            2 => {
+                let s = rng.next();
+                (lo[c], hi[c]) = (-s * w, (1.0 - s) * w); // inside
+            }
+            _ => {
+                (lo[c], hi[c]) = (-w * 1e-3, w * 1e-3); // tight box
+            }
+        }
+    }
+    BoxProblem {
+        j,
+        r,
+        d2,
+        lambda,
+        lo,
+        hi,
+    }
+}
+
+/// max_c of the KKT violation of the step, relative to the size of the gradient's terms: stationarity in the free
+/// parameters, the sign of the gradient at the bounds, feasibility.
+fn kkt_violation(b: &BoxProblem, dp: &DVector<f64>) -> f64 {
+    let e = &b.j * dp + &b.r;
+    let g = b.j.transpose() * e;
+    // The size of the terms of the gradient J'(J dp + r) + lambda D^2 dp: its rounding floor.
+    let (ja, dpa) = (b.j.abs(), dp.abs());
+    let ea = &ja * &dpa + b.r.abs();
+    let terms = ja.transpose() * ea;
+    let scale = (0..dp.len())
+        .map(|c| terms[c] + b.lambda * b.d2[c] * dpa[c])
+        .fold(0.0, f64::max)
+        .max(1e-300);
+    let mut worst: f64 = 0.0;
+    for c in 0..dp.len() {
+        let gc = g[c] + b.lambda * b.d2[c] * dp[c];
+        let v = if dp[c] < b.lo[c] || dp[c] > b.hi[c] {
+            f64::INFINITY
+        } else if b.lo[c] == b.hi[c] {
+            0.0
+        } else if dp[c] == b.lo[c] {
+            (-gc).max(0.0) // at the lower bound the gradient must point up
+        } else if dp[c] == b.hi[c] {
+            gc.max(0.0)
+        } else {
+            gc.abs()
+        };
+        worst = worst.max(v / scale);
+    }
+    worst
+}
+
+/// The QP solution with its active set made exact: parameters within 1e-6 |dp|_inf of a bound
+/// (and a quarter of their box) are put on it, the others solve the primal p x p system
+/// (J_F'J_F + lambda D_F^2) dp_F = -J_F'(J_B dp_B + r); where Clarabel stopped early with a wrong
+/// active set, free parameters that leave their box are put on the bound and fixed ones with a
+/// wrong-signed gradient freed, until the active set is consistent (or `None`).
+fn polish(b: &BoxProblem, qp: &DVector<f64>) -> Option<DVector<f64>> {
+    let p = qp.len();
+    let mut dp = qp.clone();
+    let mut free = vec![false; p];
+    for c in 0..p {
+        let tol = (1e-6 * qp.amax()).min(0.25 * (b.hi[c] - b.lo[c]));
+        if dp[c] <= b.lo[c] + tol {
+            dp[c] = b.lo[c];
+        } else if dp[c] >= b.hi[c] - tol {
+            dp[c] = b.hi[c];
+        } else {
+            free[c] = true;
+        }
+    }
+    for _ in 0..100 {
+        let fi: Vec<usize> = (0..p).filter(|&c| free[c]).collect();
+        let mut rb = b.r.clone();
+        for c in (0..p).filter(|&c| !free[c]) {
+            rb += b.j.column(c) * dp[c];
+        }
+        let jf = b.j.select_columns(&fi);
+        let mut h = jf.transpose() * &jf;
+        for (k, &c) in fi.iter().enumerate() {
+            h[(k, k)] += b.lambda * b.d2[c];
+        }
+        let x = h.cholesky().unwrap().solve(&(-(jf.transpose() * rb)));
+        let mut changed = false;
+        for (k, &c) in fi.iter().enumerate() {
+            dp[c] = x[k];
+            if x[k] < b.lo[c] || x[k] > b.hi[c] {
+                dp[c] = x[k].clamp(b.lo[c], b.hi[c]);
+                free[c] = false;
+                changed = true;
+            }
+        }
+        if changed {
+            continue;
+        }
+        if kkt_violation(b, &dp) > 1e-12 {
+            let g = b.j.transpose() * (&b.j * &dp + &b.r);
+            for c in 0..p {
+                let gc = g[c] + b.lambda * b.d2[c] * dp[c];
+                if !free[c]
+                    && b.lo[c] < b.hi[c]
+                    && (dp[c] == b.lo[c] && gc < 0.0 || dp[c] == b.hi[c] && gc > 0.0)
+                {
+                    free[c] = true;
+                    changed = true;
+                }
+            }
+        }
+        if !changed {
+            return Some(dp);
+        }
+    }
+    None
+}
+
+#[test]
+fn box_step_matches_the_qp_and_satisfies_kkt() {
+    let mut rng = Rng(20261213);
+    let mut active_total = 0;
+    let mut total = 0;
+    let (mut worst, mut worst_raw): (f64, f64) = (0.0, 0.0);
+    let (mut dual_done, mut dual_failed) = (0, 0);
+    for &(n, p) in &[(3, 5), (3, 50), (3, 640), (12, 5), (12, 50), (12, 640)] {
+        for trial in 0..8 {
+            let b = random_box_problem(&mut rng, n, p);
+            let dp = box_step(&b.j, &b.r, &b.d2, b.lambda, &b.lo, &b.hi)
+                .unwrap_or_else(|| panic!("n = {n}, p = {p}, trial {trial}: no box step"));
+            // Each method alone: the primal active-set method always finishes, the dual Newton
+            // method (n <= p only) mostly; where they do, they agree with the combination.
+            let primal = box_step_by(BoxMethod::Primal, &b.j, &b.r, &b.d2, b.lambda, &b.lo, &b.hi)
+                .unwrap_or_else(|| panic!("n = {n}, p = {p}, trial {trial}: no primal step"));
+            let mut others = vec![("primal", primal)];
+            match box_step_by(BoxMethod::Dual, &b.j, &b.r, &b.d2, b.lambda, &b.lo, &b.hi) {
+                Some(d) => {
+                    dual_done += 1;
+                    others.push(("dual", d));
+                }
+                None => dual_failed += 1,
+            }
+            for (name, other) in &others {
+                let diff = (&dp - other).amax() / dp.amax().max(1e-300);
+                assert!(
+                    diff <= 1e-9,
+                    "n = {n}, p = {p}, trial {trial}: {name} differs by {diff:.2e}"
+                );
+                let kkt = kkt_violation(&b, other);
+                assert!(
+                    kkt <= 1e-12,
+                    "n = {n}, p = {p}, trial {trial}: {name} KKT violation {kkt:.2e}"
+                );
+            }
+            let kkt = kkt_violation(&b, &dp);
+            assert!(
+                kkt <= 1e-12,
+                "n = {n}, p = {p}, trial {trial}: KKT violation {kkt:.2e}"
+            );
+            let qp = box_step_qp(&b.j, &b.r, &b.d2, b.lambda, &b.lo, &b.hi).unwrap();
+            // Clarabel stops at ~1e-8: compare to it loosely, and tightly to its polished
+            // solution (its active set, the free parameters from the primal p x p system).
+            worst_raw = worst_raw.max((&dp - &qp).amax() / dp.amax().max(1e-300));
+            let pol = polish(&b, &qp).expect("the polished QP step");
+            let diff = (&dp - &pol).amax() / dp.amax().max(1e-300);
+            worst = worst.max(diff);
+            assert!(
+                diff <= 1e-9,
+                "n = {n}, p = {p}, trial {trial}: box step differs from the polished QP by {diff:.2e} (KKT {kkt:.2e}, polished QP KKT {:.2e})",
+                kkt_violation(&b, &pol)
+            );
+            let active = (0..p)
+                .filter(|&c| dp[c] == b.lo[c] || dp[c] == b.hi[c])
+                .count();
+            active_total += active;
+            total += p;
+            // Objective not above the QP's (it is the exact minimiser).
+            let obj = |x: &DVector<f64>| {
+                0.5 * (&b.j * x + &b.r).norm_squared()
+                    + 0.5 * b.lambda * (0..p).map(|c| b.d2[c] * x[c] * x[c]).sum::<f64>()
+            };
+            let (fb, fq) = (obj(&dp), obj(&qp));
+            assert!(
+                fb <= fq + 1e-12 * fq.abs(),
+                "objective {fb} above the QP's {fq}"
+            );
+        }
+    }
+    eprintln!(
+        "box step vs polished QP: worst relative difference {worst:.2e} (vs the raw QP {worst_raw:.2e}); dual Newton alone finished {dual_done}, not {dual_failed}"
+    );
+    assert!(
+        dual_done >= 10,
+        "the dual Newton method finished only {dual_done} times"
+    );
+    // Many bounds active, as in the LM steps of the time-optimal reference.
+    assert!(
+        active_total * 3 >= total,
+        "only {active_total} of {total} at bounds"
+    );
+}
+
+#[test]
+fn box_step_edge_cases() {
+    // Everything fixed (lo = hi = 0): dp = 0.
+    let j = DMatrix::from_fn(3, 4, |i, c| (i + 2 * c) as f64 - 2.5);
+    let r = DVector::from_vec(vec![1.0, -2.0, 0.5]);
+    let d2 = vec![1.0; 4];
+    let dp = box_step(&j, &r, &d2, 1e-3, &[0.0; 4], &[0.0; 4]).unwrap();
+    assert_eq!(dp.amax(), 0.0);
+    // No bound active: the push-through step -D^-2 J' (J D^-2 J' + lambda I)^-1 r.
+    let lambda = 0.1;
+    let k = &j * j.transpose() + DMatrix::identity(3, 3) * lambda;
+    let want = -(j.transpose() * k.cholesky().unwrap().solve(&r));
+    let dp = box_step(&j, &r, &d2, lambda, &[-1e3; 4], &[1e3; 4]).unwrap();
+    assert!(
+        (&dp - &want).amax() <= 1e-13 * want.amax(),
+        "{dp} vs {want}"
+    );
+    // Infinite bounds are allowed; lambda <= 0 is refused.
+    let dp = box_step(
+        &j,
+        &r,
+        &d2,
+        lambda,
+        &[f64::NEG_INFINITY; 4],
+        &[f64::INFINITY; 4],
+    )
+    .unwrap();
+    assert!((&dp - &want).amax() <= 1e-13 * want.amax());
+    assert!(box_step(&j, &r, &d2, 0.0, &[-1.0; 4], &[1.0; 4]).is_none());
+    // r = 0: dp = 0.
+    let dp = box_step(&j, &DVector::zeros(3), &d2, lambda, &[-1.0; 4], &[1.0; 4]).unwrap();
+    assert_eq!(dp.amax(), 0.0);
 }
