@@ -6,9 +6,14 @@
 //! structure better than a general NLP solver. Each step solves
 //!   min 0.5 ||J dp + r||^2 + 0.5 lambda ||D dp||^2   s.t. the constraints at p + dp,
 //! first without constraints through the n x n "push-through" form
-//! dp = -D^-2 J' (J D^-2 J' + lambda I)^-1 r (cheap when parameters outnumber residuals), and, if that
-//! step leaves the feasible set, as a QP (Clarabel) in a lifted form with e = J dp + r, scaled by
-//! ||r|| so that tiny residuals are still solved to full relative accuracy.
+//! dp = -D^-2 J' (J D^-2 J' + lambda I)^-1 r when parameters outnumber residuals (else the normal
+//! equations (J'J + lambda D^2) dp = -J'r), and, if that
+//! step leaves the feasible set: with a box only, exactly by [`box_step`] (a semismooth Newton
+//! method on the n-dimensional dual, then a primal active-set method; O(n^2 p) per iteration, a
+//! few iterations), with linear constraints too (or should [`box_step`] not finish) as a QP
+//! (Clarabel) in a lifted form with e = J dp + r, scaled by ||r|| so that tiny residuals are still
+//! solved to full relative accuracy. On the ODIN time-optimal reference (p = 640, n = 12) the box
+//! step takes ~0.2 ms where the QP took ~14 ms.
 //! lambda follows the gain ratio (Nielsen's rule); D is Moré's running column scaling.
 
 use crate::error::{Error, Result};
@@ -103,24 +108,37 @@ fn lm_step(
     b: &Bounds,
 ) -> Result<DVector<f64>> {
     let (nr, np) = (j.nrows(), j.ncols());
-    // Unconstrained: dp = -D^-2 J' (J D^-2 J' + lambda I)^-1 r.
-    let mut jd = j.clone();
-    for c in 0..np {
-        jd.column_mut(c).scale_mut(1.0 / d2[c]);
-    }
-    let mut k = &jd * j.transpose();
-    for i in 0..nr {
-        k[(i, i)] += lambda;
-    }
     let mut z0 = None;
-    if let Some(ch) = k.cholesky() {
-        let y = ch.solve(r);
-        let dp = -(jd.transpose() * &y);
+    let unconstrained = if nr <= np {
+        // Unconstrained: dp = -D^-2 J' (J D^-2 J' + lambda I)^-1 r.
+        let mut jd = j.clone();
+        for c in 0..np {
+            jd.column_mut(c).scale_mut(1.0 / d2[c]);
+        }
+        let mut k = &jd * j.transpose();
+        for i in 0..nr {
+            k[(i, i)] += lambda;
+        }
+        k.cholesky().map(|ch| {
+            let y = ch.solve(r);
+            let dp = -(jd.transpose() * &y);
+            z0 = Some(y);
+            dp
+        })
+    } else {
+        // More residuals than parameters: the same step by the normal equations
+        // (J'J + lambda D^2) dp = -J'r.
+        let mut h = j.transpose() * j;
+        for c in 0..np {
+            h[(c, c)] += lambda * d2[c];
+        }
+        h.cholesky().map(|ch| -ch.solve(&(j.transpose() * r)))
+    };
+    if let Some(dp) = unconstrained {
         let trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
         if b.feasible(&trial, 1e-12) {
             return Ok(dp);
         }
-        z0 = Some(y);
     }
     let lo: Vec<f64> = (0..np).map(|c| b.lower[c] - p[c]).collect();
     let hi: Vec<f64> = (0..np).map(|c| b.upper[c] - p[c]).collect();
@@ -566,7 +584,7 @@ fn box_step_warm(
     if method == BoxMethod::Dual {
         return None;
     }
-    dual.primal_active_set(dp_start, state, 10 * p + 100)
+    dual.primal_active_set(dp_start, state, 3 * p + 100)
         .map(DVector::from_vec)
 }
 

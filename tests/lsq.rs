@@ -365,3 +365,56 @@ fn box_step_edge_cases() {
     let dp = box_step(&j, &DVector::zeros(3), &d2, lambda, &[-1.0; 4], &[1.0; 4]).unwrap();
     assert_eq!(dp.amax(), 0.0);
 }
+
+#[test]
+fn box_step_time_against_the_qp() {
+    // Not a speed test (those live in benches/): prints the two times on the ODIN-sized step.
+    let mut rng = Rng(7);
+    let b = random_box_problem(&mut rng, 12, 640);
+    let t0 = std::time::Instant::now();
+    let dp = box_step(&b.j, &b.r, &b.d2, b.lambda, &b.lo, &b.hi).unwrap();
+    let t_box = t0.elapsed();
+    let t0 = std::time::Instant::now();
+    let qp = box_step_qp(&b.j, &b.r, &b.d2, b.lambda, &b.lo, &b.hi).unwrap();
+    let t_qp = t0.elapsed();
+    eprintln!("n = 12, p = 640: box step {t_box:?}, Clarabel QP {t_qp:?}");
+    assert!(kkt_violation(&b, &dp) <= 1e-12);
+    assert!(kkt_violation(&b, &polish(&b, &qp).unwrap()) <= 1e-9);
+}
+
+#[test]
+fn overdetermined_box_least_squares_is_solved() {
+    // r(p) = A p - y with 30 residuals and 4 parameters, two of them pushed against their bounds:
+    // the LM steps use the normal equations and the box step's p x p form. The minimum satisfies
+    // KKT for the box.
+    let mut rng = Rng(99);
+    let a = DMatrix::from_fn(30, 4, |_, _| rng.uniform(-1.0, 1.0));
+    let want = DVector::from_vec(vec![2.0, -2.0, 0.3, -0.1]);
+    let y = &a * &want + DVector::from_fn(30, |_, _| 1e-3 * rng.uniform(-1.0, 1.0));
+    let f = |p: &[f64]| Ok((&a * DVector::from_column_slice(p) - &y, a.clone()));
+    let b = Bounds {
+        lower: vec![-1.0; 4],
+        upper: vec![1.0; 4],
+        constraints: vec![],
+    };
+    let out = solve_lsq(f, &[0.0; 4], &b, &LsqSettings::default()).unwrap();
+    let g = a.transpose() * (&a * DVector::from_column_slice(&out.p) - &y);
+    let gs = (a.transpose() * &y).amax();
+    assert!(
+        (out.p[0] - 1.0).abs() < 1e-12 && g[0] <= 0.0,
+        "{:?} {g}",
+        out.p
+    );
+    assert!(
+        (out.p[1] + 1.0).abs() < 1e-12 && g[1] >= 0.0,
+        "{:?} {g}",
+        out.p
+    );
+    for c in 2..4 {
+        assert!(
+            out.p[c].abs() < 1.0 && g[c].abs() <= 1e-9 * gs,
+            "{:?} {g}",
+            out.p
+        );
+    }
+}

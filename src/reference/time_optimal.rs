@@ -29,7 +29,7 @@
 //!
 //! Measured on the paper's manoeuvre with the spec's model (N = 80, 4 RK4 steps per interval,
 //! first guess 15 s): T* = 17.16 s, 1.3% below the paper's 17.39 s, final-state error 2e-6 under
-//! an independent adaptive integration, about 5 s in release on 2 cores. The miss is not convex
+//! an independent adaptive integration, about 1.3 s in release on 2 cores. The miss is not convex
 //! and this is a local method: other grids and first guesses end in other local optima between
 //! 17.06 s and 17.66 s. The faster ones roll and pitch the vehicle by up to ~45 deg so that the
 //! vertical thrusters (4 tmax = 23.3 N) add to the horizontal ones (at most 16.5 N): the spec's
