@@ -216,8 +216,9 @@ pub fn box_step_qp(
 
 /// The exact solution of the box-constrained damped step
 ///   min_dp 0.5 ||J dp + r||^2 + 0.5 lambda sum_c d2_c dp_c^2   s.t.  lo <= dp <= hi
-/// (lambda > 0, d2 > 0, lo <= hi), or `None` if the method below did not converge (the caller
-/// then solves the QP). Meant for few residuals n and many parameters p: O(n^2 p) per iteration.
+/// (lambda > 0, d2 > 0, lo <= hi; infinite bounds allowed), or `None` if the methods below did
+/// not finish (the caller then solves the QP). Meant for few residuals n and many parameters p:
+/// O(n^2 p) per iteration (O(n p min(n, p)) when n > p).
 ///
 /// Method: the dual in the n multipliers z of e = J dp + r. With
 /// dp(z) = clamp(-D^-2 J' z, lo, hi), the dual function
@@ -227,7 +228,11 @@ pub fn box_step_qp(
 /// psi with the generalised Hessian lambda I + J_F D_F^-2 J_F' (F: the parameters strictly inside
 /// their bounds at z, i.e. the push-through system of the free variables), an Armijo line search
 /// for global convergence, and finite termination: when the full Newton step stays in the same
-/// piece (same free set, the others at the same bounds) it is the exact minimiser.
+/// piece (same free set, the others at the same bounds) it is the exact minimiser. Where this
+/// crawls (many pieces crossed per step, seen with small lambda and ~100 free parameters) or
+/// n > p, a primal active-set method finishes from its last iterate (see `primal_active_set`):
+/// finite, one change of the active set per iteration, capped at 3p + 100 iterations.
+/// The result satisfies the KKT conditions to ~1e-13 relative to the size of the gradient's terms.
 pub fn box_step(
     j: &DMatrix<f64>,
     r: &DVector<f64>,
