@@ -32,7 +32,10 @@ fn cached<S: System>(
     sigma: usize,
 ) -> (Signal, f64, Vec<f64>, Pwc) {
     let d = cache_dir();
-    let (rp, pp) = (d.join(format!("{name}-ref.csv")), d.join(format!("{name}-pwc.json")));
+    let (rp, pp) = (
+        d.join(format!("{name}-ref.csv")),
+        d.join(format!("{name}-pwc.json")),
+    );
     let meta = d.join(format!("{name}-meta.json"));
     if rp.exists() && pp.exists() && meta.exists() {
         let r = Signal::read_csv(&rp).unwrap();
@@ -70,8 +73,14 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         .map(|(a, b)| (a - b) * (a - b))
         .sum::<f64>()
         .sqrt();
-    let grid: usize = std::env::var("PWC_GRID").ok().and_then(|v| v.parse().ok()).unwrap_or(settings.bound_grid);
-    let samples: usize = std::env::var("PWC_SAMPLES").ok().and_then(|v| v.parse().ok()).unwrap_or(settings.guess_samples);
+    let grid: usize = std::env::var("PWC_GRID")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(settings.bound_grid);
+    let samples: usize = std::env::var("PWC_SAMPLES")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(settings.guess_samples);
     let c = Instant::now();
     let th = theorem1(sys, &Norm::Two, &xr, r, &xp, &up, t, grid).unwrap();
     let t_th = c.elapsed().as_secs_f64();
@@ -82,10 +91,26 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         "{name}: sigma = {}, horizon {t:.4} s, actual final error {err:.4e}",
         pwc.sigma()
     );
-    println!("  unscaled: theorem1 = {:.4e} ({t_th:.3} s), eq16 = {b16:.4e} ({t_16:.3} s)", th.final_bound());
+    println!(
+        "  unscaled: theorem1 = {:.4e} ({t_th:.3} s), eq16 = {b16:.4e} ({t_16:.3} s)",
+        th.final_bound()
+    );
     let scaling = ScalingSettings::default();
     let c = Instant::now();
-    let b = bounds(sys, &Norm::Two, &xr, r, &xp, &up, &pwc.switching_times, t, grid, samples, &scaling).unwrap();
+    let b = bounds(
+        sys,
+        &Norm::Two,
+        &xr,
+        r,
+        &xp,
+        &up,
+        &pwc.switching_times,
+        t,
+        grid,
+        samples,
+        &scaling,
+    )
+    .unwrap();
     let t_b = c.elapsed().as_secs_f64();
     println!("  bounds() total {t_b:.3} s");
     {
@@ -97,24 +122,87 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         let o = th.optimal(&units, &scaling);
         let t2 = c.elapsed().as_secs_f64();
         let c = Instant::now();
-        let e = pwc::bound::Eq16Samples::new(sys, &xr, r, &pwc.switching_times, t, samples).unwrap();
+        let e =
+            pwc::bound::Eq16Samples::new(sys, &xr, r, &pwc.switching_times, t, samples).unwrap();
         let t3 = c.elapsed().as_secs_f64();
         let c = Instant::now();
         let o16 = e.optimal(&units, &scaling);
         let t4 = c.elapsed().as_secs_f64();
+        if std::env::var("PWC_GRIDSEARCH").is_ok() && x0.len() == 12 {
+            let mut best = (f64::INFINITY, vec![]);
+            for a in [1.0, 2.0, 4.0, 8.0, 16.0] {
+                for v in [1.0, 2.0, 4.0, 8.0, 16.0, 32.0] {
+                    for w in [1.0, 2.0, 4.0, 8.0, 16.0, 32.0] {
+                        let d = vec![1.0, 1.0, 1.0, a, a, a, v, v, v, w, w, w];
+                        let b = th.evaluate_scaled(&d).final_bound();
+                        if a == 2.0 && v == 4.0 {
+                            println!("    {d:?} -> {b:e}");
+                        }
+                        if b < best.0 {
+                            best = (b, d.clone());
+                        }
+                    }
+                }
+            }
+            println!("  grid search best theorem1 {:.4e} at {:?}", best.0, best.1);
+        }
         println!("  timing: th1 samples {t1:.3} s, th1 optimal {t2:.3} s ({} evals), eq16 samples {t3:.3} s, eq16 optimal {t4:.3} s ({} evals)", o.evaluations, o16.evaluations);
     }
-    println!("  theorem1 scaled = {:.4e} (unscaled {:.4e}), weights {:?}", b.theorem1.final_bound(), b.theorem1_unscaled, b.theorem1.weights.as_ref().map(|w| w.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>()));
-    let ok = b.theorem1.bound.iter().zip(&b.theorem1.actual).all(|(x, y)| x >= y);
+    println!(
+        "  theorem1 scaled = {:.4e} (unscaled {:.4e}), weights {:?}",
+        b.theorem1.final_bound(),
+        b.theorem1_unscaled,
+        b.theorem1
+            .weights
+            .as_ref()
+            .map(|w| w.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>())
+    );
+    let ok = b
+        .theorem1
+        .bound
+        .iter()
+        .zip(&b.theorem1.actual)
+        .all(|(x, y)| x >= y);
     println!("  theorem1 bound >= actual at every grid time: {ok}");
     let th2 = &b.theorem1;
     let amax = th2.actual.iter().cloned().fold(0.0, f64::max);
-    let mut il = 0.0; let mut id = 0.0;
-    for k in 0..th2.l.len() { let h = th2.t[k+1]-th2.t[k]; il += th2.l[k]*h; id += th2.delta[k]*h; }
+    let mut il = 0.0;
+    let mut id = 0.0;
+    for k in 0..th2.l.len() {
+        let h = th2.t[k + 1] - th2.t[k];
+        il += th2.l[k] * h;
+        id += th2.delta[k] * h;
+    }
     println!("  max actual Euclidean error over time {amax:.4e}; scaled: int l = {il:.3}, int delta = {id:.3e}, l range [{:.3}, {:.3}]", th2.l.iter().cloned().fold(f64::INFINITY, f64::min), th2.l.iter().cloned().fold(f64::NEG_INFINITY, f64::max));
-    if let Ok(tt) = std::env::var("PWC_DIAG") { let tt: f64 = tt.parse().unwrap(); diagnose(sys, &xr.sample(tt), r.value_at(tt), tt, th2.weights.as_ref().unwrap()); }
-    if std::env::var("PWC_PROFILE").is_ok() { for k in (0..th2.l.len()).step_by(20) { println!("    t {:.2}: l {:.3} (unscaled {:.3}) delta {:.3e} actual {:.3e} bound {:.3e}", th2.t[k], th2.l[k], th.l[k], th2.delta[k], th2.actual[k], th2.bound[k]); } }
-    println!("  eq16 scaled = {:.4e} (direct {:.4e}); unscaled {:.4e} (direct {:.4e}); weights {:?}", b.eq16.bound, b.eq16.bound_direct, b.eq16_unscaled.bound, b.eq16_unscaled.bound_direct, b.eq16.weights.as_ref().map(|w| w.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>()));
+    if let Ok(tt) = std::env::var("PWC_DIAG") {
+        let tt: f64 = tt.parse().unwrap();
+        diagnose(
+            sys,
+            &xr.sample(tt),
+            r.value_at(tt),
+            tt,
+            th2.weights.as_ref().unwrap(),
+        );
+    }
+    if std::env::var("PWC_PROFILE").is_ok() {
+        for k in (0..th2.l.len()).step_by(20) {
+            println!(
+                "    t {:.2}: l {:.3} (unscaled {:.3}) delta {:.3e} actual {:.3e} bound {:.3e}",
+                th2.t[k], th2.l[k], th.l[k], th2.delta[k], th2.actual[k], th2.bound[k]
+            );
+        }
+    }
+    println!(
+        "  eq16 scaled = {:.4e} (direct {:.4e}); unscaled {:.4e} (direct {:.4e}); weights {:?}",
+        b.eq16.bound,
+        b.eq16.bound_direct,
+        b.eq16_unscaled.bound,
+        b.eq16_unscaled.bound_direct,
+        b.eq16
+            .weights
+            .as_ref()
+            .map(|w| w.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>())
+    );
     for p in &b.eq16.pieces {
         println!("    piece [{:.2}, {:.2}]: k_g {:.3e}, du {:.3e}, direct {:.3e}, l_bar {:.3e}, L {:.3e}", p.start_s, p.end_s, p.k_g, p.delta_u, p.delta_direct, p.l_bar, p.l_integral);
     }
@@ -153,12 +241,33 @@ fn main() {
 pub fn diagnose<S: System>(sys: &S, x: &[f64], u: &[f64], t: f64, d: &[f64]) {
     let (_, a, _) = pwc::system::jacobians(sys, x, u, t).unwrap();
     let n = x.len();
-    let s = nalgebra::DMatrix::from_fn(n, n, |i, j| 0.5 * (a[(i, j)] * d[i] / d[j] + a[(j, i)] * d[j] / d[i]));
+    let s = nalgebra::DMatrix::from_fn(n, n, |i, j| {
+        0.5 * (a[(i, j)] * d[i] / d[j] + a[(j, i)] * d[j] / d[i])
+    });
     let e = s.clone().symmetric_eigen();
-    let k = (0..n).max_by(|&i, &j| e.eigenvalues[i].partial_cmp(&e.eigenvalues[j]).unwrap()).unwrap();
-    println!("    x = {:?}", x.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>());
-    println!("    lambda_max {:.3}, eigvec {:?}", e.eigenvalues[k], e.eigenvectors.column(k).iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>());
+    let k = (0..n)
+        .max_by(|&i, &j| e.eigenvalues[i].partial_cmp(&e.eigenvalues[j]).unwrap())
+        .unwrap();
+    println!(
+        "    x = {:?}",
+        x.iter().map(|v| format!("{v:.2}")).collect::<Vec<_>>()
+    );
+    println!(
+        "    lambda_max {:.3}, eigvec {:?}",
+        e.eigenvalues[k],
+        e.eigenvectors
+            .column(k)
+            .iter()
+            .map(|v| format!("{v:.2}"))
+            .collect::<Vec<_>>()
+    );
     for i in 0..n {
-        println!("    A[{i}] {:?}", (0..n).map(|j| format!("{:6.2}", a[(i, j)])).collect::<Vec<_>>().join(" "));
+        println!(
+            "    A[{i}] {:?}",
+            (0..n)
+                .map(|j| format!("{:6.2}", a[(i, j)]))
+                .collect::<Vec<_>>()
+                .join(" ")
+        );
     }
 }

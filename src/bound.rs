@@ -110,11 +110,13 @@ pub struct ScalingSettings {
     pub enabled: bool,
     /// After the search over one weight per unit group, search every weight.
     pub per_state: bool,
+    /// Rounds of (group stage, per-state stage), stopped early when a round gains < 0.1%.
+    pub rounds: usize,
     /// Objective evaluations per stage of the pattern search.
     pub max_evals: usize,
     /// The search stops when its step in ln(d) is below this.
     pub tol: f64,
-    /// First step in ln(d) (per stage: this, then a quarter of it for the per-state stage).
+    /// First step in ln(d) (a quarter of it for the per-state stage and for later rounds).
     pub step: f64,
     /// The weights stay within [1, max_ratio] (after normalising min d = 1).
     pub max_ratio: f64,
@@ -127,11 +129,12 @@ impl Default for ScalingSettings {
         ScalingSettings {
             enabled: true,
             per_state: true,
+            rounds: 3,
             max_evals: 300,
             tol: 0.05,
             step: 2.0,
             max_ratio: 1e6,
-            search_intervals: 120,
+            search_intervals: 80,
         }
     }
 }
@@ -200,7 +203,9 @@ impl<'a> Metric<'a> {
                             .sum();
                     }
                 }
-                symmetric_max_eigenvalue(&mut work[..m * m], m).max(0.0).sqrt()
+                symmetric_max_eigenvalue(&mut work[..m * m], m)
+                    .max(0.0)
+                    .sqrt()
             }
             Metric::General(norm) => norm.matrix(&DMatrix::from_row_slice(n, m, g)),
         }
@@ -349,7 +354,12 @@ impl Theorem1Samples {
             let l = ls.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
             let d = ds.iter().cloned().fold(0.0, f64::max);
             gamma = (l * h).exp() * gamma + d * e_bar(h, l);
-            out.l.push(ls[..SEGMENT.len()].iter().cloned().fold(f64::NEG_INFINITY, f64::max));
+            out.l.push(
+                ls[..SEGMENT.len()]
+                    .iter()
+                    .cloned()
+                    .fold(f64::NEG_INFINITY, f64::max),
+            );
             out.delta.push(ds[0]);
             out.t.push(w[1]);
             out.bound.push(gamma);
@@ -368,7 +378,11 @@ impl Theorem1Samples {
         for &(a, b) in groups {
             let h = self.t[b] - self.t[a];
             let mid = (a + b - 1) / 2;
-            let l = metric.mu(&self.jac[mid][MIDDLE * n * n..(MIDDLE + 1) * n * n], n, work);
+            let l = metric.mu(
+                &self.jac[mid][MIDDLE * n * n..(MIDDLE + 1) * n * n],
+                n,
+                work,
+            );
             let mut dl = 0.0f64;
             for k in a..b {
                 for v in self.dvec[k].chunks(n) {
@@ -486,37 +500,53 @@ fn search(
 ) -> (Vec<f64>, usize) {
     let half = 0.5 * settings.max_ratio.max(1.0).ln();
     let mut y = vec![0.0; n];
-    let mut evals = 0;
+    let mut fy = f(&y);
+    let mut evals = 1;
     let (group, n_groups) = if units.len() == n {
         unit_groups(units)
     } else {
         ((0..n).collect(), n)
     };
-    if n_groups > 1 {
-        let mut g = |z: &[f64]| {
-            let yy: Vec<f64> = group.iter().map(|&k| z[k]).collect();
-            f(&yy)
-        };
-        let (z, e) = pattern_search(
-            &mut g,
-            vec![0.0; n_groups],
-            settings.step,
-            settings.tol,
-            settings.max_evals,
-            half,
-        );
-        y = group.iter().map(|&k| z[k]).collect();
-        evals += e;
-    }
-    if settings.per_state && (n_groups < n || n_groups == 1) {
-        let step = if n_groups > 1 {
-            0.25 * settings.step
-        } else {
-            settings.step
-        };
-        let (z, e) = pattern_search(f, y, step, settings.tol, settings.max_evals, half);
-        y = z;
-        evals += e;
+    let per_state = settings.per_state && (n_groups < n || n_groups == 1);
+    // Rounds of (group moves, single-weight moves): a valley along a group direction (e.g. all
+    // angles and all rates together) is hard for single-weight moves and vice versa.
+    let mut step = settings.step;
+    for _round in 0..settings.rounds.max(1) {
+        let before = fy;
+        if n_groups > 1 {
+            let base = y.clone();
+            let mut g = |z: &[f64]| {
+                let yy: Vec<f64> = (0..n).map(|i| base[i] + z[group[i]]).collect();
+                f(&yy)
+            };
+            let (z, fz, e) = pattern_search(
+                &mut g,
+                vec![0.0; n_groups],
+                step,
+                settings.tol,
+                settings.max_evals,
+                half,
+            );
+            if fz < fy {
+                y = (0..n).map(|i| base[i] + z[group[i]]).collect();
+                fy = fz;
+            }
+            evals += e;
+        }
+        if per_state {
+            let s = if n_groups > 1 { 0.25 * step } else { step };
+            let (z, fz, e) =
+                pattern_search(f, y.clone(), s, settings.tol, settings.max_evals, half);
+            if fz < fy {
+                y = z;
+                fy = fz;
+            }
+            evals += e;
+        }
+        step = 0.25 * settings.step;
+        if !(fy < before - 1e-3) {
+            break;
+        }
     }
     (y, evals)
 }
@@ -530,7 +560,7 @@ fn pattern_search(
     tol: f64,
     max_evals: usize,
     half: f64,
-) -> (Vec<f64>, usize) {
+) -> (Vec<f64>, f64, usize) {
     let p = x0.len();
     let mut x = x0;
     let mut fx = f(&x);
@@ -572,7 +602,7 @@ fn pattern_search(
             step *= 0.5;
         }
     }
-    (x, evals)
+    (x, fx, evals)
 }
 
 /// One piece of eq. (16) in one norm.
@@ -671,7 +701,9 @@ impl Eq16Samples {
         for w in knots.windows(2) {
             let (a, b) = (w[0], w[1]);
             let ns = n_samples.max(2);
-            let mut ts: Vec<f64> = (0..=ns).map(|k| a + (b - a) * k as f64 / ns as f64).collect();
+            let mut ts: Vec<f64> = (0..=ns)
+                .map(|k| a + (b - a) * k as f64 / ns as f64)
+                .collect();
             ts.extend(ur.knots.iter().copied().filter(|&t| t > a && t < b));
             ts.sort_by(|x, y| x.partial_cmp(y).unwrap());
             ts.dedup_by(|x, y| (*x - *y).abs() <= 1e-12 * horizon);
@@ -946,7 +978,10 @@ pub fn bounds<S: System + ?Sized>(
     let th = Theorem1Samples::new(sys, xr, ur, xp, up, horizon, n_uniform)?;
     let e16 = Eq16Samples::new(sys, xr, ur, switching_times, horizon, n_samples)?;
     let (theorem1, theorem1_unscaled, eq16, eq16_unscaled) = if *norm == Norm::Two {
-        let (a, b) = rayon::join(|| th.optimal(&units, scaling), || e16.optimal(&units, scaling));
+        let (a, b) = rayon::join(
+            || th.optimal(&units, scaling),
+            || e16.optimal(&units, scaling),
+        );
         (a.theorem1, a.unscaled_bound, b.eq16, b.unscaled)
     } else {
         let t = th.evaluate(norm);

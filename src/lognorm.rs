@@ -159,7 +159,12 @@ fn sym_max_eigenvalue(a: &DMatrix<f64>) -> f64 {
 /// a full symmetric eigen-decomposition, which matters because the optimal scaling of
 /// [`crate::bound`] evaluates it thousands of times per search.
 pub fn symmetric_max_eigenvalue(s: &mut [f64], n: usize) -> f64 {
-    assert_eq!(s.len(), n * n, "symmetric_max_eigenvalue: {n} x {n} needs {} entries", n * n);
+    assert_eq!(
+        s.len(),
+        n * n,
+        "symmetric_max_eigenvalue: {n} x {n} needs {} entries",
+        n * n
+    );
     match n {
         0 => return f64::NEG_INFINITY,
         1 => return s[0],
@@ -188,7 +193,11 @@ pub fn symmetric_max_eigenvalue(s: &mut [f64], n: usize) -> f64 {
             continue;
         }
         let x0 = s[(k + 1) * n + k];
-        let alpha = if x0 >= 0.0 { -norm2.sqrt() } else { norm2.sqrt() };
+        let alpha = if x0 >= 0.0 {
+            -norm2.sqrt()
+        } else {
+            norm2.sqrt()
+        };
         for i in k + 1..n {
             v[i] = s[i * n + k];
         }

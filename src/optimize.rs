@@ -12,7 +12,7 @@
 //! guess); the paper's "opposite" guesses (zero and full actuation); seeded random values; and an
 //! optional warm start. The best is kept, all are reported.
 
-use crate::bound::{eq16, theorem1, Theorem1};
+use crate::bound::{bounds, Eq16, ScalingSettings, Theorem1};
 use crate::error::{Error, Result};
 use crate::guess::{
     enforce_dwell, even_times, largest_jump_times, sampled_reference, segmentation_times,
@@ -243,11 +243,28 @@ pub struct Solution {
     pub final_error_norm: f64,
     /// ||W final_error||_2: the NLP's objective.
     pub weighted_error_norm: f64,
-    /// Eq. (3) at the horizon for the returned control.
+    /// Eq. (3) at the horizon for the returned control: for the 2-norm the Euclidean bound with
+    /// the optimal diagonal scaling (never above `bound_theorem1_unscaled`), else in the norm.
     pub bound_theorem1: f64,
-    /// Eq. (16) for the returned switching times.
+    /// Eq. (16) for the returned switching times (about the midrange PWC control with those
+    /// times, see [`crate::bound`]); scaled like `bound_theorem1`.
     pub bound_eq16: f64,
+    /// The same bounds in the problem's norm without scaling (the plain 2-norm for "2").
+    pub bound_theorem1_unscaled: f64,
+    pub bound_eq16_unscaled: f64,
+    /// Eq. (16) with the direct max ||F(x*, u*) - F(x*, u~)|| instead of k_g ||delta u||, at the
+    /// scaling of `bound_eq16` (never above it).
+    pub bound_eq16_direct: f64,
+    /// The diagonal scalings D (min 1) of `bound_theorem1` and `bound_eq16`; `None` when the
+    /// bounds are in a norm that is not searched (1, inf, weighted).
+    pub bound_theorem1_weights: Option<Vec<f64>>,
+    pub bound_eq16_weights: Option<Vec<f64>>,
+    /// Wall-clock time of both bounds, including the scaling searches (s).
+    pub bound_seconds: f64,
+    /// Theorem 1 over time (Euclidean with the scaling for the 2-norm).
     pub theorem1: Theorem1,
+    /// Eq. (16) piece by piece (same norm as `bound_eq16`).
+    pub eq16: Eq16,
     pub starts: Vec<StartOutcome>,
     pub best_start: String,
     /// Iterations of the best start.
@@ -572,24 +589,22 @@ pub fn solve<S: System + ?Sized>(
     let names = problem.reference.names.clone();
     let up = pwc.to_signal(&names);
     let xp = simulate(sys, &problem.x0, &up, problem.horizon_s, method)?;
-    let th1 = theorem1(
+    // Eq. (16) sampled as densely as the Theorem-1 grid (at least guess_samples per piece).
+    let per_piece = settings
+        .guess_samples
+        .max(settings.bound_grid / (pwc.sigma() + 1));
+    let b = bounds(
         sys,
         &problem.norm,
         &xr,
         &problem.reference,
         &xp,
         &up,
-        problem.horizon_s,
-        settings.bound_grid,
-    )?;
-    let b16 = eq16(
-        sys,
-        &problem.norm,
-        &xr,
-        &problem.reference,
         &pwc.switching_times,
         problem.horizon_s,
-        settings.guess_samples,
+        settings.bound_grid,
+        per_piece,
+        &ScalingSettings::default(),
     )?;
     let final_state = xp.final_state().to_vec();
     let reference_final_state = xr.final_state().to_vec();
@@ -606,9 +621,16 @@ pub fn solve<S: System + ?Sized>(
         reference_final_state,
         final_error,
         final_error_norm,
-        bound_theorem1: th1.final_bound(),
-        bound_eq16: b16,
-        theorem1: th1,
+        bound_theorem1: b.theorem1.final_bound(),
+        bound_eq16: b.eq16.bound,
+        bound_theorem1_unscaled: b.theorem1_unscaled,
+        bound_eq16_unscaled: b.eq16_unscaled.bound,
+        bound_eq16_direct: b.eq16.bound_direct,
+        bound_theorem1_weights: b.theorem1.weights.clone(),
+        bound_eq16_weights: b.eq16.weights.clone(),
+        bound_seconds: b.seconds,
+        theorem1: b.theorem1,
+        eq16: b.eq16,
         best_start: best.label.clone(),
         iterations: best.iterations,
         starts: outcomes.clone(),

@@ -34,10 +34,23 @@ pub struct Report {
     pub bound_norm: String,
     /// final_error in the bound norm.
     pub final_error_in_bound_norm: f64,
-    /// Eq. (3) at t = horizon for the returned control.
+    /// Eq. (3) at t = horizon for the returned control, a bound on the error in the bound norm;
+    /// for "2" the Euclidean bound with the optimal diagonal scaling `bound_theorem1_weights`.
     pub bound_theorem1: f64,
-    /// Eq. (16) for the returned switching times.
+    /// Eq. (16) for the returned switching times (the error of the midrange PWC control with
+    /// those times), scaled like `bound_theorem1` with `bound_eq16_weights`.
     pub bound_eq16: f64,
+    /// Both bounds in the bound norm without any scaling (for "2": the plain 2-norm).
+    pub bound_theorem1_unscaled: f64,
+    pub bound_eq16_unscaled: f64,
+    /// Eq. (16) with max ||F(x*, u*) - F(x*, u~)|| for k_g ||delta u|| (never above bound_eq16).
+    pub bound_eq16_direct: f64,
+    /// The diagonal state weights D (min 1) of the scaled bounds: ||e||_2 <= ||D e||_2 <= bound;
+    /// null when the bound norm is not "2" (no scaling searched).
+    pub bound_theorem1_weights: Option<Vec<f64>>,
+    pub bound_eq16_weights: Option<Vec<f64>>,
+    /// Time to compute both bounds with the scaling searches (s).
+    pub bound_seconds: f64,
     /// bound / actual error (both in the bound norm): how tight each bound is.
     pub bound_theorem1_ratio: f64,
     pub bound_eq16_ratio: f64,
@@ -93,6 +106,12 @@ pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Sol
         final_error_in_bound_norm: in_norm,
         bound_theorem1: sol.bound_theorem1,
         bound_eq16: sol.bound_eq16,
+        bound_theorem1_unscaled: sol.bound_theorem1_unscaled,
+        bound_eq16_unscaled: sol.bound_eq16_unscaled,
+        bound_eq16_direct: sol.bound_eq16_direct,
+        bound_theorem1_weights: sol.bound_theorem1_weights.clone(),
+        bound_eq16_weights: sol.bound_eq16_weights.clone(),
+        bound_seconds: sol.bound_seconds,
         bound_theorem1_ratio: ratio(sol.bound_theorem1),
         bound_eq16_ratio: ratio(sol.bound_eq16),
         reference_switching_count: sw.len(),
