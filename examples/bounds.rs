@@ -80,7 +80,11 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
     let samples: usize = std::env::var("PWC_SAMPLES")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(settings.guess_samples);
+        .unwrap_or(
+            settings
+                .guess_samples
+                .max(settings.bound_grid / (pwc.sigma() + 1)),
+        );
     let c = Instant::now();
     let th = theorem1(sys, &Norm::Two, &xr, r, &xp, &up, t, grid).unwrap();
     let t_th = c.elapsed().as_secs_f64();
@@ -184,6 +188,37 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
             th2.weights.as_ref().unwrap(),
         );
     }
+    if std::env::var("PWC_MINMU").is_ok() {
+        let mut acc = 0.0;
+        let mut accc = 0.0;
+        let mut cnt = 0.0;
+        for k in (0..th2.l.len()).step_by(10) {
+            let tt = th2.t[k];
+            let (_, a, _) =
+                pwc::system::jacobians(sys, &xr.sample(tt), r.value_at(tt), tt).unwrap();
+            let (m, d) = min_mu(&a);
+            let c = Norm::Weighted2(th2.weights.clone().unwrap()).log_norm(&a);
+            acc += m;
+            accc += c;
+            cnt += 1.0;
+            if k % 40 == 0 {
+                println!(
+                    "    t {tt:.2}: min_D mu {m:.3} (constant D {c:.3}) at {:?}",
+                    d.iter()
+                        .map(|v| format!(
+                            "{:.2}",
+                            v / d.iter().cloned().fold(f64::INFINITY, f64::min)
+                        ))
+                        .collect::<Vec<_>>()
+                );
+            }
+        }
+        println!(
+            "  mean min_D mu {:.3}, mean mu at the constant D {:.3}",
+            acc / cnt,
+            accc / cnt
+        );
+    }
     if std::env::var("PWC_PROFILE").is_ok() {
         for k in (0..th2.l.len()).step_by(20) {
             println!(
@@ -222,6 +257,24 @@ fn main() {
             2,
         );
         measure(&odin, "odin", &r, t, &x0, &pwc);
+    }
+    if which == "solve" {
+        // The report's bound keys from a full solve (ODIN sigma = 2 and the float sigma = 8).
+        let odin = Odin::default();
+        let r = odin_paper_reference(&odin, None, &|_| {}).unwrap();
+        let p = PwcProblem::new(
+            &odin,
+            vec![0.0; 12],
+            r.t_min_s,
+            r.signal.truncate(r.t_min_s),
+            2,
+        );
+        report_keys(&odin, &p);
+        let (f, fr) = build_default(&|_| {}).unwrap();
+        let sc = FloatScenario::default();
+        let x0 = f.state_of_lonlat(sc.start_lonlat).unwrap();
+        let p = PwcProblem::new(&f, x0, sc.horizon_s, fr.depths.clone(), 8);
+        report_keys(&f, &p);
     }
     if which == "all" || which == "float" {
         let (f, fr) = build_default(&|_| {}).unwrap();
@@ -269,5 +322,56 @@ pub fn diagnose<S: System>(sys: &S, x: &[f64], u: &[f64], t: f64, d: &[f64]) {
                 .collect::<Vec<_>>()
                 .join(" ")
         );
+    }
+}
+
+/// min over diagonal D of mu_D(A) by a crude coordinate search (diagnostics only).
+#[allow(dead_code)]
+pub fn min_mu(a: &nalgebra::DMatrix<f64>) -> (f64, Vec<f64>) {
+    let n = a.nrows();
+    let mut y = vec![0.0f64; n];
+    let f = |y: &[f64]| Norm::Weighted2(y.iter().map(|v| v.exp()).collect()).log_norm(a);
+    let mut fy = f(&y);
+    let mut step = 2.0;
+    while step > 1e-3 {
+        let mut imp = false;
+        for i in 0..n {
+            for dir in [1.0, -1.0] {
+                let mut z = y.clone();
+                z[i] += dir * step;
+                let fz = f(&z);
+                if fz < fy {
+                    y = z;
+                    fy = fz;
+                    imp = true;
+                }
+            }
+        }
+        if !imp {
+            step *= 0.5;
+        }
+    }
+    (fy, y.iter().map(|v| v.exp()).collect())
+}
+
+fn report_keys<S: System>(sys: &S, p: &PwcProblem) {
+    let sol = solve(sys, p, &SolveSettings::default(), &|_| {}).unwrap();
+    let rep = pwc::report::build_report(sys, p, &sol);
+    let json: serde_json::Value = serde_json::from_str(&rep.to_json()).unwrap();
+    println!("{} (solve {:.2} s):", sys.name(), sol.solve_seconds);
+    for k in [
+        "final_error_norm",
+        "bound_theorem1",
+        "bound_theorem1_unscaled",
+        "bound_eq16",
+        "bound_eq16_unscaled",
+        "bound_eq16_direct",
+        "bound_theorem1_ratio",
+        "bound_eq16_ratio",
+        "bound_seconds",
+        "bound_theorem1_weights",
+        "bound_eq16_weights",
+    ] {
+        println!("  {k}: {}", json[k]);
     }
 }

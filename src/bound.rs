@@ -544,7 +544,7 @@ fn search(
             evals += e;
         }
         step = 0.25 * settings.step;
-        if !(fy < before - 1e-3) {
+        if fy >= before - 1e-3 {
             break;
         }
     }

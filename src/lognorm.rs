@@ -7,7 +7,13 @@
 //! - weighted 2-norm ||x||_D = ||D x||_2 with D diagonal: mu_2(D A D^-1).
 //!
 //! The norm chosen in a problem file (`objective.norm`) is used for l(t), delta(t), rho and k_g of
-//! Theorem 1 and eq. (16), so the bounds are bounds on the error measured in that norm.
+//! Theorem 1 and eq. (16), so the bounds are bounds on the error measured in that norm. For "2",
+//! [`crate::bound`] also searches the best diagonal scaling ||D x||_2 (min d = 1, so that it bounds
+//! the Euclidean error too) and reports that bound.
+//!
+//! The 2-norm logarithmic norms go through [`symmetric_max_eigenvalue`] (Householder
+//! tridiagonalisation, bisection and monotone Newton from above), which returns an upper value of
+//! the largest eigenvalue to ~1e-9 relative, at about half the cost of a full eigen-decomposition.
 
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
@@ -294,7 +300,7 @@ pub fn symmetric_max_eigenvalue(s: &mut [f64], n: usize) -> f64 {
         }
         let step = 1.0 / g;
         let next = hi - step;
-        if !(next > lo) || !above(next) {
+        if next.is_nan() || next <= lo || !above(next) {
             break;
         }
         hi = next;
