@@ -58,9 +58,13 @@
 //! The bound is a-priori: x~ is unknown, so l and k_g should hold for all states (the paper:
 //! ||g(x)|| <= k_g for all x); they are sampled on the reference trajectory, which is exact for
 //! constant g (ODIN, linear systems, the pendulum) and an estimate otherwise, like l.
-//! [`Eq16::bound_direct`] is the same recursion with ||delta u_k|| replaced by the sampled
-//! max_t ||F(x*(t), u*(t)) - F(x*(t), u~_k)||, i.e. without the k_g ||.|| product (the integrand of
-//! eq. 14 itself); it is never larger.
+//!
+//! [`Eq16::bound_direct`] drops the relaxations (13)-(14): it is Theorem 1 along the reference
+//! for the midrange control, gamma' = l(t) gamma + delta(t) over the sample intervals, with the
+//! same l(t) and delta(t) = ||F(x*(t), u*(t)) - F(x*(t), u~_k)|| (the integrand of eq. 14 itself,
+//! larger end value per sample interval) instead of the constants ||delta u_k|| and l-bar_k. It
+//! is never larger than the (16) value (delta(t) <= ||delta u_k|| and
+//! int_tau^b l <= l-bar_k (b - tau)); on ODIN with 2 switchings it is ~30 times smaller.
 
 use crate::error::Result;
 use crate::integrate::Trajectory;
@@ -629,7 +633,8 @@ pub struct Eq16Piece {
 pub struct Eq16 {
     /// The bound (16) on the error of the midrange PWC control at the horizon.
     pub bound: f64,
-    /// The same recursion with the direct ||F(x*, u*) - F(x*, u~)|| (never larger).
+    /// Theorem 1 along the reference for the midrange control, without the relaxations
+    /// (13)-(14) (never larger than `bound`).
     pub bound_direct: f64,
     pub pieces: Vec<Eq16Piece>,
     /// The diagonal scaling (min 1) when the bound is for the Euclidean error via ||D x||_2.
@@ -780,6 +785,8 @@ impl Eq16Samples {
         let (n, m) = (self.n, self.m);
         let mut work = vec![0.0; n.max(m) * n.max(m)];
         let mut pieces = vec![];
+        // Theorem 1 along the reference with time-varying l and delta (bound_direct).
+        let mut gamma = 0.0;
         for Piece {
             a,
             b,
@@ -798,6 +805,7 @@ impl Eq16Samples {
             for g in gs {
                 kg = kg.max(metric.matrix(g, n, m, &mut work));
             }
+            let mut ds = Vec::with_capacity(samples.len());
             for s in samples {
                 let dv = metric.vector(&s.dv);
                 let du = metric.control(&s.du);
@@ -805,6 +813,11 @@ impl Eq16Samples {
                     kg = kg.max(dv / du);
                 }
                 direct = direct.max(dv);
+                ds.push(dv);
+            }
+            for i in 0..samples.len() - 1 {
+                let (h, l) = (samples[i].h, ls[i].max(ls[i + 1]));
+                gamma = (l * h).exp() * gamma + ds[i].max(ds[i + 1]) * e_bar(h, l);
             }
             // l(t) on each sample interval: the larger of its end values. Tail integrals give
             // eq. (13)'s l-bar = max over tau of the mean of l on [tau, b] (the mean is monotone
@@ -832,16 +845,13 @@ impl Eq16Samples {
                 l_integral: tail,
             });
         }
-        let recursion = |du: &dyn Fn(&Eq16Piece) -> f64| {
-            let mut eps = 0.0;
-            for p in &pieces {
-                eps = p.l_integral.exp() * eps + du(p) * e_bar(p.end_s - p.start_s, p.l_bar);
-            }
-            eps
-        };
+        let mut eps = 0.0;
+        for p in &pieces {
+            eps = p.l_integral.exp() * eps + p.delta_u * e_bar(p.end_s - p.start_s, p.l_bar);
+        }
         Eq16 {
-            bound: recursion(&|p| p.delta_u),
-            bound_direct: recursion(&|p| p.delta_direct),
+            bound: eps,
+            bound_direct: gamma,
             pieces,
             weights: None,
         }

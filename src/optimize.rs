@@ -252,8 +252,9 @@ pub struct Solution {
     /// The same bounds in the problem's norm without scaling (the plain 2-norm for "2").
     pub bound_theorem1_unscaled: f64,
     pub bound_eq16_unscaled: f64,
-    /// Eq. (16) with the direct max ||F(x*, u*) - F(x*, u~)|| instead of k_g ||delta u||, at the
-    /// scaling of `bound_eq16` (never above it).
+    /// Eq. (16) without the relaxations (13)-(14): Theorem 1 along the reference for the same
+    /// midrange control with time-varying l and delta, at the scaling of `bound_eq16` (never
+    /// above it).
     pub bound_eq16_direct: f64,
     /// The diagonal scalings D (min 1) of `bound_theorem1` and `bound_eq16`; `None` when the
     /// bounds are in a norm that is not searched (1, inf, weighted).

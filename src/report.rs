@@ -43,7 +43,8 @@ pub struct Report {
     /// Both bounds in the bound norm without any scaling (for "2": the plain 2-norm).
     pub bound_theorem1_unscaled: f64,
     pub bound_eq16_unscaled: f64,
-    /// Eq. (16) with max ||F(x*, u*) - F(x*, u~)|| for k_g ||delta u|| (never above bound_eq16).
+    /// Eq. (16) without the relaxations (13)-(14): Theorem 1 along the reference for the same
+    /// midrange control, time-varying l and delta (never above bound_eq16).
     pub bound_eq16_direct: f64,
     /// The diagonal state weights D (min 1) of the scaled bounds: ||e||_2 <= ||D e||_2 <= bound;
     /// null when the bound norm is not "2" (no scaling searched).
