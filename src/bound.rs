@@ -26,10 +26,20 @@
 //! Jacobians of every interval), and never more than the unscaled one
 //! (D = I is where the search starts and is kept if nothing beats it). Why it matters: for ODIN
 //! the kinematics eta' = J(eta) nu give dF/dx an off-diagonal block J of norm ~1, whose symmetric
-//! part makes mu_2 >= ~0.5 everywhere (e^{0.5 T} ~ 5000 over the 17 s), while the weights of the
-//! positions vs. the velocities and of the angles vs. the rates (the restoring moment makes that
-//! pair an oscillator, skew in its energy norm) take that part almost away.
+//! part makes mu_2 >= ~0.5 everywhere (e^{0.5 T} ~ 5000 over the 17 s); weighting the angles,
+//! velocities and rates ~5 times more than the positions (the restoring moment makes angles and
+//! rates an oscillator, nearly skew in its energy norm) brings the mean of l from ~0.7 to ~0.3.
 //! For the 1-, inf- and a user-weighted norm nothing is searched: the bounds are in that norm.
+//!
+//! What is left is structural, not a matter of weights: the positions are pure integrators (dF/dx
+//! has zero eigenvalues, so mu >= 0 in *every* norm), the large attitude excursions of the
+//! time-optimal manoeuvre (theta ~ -0.8 rad) make the Euler-rate matrix far from orthogonal, and
+//! int delta cannot see that u~ - u* averages out, which is what the NLP exploits. Measured on
+//! ODIN with 2 switchings (error 0.21, max over time 2.2): Theorem 1 4.3e5 -> ~3e3; eq. (16)
+//! ~1e8 (before the fixes below) -> ~6e4, and `bound_direct` ~2e3. Pointwise min_D mu(A(t))
+//! averages ~0.12 against ~0.29 at the best constant D, so a time-varying D(t) (with its
+//! D' D^-1 term) could gain at most e^{0.17 T} ~ 20 more, with weights of extreme ratios. The
+//! grid density matters little (400 -> 1600 steps: -5%).
 //!
 //! # Eq. (16), as read here
 //! For switching times t_0 = 0 < t_1 < ... < t_sigma < T and piece k = [t_k, t_{k+1}] of length
