@@ -238,6 +238,27 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
             .as_ref()
             .map(|w| w.iter().map(|x| format!("{x:.3}")).collect::<Vec<_>>())
     );
+    {
+        // The control eq. (16) is about: the midrange of u* on each piece.
+        let mid = Pwc::new(
+            pwc.switching_times.clone(),
+            b.eq16.pieces.iter().map(|p| p.midrange.clone()).collect(),
+            t,
+        )
+        .unwrap();
+        let xm = simulate(sys, x0, &mid.to_signal(&names), t, method).unwrap();
+        let em: f64 = xr
+            .final_state()
+            .iter()
+            .zip(xm.final_state())
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        println!(
+            "  midrange PWC control: final error {em:.4e} (eq16 {:.3e}, direct {:.3e})",
+            b.eq16.bound, b.eq16.bound_direct
+        );
+    }
     for p in &b.eq16.pieces {
         println!("    piece [{:.2}, {:.2}]: k_g {:.3e}, du {:.3e}, direct {:.3e}, l_bar {:.3e}, L {:.3e}", p.start_s, p.end_s, p.k_g, p.delta_u, p.delta_direct, p.l_bar, p.l_integral);
     }
