@@ -475,10 +475,16 @@ pub fn starts<S: System + ?Sized>(
                     .collect()
             })
             .collect();
-        out.push((
-            format!("random-{}", k + 1),
-            Pwc::new(even.clone(), values, t),
-        ));
+        // Every other random start also draws its switching times (sorted, with the dwell).
+        let times = if k % 2 == 0 {
+            even.clone()
+        } else {
+            let mut ts: Vec<f64> = (0..s).map(|_| t * rng.next_f64()).collect();
+            ts.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let _ = enforce_dwell(&mut ts, t, d.max(1e-3 * t / (s + 1) as f64));
+            ts
+        };
+        out.push((format!("random-{}", k + 1), Pwc::new(times, values, t)));
     }
     if let Some(w) = &settings.warm_start {
         if w.sigma() == s && (w.horizon - t).abs() <= 1e-9 * t {
