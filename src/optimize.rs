@@ -171,6 +171,9 @@ pub struct SolveSettings {
     pub screen_iter: usize,
     /// How many starts go on after screening.
     pub keep: usize,
+    /// Also start from every coarsening of the best control with sigma + 1 switchings, found
+    /// the same way with one level less (0: off). One level costs about one more solve.
+    pub coarsen_levels: usize,
     /// Number of seeded random starts (in addition to the deterministic ones).
     pub random_starts: usize,
     /// Seed of the random starts.
@@ -195,6 +198,7 @@ impl Default for SolveSettings {
             max_iter: 300,
             screen_iter: 15,
             keep: 3,
+            coarsen_levels: 1,
             random_starts: 2,
             seed: 1,
             warm_start: None,
@@ -287,7 +291,7 @@ pub struct Solution {
     /// Iterations of the best start.
     pub iterations: usize,
     pub solve_seconds: f64,
-    /// Wall-clock seconds per phase: reference, guesses, nlp, bounds.
+    /// Wall-clock seconds per phase: reference, nlp (with the guesses), bounds.
     pub phase_seconds: Vec<(String, f64)>,
     pub reference_trajectory: Trajectory,
     pub trajectory: Trajectory,
@@ -494,40 +498,18 @@ pub fn starts<S: System + ?Sized>(
     out
 }
 
-/// Solves the PWC problem: all starts, the best kept, with its bounds.
-pub fn solve<S: System + ?Sized>(
+/// Runs the labelled starts (screening, then the best `keep` to the end) and returns every
+/// outcome with the index of the best.
+fn run_starts<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
     settings: &SolveSettings,
+    x_ref_t: &DVector<f64>,
+    method: Method,
+    list: &[(String, Result<Pwc>)],
     progress: &(dyn Fn(Progress) + Sync),
-) -> Result<Solution> {
-    let clock = Instant::now();
-    problem.validate(sys)?;
-    let method = settings.method_for(problem.horizon_s);
-    method.check()?;
-    let xr = simulate(
-        sys,
-        &problem.x0,
-        &problem.reference,
-        problem.horizon_s,
-        method,
-    )?;
-    let x_ref_t = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
-    let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
-    let mut list = starts(sys, problem, settings, &xr);
-    phases.push((
-        "guesses".into(),
-        clock.elapsed().as_secs_f64() - phases[0].1,
-    ));
-    if !settings.only_starts.is_empty() {
-        list.retain(|(label, _)| settings.only_starts.contains(label));
-        if list.is_empty() {
-            return Err(Error::input(
-                "solver.starts",
-                format!("no start is named {:?}", settings.only_starts),
-            ));
-        }
-    }
+) -> Result<(Vec<StartOutcome>, usize)> {
+    let x_ref_t = x_ref_t.clone();
     let total = list.len();
     let done = std::sync::atomic::AtomicUsize::new(0);
     // One phase of one start: optimise from `from` for `iters` iterations.
@@ -614,10 +596,9 @@ pub fn solve<S: System + ?Sized>(
             outcomes[i] = o;
         }
     }
-    let best = outcomes
-        .iter()
-        .filter(|o| o.pwc.is_some() && o.cost.is_finite())
-        .min_by(|a, b| a.cost.partial_cmp(&b.cost).unwrap())
+    let best = (0..outcomes.len())
+        .filter(|&i| outcomes[i].pwc.is_some() && outcomes[i].cost.is_finite())
+        .min_by(|&a, &b| outcomes[a].cost.partial_cmp(&outcomes[b].cost).unwrap())
         .ok_or_else(|| {
             Error::Solve(format!(
                 "every start failed; first error: {}",
@@ -627,6 +608,99 @@ pub fn solve<S: System + ?Sized>(
                     .unwrap_or_default()
             ))
         })?;
+    Ok((outcomes, best))
+}
+
+/// Every way of removing one switching from `p`: pieces i and i + 1 merged, with the
+/// duration-weighted mean of their values. Starts for sigma from a solution for sigma + 1.
+pub fn coarsen(p: &Pwc) -> Vec<Pwc> {
+    let k = p.knots();
+    (0..p.sigma())
+        .map(|i| {
+            let (d0, d1) = (k[i + 1] - k[i], k[i + 2] - k[i + 1]);
+            let mut values = p.values.clone();
+            values[i] = p.values[i]
+                .iter()
+                .zip(&p.values[i + 1])
+                .map(|(a, b)| (a * d0 + b * d1) / (d0 + d1))
+                .collect();
+            values.remove(i + 1);
+            let mut times = p.switching_times.clone();
+            times.remove(i);
+            Pwc {
+                switching_times: times,
+                values,
+                horizon: p.horizon,
+            }
+        })
+        .collect()
+}
+
+/// The NLP of one problem: its starts, plus (with `coarsen_levels` > 0) every coarsening of the
+/// best control found for sigma + 1 switchings (itself solved the same way, one level less):
+/// a control with one more switching finds better basins, and merging two of its pieces keeps
+/// it there. Returns the outcomes and the best index.
+fn nlp<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    xr: &Trajectory,
+    x_ref_t: &DVector<f64>,
+    method: Method,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<(Vec<StartOutcome>, usize)> {
+    let mut list = starts(sys, problem, settings, xr);
+    if !settings.only_starts.is_empty() {
+        list.retain(|(label, _)| settings.only_starts.contains(label));
+        if list.is_empty() {
+            return Err(Error::input(
+                "solver.starts",
+                format!("no start is named {:?}", settings.only_starts),
+            ));
+        }
+    } else if settings.coarsen_levels > 0
+        && (problem.sigma + 2) as f64 * problem.min_dwell_s <= problem.horizon_s
+    {
+        let up = PwcProblem {
+            sigma: problem.sigma + 1,
+            ..problem.clone()
+        };
+        let st = SolveSettings {
+            coarsen_levels: settings.coarsen_levels - 1,
+            warm_start: None,
+            ..settings.clone()
+        };
+        if let Ok((o, i)) = nlp(sys, &up, &st, xr, x_ref_t, method, &|_| {}) {
+            for (k, c) in coarsen(o[i].pwc.as_ref().unwrap()).into_iter().enumerate() {
+                list.push((format!("coarsened-{}", k + 1), Ok(c)));
+            }
+        }
+    }
+    run_starts(sys, problem, settings, x_ref_t, method, &list, progress)
+}
+
+/// Solves the PWC problem: all starts, the best kept, with its bounds.
+pub fn solve<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Solution> {
+    let clock = Instant::now();
+    problem.validate(sys)?;
+    let method = settings.method_for(problem.horizon_s);
+    method.check()?;
+    let xr = simulate(
+        sys,
+        &problem.x0,
+        &problem.reference,
+        problem.horizon_s,
+        method,
+    )?;
+    let x_ref_t = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
+    let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
+    let (outcomes, best) = nlp(sys, problem, settings, &xr, &x_ref_t, method, progress)?;
+    let best = &outcomes[best];
     let pwc = best.pwc.clone().unwrap();
     let names = problem.reference.names.clone();
     let up = pwc.to_signal(&names);

@@ -59,7 +59,7 @@ pub struct Report {
     pub reference_switchings: Vec<f64>,
     pub reference_switching_count: usize,
     pub solve_seconds: f64,
-    /// Seconds per phase of the solve: reference, guesses, nlp, bounds.
+    /// Seconds per phase of the solve: reference, nlp (with the guesses), bounds.
     pub phase_seconds: serde_json::Map<String, serde_json::Value>,
     /// Levenberg-Marquardt iterations of the best start.
     pub iterations: usize,
