@@ -15,7 +15,12 @@ pub enum Error {
 
     /// A cell or row of a CSV file is not acceptable.
     #[error("{file}: row {row}, column '{column}': {message}")]
-    Csv { file: String, row: usize, column: String, message: String },
+    Csv {
+        file: String,
+        row: usize,
+        column: String,
+        message: String,
+    },
 
     /// A file could not be read or written.
     #[error("{path}: {message}")]
@@ -38,7 +43,10 @@ pub enum Error {
 impl Error {
     /// Shorthand for [`Error::Input`].
     pub fn input(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Input { field: field.into(), message: message.into() }
+        Error::Input {
+            field: field.into(),
+            message: message.into(),
+        }
     }
 
     /// True for mistakes in what the user gave (bad file, bad value, model without data there);

@@ -29,19 +29,29 @@ pub enum Method {
     /// Classical RK4 with steps of at most `step_s` seconds inside each control segment.
     Rk4 { step_s: f64 },
     /// Dormand-Prince 5(4), relative and absolute tolerances, first step and maximum step (s).
-    Dopri { rtol: f64, atol: f64, max_step_s: f64 },
+    Dopri {
+        rtol: f64,
+        atol: f64,
+        max_step_s: f64,
+    },
 }
 
 impl Method {
     /// Checks the settings.
     pub fn check(&self) -> Result<()> {
         match *self {
-            Method::Rk4 { step_s } if !(step_s > 0.0 && step_s.is_finite()) => {
-                Err(Error::input("integrator.step_s", format!("must be a positive number of seconds, got {step_s}")))
-            }
-            Method::Dopri { rtol, atol, max_step_s } if !(rtol > 0.0 && atol > 0.0 && max_step_s > 0.0) => {
-                Err(Error::input("integrator", "rtol, atol and max_step_s must be positive"))
-            }
+            Method::Rk4 { step_s } if !(step_s > 0.0 && step_s.is_finite()) => Err(Error::input(
+                "integrator.step_s",
+                format!("must be a positive number of seconds, got {step_s}"),
+            )),
+            Method::Dopri {
+                rtol,
+                atol,
+                max_step_s,
+            } if !(rtol > 0.0 && atol > 0.0 && max_step_s > 0.0) => Err(Error::input(
+                "integrator",
+                "rtol, atol and max_step_s must be positive",
+            )),
             _ => Ok(()),
         }
     }
@@ -80,9 +90,19 @@ impl Trajectory {
         let h = t1 - t0;
         let s = (t - t0) / h;
         let (s2, s3) = (s * s, s * s * s);
-        let (h00, h10, h01, h11) = (2.0 * s3 - 3.0 * s2 + 1.0, s3 - 2.0 * s2 + s, -2.0 * s3 + 3.0 * s2, s3 - s2);
+        let (h00, h10, h01, h11) = (
+            2.0 * s3 - 3.0 * s2 + 1.0,
+            s3 - 2.0 * s2 + s,
+            -2.0 * s3 + 3.0 * s2,
+            s3 - s2,
+        );
         (0..self.x[0].len())
-            .map(|i| h00 * self.x[k - 1][i] + h10 * h * self.f_start[k - 1][i] + h01 * self.x[k][i] + h11 * h * self.f_end[k][i])
+            .map(|i| {
+                h00 * self.x[k - 1][i]
+                    + h10 * h * self.f_start[k - 1][i]
+                    + h01 * self.x[k][i]
+                    + h11 * h * self.f_end[k][i]
+            })
             .collect()
     }
 
@@ -94,7 +114,11 @@ impl Trajectory {
 
 /// The segments [a, b] of [0, t_end] between consecutive knots of the given signals.
 pub fn segments(t_end: f64, knot_sets: &[&[f64]]) -> Vec<(f64, f64)> {
-    let mut ts: Vec<f64> = knot_sets.iter().flat_map(|k| k.iter().copied()).filter(|&t| t > 0.0 && t < t_end).collect();
+    let mut ts: Vec<f64> = knot_sets
+        .iter()
+        .flat_map(|k| k.iter().copied())
+        .filter(|&t| t > 0.0 && t < t_end)
+        .collect();
     ts.push(0.0);
     ts.push(t_end);
     ts.sort_by(|a, b| a.partial_cmp(b).unwrap());
@@ -104,7 +128,11 @@ pub fn segments(t_end: f64, knot_sets: &[&[f64]]) -> Vec<(f64, f64)> {
 
 fn check_finite(y: &[f64], n: usize, t: f64, names: &dyn Fn(usize) -> String) -> Result<()> {
     if let Some(i) = y[..n].iter().position(|v| !v.is_finite()) {
-        return Err(Error::NonFinite { t_s: t, state: names(i), value: y[i] });
+        return Err(Error::NonFinite {
+            t_s: t,
+            state: names(i),
+            value: y[i],
+        });
     }
     Ok(())
 }
@@ -129,7 +157,9 @@ where
         tmp[i] = y[i] + h * k3[i];
     }
     rhs(t + h, &tmp, &mut k4)?;
-    Ok((0..d).map(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])).collect())
+    Ok((0..d)
+        .map(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
+        .collect())
 }
 
 // Dormand-Prince 5(4) tableau.
@@ -139,9 +169,30 @@ const DP_A: [[f64; 6]; 7] = [
     [0.2, 0.0, 0.0, 0.0, 0.0, 0.0],
     [3.0 / 40.0, 9.0 / 40.0, 0.0, 0.0, 0.0, 0.0],
     [44.0 / 45.0, -56.0 / 15.0, 32.0 / 9.0, 0.0, 0.0, 0.0],
-    [19372.0 / 6561.0, -25360.0 / 2187.0, 64448.0 / 6561.0, -212.0 / 729.0, 0.0, 0.0],
-    [9017.0 / 3168.0, -355.0 / 33.0, 46732.0 / 5247.0, 49.0 / 176.0, -5103.0 / 18656.0, 0.0],
-    [35.0 / 384.0, 0.0, 500.0 / 1113.0, 125.0 / 192.0, -2187.0 / 6784.0, 11.0 / 84.0],
+    [
+        19372.0 / 6561.0,
+        -25360.0 / 2187.0,
+        64448.0 / 6561.0,
+        -212.0 / 729.0,
+        0.0,
+        0.0,
+    ],
+    [
+        9017.0 / 3168.0,
+        -355.0 / 33.0,
+        46732.0 / 5247.0,
+        49.0 / 176.0,
+        -5103.0 / 18656.0,
+        0.0,
+    ],
+    [
+        35.0 / 384.0,
+        0.0,
+        500.0 / 1113.0,
+        125.0 / 192.0,
+        -2187.0 / 6784.0,
+        11.0 / 84.0,
+    ],
 ];
 // 5th-order weights are DP_A[6] (FSAL); error weights = b5 - b4.
 const DP_E: [f64; 7] = [
@@ -155,7 +206,15 @@ const DP_E: [f64; 7] = [
 ];
 
 /// One Dormand-Prince attempt: returns (y_new, f_new, error norm scaled by the tolerances).
-fn dopri_try<R>(rhs: &mut R, t: f64, y: &[f64], k1: &[f64], h: f64, rtol: f64, atol: f64) -> Result<(Vec<f64>, Vec<f64>, f64)>
+fn dopri_try<R>(
+    rhs: &mut R,
+    t: f64,
+    y: &[f64],
+    k1: &[f64],
+    h: f64,
+    rtol: f64,
+    atol: f64,
+) -> Result<(Vec<f64>, Vec<f64>, f64)>
 where
     R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
 {
@@ -187,7 +246,14 @@ where
 
 /// Integrates y' = rhs(t, y) over [a, b] (one control segment) with `method`, calling
 /// `record(t, y, f_end_of_step)` after every step. Returns y(b).
-fn integrate_segment<R, C>(rhs: &mut R, a: f64, b: f64, y0: Vec<f64>, method: Method, mut record: C) -> Result<Vec<f64>>
+fn integrate_segment<R, C>(
+    rhs: &mut R,
+    a: f64,
+    b: f64,
+    y0: Vec<f64>,
+    method: Method,
+    mut record: C,
+) -> Result<Vec<f64>>
 where
     R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
     C: FnMut(f64, &[f64], &[f64]) -> Result<()>,
@@ -204,12 +270,20 @@ where
             for s in 0..steps {
                 let t = a + s as f64 * h;
                 y = rk4_step(rhs, t, &y, &f, h)?;
-                let t1 = if s + 1 == steps { b } else { a + (s + 1) as f64 * h };
+                let t1 = if s + 1 == steps {
+                    b
+                } else {
+                    a + (s + 1) as f64 * h
+                };
                 rhs(t1, &y, &mut f)?;
                 record(t1, &y, &f)?;
             }
         }
-        Method::Dopri { rtol, atol, max_step_s } => {
+        Method::Dopri {
+            rtol,
+            atol,
+            max_step_s,
+        } => {
             let mut t = a;
             let mut h = (b - a).min(max_step_s).min(0.01 * (b - a).max(1e-3));
             let mut rejects = 0usize;
@@ -217,7 +291,11 @@ where
                 let last = t + h >= b - 1e-12 * b.abs().max(1.0);
                 let hh = if last { b - t } else { h };
                 let (yn, fnew, err) = dopri_try(rhs, t, &y, &f, hh, rtol, atol)?;
-                let fac = if err > 0.0 { (0.9 * err.powf(-0.2)).clamp(0.2, 5.0) } else { 5.0 };
+                let fac = if err > 0.0 {
+                    (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
+                } else {
+                    5.0
+                };
                 if err <= 1.0 || hh < 1e-12 * (b - a).max(1.0) {
                     t = if last { b } else { t + hh };
                     y = yn;
@@ -229,7 +307,9 @@ where
                     h = hh * fac;
                     rejects += 1;
                     if rejects > 50 {
-                        return Err(Error::Solve(format!("adaptive integration could not meet its tolerance at t = {t} s")));
+                        return Err(Error::Solve(format!(
+                            "adaptive integration could not meet its tolerance at t = {t} s"
+                        )));
                     }
                 }
             }
@@ -240,19 +320,36 @@ where
 
 fn state_namer<S: System + ?Sized>(sys: &S) -> impl Fn(usize) -> String {
     let names: Vec<String> = sys.states().into_iter().map(|q| q.name).collect();
-    move |i| names.get(i).cloned().unwrap_or_else(|| format!("sensitivity component {i}"))
+    move |i| {
+        names
+            .get(i)
+            .cloned()
+            .unwrap_or_else(|| format!("sensitivity component {i}"))
+    }
 }
 
 /// Simulates x' = F(x, u(t), t) from x(0) = x0 on [0, t_end] under the zero-order-hold control `u`.
-pub fn simulate<S: System + ?Sized>(sys: &S, x0: &[f64], u: &Signal, t_end: f64, method: Method) -> Result<Trajectory> {
+pub fn simulate<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    u: &Signal,
+    t_end: f64,
+    method: Method,
+) -> Result<Trajectory> {
     method.check()?;
     if !(t_end > 0.0 && t_end.is_finite()) {
-        return Err(Error::input("horizon", format!("must be a positive number of seconds, got {t_end}")));
+        return Err(Error::input(
+            "horizon",
+            format!("must be a positive number of seconds, got {t_end}"),
+        ));
     }
     u.check_covers(t_end, "control")?;
     let n = sys.n_states();
     if x0.len() != n {
-        return Err(Error::input("x0", format!("has {} entries, the model has {n} states", x0.len())));
+        return Err(Error::input(
+            "x0",
+            format!("has {} entries, the model has {n} states", x0.len()),
+        ));
     }
     let names = state_namer(sys);
     check_finite(x0, n, 0.0, &names)?;
@@ -297,12 +394,20 @@ pub struct Sensitivity {
 }
 
 /// x(T) of the PWC control `pwc` from x0, with dx(T)/d(switching times) and dx(T)/d(values).
-pub fn final_sensitivities<S: System + ?Sized>(sys: &S, x0: &[f64], pwc: &Pwc, method: Method) -> Result<Sensitivity> {
+pub fn final_sensitivities<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    pwc: &Pwc,
+    method: Method,
+) -> Result<Sensitivity> {
     method.check()?;
     let n = sys.n_states();
     let m = sys.n_controls();
     if x0.len() != n {
-        return Err(Error::input("x0", format!("has {} entries, the model has {n} states", x0.len())));
+        return Err(Error::input(
+            "x0",
+            format!("has {} entries, the model has {n} states", x0.len()),
+        ));
     }
     let knots = pwc.knots();
     let pieces = pwc.values.len();
@@ -318,7 +423,10 @@ pub fn final_sensitivities<S: System + ?Sized>(sys: &S, x0: &[f64], pwc: &Pwc, m
         let (a, b) = (knots[i], knots[i + 1]);
         let ui = &pwc.values[i];
         if ui.len() != m {
-            return Err(Error::input(format!("values[{i}]"), format!("has {} components, the model has {m} controls", ui.len())));
+            return Err(Error::input(
+                format!("values[{i}]"),
+                format!("has {} components, the model has {m} controls", ui.len()),
+            ));
         }
         let f_start = eval(sys, x.as_slice(), ui, a)?;
         if let Some(fe) = f_prev_end.take() {
@@ -341,7 +449,9 @@ pub fn final_sensitivities<S: System + ?Sized>(sys: &S, x0: &[f64], pwc: &Pwc, m
             dy[n + n * n..].copy_from_slice(dpsi.as_slice());
             Ok(())
         };
-        let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| check_finite(y, d, t, &names))?;
+        let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
+            check_finite(y, d, t, &names)
+        })?;
         x = DVector::from_column_slice(&y[..n]);
         phis.push(DMatrix::from_column_slice(n, n, &y[n..n + n * n]));
         psis.push(DMatrix::from_column_slice(n, m, &y[n + n * n..]));
@@ -362,5 +472,10 @@ pub fn final_sensitivities<S: System + ?Sized>(sys: &S, x0: &[f64], pwc: &Pwc, m
             d_times.set_column(i - 1, &(&p * &jumps[i - 1]));
         }
     }
-    Ok(Sensitivity { x_final: x, d_times, d_values, x_knots })
+    Ok(Sensitivity {
+        x_final: x,
+        d_times,
+        d_values,
+        x_knots,
+    })
 }

@@ -26,12 +26,18 @@ pub struct Signal {
 fn check_times(knots: &[f64], field: &str) -> Result<()> {
     for (k, t) in knots.iter().enumerate() {
         if !t.is_finite() {
-            return Err(Error::input(format!("{field}[{k}]"), format!("time {t} is not a finite number")));
+            return Err(Error::input(
+                format!("{field}[{k}]"),
+                format!("time {t} is not a finite number"),
+            ));
         }
         if k > 0 && *t <= knots[k - 1] {
             return Err(Error::input(
                 format!("{field}[{k}]"),
-                format!("times must be strictly increasing, but {t} s follows {} s", knots[k - 1]),
+                format!(
+                    "times must be strictly increasing, but {t} s follows {} s",
+                    knots[k - 1]
+                ),
             ));
         }
     }
@@ -44,20 +50,34 @@ impl Signal {
         if values.is_empty() || knots.len() != values.len() + 1 {
             return Err(Error::input(
                 "signal",
-                format!("needs at least two knots and one value per interval (got {} knots, {} values)", knots.len(), values.len()),
+                format!(
+                    "needs at least two knots and one value per interval (got {} knots, {} values)",
+                    knots.len(),
+                    values.len()
+                ),
             ));
         }
         check_times(&knots, "signal.t")?;
         let m = names.len();
         for (k, v) in values.iter().enumerate() {
             if v.len() != m {
-                return Err(Error::input(format!("signal.values[{k}]"), format!("has {} components, expected {m}", v.len())));
+                return Err(Error::input(
+                    format!("signal.values[{k}]"),
+                    format!("has {} components, expected {m}", v.len()),
+                ));
             }
             if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-                return Err(Error::input(format!("signal.values[{k}][{j}]"), "is not a finite number"));
+                return Err(Error::input(
+                    format!("signal.values[{k}][{j}]"),
+                    "is not a finite number",
+                ));
             }
         }
-        Ok(Signal { names, knots, values })
+        Ok(Signal {
+            names,
+            knots,
+            values,
+        })
     }
 
     /// Number of control components m.
@@ -85,7 +105,10 @@ impl Signal {
     /// Error unless the signal covers [0, horizon].
     pub fn check_covers(&self, horizon: f64, what: &str) -> Result<()> {
         if self.start() > 0.0 {
-            return Err(Error::input(what, format!("starts at t = {} s, it must start at t = 0", self.start())));
+            return Err(Error::input(
+                what,
+                format!("starts at t = {} s, it must start at t = 0", self.start()),
+            ));
         }
         if self.end() < horizon * (1.0 - 1e-12) {
             return Err(Error::input(
@@ -143,7 +166,11 @@ impl Signal {
             values.push(self.values[k].clone());
         }
         knots.push(horizon);
-        Signal { names: self.names.clone(), knots, values }
+        Signal {
+            names: self.names.clone(),
+            knots,
+            values,
+        }
     }
 
     /// CSV text: header `t,<names>`, one row per knot, the last row repeating the last values.
@@ -167,14 +194,27 @@ impl Signal {
 
     /// Parses CSV text (see the module doc); `file` names the source in errors.
     pub fn from_csv(text: &str, file: &str) -> Result<Self> {
-        let csv_err = |row: usize, column: &str, message: String| Error::Csv { file: file.to_string(), row, column: column.to_string(), message };
-        let mut rdr = csv::ReaderBuilder::new().flexible(true).trim(csv::Trim::All).has_headers(true).from_reader(text.as_bytes());
+        let csv_err = |row: usize, column: &str, message: String| Error::Csv {
+            file: file.to_string(),
+            row,
+            column: column.to_string(),
+            message,
+        };
+        let mut rdr = csv::ReaderBuilder::new()
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .has_headers(true)
+            .from_reader(text.as_bytes());
         let header: Vec<String> = match rdr.headers() {
             Ok(h) => h.iter().map(|s| s.to_string()).collect(),
             Err(e) => return Err(csv_err(1, "header", format!("cannot read the header: {e}"))),
         };
         if header.len() < 2 || header[0] != "t" {
-            return Err(csv_err(1, "header", format!("must be 't,<control names>', got '{}'", header.join(","))));
+            return Err(csv_err(
+                1,
+                "header",
+                format!("must be 't,<control names>', got '{}'", header.join(",")),
+            ));
         }
         let names: Vec<String> = header[1..].to_vec();
         let mut knots = vec![];
@@ -186,26 +226,52 @@ impl Signal {
                 continue;
             }
             if rec.len() != header.len() {
-                return Err(csv_err(row, header.get(rec.len()).map(|s| s.as_str()).unwrap_or("t"), format!("has {} cells, the header has {} (truncated row?)", rec.len(), header.len())));
+                return Err(csv_err(
+                    row,
+                    header.get(rec.len()).map(|s| s.as_str()).unwrap_or("t"),
+                    format!(
+                        "has {} cells, the header has {} (truncated row?)",
+                        rec.len(),
+                        header.len()
+                    ),
+                ));
             }
             let mut vals = Vec::with_capacity(header.len());
             for (j, cell) in rec.iter().enumerate() {
-                let v: f64 = cell.parse().map_err(|_| csv_err(row, &header[j], format!("'{cell}' is not a number")))?;
+                let v: f64 = cell
+                    .parse()
+                    .map_err(|_| csv_err(row, &header[j], format!("'{cell}' is not a number")))?;
                 if !v.is_finite() {
-                    return Err(csv_err(row, &header[j], format!("'{cell}' is not a finite number")));
+                    return Err(csv_err(
+                        row,
+                        &header[j],
+                        format!("'{cell}' is not a finite number"),
+                    ));
                 }
                 vals.push(v);
             }
             if let Some(&prev) = knots.last() {
                 if vals[0] <= prev {
-                    return Err(csv_err(row, "t", format!("times must be strictly increasing, but {} follows {}", vals[0], prev)));
+                    return Err(csv_err(
+                        row,
+                        "t",
+                        format!(
+                            "times must be strictly increasing, but {} follows {}",
+                            vals[0], prev
+                        ),
+                    ));
                 }
             }
             knots.push(vals[0]);
             rows.push(vals[1..].to_vec());
         }
         if knots.len() < 2 {
-            return Err(csv_err(knots.len() + 2, "t", "needs at least two rows: the signal's start and its end (last row at t = end)".into()));
+            return Err(csv_err(
+                knots.len() + 2,
+                "t",
+                "needs at least two rows: the signal's start and its end (last row at t = end)"
+                    .into(),
+            ));
         }
         rows.pop();
         Signal::new(names, knots, rows).map_err(|e| csv_err(0, "t", e.to_string()))
@@ -213,9 +279,17 @@ impl Signal {
 
     /// Reads a CSV file.
     pub fn read_csv(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io { path: path.display().to_string(), message: e.to_string() })?;
+        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
         if text.trim().is_empty() {
-            return Err(Error::Csv { file: path.display().to_string(), row: 1, column: "header".into(), message: "the file is empty".into() });
+            return Err(Error::Csv {
+                file: path.display().to_string(),
+                row: 1,
+                column: "header".into(),
+                message: "the file is empty".into(),
+            });
         }
         Signal::from_csv(&text, &path.display().to_string())
     }
@@ -236,30 +310,51 @@ impl Pwc {
     /// Builds and validates a PWC control (times inside (0, T) and increasing, sigma + 1 values).
     pub fn new(switching_times: Vec<f64>, values: Vec<Vec<f64>>, horizon: f64) -> Result<Self> {
         if !(horizon.is_finite() && horizon > 0.0) {
-            return Err(Error::input("horizon", format!("must be a positive number of seconds, got {horizon}")));
+            return Err(Error::input(
+                "horizon",
+                format!("must be a positive number of seconds, got {horizon}"),
+            ));
         }
         if values.len() != switching_times.len() + 1 {
             return Err(Error::input(
                 "values",
-                format!("a PWC control with {} switchings needs {} values, got {}", switching_times.len(), switching_times.len() + 1, values.len()),
+                format!(
+                    "a PWC control with {} switchings needs {} values, got {}",
+                    switching_times.len(),
+                    switching_times.len() + 1,
+                    values.len()
+                ),
             ));
         }
         check_times(&switching_times, "switching_times")?;
         for (i, t) in switching_times.iter().enumerate() {
             if *t <= 0.0 || *t >= horizon {
-                return Err(Error::input(format!("switching_times[{i}]"), format!("{t} s is outside (0, {horizon}) s")));
+                return Err(Error::input(
+                    format!("switching_times[{i}]"),
+                    format!("{t} s is outside (0, {horizon}) s"),
+                ));
             }
         }
         let m = values[0].len();
         for (i, v) in values.iter().enumerate() {
             if v.len() != m {
-                return Err(Error::input(format!("values[{i}]"), format!("has {} components, values[0] has {m}", v.len())));
+                return Err(Error::input(
+                    format!("values[{i}]"),
+                    format!("has {} components, values[0] has {m}", v.len()),
+                ));
             }
             if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-                return Err(Error::input(format!("values[{i}][{j}]"), "is not a finite number"));
+                return Err(Error::input(
+                    format!("values[{i}][{j}]"),
+                    "is not a finite number",
+                ));
             }
         }
-        Ok(Pwc { switching_times, values, horizon })
+        Ok(Pwc {
+            switching_times,
+            values,
+            horizon,
+        })
     }
 
     /// Number of switchings sigma.
@@ -276,17 +371,36 @@ impl Pwc {
     }
     /// As a zero-order-hold signal with the given control names.
     pub fn to_signal(&self, names: &[String]) -> Signal {
-        Signal { names: names.to_vec(), knots: self.knots(), values: self.values.clone() }
+        Signal {
+            names: names.to_vec(),
+            knots: self.knots(),
+            values: self.values.clone(),
+        }
     }
     /// From a signal starting at 0 (its end is the horizon, its interior knots the switchings).
     pub fn from_signal(s: &Signal) -> Result<Self> {
         if s.start() != 0.0 {
-            return Err(Error::input("control.t", format!("a PWC control must start at t = 0, this one starts at {} s", s.start())));
+            return Err(Error::input(
+                "control.t",
+                format!(
+                    "a PWC control must start at t = 0, this one starts at {} s",
+                    s.start()
+                ),
+            ));
         }
-        Pwc::new(s.knots[1..s.knots.len() - 1].to_vec(), s.values.clone(), s.end())
+        Pwc::new(
+            s.knots[1..s.knots.len() - 1].to_vec(),
+            s.values.clone(),
+            s.end(),
+        )
     }
     /// Error unless every value is in the box.
     pub fn check_in_box(&self, lower: &[f64], upper: &[f64]) -> Result<()> {
-        self.to_signal(&(0..lower.len()).map(|j| format!("u{}", j + 1)).collect::<Vec<_>>()).check_in_box(lower, upper, "values")
+        self.to_signal(
+            &(0..lower.len())
+                .map(|j| format!("u{}", j + 1))
+                .collect::<Vec<_>>(),
+        )
+        .check_in_box(lower, upper, "values")
     }
 }

@@ -23,7 +23,10 @@ pub struct Quantity {
 
 impl Quantity {
     pub fn new(name: impl Into<String>, unit: impl Into<String>) -> Self {
-        Quantity { name: name.into(), unit: unit.into() }
+        Quantity {
+            name: name.into(),
+            unit: unit.into(),
+        }
     }
 }
 
@@ -114,7 +117,12 @@ pub fn jacobians<S: System + ?Sized>(
 }
 
 /// dF/dx (n x n) at (x, u, t), exactly.
-pub fn state_jacobian<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result<DMatrix<f64>> {
+pub fn state_jacobian<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+) -> Result<DMatrix<f64>> {
     let n = x.len();
     let mut xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
     let ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
@@ -133,7 +141,12 @@ pub fn state_jacobian<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64)
 
 /// g(x, t) = dF/du for a control-affine system (eq. 1); for other systems the local input matrix
 /// at (x, u, t).
-pub fn input_matrix<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result<DMatrix<f64>> {
+pub fn input_matrix<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+) -> Result<DMatrix<f64>> {
     let n = x.len();
     let m = u.len();
     let xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
@@ -154,19 +167,31 @@ pub fn input_matrix<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -
 /// Checks a control box: same length as the model's controls, finite, lower <= upper.
 pub fn check_box(lower: &[f64], upper: &[f64], m: usize) -> Result<()> {
     if lower.len() != m {
-        return Err(Error::input("control.lower", format!("has {} entries, the model has {m} controls", lower.len())));
+        return Err(Error::input(
+            "control.lower",
+            format!("has {} entries, the model has {m} controls", lower.len()),
+        ));
     }
     if upper.len() != m {
-        return Err(Error::input("control.upper", format!("has {} entries, the model has {m} controls", upper.len())));
+        return Err(Error::input(
+            "control.upper",
+            format!("has {} entries, the model has {m} controls", upper.len()),
+        ));
     }
     for j in 0..m {
         if !lower[j].is_finite() || !upper[j].is_finite() {
-            return Err(Error::input(format!("control.lower/upper[{j}]"), "must be finite numbers"));
+            return Err(Error::input(
+                format!("control.lower/upper[{j}]"),
+                "must be finite numbers",
+            ));
         }
         if lower[j] > upper[j] {
             return Err(Error::input(
                 format!("control.lower[{j}]"),
-                format!("lower bound {} is above upper bound {}: swap them", lower[j], upper[j]),
+                format!(
+                    "lower bound {} is above upper bound {}: swap them",
+                    lower[j], upper[j]
+                ),
             ));
         }
     }

@@ -6,6 +6,9 @@
 //! - [`odin`]: the ODIN 6-DOF AUV of the paper's Section IV.A.
 //! - [`float`]: the profiling float of Section IV.B (not control-affine).
 
+pub mod any; // AnyModel: every model a problem file can name (cli branch)
+pub mod expr; // kind = "expr": user models from expressions (cli branch)
+
 use crate::error::{Error, Result};
 use crate::system::{Quantity, Scalar, System};
 use nalgebra::DMatrix;
@@ -27,22 +30,44 @@ impl Linear {
     pub fn new(a: DMatrix<f64>, b: DMatrix<f64>) -> Result<Self> {
         let n = a.nrows();
         if n == 0 || a.ncols() != n {
-            return Err(Error::input("model.a", format!("must be a non-empty square matrix, got {}x{}", a.nrows(), a.ncols())));
+            return Err(Error::input(
+                "model.a",
+                format!(
+                    "must be a non-empty square matrix, got {}x{}",
+                    a.nrows(),
+                    a.ncols()
+                ),
+            ));
         }
         if b.nrows() != n || b.ncols() == 0 {
-            return Err(Error::input("model.b", format!("must have {n} rows (as many as a) and at least one column, got {}x{}", b.nrows(), b.ncols())));
+            return Err(Error::input(
+                "model.b",
+                format!(
+                    "must have {n} rows (as many as a) and at least one column, got {}x{}",
+                    b.nrows(),
+                    b.ncols()
+                ),
+            ));
         }
         if a.iter().chain(b.iter()).any(|v| !v.is_finite()) {
             return Err(Error::input("model.a/b", "entries must be finite numbers"));
         }
         let m = b.ncols();
-        Ok(Linear { a, b, lower: vec![-1.0; m], upper: vec![1.0; m] })
+        Ok(Linear {
+            a,
+            b,
+            lower: vec![-1.0; m],
+            upper: vec![1.0; m],
+        })
     }
 
     /// The double integrator x1' = x2, x2' = u, |u| <= 1 (position m, velocity m/s, accel. m/s^2).
     pub fn double_integrator() -> Self {
-        Linear::new(DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]), DMatrix::from_row_slice(2, 1, &[0.0, 1.0]))
-            .expect("valid double integrator")
+        Linear::new(
+            DMatrix::from_row_slice(2, 2, &[0.0, 1.0, 0.0, 0.0]),
+            DMatrix::from_row_slice(2, 1, &[0.0, 1.0]),
+        )
+        .expect("valid double integrator")
     }
 }
 
@@ -51,10 +76,14 @@ impl System for Linear {
         "linear".into()
     }
     fn states(&self) -> Vec<Quantity> {
-        (0..self.a.nrows()).map(|i| Quantity::new(format!("x{}", i + 1), "")).collect()
+        (0..self.a.nrows())
+            .map(|i| Quantity::new(format!("x{}", i + 1), ""))
+            .collect()
     }
     fn controls(&self) -> Vec<Quantity> {
-        (0..self.b.ncols()).map(|j| Quantity::new(format!("u{}", j + 1), "")).collect()
+        (0..self.b.ncols())
+            .map(|j| Quantity::new(format!("u{}", j + 1), ""))
+            .collect()
     }
     fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
         (self.lower.clone(), self.upper.clone())
@@ -92,7 +121,11 @@ pub struct Pendulum {
 
 impl Default for Pendulum {
     fn default() -> Self {
-        Pendulum { g_over_l: 9.81, damping: 0.1, umax: 2.0 }
+        Pendulum {
+            g_over_l: 9.81,
+            damping: 0.1,
+            umax: 2.0,
+        }
     }
 }
 
@@ -101,7 +134,10 @@ impl System for Pendulum {
         "pendulum".into()
     }
     fn states(&self) -> Vec<Quantity> {
-        vec![Quantity::new("theta", "rad"), Quantity::new("omega", "rad/s")]
+        vec![
+            Quantity::new("theta", "rad"),
+            Quantity::new("omega", "rad/s"),
+        ]
     }
     fn controls(&self) -> Vec<Quantity> {
         vec![Quantity::new("u", "rad/s^2")]

@@ -1,0 +1,58 @@
+//! [`AnyModel`]: every model a problem file can name, behind one type that implements
+//! [`System`] by delegation (static dispatch through a `match`, so `rhs` stays generic over the
+//! scalar and dual-number Jacobians work unchanged).
+//!
+//! Adding a variant is a three-line change: one line in the `any_model!` list below, one `use`,
+//! and one arm in `crate::problem::build_model`.
+
+use crate::error::Result;
+use crate::models::expr::ExprModel;
+use crate::models::{Linear, Pendulum};
+use crate::system::{Quantity, Scalar, System};
+
+macro_rules! any_model {
+    ($($variant:ident($ty:ty)),* $(,)?) => {
+        /// One of the models a problem file can name.
+        #[derive(Debug, Clone)]
+        pub enum AnyModel {
+            $($variant($ty),)*
+        }
+
+        $(impl From<$ty> for AnyModel {
+            fn from(m: $ty) -> Self {
+                AnyModel::$variant(m)
+            }
+        })*
+
+        impl System for AnyModel {
+            fn name(&self) -> String {
+                match self { $(AnyModel::$variant(m) => m.name(),)* }
+            }
+            fn states(&self) -> Vec<Quantity> {
+                match self { $(AnyModel::$variant(m) => m.states(),)* }
+            }
+            fn controls(&self) -> Vec<Quantity> {
+                match self { $(AnyModel::$variant(m) => m.controls(),)* }
+            }
+            fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+                match self { $(AnyModel::$variant(m) => m.control_bounds(),)* }
+            }
+            #[inline]
+            fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
+                match self { $(AnyModel::$variant(m) => m.rhs(x, u, t, dx),)* }
+            }
+            fn is_control_affine(&self) -> bool {
+                match self { $(AnyModel::$variant(m) => m.is_control_affine(),)* }
+            }
+            fn n_states(&self) -> usize {
+                match self { $(AnyModel::$variant(m) => m.n_states(),)* }
+            }
+            fn n_controls(&self) -> usize {
+                match self { $(AnyModel::$variant(m) => m.n_controls(),)* }
+            }
+        }
+    };
+}
+
+// The lead adds `Odin(crate::models::odin::Odin)` and `Float(crate::models::float::Float)` here.
+any_model!(Linear(Linear), Pendulum(Pendulum), Expr(ExprModel));
