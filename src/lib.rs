@@ -9,9 +9,13 @@
 //! Modules follow the paper: [`system`] (eq. 1), [`signal`] (u*, u~), [`integrate`]
 //! (trajectories and exact sensitivities).
 
+pub mod cli;
 pub mod error;
 pub mod integrate;
 pub mod models;
+pub mod output;
+pub mod plot;
+pub mod problem;
 pub mod signal;
 pub mod system;
 

@@ -534,12 +534,14 @@ impl Parser<'_> {
                 match name.as_str() {
                     "t" => Ok(self.b.push(Op::Time)),
                     "pi" => Ok(self.b.push(Op::Const(std::f64::consts::PI))),
-                    _ if Func::from_name(&name).is_some() || name == "min" || name == "max" => perr(
-                        col,
-                        format!(
+                    _ if Func::from_name(&name).is_some() || name == "min" || name == "max" => {
+                        perr(
+                            col,
+                            format!(
                             "function '{name}' needs its argument in parentheses, e.g. {name}(x)"
                         ),
-                    ),
+                        )
+                    }
                     _ => perr(
                         col,
                         format!("unknown name '{name}' ({})", self.names.describe()),
