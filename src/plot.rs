@@ -1,1 +1,652 @@
+//! Plots as SVG and PNG (plotters, no system fonts: the DejaVu Sans font shipped in
+//! `assets/fonts/` is embedded in the binary and registered as "sans-serif").
+//!
+//! Everything takes plain data (times in s, values, labels with units), so the demos and other
+//! front-ends can reuse it:
+//! - [`save_figure`]: the general form, a [`Figure`] of stacked [`Panel`]s of [`Series`];
+//! - [`controls_plot`]: reference vs PWC control, one step plot per channel;
+//! - [`states_plot`]: states against time under both controls;
+//! - [`sweep_plot`]: final error (and bounds) against the number of switchings sigma;
+//! - [`bound_plot`]: the Theorem-1 bound against the actual error over time;
+//! - [`track_plot`]: an x-y track with markers and circles (the float map: start, goal,
+//!   tolerance circle).
+//!
+//! Every function writes `<stem>.svg` and `<stem>.png` atomically (see [`crate::output`]).
 
+use crate::error::{Error, Result};
+use crate::output::{commit_tmp, tmp_path, write_atomic};
+use plotters::coord::Shift;
+use plotters::prelude::*;
+use std::path::{Path, PathBuf};
+use std::sync::Once;
+
+static FONT: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+static REGISTER: Once = Once::new();
+
+/// Registers the shipped font as "sans-serif" (idempotent).
+pub fn register_font() {
+    REGISTER.call_once(|| {
+        for style in [
+            FontStyle::Normal,
+            FontStyle::Bold,
+            FontStyle::Italic,
+            FontStyle::Oblique,
+        ] {
+            plotters::style::register_font("sans-serif", style, FONT).unwrap_or_else(|_| {
+                panic!("the shipped font assets/fonts/DejaVuSans.ttf is invalid")
+            });
+        }
+    });
+}
+
+/// How a series is drawn.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Style {
+    Line,
+    Dashed,
+    Points,
+    LinePoints,
+}
+
+/// One curve.
+#[derive(Debug, Clone)]
+pub struct Series {
+    pub label: String,
+    pub x: Vec<f64>,
+    pub y: Vec<f64>,
+    pub style: Style,
+}
+
+impl Series {
+    /// A polyline.
+    pub fn line(label: impl Into<String>, x: Vec<f64>, y: Vec<f64>) -> Self {
+        Series {
+            label: label.into(),
+            x,
+            y,
+            style: Style::Line,
+        }
+    }
+    /// A zero-order-hold step curve: `values[k]` on [knots[k], knots[k+1]).
+    pub fn step(label: impl Into<String>, knots: &[f64], values: &[f64]) -> Self {
+        let mut x = Vec::with_capacity(2 * values.len());
+        let mut y = Vec::with_capacity(2 * values.len());
+        for (k, v) in values.iter().enumerate() {
+            x.push(knots[k]);
+            y.push(*v);
+            x.push(knots[k + 1]);
+            y.push(*v);
+        }
+        Series {
+            label: label.into(),
+            x,
+            y,
+            style: Style::Line,
+        }
+    }
+    /// With another style.
+    pub fn with_style(mut self, style: Style) -> Self {
+        self.style = style;
+        self
+    }
+}
+
+/// One chart of a figure.
+#[derive(Debug, Clone)]
+pub struct Panel {
+    /// y-axis label with unit, e.g. "u [m/s^2]".
+    pub y_label: String,
+    pub series: Vec<Series>,
+    /// Logarithmic y axis (non-positive values are dropped).
+    pub log_y: bool,
+}
+
+/// A labelled point (drawn as a filled circle with its label).
+#[derive(Debug, Clone)]
+pub struct Marker {
+    pub label: String,
+    pub x: f64,
+    pub y: f64,
+}
+
+/// An ellipse with half-axes `rx`, `ry` in data units (a circle of radius r in metres on a
+/// lon/lat map has rx = r / (111320 cos(lat)), ry = r / 110540).
+#[derive(Debug, Clone)]
+pub struct Ellipse {
+    pub label: String,
+    pub cx: f64,
+    pub cy: f64,
+    pub rx: f64,
+    pub ry: f64,
+}
+
+/// Panels stacked vertically, sharing the x axis label.
+#[derive(Debug, Clone)]
+pub struct Figure {
+    pub title: String,
+    /// x-axis label with unit, e.g. "t [s]".
+    pub x_label: String,
+    pub panels: Vec<Panel>,
+    /// Drawn on the first panel.
+    pub markers: Vec<Marker>,
+    /// Drawn on the first panel.
+    pub ellipses: Vec<Ellipse>,
+}
+
+impl Figure {
+    /// A figure without markers.
+    pub fn new(title: impl Into<String>, x_label: impl Into<String>, panels: Vec<Panel>) -> Self {
+        Figure {
+            title: title.into(),
+            x_label: x_label.into(),
+            panels,
+            markers: vec![],
+            ellipses: vec![],
+        }
+    }
+}
+
+const COLORS: [RGBColor; 6] = [
+    RGBColor(31, 119, 180),
+    RGBColor(214, 39, 40),
+    RGBColor(44, 160, 44),
+    RGBColor(255, 127, 14),
+    RGBColor(148, 103, 189),
+    RGBColor(90, 90, 90),
+];
+
+fn plot_err(path: &Path, e: impl std::fmt::Display) -> Error {
+    Error::Io {
+        path: path.display().to_string(),
+        message: format!("cannot draw the plot: {e}"),
+    }
+}
+
+fn range(vals: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    for v in vals.filter(|v| v.is_finite()) {
+        lo = lo.min(v);
+        hi = hi.max(v);
+    }
+    if !lo.is_finite() {
+        return (0.0, 1.0);
+    }
+    if hi - lo <= 1e-12 * hi.abs().max(1.0) {
+        let d = if lo.abs() > 0.0 { 0.1 * lo.abs() } else { 1.0 };
+        return (lo - d, hi + d);
+    }
+    let pad = 0.06 * (hi - lo);
+    (lo - pad, hi + pad)
+}
+
+fn draw_figure<DB: DrawingBackend>(
+    root: DrawingArea<DB, Shift>,
+    fig: &Figure,
+) -> std::result::Result<(), String>
+where
+    DB::ErrorType: 'static,
+{
+    let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
+    root.fill(&WHITE).map_err(e)?;
+    let root = root.titled(&fig.title, ("sans-serif", 22)).map_err(e)?;
+    let areas = root.split_evenly((fig.panels.len().max(1), 1));
+    let (x_lo, x_hi) = {
+        let mut it = fig
+            .panels
+            .iter()
+            .flat_map(|p| p.series.iter().flat_map(|s| s.x.iter().copied()))
+            .peekable();
+        let mut r = if it.peek().is_some() {
+            range(it)
+        } else {
+            (0.0, 1.0)
+        };
+        for m in &fig.markers {
+            r = (r.0.min(m.x), r.1.max(m.x));
+        }
+        for c in &fig.ellipses {
+            r = (r.0.min(c.cx - 1.1 * c.rx), r.1.max(c.cx + 1.1 * c.rx));
+        }
+        r
+    };
+    let has_data_x = fig
+        .panels
+        .iter()
+        .any(|p| p.series.iter().any(|s| !s.x.is_empty()));
+    // For time axes, start exactly at the data (no padding on the left of t = 0).
+    let (x_lo, x_hi) = if has_data_x && fig.markers.is_empty() && fig.ellipses.is_empty() {
+        let lo = fig
+            .panels
+            .iter()
+            .flat_map(|p| p.series.iter().flat_map(|s| s.x.iter().copied()))
+            .filter(|v| v.is_finite())
+            .fold(f64::INFINITY, f64::min);
+        let hi = fig
+            .panels
+            .iter()
+            .flat_map(|p| p.series.iter().flat_map(|s| s.x.iter().copied()))
+            .filter(|v| v.is_finite())
+            .fold(f64::NEG_INFINITY, f64::max);
+        if hi > lo {
+            (lo, hi)
+        } else {
+            (x_lo, x_hi)
+        }
+    } else {
+        (x_lo, x_hi)
+    };
+    let npanels = fig.panels.len();
+    for (pi, (panel, area)) in fig.panels.iter().zip(areas.iter()).enumerate() {
+        let tr = |v: f64| if panel.log_y { v.log10() } else { v };
+        let ok = |v: f64| v.is_finite() && (!panel.log_y || v > 0.0);
+        let mut yvals: Vec<f64> = panel
+            .series
+            .iter()
+            .flat_map(|s| s.y.iter().copied())
+            .filter(|v| ok(*v))
+            .map(tr)
+            .collect();
+        if pi == 0 {
+            yvals.extend(fig.markers.iter().map(|m| m.y));
+            for c in &fig.ellipses {
+                yvals.push(c.cy - 1.1 * c.ry);
+                yvals.push(c.cy + 1.1 * c.ry);
+            }
+        }
+        let (y_lo, y_hi) = range(yvals.into_iter());
+        let last = pi + 1 == npanels;
+        let mut chart = ChartBuilder::on(area)
+            .margin(12)
+            .x_label_area_size(if last { 45 } else { 30 })
+            .y_label_area_size(80)
+            .build_cartesian_2d(x_lo..x_hi, y_lo..y_hi)
+            .map_err(e)?;
+        let log = panel.log_y;
+        let (ys, xs) = (y_hi - y_lo, x_hi - x_lo);
+        let yfmt = move |v: &f64| {
+            if log {
+                format!("{:.0e}", 10f64.powf(*v))
+            } else {
+                fmt_tick(*v, ys)
+            }
+        };
+        let xfmt = move |v: &f64| fmt_tick(*v, xs);
+        let mut mesh = chart.configure_mesh();
+        mesh.y_desc(panel.y_label.as_str())
+            .y_label_formatter(&yfmt)
+            .x_label_formatter(&xfmt)
+            .label_style(("sans-serif", 14))
+            .axis_desc_style(("sans-serif", 16))
+            .x_labels(10)
+            .y_labels(8)
+            .max_light_lines(1)
+            .light_line_style(RGBColor(240, 240, 240));
+        if last {
+            mesh.x_desc(fig.x_label.as_str());
+        }
+        mesh.draw().map_err(e)?;
+        for (si, s) in panel.series.iter().enumerate() {
+            let color = COLORS[si % COLORS.len()];
+            let pts: Vec<(f64, f64)> =
+                s.x.iter()
+                    .zip(&s.y)
+                    .filter(|(x, y)| x.is_finite() && ok(**y))
+                    .map(|(x, y)| (*x, tr(*y)))
+                    .collect();
+            let width = if si == 0 { 3 } else { 2 };
+            let line = color.stroke_width(width);
+            match s.style {
+                Style::Line | Style::LinePoints => {
+                    chart
+                        .draw_series(LineSeries::new(pts.clone(), line))
+                        .map_err(e)?
+                        .label(s.label.as_str())
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
+                        });
+                }
+                Style::Dashed => {
+                    chart
+                        .draw_series(DashedLineSeries::new(pts.clone(), 8, 5, line))
+                        .map_err(e)?
+                        .label(s.label.as_str())
+                        .legend(move |(x, y)| {
+                            PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
+                        });
+                }
+                Style::Points => {
+                    chart
+                        .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+                        .map_err(e)?
+                        .label(s.label.as_str())
+                        .legend(move |(x, y)| Circle::new((x + 12, y), 4, color.filled()));
+                }
+            }
+            if s.style == Style::LinePoints {
+                chart
+                    .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
+                    .map_err(e)?;
+            }
+        }
+        if pi == 0 {
+            for (ci, c) in fig.ellipses.iter().enumerate() {
+                let color = COLORS[(ci + 3) % COLORS.len()];
+                let pts: Vec<(f64, f64)> = (0..=120)
+                    .map(|k| k as f64 / 120.0 * std::f64::consts::TAU)
+                    .map(|a| (c.cx + c.rx * a.cos(), c.cy + c.ry * a.sin()))
+                    .collect();
+                chart
+                    .draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(2)))
+                    .map_err(e)?
+                    .label(c.label.as_str())
+                    .legend(move |(x, y)| {
+                        PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
+                    });
+            }
+            for m in &fig.markers {
+                let style = TextStyle::from(("sans-serif", 15).into_font()).color(&BLACK);
+                chart
+                    .draw_series(std::iter::once(
+                        EmptyElement::at((m.x, m.y))
+                            + Circle::new((0, 0), 6, BLACK.filled())
+                            + Text::new(m.label.clone(), (9, -18), style),
+                    ))
+                    .map_err(e)?;
+            }
+        }
+        chart
+            .configure_series_labels()
+            .label_font(("sans-serif", 14))
+            .background_style(WHITE.mix(0.85))
+            .border_style(RGBColor(150, 150, 150))
+            .position(SeriesLabelPosition::UpperRight)
+            .draw()
+            .map_err(e)?;
+    }
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+fn fmt_tick(v: f64, span: f64) -> String {
+    let a = v.abs();
+    if a <= 1e-9 * span {
+        "0".into()
+    } else if !(1e-3..1e5).contains(&a) {
+        format!("{v:.1e}")
+    } else {
+        let s = format!("{v:.4}");
+        let s = s.trim_end_matches('0').trim_end_matches('.');
+        s.to_string()
+    }
+}
+
+fn size(fig: &Figure) -> (u32, u32) {
+    if !fig.markers.is_empty() || !fig.ellipses.is_empty() {
+        return (900, 800);
+    }
+    (1000, (70 + 290 * fig.panels.len().max(1) as u32).max(480))
+}
+
+/// Writes `<stem>.svg` and `<stem>.png`. Returns the two paths.
+pub fn save_figure(fig: &Figure, stem: &Path) -> Result<Vec<PathBuf>> {
+    register_font();
+    let (w, h) = size(fig);
+    let svg_path = stem.with_extension("svg");
+    let mut svg = String::new();
+    draw_figure(
+        SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area(),
+        fig,
+    )
+    .map_err(|m| plot_err(&svg_path, m))?;
+    write_atomic(&svg_path, svg.as_bytes())?;
+    let png_path = stem.with_extension("png");
+    let tmp = tmp_path(&png_path);
+    if let Err(m) = draw_figure(BitMapBackend::new(&tmp, (w, h)).into_drawing_area(), fig) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(plot_err(&png_path, m));
+    }
+    commit_tmp(&tmp, &png_path)?;
+    Ok(vec![svg_path, png_path])
+}
+
+/// Reference vs PWC control, one step plot per channel. `channels` are labels with units
+/// ("u [m/s^2]"); a signal is (knots [s], values[piece][channel]).
+pub fn controls_plot(
+    stem: &Path,
+    title: &str,
+    channels: &[String],
+    reference: (&[f64], &[Vec<f64>]),
+    pwc: Option<(&[f64], &[Vec<f64>])>,
+    pwc_label: &str,
+) -> Result<Vec<PathBuf>> {
+    let panels = channels
+        .iter()
+        .enumerate()
+        .map(|(j, name)| {
+            let mut series = vec![Series::step(
+                "reference u*",
+                reference.0,
+                &reference.1.iter().map(|v| v[j]).collect::<Vec<_>>(),
+            )];
+            if let Some((k, v)) = pwc {
+                series.push(Series::step(
+                    pwc_label,
+                    k,
+                    &v.iter().map(|v| v[j]).collect::<Vec<_>>(),
+                ));
+            }
+            Panel {
+                y_label: name.clone(),
+                series,
+                log_y: false,
+            }
+        })
+        .collect();
+    save_figure(&Figure::new(title, "t [s]", panels), stem)
+}
+
+/// States against time: one panel per state (labels with units), `runs` = (label, states[time][state]).
+pub fn states_plot(
+    stem: &Path,
+    title: &str,
+    states: &[String],
+    times: &[f64],
+    runs: &[(&str, &[Vec<f64>])],
+) -> Result<Vec<PathBuf>> {
+    let panels = states
+        .iter()
+        .enumerate()
+        .map(|(i, name)| Panel {
+            y_label: name.clone(),
+            series: runs
+                .iter()
+                .enumerate()
+                .map(|(r, (label, xs))| {
+                    Series::line(*label, times.to_vec(), xs.iter().map(|x| x[i]).collect())
+                        .with_style(if r == 0 { Style::Line } else { Style::Dashed })
+                })
+                .collect(),
+            log_y: false,
+        })
+        .collect();
+    save_figure(&Figure::new(title, "t [s]", panels), stem)
+}
+
+/// Final error against sigma, with further curves (bounds) as (label, values); log y axis.
+pub fn sweep_plot(
+    stem: &Path,
+    title: &str,
+    y_label: &str,
+    sigmas: &[usize],
+    curves: &[(&str, &[f64])],
+) -> Result<Vec<PathBuf>> {
+    let x: Vec<f64> = sigmas.iter().map(|&s| s as f64).collect();
+    let series = curves
+        .iter()
+        .map(|(label, y)| Series::line(*label, x.clone(), y.to_vec()).with_style(Style::LinePoints))
+        .collect();
+    save_figure(
+        &Figure::new(
+            title,
+            "switchings sigma",
+            vec![Panel {
+                y_label: y_label.into(),
+                series,
+                log_y: true,
+            }],
+        ),
+        stem,
+    )
+}
+
+/// The Theorem-1 bound (eq. 3) against the actual error |x~(t) - x*(t)| over time.
+pub fn bound_plot(
+    stem: &Path,
+    title: &str,
+    y_label: &str,
+    times: &[f64],
+    bound: &[f64],
+    actual: &[f64],
+) -> Result<Vec<PathBuf>> {
+    let series = vec![
+        Series::line("bound (Theorem 1)", times.to_vec(), bound.to_vec()).with_style(Style::Dashed),
+        Series::line("actual error", times.to_vec(), actual.to_vec()),
+    ];
+    save_figure(
+        &Figure::new(
+            title,
+            "t [s]",
+            vec![Panel {
+                y_label: y_label.into(),
+                series,
+                log_y: false,
+            }],
+        ),
+        stem,
+    )
+}
+
+/// An x-y track plot with markers and ellipses (e.g. a lon/lat map with start, goal and the
+/// tolerance circle).
+pub fn track_plot(
+    stem: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    tracks: Vec<Series>,
+    markers: Vec<Marker>,
+    ellipses: Vec<Ellipse>,
+) -> Result<Vec<PathBuf>> {
+    let fig = Figure {
+        title: title.into(),
+        x_label: x_label.into(),
+        panels: vec![Panel {
+            y_label: y_label.into(),
+            series: tracks,
+            log_y: false,
+        }],
+        markers,
+        ellipses,
+    };
+    save_figure(&fig, stem)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn all_plots_render() {
+        let dir = std::env::temp_dir().join("pwc-plot-test");
+        std::fs::create_dir_all(&dir).unwrap();
+        let rk = [0.0, 1.0, 2.0, 3.0, 4.0];
+        let rv = vec![
+            vec![1.0, 0.5],
+            vec![-1.0, 0.2],
+            vec![1.0, -0.3],
+            vec![-1.0, 0.0],
+        ];
+        let pk = [0.0, 1.7, 4.0];
+        let pv = vec![vec![0.8, 0.3], vec![-0.6, 0.0]];
+        let f = controls_plot(
+            &dir.join("controls"),
+            "Controls",
+            &["u1 [N]".into(), "u2 [N]".into()],
+            (&rk, &rv),
+            Some((&pk, &pv)),
+            "PWC, sigma = 1",
+        )
+        .unwrap();
+        assert!(f.iter().all(|p| std::fs::metadata(p).unwrap().len() > 1000));
+        let t: Vec<f64> = (0..=40).map(|k| k as f64 * 0.1).collect();
+        let a: Vec<Vec<f64>> = t.iter().map(|t| vec![t.sin(), t.cos()]).collect();
+        let b: Vec<Vec<f64>> = t
+            .iter()
+            .map(|t| vec![t.sin() * 0.9, t.cos() * 1.1])
+            .collect();
+        states_plot(
+            &dir.join("states"),
+            "States",
+            &["x [m]".into(), "v [m/s]".into()],
+            &t,
+            &[("reference", &a), ("PWC", &b)],
+        )
+        .unwrap();
+        sweep_plot(
+            &dir.join("sweep"),
+            "Sweep",
+            "final error",
+            &[1, 2, 3, 4],
+            &[
+                ("final error", &[1.0, 0.1, 0.01, 0.003]),
+                ("bound eq. (16)", &[3.0, 0.5, 0.2, 0.05]),
+            ],
+        )
+        .unwrap();
+        bound_plot(
+            &dir.join("bound"),
+            "Bound",
+            "|x~ - x*|",
+            &t,
+            &t.iter().map(|t| 0.2 * t).collect::<Vec<_>>(),
+            &t.iter().map(|t| 0.1 * t.sin().abs()).collect::<Vec<_>>(),
+        )
+        .unwrap();
+        track_plot(
+            &dir.join("track"),
+            "Float track",
+            "lon [deg]",
+            "lat [deg]",
+            vec![
+                Series::line("PWC", vec![10.637, 10.6, 10.56], vec![68.746, 68.8, 68.88]),
+                Series::line(
+                    "reference",
+                    vec![10.637, 10.59, 10.555],
+                    vec![68.746, 68.82, 68.886],
+                )
+                .with_style(Style::Dashed),
+            ],
+            vec![
+                Marker {
+                    label: "start".into(),
+                    x: 10.637,
+                    y: 68.746,
+                },
+                Marker {
+                    label: "goal".into(),
+                    x: 10.555,
+                    y: 68.886,
+                },
+            ],
+            vec![Ellipse {
+                label: "400 m".into(),
+                cx: 10.555,
+                cy: 68.886,
+                rx: 400.0 / (111320.0 * 68.886f64.to_radians().cos()),
+                ry: 400.0 / 110540.0,
+            }],
+        )
+        .unwrap();
+        assert!(!dir.join("track.tmp.png").exists());
+    }
+}
