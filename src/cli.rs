@@ -1,1 +1,965 @@
+//! The `pwc` command line (the contract is `specs/interface.md`).
+//!
+//! ```text
+//! pwc demo odin|float [--switchings N] [--out DIR] [--json FILE] [--quiet]
+//! pwc solve PROBLEM.toml [--switchings N] [--out DIR] [--json FILE] [--quiet]
+//! pwc reference PROBLEM.toml [--out DIR] [--json FILE]
+//! pwc simulate PROBLEM.toml --control FILE [--json FILE]
+//! pwc sweep PROBLEM.toml --switchings 1..12 [--out DIR]
+//! ```
+//!
+//! Exit codes: 0 success, 2 bad input (the message names the field), 1 a solve that failed.
+//! Outputs are written only after the computation succeeded, each file atomically
+//! ([`crate::output`]), so a failed run leaves no report behind.
+//!
+//! Streams: progress bars (indicatif) on stderr, hidden with `--quiet` or when stderr is not a
+//! terminal; a human-readable result on stdout (unless `--json -` puts the report there) ending
+//! with a one-line summary (on stderr when stdout carries JSON). `anyhow` is used here and in
+//! `main.rs` only; the library returns [`crate::Error`].
 
+use crate::bound::{eq16, theorem1};
+use crate::error::Error;
+use crate::integrate::{simulate as integrate, Method, Trajectory};
+use crate::lognorm::Norm;
+use crate::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
+use crate::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
+use crate::plot;
+use crate::problem::{NormKind, Problem};
+use crate::report::{build_report, Report};
+use crate::signal::{Pwc, Signal};
+use crate::system::System;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde_json::{json, Value};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+const ABOUT: &str =
+    "Piecewise-constant controls with few switchings that track a reference control";
+
+const LONG_ABOUT: &str = "\
+Computes a piecewise-constant (PWC) control with a given number of switchings whose final state \
+is as close as possible to that of a reference control u* which no actuator can follow, with \
+the error bounds of Theorem 1 (eq. 3) and eq. (16) of \"Reducing Actuator Switchings for \
+Motion Control of Autonomous Underwater Vehicles\".
+
+A problem is a TOML file with the sections [model], [problem], [control], [reference], \
+[objective] and optionally [solver]; see examples/*.toml.";
+
+const EXAMPLES: &str = "\
+Examples:
+  pwc solve examples/double_integrator.toml --switchings 3 --out out/
+  pwc solve examples/pendulum.toml --json -            # report on stdout
+  pwc reference examples/double_integrator.toml --out ref/
+  pwc simulate examples/double_integrator.toml --control out/pwc.csv
+  pwc sweep examples/double_integrator.toml --switchings 1..8 --out sweep/
+  pwc demo odin --switchings 4 --out odin/
+
+Exit codes: 0 success, 2 bad input (the message names the field), 1 solve failed.";
+
+/// The command line.
+#[derive(Debug, Parser)]
+#[command(name = "pwc", version, about = ABOUT, long_about = LONG_ABOUT, after_help = EXAMPLES)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The built-in demos of the paper's Section IV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Demo {
+    /// The ODIN AUV (Section IV.A): 6-DOF, 8 thrusters, time-optimal reference.
+    Odin,
+    /// The profiling float (Section IV.B): depth control in ocean currents, planner reference.
+    Float,
+}
+
+/// Options shared by the solving commands.
+#[derive(Debug, Clone, Args)]
+pub struct SolveArgs {
+    /// Number of switchings (interior switching instants); overrides problem.switchings.
+    #[arg(long, value_name = "N")]
+    pub switchings: Option<usize>,
+    /// Folder for report.json, pwc.csv, reference.csv, trajectory.csv and the plots (SVG, PNG).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Write the JSON report to FILE ("-" for stdout).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// No progress bars and no summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a built-in demo of the paper on embedded defaults.
+    #[command(
+        after_help = "Example:\n  pwc demo odin --switchings 4 --out odin/\n  pwc demo float --json float.json"
+    )]
+    Demo {
+        #[arg(value_enum)]
+        which: Demo,
+        #[command(flatten)]
+        args: SolveArgs,
+    },
+    /// Compute the PWC control of a problem file.
+    #[command(
+        after_help = "Example:\n  pwc solve examples/double_integrator.toml --switchings 3 --out out/ --json out/report.json"
+    )]
+    Solve {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        #[command(flatten)]
+        args: SolveArgs,
+    },
+    /// Build the reference control only (and simulate it).
+    #[command(
+        after_help = "Example:\n  pwc reference examples/double_integrator.toml --out ref/ --json -"
+    )]
+    Reference {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        /// Folder for reference.csv, trajectory.csv, report.json and the plots.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Write the JSON report to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// No summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Simulate a given PWC control (CSV, header t,<controls>; last row at t = horizon) and
+    /// compare it with the reference.
+    #[command(
+        after_help = "Example:\n  pwc simulate examples/double_integrator.toml --control out/pwc.csv --json -"
+    )]
+    Simulate {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        /// The PWC control (CSV), e.g. the pwc.csv of a solve.
+        #[arg(long, value_name = "FILE")]
+        control: PathBuf,
+        /// Write the JSON report to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// Folder for report.json, trajectory.csv and the plots.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// No summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// One solve per switching count, in parallel; a table and a plot of the final error
+    /// against sigma.
+    #[command(
+        after_help = "Example:\n  pwc sweep examples/double_integrator.toml --switchings 1..8 --out sweep/\n\nRANGE: 1..12 (both ends included), 1..=12, or a list 1,2,4,8."
+    )]
+    Sweep {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        /// The switching counts.
+        #[arg(long, value_name = "RANGE", default_value = "1..12")]
+        switchings: String,
+        /// Folder for sweep.csv, sweep.json and sweep.svg/png.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Write all reports as one JSON object to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// No progress bars and no summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// The exit code for an error: 2 for bad input, 1 for a solve that failed.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    match e.chain().find_map(|c| c.downcast_ref::<Error>()) {
+        Some(err) if err.is_bad_input() => 2,
+        Some(_) => 1,
+        None => 2,
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo { which, args } => {
+            let problem = demo_problem(which)?;
+            run_solve(&problem, &args)
+        }
+        Command::Solve { problem, args } => {
+            let p = Problem::load(&problem)?;
+            run_solve(&p, &args)
+        }
+        Command::Reference {
+            problem,
+            out,
+            json,
+            quiet,
+        } => run_reference(
+            &Problem::load(&problem)?,
+            out.as_deref(),
+            json.as_deref(),
+            quiet,
+        ),
+        Command::Simulate {
+            problem,
+            control,
+            json,
+            out,
+            quiet,
+        } => run_simulate(
+            &Problem::load(&problem)?,
+            &control,
+            out.as_deref(),
+            json.as_deref(),
+            quiet,
+        ),
+        Command::Sweep {
+            problem,
+            switchings,
+            out,
+            json,
+            quiet,
+        } => {
+            let p = Problem::load(&problem)?;
+            let sigmas = parse_range(&switchings)?;
+            run_sweep(&p, &sigmas, out.as_deref(), json.as_deref(), quiet)
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hooks for the demos and the model-specific report keys
+
+/// ==== HOOK (lead): the demos. ===============================================================
+/// A demo is a problem on embedded defaults: return it here, e.g.
+/// `Demo::Odin => Problem::from_str(include_str!("../examples/odin.toml"), "demo odin", Path::new(env!("CARGO_MANIFEST_DIR")).join("examples"))`
+/// with a `[reference] kind = "time-optimal"` that `crate::problem::build_reference` computes
+/// (`pwc::models::odin`), and for the float `kind = "planner"` (`pwc::planner`).
+fn demo_problem(which: Demo) -> Result<Problem> {
+    let name = match which {
+        Demo::Odin => "odin",
+        Demo::Float => "float",
+    };
+    Err(Error::input(
+        "demo",
+        format!("the {name} demo is not available in this build yet"),
+    )
+    .into())
+}
+
+/// ==== HOOK (lead): model-specific report keys and plots. ====================================
+/// Called after every solve. Put the float's start_lonlat, goal_lonlat, final_lonlat, miss_m,
+/// reference_miss_m, reference_final_lonlat, depths_m and ODIN's generalized_forces,
+/// reference_time_optimal_s into `report.extra`; with `out = Some(dir)` also draw e.g. the float
+/// map with [`plot::track_plot`] (start, goal, tolerance circle).
+fn model_extras(
+    problem: &Problem,
+    sol: &Solution,
+    report: &mut Report,
+    out: Option<&Path>,
+) -> crate::Result<()> {
+    let _ = (sol, out);
+    if let Some(g) = &problem.goal {
+        report.extra.insert("goal_lonlat".into(), json!(g));
+    }
+    if let Some(s) = &problem.start {
+        report.extra.insert("start_lonlat".into(), json!(s));
+    }
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Helpers
+
+fn norm_of(p: &Problem) -> Norm {
+    match p.norm {
+        NormKind::One => Norm::One,
+        NormKind::Two => Norm::Two,
+        NormKind::Inf => Norm::Inf,
+    }
+}
+
+fn settings_of(p: &Problem) -> SolveSettings {
+    let mut s = SolveSettings::default();
+    if let Some(h) = p.solver.step_s {
+        s.method = Method::Rk4 { step_s: h };
+    }
+    if let Some(n) = p.solver.max_iter {
+        s.max_iter = n;
+    }
+    if let Some(n) = p.solver.starts {
+        s.random_starts = n;
+    }
+    if let Some(n) = p.solver.seed {
+        s.seed = n;
+    }
+    s
+}
+
+fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> PwcProblem {
+    PwcProblem {
+        x0: p.x0.clone(),
+        horizon_s: p.horizon_s,
+        reference,
+        sigma,
+        lower: p.lower.clone(),
+        upper: p.upper.clone(),
+        min_dwell_s: p.min_dwell_s,
+        weights: p.weights.clone(),
+        norm: norm_of(p),
+    }
+}
+
+fn with_unit(q: &crate::system::Quantity) -> String {
+    if q.unit.is_empty() {
+        q.name.clone()
+    } else {
+        format!("{} [{}]", q.name, q.unit)
+    }
+}
+
+/// A progress bar on stderr, hidden when quiet or when stderr is not a terminal.
+fn progress_bar(quiet: bool, what: &str) -> ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::with_draw_target(Some(1), ProgressDrawTarget::stderr());
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{spinner} {prefix} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    pb.enable_steady_tick(std::time::Duration::from_millis(150));
+    pb
+}
+
+fn progress_fn(pb: &ProgressBar) -> impl Fn(Progress) + Sync + '_ {
+    move |p: Progress| {
+        pb.set_length(p.total as u64);
+        pb.set_position(p.done as u64);
+        pb.set_message(p.message);
+    }
+}
+
+fn to_stdout(json: Option<&Path>) -> bool {
+    json == Some(Path::new("-"))
+}
+
+/// Prints the human-readable block (stdout) and the one-line summary (last line; on stderr if
+/// stdout carries JSON).
+fn finish(quiet: bool, json: Option<&Path>, details: &str, summary: &str) {
+    if quiet {
+        return;
+    }
+    if to_stdout(json) {
+        eprintln!("{summary}");
+    } else {
+        if !details.is_empty() {
+            println!("{details}");
+        }
+        println!("{summary}");
+    }
+}
+
+fn fmt_vec(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// The states and controls of both runs on a common grid (`ref_` columns for the reference).
+fn trajectories_csv(
+    sys: &dyn SystemNames,
+    grid: &[f64],
+    runs: &[(&str, &Trajectory, &Signal)],
+) -> String {
+    let (sn, cn) = (sys.state_names(), sys.control_names());
+    let mut snames = vec![];
+    let mut cnames = vec![];
+    for (prefix, _, _) in runs {
+        snames.extend(sn.iter().map(|n| format!("{prefix}{n}")));
+        cnames.extend(cn.iter().map(|n| format!("{prefix}{n}")));
+    }
+    let states: Vec<Vec<f64>> = grid
+        .iter()
+        .map(|&t| runs.iter().flat_map(|(_, tr, _)| tr.sample(t)).collect())
+        .collect();
+    let controls: Vec<Vec<f64>> = grid
+        .iter()
+        .map(|&t| {
+            runs.iter()
+                .flat_map(|(_, _, u)| u.value_at(t).to_vec())
+                .collect()
+        })
+        .collect();
+    trajectory_csv(grid, &snames, &states, &cnames, &controls)
+}
+
+/// Names of a model (object-safe, for the CSV helper).
+trait SystemNames {
+    fn state_names(&self) -> Vec<String>;
+    fn control_names(&self) -> Vec<String>;
+}
+impl<S: System> SystemNames for S {
+    fn state_names(&self) -> Vec<String> {
+        self.states().into_iter().map(|q| q.name).collect()
+    }
+    fn control_names(&self) -> Vec<String> {
+        self.controls().into_iter().map(|q| q.name).collect()
+    }
+}
+
+fn write_report(report: &Value, out: Option<&Path>, json: Option<&Path>) -> crate::Result<()> {
+    if let Some(dir) = out {
+        write_json(&dir.join("report.json"), report)?;
+    }
+    if let Some(j) = json {
+        write_json(j, report)?;
+    }
+    Ok(())
+}
+
+/// Parses `1..12` (inclusive), `1..=12`, `5` or `1,2,4`.
+pub fn parse_range(s: &str) -> crate::Result<Vec<usize>> {
+    let bad = || {
+        Error::input("--switchings", format!("'{s}' is not a range of switching counts: use 1..12 (both ends included), 1..=12 or 1,2,4"))
+    };
+    let s = s.trim();
+    let v: Vec<usize> = if let Some((a, b)) = s.split_once("..") {
+        let b = b.strip_prefix('=').unwrap_or(b);
+        let (a, b): (usize, usize) = (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+        );
+        if a > b {
+            return Err(Error::input(
+                "--switchings",
+                format!("range {s} is empty: the first count must not exceed the last"),
+            ));
+        }
+        (a..=b).collect()
+    } else {
+        s.split(',')
+            .map(|x| x.trim().parse::<usize>().map_err(|_| bad()))
+            .collect::<crate::Result<_>>()?
+    };
+    if v.is_empty() || v.len() > 200 {
+        return Err(Error::input(
+            "--switchings",
+            format!("give between 1 and 200 switching counts, got {}", v.len()),
+        ));
+    }
+    Ok(v)
+}
+
+// ---------------------------------------------------------------------------------------------
+// solve (and demo)
+
+fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
+    let sigma = p.sigma(args.switchings)?;
+    let reference = p.reference_signal()?;
+    let problem = pwc_problem(p, reference, sigma);
+    problem.validate(&p.model)?;
+    let settings = settings_of(p);
+    let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
+    let sol = optimize::solve(&p.model, &problem, &settings, &progress_fn(&pb));
+    pb.finish_and_clear();
+    let sol =
+        sol.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
+    let mut report = build_report(&p.model, &problem, &sol);
+    // Everything is computed: only now are files written.
+    if let Some(dir) = &args.out {
+        ensure_dir(dir)?;
+    }
+    model_extras(p, &sol, &mut report, args.out.as_deref())?;
+    let value = serde_json::to_value(&report).context("serialising the report")?;
+    if let Some(dir) = &args.out {
+        write_solution_files(p, &problem, &sol, dir)?;
+    }
+    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    let details = solution_text(p, &sol);
+    let summary = format!(
+        "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
+        p.model.name(),
+        sol.final_error_norm,
+        sol.bound_theorem1,
+        sol.bound_eq16,
+        sol.iterations,
+        sol.solve_seconds,
+        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
+    );
+    finish(
+        args.quiet,
+        args.json.as_deref(),
+        if args.out.is_some() || args.json.is_some() {
+            ""
+        } else {
+            &details
+        },
+        &summary,
+    );
+    Ok(())
+}
+
+fn solution_text(p: &Problem, sol: &Solution) -> String {
+    let names = p.control_names();
+    let mut s = format!(
+        "switching times [s]: {}\n",
+        fmt_vec(&sol.pwc.switching_times)
+    );
+    let knots = sol.pwc.knots();
+    s.push_str(&format!(
+        "{:>12} {:>12}  {}\n",
+        "from [s]",
+        "to [s]",
+        names.join(", ")
+    ));
+    for (i, v) in sol.pwc.values.iter().enumerate() {
+        s.push_str(&format!(
+            "{:>12.6} {:>12.6}  {}\n",
+            knots[i],
+            knots[i + 1],
+            fmt_vec(v)
+        ));
+    }
+    s.push_str(&format!(
+        "final state:           {}\n",
+        fmt_vec(&sol.final_state)
+    ));
+    s.push_str(&format!(
+        "reference final state: {}\n",
+        fmt_vec(&sol.reference_final_state)
+    ));
+    s.push_str(&format!(
+        "final error:           {}",
+        fmt_vec(&sol.final_error)
+    ));
+    s
+}
+
+fn write_solution_files(
+    p: &Problem,
+    problem: &PwcProblem,
+    sol: &Solution,
+    dir: &Path,
+) -> crate::Result<()> {
+    let names = p.control_names();
+    let up = sol.pwc.to_signal(&names);
+    let ur = problem.reference.truncate(problem.horizon_s);
+    write_atomic(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
+    write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+    let mut knots = up.knots.clone();
+    knots.extend_from_slice(&ur.knots);
+    let grid = time_grid(problem.horizon_s, 500, &knots);
+    let csv = trajectories_csv(
+        &p.model,
+        &grid,
+        &[
+            ("", &sol.trajectory, &up),
+            ("ref_", &sol.reference_trajectory, &ur),
+        ],
+    );
+    write_atomic(&dir.join("trajectory.csv"), csv.as_bytes())?;
+    draw_comparison(
+        p,
+        &ur,
+        Some((&up, &format!("PWC, sigma = {}", sol.pwc.sigma()))),
+        &sol.reference_trajectory,
+        Some(&sol.trajectory),
+        &grid,
+        dir,
+    )?;
+    plot::bound_plot(
+        &dir.join("bound"),
+        &format!(
+            "{}: Theorem-1 bound and actual error, sigma = {}",
+            p.model.name(),
+            sol.pwc.sigma()
+        ),
+        &format!("|x~(t) - x*(t)|, {}-norm", problem.norm.label()),
+        &sol.theorem1.t,
+        &sol.theorem1.bound,
+        &sol.theorem1.actual,
+    )?;
+    Ok(())
+}
+
+/// controls.svg/png (reference and PWC per channel) and states.svg/png.
+fn draw_comparison(
+    p: &Problem,
+    ur: &Signal,
+    up: Option<(&Signal, &str)>,
+    xr: &Trajectory,
+    xp: Option<&Trajectory>,
+    grid: &[f64],
+    dir: &Path,
+) -> crate::Result<()> {
+    let channels: Vec<String> = p.model.controls().iter().map(with_unit).collect();
+    let states: Vec<String> = p.model.states().iter().map(with_unit).collect();
+    let name = p.model.name();
+    plot::controls_plot(
+        &dir.join("controls"),
+        &format!("{name}: controls"),
+        &channels,
+        (&ur.knots, &ur.values),
+        up.map(|(s, _)| (s.knots.as_slice(), s.values.as_slice())),
+        up.map(|(_, l)| l).unwrap_or("PWC"),
+    )?;
+    let xr_g = xr.sample_grid(grid);
+    let xp_g = xp.map(|x| x.sample_grid(grid));
+    let mut runs: Vec<(&str, &[Vec<f64>])> = vec![("reference u*", &xr_g)];
+    if let (Some(g), Some((_, l))) = (&xp_g, up) {
+        runs.push((l, g));
+    }
+    plot::states_plot(
+        &dir.join("states"),
+        &format!("{name}: states"),
+        &states,
+        grid,
+        &runs,
+    )?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// reference
+
+fn run_reference(
+    p: &Problem,
+    out: Option<&Path>,
+    json_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    let clock = Instant::now();
+    let ur = p.reference_signal()?;
+    let settings = settings_of(p);
+    let method = settings.method_for(p.horizon_s);
+    let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method)?;
+    let switchings = ur.switchings(&p.lower, &p.upper);
+    let states = p.model.states();
+    let controls = p.model.controls();
+    let report = json!({
+        "model": p.model.name(),
+        "horizon_s": p.horizon_s,
+        "control_names": controls.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+        "control_units": controls.iter().map(|q| q.unit.clone()).collect::<Vec<_>>(),
+        "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+        "state_units": states.iter().map(|q| q.unit.clone()).collect::<Vec<_>>(),
+        "x0": p.x0,
+        "reference_final_state": xr.final_state(),
+        "reference_switchings": switchings,
+        "reference_switching_count": switchings.len(),
+        "reference_knots_s": ur.knots,
+        "reference_values": ur.values,
+        "seconds": clock.elapsed().as_secs_f64(),
+    });
+    if let Some(dir) = out {
+        ensure_dir(dir)?;
+        write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+        let grid = time_grid(p.horizon_s, 500, &ur.knots);
+        write_atomic(
+            &dir.join("trajectory.csv"),
+            trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]).as_bytes(),
+        )?;
+        draw_comparison(p, &ur, None, &xr, None, &grid, dir)?;
+    }
+    write_report(&report, out, json_out)?;
+    let details = format!(
+        "reference final state: {}\nreference switchings ({}): {}",
+        fmt_vec(xr.final_state()),
+        switchings.len(),
+        fmt_vec(&switchings)
+    );
+    let summary = format!(
+        "{}: reference with {} pieces, {} switchings, final state {}",
+        p.model.name(),
+        ur.values.len(),
+        switchings.len(),
+        fmt_vec(xr.final_state())
+    );
+    finish(
+        quiet,
+        json_out,
+        if out.is_some() || json_out.is_some() {
+            ""
+        } else {
+            &details
+        },
+        &summary,
+    );
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// simulate
+
+fn run_simulate(
+    p: &Problem,
+    control: &Path,
+    out: Option<&Path>,
+    json_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    let clock = Instant::now();
+    let signal = p.read_control_csv(control, "--control")?;
+    let pwc = Pwc::from_signal(&signal).map_err(|e| match e {
+        Error::Input { field, message } => {
+            Error::input(format!("--control {}: {field}", control.display()), message)
+        }
+        e => e,
+    })?;
+    let settings = settings_of(p);
+    let method = settings.method_for(p.horizon_s);
+    let xp = integrate(&p.model, &p.x0, &signal, p.horizon_s, method)?;
+    let names = p.control_names();
+    let up = pwc.to_signal(&names);
+    let value = match &p.reference {
+        None => {
+            // No reference: the final state only.
+            let states = p.model.states();
+            json!({
+                "model": p.model.name(),
+                "horizon_s": p.horizon_s,
+                "switchings": pwc.sigma(),
+                "switching_times_s": pwc.switching_times,
+                "values": pwc.values,
+                "control_names": names,
+                "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+                "x0": p.x0,
+                "final_state": xp.final_state(),
+            })
+        }
+        Some(_) => {
+            let ur = p.reference_signal()?;
+            let problem = pwc_problem(p, ur.clone(), pwc.sigma());
+            let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method)?;
+            let norm = norm_of(p);
+            let th1 = theorem1(
+                &p.model,
+                &norm,
+                &xr,
+                &ur,
+                &xp,
+                &up,
+                p.horizon_s,
+                settings.bound_grid,
+            )?;
+            let b16 = eq16(
+                &p.model,
+                &norm,
+                &xr,
+                &ur,
+                &pwc.switching_times,
+                p.horizon_s,
+                settings.guess_samples,
+            )?;
+            let final_error: Vec<f64> = xp
+                .final_state()
+                .iter()
+                .zip(xr.final_state())
+                .map(|(a, b)| a - b)
+                .collect();
+            let sol = Solution {
+                final_state: xp.final_state().to_vec(),
+                reference_final_state: xr.final_state().to_vec(),
+                final_error_norm: final_error.iter().map(|e| e * e).sum::<f64>().sqrt(),
+                weighted_error_norm: final_error
+                    .iter()
+                    .zip(&p.weights)
+                    .map(|(e, w)| (e * w).powi(2))
+                    .sum::<f64>()
+                    .sqrt(),
+                final_error,
+                bound_theorem1: th1.final_bound(),
+                bound_eq16: b16,
+                theorem1: th1,
+                starts: vec![],
+                best_start: "given control".into(),
+                iterations: 0,
+                solve_seconds: clock.elapsed().as_secs_f64(),
+                reference_trajectory: xr,
+                trajectory: xp.clone(),
+                pwc: pwc.clone(),
+            };
+            let mut report = build_report(&p.model, &problem, &sol);
+            report
+                .extra
+                .insert("control_file".into(), json!(control.display().to_string()));
+            if let Some(dir) = out {
+                ensure_dir(dir)?;
+            }
+            model_extras(p, &sol, &mut report, out)?;
+            if let Some(dir) = out {
+                write_solution_files(p, &problem, &sol, dir)?;
+            }
+            let v = serde_json::to_value(&report).context("serialising the report")?;
+            write_report(&v, out, json_out)?;
+            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
+            let details = solution_text(p, &sol);
+            finish(
+                quiet,
+                json_out,
+                if out.is_some() || json_out.is_some() {
+                    ""
+                } else {
+                    &details
+                },
+                &summary,
+            );
+            return Ok(());
+        }
+    };
+    if let Some(dir) = out {
+        ensure_dir(dir)?;
+        let grid = time_grid(p.horizon_s, 500, &up.knots);
+        write_atomic(
+            &dir.join("trajectory.csv"),
+            trajectories_csv(&p.model, &grid, &[("", &xp, &up)]).as_bytes(),
+        )?;
+    }
+    write_report(&value, out, json_out)?;
+    let summary = format!(
+        "{}: given control with {} switchings, final state {}",
+        p.model.name(),
+        pwc.sigma(),
+        fmt_vec(xp.final_state())
+    );
+    finish(quiet, json_out, "", &summary);
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// sweep
+
+fn run_sweep(
+    p: &Problem,
+    sigmas: &[usize],
+    out: Option<&Path>,
+    json_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    for &s in sigmas {
+        p.sigma(Some(s))?;
+    }
+    let reference = p.reference_signal()?;
+    let problem = pwc_problem(p, reference, sigmas[0]);
+    problem.validate(&p.model)?;
+    let settings = settings_of(p);
+    let pb = progress_bar(quiet, "sweep");
+    pb.set_length(sigmas.len() as u64);
+    let results = optimize::sweep(&p.model, &problem, sigmas, &settings, &progress_fn(&pb));
+    pb.finish_and_clear();
+
+    let mut table = format!(
+        "{:>6} {:>14} {:>14} {:>14} {:>10}\n",
+        "sigma", "final error", "bound (3)", "bound (16)", "seconds"
+    );
+    let mut csv = String::from(
+        "sigma,final_error_norm,bound_theorem1,bound_eq16,solve_seconds,iterations,error\n",
+    );
+    let mut reports = vec![];
+    let (mut ok_s, mut err_v, mut b1, mut b16) = (vec![], vec![], vec![], vec![]);
+    let mut failed = vec![];
+    for (s, r) in &results {
+        match r {
+            Ok(sol) => {
+                table.push_str(&format!(
+                    "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
+                    sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16, sol.solve_seconds
+                ));
+                csv.push_str(&format!(
+                    "{s},{:?},{:?},{:?},{:?},{},\n",
+                    sol.final_error_norm,
+                    sol.bound_theorem1,
+                    sol.bound_eq16,
+                    sol.solve_seconds,
+                    sol.iterations
+                ));
+                let pr = PwcProblem {
+                    sigma: *s,
+                    ..problem.clone()
+                };
+                let mut report = build_report(&p.model, &pr, sol);
+                model_extras(p, sol, &mut report, None)?;
+                reports.push(serde_json::to_value(&report).context("serialising a report")?);
+                ok_s.push(*s);
+                err_v.push(sol.final_error_norm);
+                b1.push(sol.bound_theorem1);
+                b16.push(sol.bound_eq16);
+            }
+            Err(e) => {
+                table.push_str(&format!("{s:>6}  failed: {e}\n"));
+                csv.push_str(&format!(
+                    "{s},,,,,,\"{}\"\n",
+                    e.to_string().replace('"', "'")
+                ));
+                failed.push((*s, e.clone()));
+            }
+        }
+    }
+    let value = json!({
+        "model": p.model.name(),
+        "horizon_s": p.horizon_s,
+        "switchings": results.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
+        "results": reports,
+        "failed": failed.iter().map(|(s, e)| json!({"switchings": s, "error": e.to_string()})).collect::<Vec<_>>(),
+    });
+    if let Some(dir) = out {
+        ensure_dir(dir)?;
+        write_atomic(&dir.join("sweep.csv"), csv.as_bytes())?;
+        write_json(&dir.join("sweep.json"), &value)?;
+        if !ok_s.is_empty() {
+            plot::sweep_plot(
+                &dir.join("sweep"),
+                &format!(
+                    "{}: final error against the number of switchings",
+                    p.model.name()
+                ),
+                "final error |x~(T) - x*(T)|",
+                &ok_s,
+                &[
+                    ("final error", &err_v),
+                    ("bound eq. (3)", &b1),
+                    ("bound eq. (16)", &b16),
+                ],
+            )?;
+        }
+    }
+    if let Some(j) = json_out {
+        write_json(j, &value)?;
+    }
+    let best = ok_s
+        .iter()
+        .zip(&err_v)
+        .min_by(|a, b| a.1.partial_cmp(b.1).unwrap());
+    let summary = format!(
+        "{}: sweep of {} counts, {} solved{}{}",
+        p.model.name(),
+        results.len(),
+        ok_s.len(),
+        best.map(|(s, e)| format!(", smallest final error {e:.4e} at sigma = {s}"))
+            .unwrap_or_default(),
+        out.map(|d| format!(", outputs in {}", d.display()))
+            .unwrap_or_default()
+    );
+    if !quiet && !to_stdout(json_out) {
+        print!("{table}");
+    }
+    finish(quiet, json_out, "", &summary);
+    if let Some((s, e)) = failed.into_iter().next() {
+        return Err(
+            anyhow::Error::new(e).context(format!("sweep: the solve with {s} switchings failed"))
+        );
+    }
+    Ok(())
+}

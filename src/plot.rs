@@ -509,7 +509,7 @@ pub fn bound_plot(
     actual: &[f64],
 ) -> Result<Vec<PathBuf>> {
     let series = vec![
-        Series::line("bound (Theorem 1)", times.to_vec(), bound.to_vec()).with_style(Style::Dashed),
+        Series::line("bound (Theorem 1)", times.to_vec(), bound.to_vec()),
         Series::line("actual error", times.to_vec(), actual.to_vec()),
     ];
     save_figure(
