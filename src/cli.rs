@@ -279,6 +279,19 @@ fn model_extras(
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
+/// A state that became NaN or infinite under a user's expression model comes from the
+/// expressions (a division by zero, `log`/`sqrt` of a negative number): reported as bad input
+/// naming `model.rhs`, with the time and the state. For built-in models it stays a failed solve.
+fn blame_expr(p: &Problem, e: Error) -> Error {
+    match e {
+        Error::NonFinite { .. } if p.model_kind == "expr" => Error::input(
+            "model.rhs",
+            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
+        ),
+        e => e,
+    }
+}
+
 fn norm_of(p: &Problem) -> Norm {
     match p.norm {
         NormKind::One => Norm::One,
@@ -377,32 +390,31 @@ fn fmt_vec(v: &[f64]) -> String {
     format!("[{}]", parts.join(", "))
 }
 
-/// The states and controls of both runs on a common grid (`ref_` columns for the reference).
+/// The states and controls of each run on a common grid: `t,<states>,<controls>` for the first
+/// run, then the same columns with the next run's prefix (`ref_` for the reference).
 fn trajectories_csv(
     sys: &dyn SystemNames,
     grid: &[f64],
     runs: &[(&str, &Trajectory, &Signal)],
 ) -> String {
     let (sn, cn) = (sys.state_names(), sys.control_names());
-    let mut snames = vec![];
-    let mut cnames = vec![];
+    let mut names = vec![];
     for (prefix, _, _) in runs {
-        snames.extend(sn.iter().map(|n| format!("{prefix}{n}")));
-        cnames.extend(cn.iter().map(|n| format!("{prefix}{n}")));
+        names.extend(sn.iter().chain(&cn).map(|n| format!("{prefix}{n}")));
     }
-    let states: Vec<Vec<f64>> = grid
-        .iter()
-        .map(|&t| runs.iter().flat_map(|(_, tr, _)| tr.sample(t)).collect())
-        .collect();
-    let controls: Vec<Vec<f64>> = grid
+    let rows: Vec<Vec<f64>> = grid
         .iter()
         .map(|&t| {
             runs.iter()
-                .flat_map(|(_, _, u)| u.value_at(t).to_vec())
+                .flat_map(|(_, tr, u)| {
+                    tr.sample(t)
+                        .into_iter()
+                        .chain(u.value_at(t).iter().copied())
+                })
                 .collect()
         })
         .collect();
-    trajectory_csv(grid, &snames, &states, &cnames, &controls)
+    trajectory_csv(grid, &names, &rows, &[], &vec![vec![]; grid.len()])
 }
 
 /// Names of a model (object-safe, for the CSV helper).
@@ -472,7 +484,8 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     problem.validate(&p.model)?;
     let settings = settings_of(p);
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
-    let sol = optimize::solve(&p.model, &problem, &settings, &progress_fn(&pb));
+    let sol = optimize::solve(&p.model, &problem, &settings, &progress_fn(&pb))
+        .map_err(|e| blame_expr(p, e));
     pb.finish_and_clear();
     let sol =
         sol.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
@@ -644,7 +657,7 @@ fn run_reference(
     let ur = p.reference_signal()?;
     let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
-    let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method)?;
+    let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
     let switchings = ur.switchings(&p.lower, &p.upper);
     let states = p.model.states();
     let controls = p.model.controls();
@@ -720,7 +733,8 @@ fn run_simulate(
     })?;
     let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
-    let xp = integrate(&p.model, &p.x0, &signal, p.horizon_s, method)?;
+    let xp =
+        integrate(&p.model, &p.x0, &signal, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
     let names = p.control_names();
     let up = pwc.to_signal(&names);
     let value = match &p.reference {
@@ -742,7 +756,8 @@ fn run_simulate(
         Some(_) => {
             let ur = p.reference_signal()?;
             let problem = pwc_problem(p, ur.clone(), pwc.sigma());
-            let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method)?;
+            let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method)
+                .map_err(|e| blame_expr(p, e))?;
             let norm = norm_of(p);
             let th1 = theorem1(
                 &p.model,
@@ -857,7 +872,11 @@ fn run_sweep(
     let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
     pb.set_length(sigmas.len() as u64);
-    let results = optimize::sweep(&p.model, &problem, sigmas, &settings, &progress_fn(&pb));
+    let results: Vec<(usize, crate::Result<Solution>)> =
+        optimize::sweep(&p.model, &problem, sigmas, &settings, &progress_fn(&pb))
+            .into_iter()
+            .map(|(s, r)| (s, r.map_err(|e| blame_expr(p, e))))
+            .collect();
     pb.finish_and_clear();
 
     let mut table = format!(

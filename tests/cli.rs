@@ -1,0 +1,542 @@
+//! End-to-end tests of the `pwc` binary: the examples solve, simulate and sweep with the
+//! interface's report keys and files; every kind of bad input exits with 2, names the field and
+//! leaves no report behind.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pwc"))
+}
+
+fn examples() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")
+}
+
+/// A fresh scratch folder per test.
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pwc-cli-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("run pwc")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+fn read_json(p: &Path) -> Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .unwrap()
+}
+
+fn nums(v: &Value) -> Vec<f64> {
+    v.as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect()
+}
+
+const DI: &str = r#"
+[model]
+kind = "expr"
+states = ["x", "v"]
+controls = ["u"]
+rhs = ["v", "u"]
+[problem]
+x0 = [0.0, 0.0]
+horizon = 4.0
+switchings = 2
+[reference]
+csv = "ref.csv"
+[solver]
+step_s = 0.02
+"#;
+
+const REF: &str = "t,u\n0,1\n0.5,-1\n0.8,1\n1.5,-1\n2.5,1\n3,-1\n4,-1\n";
+
+/// Writes a problem file (and the reference CSV beside it) into a scratch folder.
+fn problem(name: &str, text: &str) -> (PathBuf, PathBuf) {
+    let d = scratch(name);
+    std::fs::write(d.join("ref.csv"), REF).unwrap();
+    let p = d.join("p.toml");
+    std::fs::write(&p, text).unwrap();
+    (d, p)
+}
+
+/// Runs `solve` on a bad problem: exit code 2, message contains every `needles`, no report.
+fn bad_input(name: &str, text: &str, needles: &[&str]) {
+    let (d, p) = problem(name, text);
+    let out = d.join("out");
+    let json = d.join("report.json");
+    let o = run(&[
+        "solve",
+        p.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "exit code for {name}: {err}");
+    for n in needles {
+        assert!(err.contains(n), "{name}: '{n}' not in: {err}");
+    }
+    assert!(!json.exists(), "{name}: a report was left behind");
+    assert!(
+        !out.join("report.json").exists(),
+        "{name}: a report was left behind in --out"
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(&d)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().to_string())
+        .filter(|n| n.contains(".tmp"))
+        .collect();
+    assert!(
+        leftovers.is_empty(),
+        "{name}: temporary files left: {leftovers:?}"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+// ---- bad input ------------------------------------------------------------------------------
+
+#[test]
+fn missing_problem_file() {
+    let d = scratch("missing");
+    let json = d.join("r.json");
+    let o = run(&[
+        "solve",
+        d.join("nope.toml").to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("nope.toml") && stderr(&o).contains("no such problem file"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!json.exists());
+}
+
+#[test]
+fn toml_syntax_error_has_line_and_column() {
+    bad_input(
+        "syntax",
+        &DI.replace("horizon = 4.0", "horizon = = 4.0"),
+        &["p.toml", "line 9, column"],
+    );
+}
+
+#[test]
+fn unknown_model_kind_lists_kinds() {
+    bad_input(
+        "kind",
+        &DI.replace("kind = \"expr\"", "kind = \"exprr\""),
+        &[
+            "model.kind",
+            "unknown model kind 'exprr'",
+            "did you mean \"expr\"",
+            "odin, float, linear, expr",
+        ],
+    );
+}
+
+#[test]
+fn unknown_key_gets_a_hint() {
+    bad_input(
+        "hint",
+        &DI.replace("switchings = 2", "switchngs = 2"),
+        &["problem.switchngs", "did you mean `switchings`?"],
+    );
+    bad_input(
+        "hint-model",
+        &DI.replace("rhs =", "rsh ="),
+        &["model.rsh", "did you mean `rhs`?"],
+    );
+}
+
+#[test]
+fn wrong_vector_lengths_name_key_and_length() {
+    bad_input(
+        "x0-len",
+        &DI.replace("x0 = [0.0, 0.0]", "x0 = [0.0, 0.0, 1.0]"),
+        &["problem.x0", "has 3 entries, expected 2", "x, v"],
+    );
+    bad_input(
+        "w-len",
+        &format!("{DI}[objective]\nweights = [1.0]\n"),
+        &["objective.weights", "has 1 entries, expected 2"],
+    );
+    bad_input(
+        "lower-len",
+        &format!("{DI}[control]\nlower = [-1.0, -1.0]\n"),
+        &["control.lower", "expected 1"],
+    );
+}
+
+#[test]
+fn lower_above_upper() {
+    bad_input(
+        "box",
+        &format!("{DI}[control]\nlower = [1.0]\nupper = [-1.0]\n"),
+        &["control.lower[0]", "above upper bound"],
+    );
+}
+
+#[test]
+fn nan_and_nonpositive_horizon() {
+    bad_input(
+        "nan",
+        &DI.replace("x0 = [0.0, 0.0]", "x0 = [nan, 0.0]"),
+        &["problem.x0[0]", "finite"],
+    );
+    bad_input(
+        "horizon",
+        &DI.replace("horizon = 4.0", "horizon = -1.0"),
+        &["problem.horizon", "positive"],
+    );
+    bad_input(
+        "horizon-unit",
+        &DI.replace("horizon = 4.0", "horizon = \"4 fortnights\""),
+        &["problem.horizon", "unknown time unit"],
+    );
+}
+
+#[test]
+fn expression_with_unknown_name() {
+    bad_input(
+        "expr-name",
+        &DI.replace("rhs = [\"v\", \"u\"]", "rhs = [\"v\", \"u - vv\"]"),
+        &[
+            "model.rhs[1]",
+            "column 5",
+            "unknown name 'vv'",
+            "states: x, v; controls: u",
+        ],
+    );
+}
+
+#[test]
+fn expression_with_unbalanced_parenthesis() {
+    bad_input(
+        "expr-paren",
+        &DI.replace("rhs = [\"v\", \"u\"]", "rhs = [\"v\", \"(u - v\"]"),
+        &["model.rhs[1]", "column 7", "unbalanced parenthesis"],
+    );
+}
+
+#[test]
+fn division_by_zero_stops_naming_time_and_state() {
+    // 1/(t - 0.5) is infinite at the reference knot t = 0.5 s.
+    bad_input(
+        "div0",
+        &DI.replace("rhs = [\"v\", \"u\"]", "rhs = [\"v\", \"u + 1/(t - 0.5)\"]"),
+        &[
+            "model.rhs",
+            "state 'v' became",
+            "at t = 0.5",
+            "divides by zero",
+        ],
+    );
+}
+
+#[test]
+fn reference_csv_problems() {
+    let (d, p) = problem("refcsv", DI);
+    std::fs::write(d.join("ref.csv"), "t,u\n0,1\n2,1\n").unwrap();
+    let o = run(&["solve", p.to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("reference.csv") && stderr(&o).contains("before the horizon"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::write(d.join("ref.csv"), "t,u\n0,1\n2,x\n").unwrap();
+    let o = run(&["solve", p.to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(
+        stderr(&o).contains("row 3") && stderr(&o).contains("'x' is not a number"),
+        "{}",
+        stderr(&o)
+    );
+    std::fs::remove_file(d.join("ref.csv")).unwrap();
+    let o = run(&["solve", p.to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("ref.csv"), "{}", stderr(&o));
+}
+
+#[test]
+fn bad_command_line() {
+    let o = run(&["solve"]);
+    assert_eq!(o.status.code(), Some(2));
+    let o = run(&[
+        "sweep",
+        examples().join("linear.toml").to_str().unwrap(),
+        "--switchings",
+        "5..2",
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("--switchings"), "{}", stderr(&o));
+}
+
+#[test]
+fn help_has_examples() {
+    let o = run(&["--help"]);
+    assert!(o.status.success());
+    let s = String::from_utf8_lossy(&o.stdout);
+    for cmd in [
+        "pwc solve",
+        "pwc reference",
+        "pwc simulate",
+        "pwc sweep",
+        "pwc demo",
+    ] {
+        assert!(s.contains(cmd), "{cmd} missing in --help");
+    }
+    for sub in ["demo", "solve", "reference", "simulate", "sweep"] {
+        let o = run(&[sub, "--help"]);
+        assert!(
+            String::from_utf8_lossy(&o.stdout).contains("Example:"),
+            "{sub} --help has no example"
+        );
+    }
+}
+
+// ---- the examples ---------------------------------------------------------------------------
+
+fn check_report(r: &Value, sigma: usize, horizon: f64, lower: f64, upper: f64) {
+    for key in [
+        "model",
+        "horizon_s",
+        "switchings",
+        "switching_times_s",
+        "values",
+        "control_names",
+        "x0",
+        "reference_final_state",
+        "final_state",
+        "final_error",
+        "final_error_norm",
+        "bound_theorem1",
+        "bound_eq16",
+        "reference_switchings",
+        "solve_seconds",
+        "iterations",
+        "starts",
+    ] {
+        assert!(r.get(key).is_some(), "report key {key} missing");
+    }
+    assert_eq!(r["switchings"].as_u64(), Some(sigma as u64));
+    assert_eq!(r["horizon_s"].as_f64(), Some(horizon));
+    let ts = nums(&r["switching_times_s"]);
+    assert_eq!(ts.len(), sigma);
+    assert!(
+        ts.windows(2).all(|w| w[0] < w[1]) && ts.iter().all(|&t| t > 0.0 && t < horizon),
+        "{ts:?}"
+    );
+    let values = r["values"].as_array().unwrap();
+    assert_eq!(values.len(), sigma + 1);
+    for v in values {
+        assert!(
+            nums(v)
+                .iter()
+                .all(|&x| x >= lower - 1e-9 && x <= upper + 1e-9),
+            "{v}"
+        );
+    }
+    let (xf, xr, e) = (
+        nums(&r["final_state"]),
+        nums(&r["reference_final_state"]),
+        nums(&r["final_error"]),
+    );
+    for i in 0..xf.len() {
+        assert!((e[i] - (xf[i] - xr[i])).abs() < 1e-12);
+    }
+    let norm = e.iter().map(|x| x * x).sum::<f64>().sqrt();
+    assert!((norm - r["final_error_norm"].as_f64().unwrap()).abs() < 1e-12);
+}
+
+#[test]
+fn solve_double_integrator_example_writes_everything() {
+    let d = scratch("solve-di");
+    let out = d.join("out");
+    let o = run(&[
+        "solve",
+        examples().join("double_integrator.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read_json(&out.join("report.json"));
+    check_report(&r, 2, 4.0, -1.0, 1.0);
+    // 2 switchings, 3 values: 5 unknowns for 2 final states: the reference's final state is reached.
+    assert!(
+        r["final_error_norm"].as_f64().unwrap() < 1e-6,
+        "{}",
+        r["final_error_norm"]
+    );
+    assert!(r["bound_theorem1"].as_f64().unwrap() >= r["final_error_norm"].as_f64().unwrap());
+    assert_eq!(
+        nums(&r["reference_switchings"]),
+        vec![0.5, 0.8, 1.5, 2.5, 3.0]
+    );
+    // The bang-bang reference of examples/bang_bang.csv ends at x = 0.99 m, v = -0.6 m/s.
+    let xr = nums(&r["reference_final_state"]);
+    assert!(
+        (xr[0] - 0.99).abs() < 1e-9 && (xr[1] + 0.6).abs() < 1e-9,
+        "{xr:?}"
+    );
+    for f in [
+        "report.json",
+        "pwc.csv",
+        "reference.csv",
+        "trajectory.csv",
+        "controls.svg",
+        "controls.png",
+        "states.svg",
+        "states.png",
+        "bound.svg",
+        "bound.png",
+    ] {
+        let m = std::fs::metadata(out.join(f)).unwrap_or_else(|_| panic!("{f} missing"));
+        assert!(m.len() > 50, "{f} is nearly empty");
+    }
+    let traj = std::fs::read_to_string(out.join("trajectory.csv")).unwrap();
+    assert!(
+        traj.starts_with("t,x,v,u,ref_x,ref_v,ref_u\n"),
+        "{}",
+        &traj[..60]
+    );
+    // simulate the written control: the same final state.
+    let o = run(&[
+        "simulate",
+        examples().join("double_integrator.toml").to_str().unwrap(),
+        "--control",
+        out.join("pwc.csv").to_str().unwrap(),
+        "--json",
+        "-",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: Value = serde_json::from_slice(&o.stdout).unwrap();
+    check_report(&s, 2, 4.0, -1.0, 1.0);
+    let (a, b) = (nums(&r["final_state"]), nums(&s["final_state"]));
+    assert!(
+        a.iter().zip(&b).all(|(x, y)| (x - y).abs() < 1e-9),
+        "{a:?} vs {b:?}"
+    );
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn solve_linear_example_json_to_stdout_and_override() {
+    let o = run(&[
+        "solve",
+        examples().join("linear.toml").to_str().unwrap(),
+        "--switchings",
+        "1",
+        "--json",
+        "-",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: Value = serde_json::from_slice(&o.stdout).expect("stdout is only the JSON report");
+    check_report(&r, 1, 4.0, -1.0, 1.0);
+    assert_eq!(r["model"], "linear");
+    assert!(
+        stderr(&o).contains("sigma = 1"),
+        "summary on stderr: {}",
+        stderr(&o)
+    );
+}
+
+#[test]
+fn solve_pendulum_example() {
+    let o = run(&[
+        "solve",
+        examples().join("pendulum.toml").to_str().unwrap(),
+        "--json",
+        "-",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    check_report(&r, 2, 3.0, -2.0, 2.0);
+    assert_eq!(r["model"], "pendulum");
+    assert!(
+        r["final_error_norm"].as_f64().unwrap() < 1e-4,
+        "{}",
+        r["final_error_norm"]
+    );
+}
+
+#[test]
+fn reference_command() {
+    let d = scratch("reference");
+    let out = d.join("ref");
+    let o = run(&[
+        "reference",
+        examples().join("drag.toml").to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read_json(&out.join("report.json"));
+    assert_eq!(r["model"], "expr");
+    assert_eq!(nums(&r["reference_switchings"]).len(), 5);
+    for f in [
+        "reference.csv",
+        "trajectory.csv",
+        "controls.png",
+        "states.svg",
+    ] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn sweep_command() {
+    let d = scratch("sweep");
+    let out = d.join("sw");
+    let o = run(&[
+        "sweep",
+        examples().join("linear.toml").to_str().unwrap(),
+        "--switchings",
+        "0..2",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        table.contains("sigma") && table.contains("final error"),
+        "{table}"
+    );
+    let r = read_json(&out.join("sweep.json"));
+    let results = r["results"].as_array().unwrap();
+    assert_eq!(results.len(), 3);
+    let errs: Vec<f64> = results
+        .iter()
+        .map(|x| x["final_error_norm"].as_f64().unwrap())
+        .collect();
+    // sigma = 0 (one constant value, 1 unknown for 2 states) cannot reach the final state; sigma = 2 does.
+    assert!(errs[0] > 0.1 && errs[2] < 1e-6, "{errs:?}");
+    for f in ["sweep.csv", "sweep.svg", "sweep.png"] {
+        assert!(out.join(f).exists(), "{f} missing");
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
