@@ -80,19 +80,27 @@ impl Func {
 
 const FUNCS1: &str = "sin, cos, tan, exp, log, sqrt, abs, tanh";
 
-/// One operation of a tape; operands are slot indices (each operation writes the slot of its own
-/// index).
+/// One operation of a tape. Operands are slot indices: slots `0..n` hold the states,
+/// `n..n + m` the controls, `n + m` the time t, and operation k writes slot `n + m + 1 + k`.
+/// Constant operands are fused into the operation (`AddC`, `MulC`, ...) where possible.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Op {
     Const(f64),
-    State(u32),
-    Control(u32),
-    Time,
     Neg(u32),
     Add(u32, u32),
     Sub(u32, u32),
     Mul(u32, u32),
     Div(u32, u32),
+    /// a + c.
+    AddC(u32, f64),
+    /// a * c.
+    MulC(u32, f64),
+    /// a / c.
+    DivC(u32, f64),
+    /// c - a.
+    RSubC(f64, u32),
+    /// c / a.
+    RDivC(f64, u32),
     /// Integer power with a constant exponent.
     Powi(u32, i32),
     /// Real power with a constant exponent.
@@ -104,112 +112,201 @@ pub enum Op {
     Max(u32, u32),
 }
 
-/// Several expressions compiled into one tape; `outputs[i]` is the slot of expression i.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Tape {
-    pub ops: Vec<Op>,
-    pub outputs: Vec<u32>,
-}
-
-/// Degree of a slot in the controls: 0 = independent, 1 = affine, 2 = nonlinear.
-fn degree(ops: &[Op], deg: &[u8], op: &Op) -> u8 {
-    let _ = ops;
-    match *op {
-        Op::Const(_) | Op::State(_) | Op::Time => 0,
-        Op::Control(_) => 1,
-        Op::Neg(a) => deg[a as usize],
-        Op::Add(a, b) | Op::Sub(a, b) => deg[a as usize].max(deg[b as usize]),
-        Op::Mul(a, b) => (deg[a as usize] + deg[b as usize]).min(2),
-        Op::Div(a, b) => {
-            if deg[b as usize] == 0 {
-                deg[a as usize]
-            } else {
-                2
-            }
+impl Op {
+    fn operands(&self) -> (Option<u32>, Option<u32>) {
+        match *self {
+            Op::Const(_) => (None, None),
+            Op::Neg(a)
+            | Op::AddC(a, _)
+            | Op::MulC(a, _)
+            | Op::DivC(a, _)
+            | Op::RSubC(_, a)
+            | Op::RDivC(_, a)
+            | Op::Powi(a, _)
+            | Op::Powf(a, _)
+            | Op::F1(_, a) => (Some(a), None),
+            Op::Add(a, b)
+            | Op::Sub(a, b)
+            | Op::Mul(a, b)
+            | Op::Div(a, b)
+            | Op::Pow(a, b)
+            | Op::Min(a, b)
+            | Op::Max(a, b) => (Some(a), Some(b)),
         }
-        Op::Powi(a, 1) => deg[a as usize],
-        Op::Powi(a, 0) => {
-            let _ = a;
-            0
-        }
-        Op::Powi(a, _) | Op::Powf(a, _) | Op::F1(_, a) => {
-            if deg[a as usize] == 0 {
-                0
-            } else {
-                2
-            }
-        }
-        Op::Pow(a, b) | Op::Min(a, b) | Op::Max(a, b) => {
-            if deg[a as usize] == 0 && deg[b as usize] == 0 {
-                0
-            } else {
-                2
-            }
+    }
+    fn remap(self, f: impl Fn(u32) -> u32) -> Op {
+        match self {
+            Op::Const(c) => Op::Const(c),
+            Op::Neg(a) => Op::Neg(f(a)),
+            Op::Add(a, b) => Op::Add(f(a), f(b)),
+            Op::Sub(a, b) => Op::Sub(f(a), f(b)),
+            Op::Mul(a, b) => Op::Mul(f(a), f(b)),
+            Op::Div(a, b) => Op::Div(f(a), f(b)),
+            Op::AddC(a, c) => Op::AddC(f(a), c),
+            Op::MulC(a, c) => Op::MulC(f(a), c),
+            Op::DivC(a, c) => Op::DivC(f(a), c),
+            Op::RSubC(c, a) => Op::RSubC(c, f(a)),
+            Op::RDivC(c, a) => Op::RDivC(c, f(a)),
+            Op::Powi(a, n) => Op::Powi(f(a), n),
+            Op::Powf(a, p) => Op::Powf(f(a), p),
+            Op::Pow(a, b) => Op::Pow(f(a), f(b)),
+            Op::F1(g, a) => Op::F1(g, f(a)),
+            Op::Min(a, b) => Op::Min(f(a), f(b)),
+            Op::Max(a, b) => Op::Max(f(a), f(b)),
         }
     }
 }
 
-/// Slots evaluated on the stack up to this tape length (longer tapes use a heap buffer).
-const STACK_SLOTS: usize = 64;
+/// Several expressions compiled into one tape; `outputs[i]` is the slot of expression i.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Tape {
+    ops: Vec<Op>,
+    outputs: Vec<u32>,
+    n_states: usize,
+    n_controls: usize,
+}
 
 impl Tape {
-    /// Evaluates every output into `out` (length = number of outputs).
+    /// Checks the invariants `eval` relies on (operands before their use, outputs in range).
+    fn new(ops: Vec<Op>, outputs: Vec<u32>, n_states: usize, n_controls: usize) -> Tape {
+        let base = (n_states + n_controls + 1) as u32;
+        for (k, op) in ops.iter().enumerate() {
+            let own = base + k as u32;
+            let (a, b) = op.operands();
+            assert!(
+                a.is_none_or(|a| a < own) && b.is_none_or(|b| b < own),
+                "invalid tape operation {k}: {op:?}"
+            );
+        }
+        assert!(
+            outputs.iter().all(|&o| o < base + ops.len() as u32),
+            "invalid tape output"
+        );
+        Tape {
+            ops,
+            outputs,
+            n_states,
+            n_controls,
+        }
+    }
+
+    /// The operations.
+    pub fn ops(&self) -> &[Op] {
+        &self.ops
+    }
+
+    /// Number of slots: states, controls, time and one per operation.
+    pub fn n_slots(&self) -> usize {
+        self.n_states + self.n_controls + 1 + self.ops.len()
+    }
+
+    /// Evaluates every output into `out` (length = number of outputs). The slots live on the
+    /// stack for up to 64 slots (in a size class just above the need, so short tapes clear
+    /// little memory), on the heap beyond.
     #[inline]
     pub fn eval<D: Scalar>(&self, x: &[D], u: &[D], t: f64, out: &mut [D]) {
-        if self.ops.len() <= STACK_SLOTS {
-            let mut buf = [D::from(0.0); STACK_SLOTS];
-            self.eval_into(x, u, t, &mut buf[..self.ops.len()], out);
+        assert!(
+            x.len() == self.n_states
+                && u.len() == self.n_controls
+                && out.len() == self.outputs.len(),
+            "tape evaluated with the wrong number of states, controls or outputs"
+        );
+        let n = self.n_slots();
+        if n <= 16 {
+            let mut buf = [D::from(0.0); 16];
+            self.eval_into(x, u, t, &mut buf, out);
+        } else if n <= 64 {
+            let mut buf = [D::from(0.0); 64];
+            self.eval_into(x, u, t, &mut buf, out);
         } else {
-            let mut buf = vec![D::from(0.0); self.ops.len()];
+            let mut buf = vec![D::from(0.0); n];
             self.eval_into(x, u, t, &mut buf, out);
         }
     }
 
     #[inline(always)]
     fn eval_into<D: Scalar>(&self, x: &[D], u: &[D], t: f64, s: &mut [D], out: &mut [D]) {
-        for (k, op) in self.ops.iter().enumerate() {
-            let v = match *op {
-                Op::Const(c) => D::from(c),
-                Op::State(i) => x[i as usize],
-                Op::Control(i) => u[i as usize],
-                Op::Time => D::from(t),
-                Op::Neg(a) => -s[a as usize],
-                Op::Add(a, b) => s[a as usize] + s[b as usize],
-                Op::Sub(a, b) => s[a as usize] - s[b as usize],
-                Op::Mul(a, b) => s[a as usize] * s[b as usize],
-                Op::Div(a, b) => s[a as usize] / s[b as usize],
-                Op::Powi(a, n) => s[a as usize].powi(n),
-                Op::Powf(a, p) => s[a as usize].powf(p),
-                Op::Pow(a, b) => s[a as usize].powd(s[b as usize]),
-                Op::F1(f, a) => f.apply(s[a as usize]),
-                Op::Min(a, b) => {
-                    if s[b as usize].re() < s[a as usize].re() {
-                        s[b as usize]
-                    } else {
-                        s[a as usize]
+        let (nx, nu) = (self.n_states, self.n_controls);
+        let base = nx + nu + 1;
+        assert!(s.len() >= base + self.ops.len());
+        s[..nx].copy_from_slice(x);
+        s[nx..nx + nu].copy_from_slice(u);
+        s[nx + nu] = D::from(t);
+        // SAFETY: `Tape::new` checked that every operand slot is below the slot of the
+        // operation reading it, hence below `base + ops.len() <= s.len()` (asserted above), and
+        // that every output slot is below `base + ops.len()`.
+        unsafe {
+            for (k, op) in self.ops.iter().enumerate() {
+                let g = |i: u32| *s.get_unchecked(i as usize);
+                let v = match *op {
+                    Op::Const(c) => D::from(c),
+                    Op::Neg(a) => -g(a),
+                    Op::Add(a, b) => g(a) + g(b),
+                    Op::Sub(a, b) => g(a) - g(b),
+                    Op::Mul(a, b) => g(a) * g(b),
+                    Op::Div(a, b) => g(a) / g(b),
+                    Op::AddC(a, c) => g(a) + c,
+                    Op::MulC(a, c) => g(a) * c,
+                    Op::DivC(a, c) => g(a) / c,
+                    Op::RSubC(c, a) => -g(a) + c,
+                    Op::RDivC(c, a) => g(a).recip() * c,
+                    Op::Powi(a, n) => g(a).powi(n),
+                    Op::Powf(a, p) => g(a).powf(p),
+                    Op::Pow(a, b) => g(a).powd(g(b)),
+                    Op::F1(f, a) => f.apply(g(a)),
+                    Op::Min(a, b) => {
+                        let (va, vb) = (g(a), g(b));
+                        if vb.re() < va.re() {
+                            vb
+                        } else {
+                            va
+                        }
                     }
-                }
-                Op::Max(a, b) => {
-                    if s[b as usize].re() > s[a as usize].re() {
-                        s[b as usize]
-                    } else {
-                        s[a as usize]
+                    Op::Max(a, b) => {
+                        let (va, vb) = (g(a), g(b));
+                        if vb.re() > va.re() {
+                            vb
+                        } else {
+                            va
+                        }
                     }
-                }
-            };
-            s[k] = v;
-        }
-        for (o, &slot) in out.iter_mut().zip(&self.outputs) {
-            *o = s[slot as usize];
+                };
+                *s.get_unchecked_mut(base + k) = v;
+            }
+            for (o, &slot) in out.iter_mut().zip(&self.outputs) {
+                *o = *s.get_unchecked(slot as usize);
+            }
         }
     }
 
     /// True if every output is at most affine in the controls (static, conservative).
     pub fn is_control_affine(&self) -> bool {
-        let mut deg = Vec::with_capacity(self.ops.len());
+        let (nx, nu) = (self.n_states, self.n_controls);
+        // Degree in the controls per slot: 0 = independent, 1 = affine, 2 = nonlinear.
+        let mut deg: Vec<u8> = (0..nx + nu + 1)
+            .map(|i| u8::from(i >= nx && i < nx + nu))
+            .collect();
+        let nonlin = |d: u8| if d == 0 { 0 } else { 2 };
         for op in &self.ops {
-            let d = degree(&self.ops, &deg, op);
-            deg.push(d);
+            let d = |i: u32| deg[i as usize];
+            let v = match *op {
+                Op::Const(_) => 0,
+                Op::Neg(a) | Op::AddC(a, _) | Op::MulC(a, _) | Op::DivC(a, _) | Op::RSubC(_, a) => {
+                    d(a)
+                }
+                Op::Add(a, b) | Op::Sub(a, b) => d(a).max(d(b)),
+                Op::Mul(a, b) => (d(a) + d(b)).min(2),
+                Op::Div(a, b) => {
+                    if d(b) == 0 {
+                        d(a)
+                    } else {
+                        2
+                    }
+                }
+                Op::Powi(a, _) | Op::Powf(a, _) | Op::F1(_, a) | Op::RDivC(_, a) => nonlin(d(a)),
+                Op::Pow(a, b) | Op::Min(a, b) | Op::Max(a, b) => nonlin(d(a).max(d(b))),
+            };
+            deg.push(v);
         }
         self.outputs.iter().all(|&o| deg[o as usize] <= 1)
     }
@@ -344,18 +441,41 @@ fn lex(src: &str) -> std::result::Result<Vec<(Tok, usize)>, ParseError> {
     Ok(out)
 }
 
-/// Builds a tape with constant folding and common-leaf reuse.
+/// Builds a tape: leaves are fixed slots, constants are folded and fused into operations,
+/// identical operations are shared, and unused operations are dropped at the end.
 struct Builder {
     ops: Vec<Op>,
+    n_states: u32,
+    n_controls: u32,
 }
 
 impl Builder {
-    fn push(&mut self, op: Op) -> u32 {
-        // Fold constants.
-        let c = |s: u32| match self.ops[s as usize] {
+    fn base(&self) -> u32 {
+        self.n_states + self.n_controls + 1
+    }
+    fn state(&self, i: usize) -> u32 {
+        i as u32
+    }
+    fn control(&self, j: usize) -> u32 {
+        self.n_states + j as u32
+    }
+    fn time(&self) -> u32 {
+        self.n_states + self.n_controls
+    }
+    /// The value of a slot holding a constant.
+    fn konst(&self, s: u32) -> Option<f64> {
+        let base = self.base();
+        if s < base {
+            return None;
+        }
+        match self.ops[(s - base) as usize] {
             Op::Const(v) => Some(v),
             _ => None,
-        };
+        }
+    }
+
+    fn push(&mut self, op: Op) -> u32 {
+        let c = |s: u32| self.konst(s);
         let folded = match op {
             Op::Neg(a) => c(a).map(|v| -v),
             Op::Add(a, b) => c(a).zip(c(b)).map(|(x, y)| x + y),
@@ -372,21 +492,80 @@ impl Builder {
         };
         let op = match folded {
             Some(v) => Op::Const(v),
-            None => op,
+            None => match op {
+                Op::Add(a, b) if c(b).is_some() => Op::AddC(a, c(b).unwrap()),
+                Op::Add(a, b) if c(a).is_some() => Op::AddC(b, c(a).unwrap()),
+                Op::Sub(a, b) if c(b).is_some() => Op::AddC(a, -c(b).unwrap()),
+                Op::Sub(a, b) if c(a).is_some() => Op::RSubC(c(a).unwrap(), b),
+                Op::Mul(a, b) if c(b).is_some() => Op::MulC(a, c(b).unwrap()),
+                Op::Mul(a, b) if c(a).is_some() => Op::MulC(b, c(a).unwrap()),
+                Op::Div(a, b) if c(b).is_some() => Op::DivC(a, c(b).unwrap()),
+                Op::Div(a, b) if c(a).is_some() => Op::RDivC(c(a).unwrap(), b),
+                op => op,
+            },
         };
-        // Reuse identical leaves and operations (cheap CSE; tapes are small).
+        // x + 0 and x * 1 are x.
+        match op {
+            Op::AddC(a, z) if z == 0.0 => return a,
+            Op::MulC(a, o) | Op::DivC(a, o) if o == 1.0 => return a,
+            _ => {}
+        }
+        // Share identical operations (tapes are small: a linear search is fine).
         if let Some(k) = self.ops.iter().position(|o| same(o, &op)) {
-            return k as u32;
+            return self.base() + k as u32;
         }
         self.ops.push(op);
-        (self.ops.len() - 1) as u32
+        self.base() + (self.ops.len() - 1) as u32
+    }
+
+    /// Drops the operations no output depends on (e.g. constants fused into others).
+    fn finish(self, outputs: Vec<u32>) -> Tape {
+        let base = self.base();
+        let mut used = vec![false; self.ops.len()];
+        let mut stack: Vec<u32> = outputs.clone();
+        while let Some(s) = stack.pop() {
+            if s >= base && !used[(s - base) as usize] {
+                used[(s - base) as usize] = true;
+                let (a, b) = self.ops[(s - base) as usize].operands();
+                stack.extend(a.into_iter().chain(b));
+            }
+        }
+        let mut new_index = vec![u32::MAX; self.ops.len()];
+        let mut ops = Vec::with_capacity(self.ops.len());
+        let map = |s: u32, new_index: &[u32]| {
+            if s < base {
+                s
+            } else {
+                base + new_index[(s - base) as usize]
+            }
+        };
+        for (k, op) in self.ops.iter().enumerate() {
+            if used[k] {
+                new_index[k] = ops.len() as u32;
+                ops.push(op.remap(|s| map(s, &new_index)));
+            }
+        }
+        let outputs = outputs.iter().map(|&s| map(s, &new_index)).collect();
+        Tape::new(
+            ops,
+            outputs,
+            self.n_states as usize,
+            self.n_controls as usize,
+        )
     }
 }
 
 fn same(a: &Op, b: &Op) -> bool {
+    let bits = |x: &f64| x.to_bits();
     match (a, b) {
-        (Op::Const(x), Op::Const(y)) => x.to_bits() == y.to_bits(),
-        (Op::Powf(a, x), Op::Powf(b, y)) => a == b && x.to_bits() == y.to_bits(),
+        (Op::Const(x), Op::Const(y)) => bits(x) == bits(y),
+        (Op::AddC(a, x), Op::AddC(b, y))
+        | (Op::MulC(a, x), Op::MulC(b, y))
+        | (Op::DivC(a, x), Op::DivC(b, y))
+        | (Op::Powf(a, x), Op::Powf(b, y)) => a == b && bits(x) == bits(y),
+        (Op::RSubC(x, a), Op::RSubC(y, b)) | (Op::RDivC(x, a), Op::RDivC(y, b)) => {
+            a == b && bits(x) == bits(y)
+        }
         _ => a == b,
     }
 }
@@ -488,8 +667,8 @@ impl Parser<'_> {
             self.enter()?;
             let e = self.unary()?;
             self.depth -= 1;
-            let op = match self.b.ops[e as usize] {
-                Op::Const(p) if p.fract() == 0.0 && p.abs() <= 64.0 => {
+            let op = match self.b.konst(e) {
+                Some(p) if p.fract() == 0.0 && p.abs() <= 64.0 => {
                     if p == 1.0 {
                         return Ok(base);
                     }
@@ -499,8 +678,8 @@ impl Parser<'_> {
                         Op::Powi(base, p as i32)
                     }
                 }
-                Op::Const(p) => Op::Powf(base, p),
-                _ => Op::Pow(base, e),
+                Some(p) => Op::Powf(base, p),
+                None => Op::Pow(base, e),
             };
             return Ok(self.b.push(op));
         }
@@ -523,16 +702,16 @@ impl Parser<'_> {
                     return self.call(&name, col);
                 }
                 if let Some(i) = self.names.states.iter().position(|n| *n == name) {
-                    return Ok(self.b.push(Op::State(i as u32)));
+                    return Ok(self.b.state(i));
                 }
                 if let Some(i) = self.names.controls.iter().position(|n| *n == name) {
-                    return Ok(self.b.push(Op::Control(i as u32)));
+                    return Ok(self.b.control(i));
                 }
                 if let Some((_, v)) = self.names.params.iter().find(|(n, _)| *n == name) {
                     return Ok(self.b.push(Op::Const(*v)));
                 }
                 match name.as_str() {
-                    "t" => Ok(self.b.push(Op::Time)),
+                    "t" => Ok(self.b.time()),
                     "pi" => Ok(self.b.push(Op::Const(std::f64::consts::PI))),
                     _ if Func::from_name(&name).is_some() || name == "min" || name == "max" => {
                         perr(
@@ -610,7 +789,11 @@ impl Parser<'_> {
 /// Compiles expressions into one tape. Errors are `Error::Input` with field `{field}[i]`,
 /// e.g. "model.rhs[1]: column 7: unknown name 'vv' (states: x, v; ...)".
 pub fn compile(exprs: &[String], names: &Names, field: &str) -> Result<Tape> {
-    let mut b = Builder { ops: vec![] };
+    let mut b = Builder {
+        ops: vec![],
+        n_states: names.states.len() as u32,
+        n_controls: names.controls.len() as u32,
+    };
     let mut outputs = vec![];
     for (i, src) in exprs.iter().enumerate() {
         let r = parse_one(src, names, &mut b);
@@ -624,10 +807,7 @@ pub fn compile(exprs: &[String], names: &Names, field: &str) -> Result<Tape> {
             }
         }
     }
-    Ok(Tape {
-        ops: b.ops,
-        outputs,
-    })
+    Ok(b.finish(outputs))
 }
 
 fn parse_one(src: &str, names: &Names, b: &mut Builder) -> std::result::Result<u32, ParseError> {
@@ -895,7 +1075,23 @@ mod tests {
     #[test]
     fn params_are_folded() {
         let tape = compile(&["2*k*k".to_string()], &names(), "e").unwrap();
-        assert_eq!(*tape.ops.last().unwrap(), Op::Const(8.0));
+        assert_eq!(*tape.ops().last().unwrap(), Op::Const(8.0));
+    }
+
+    #[test]
+    fn constants_are_fused_and_dead_ops_dropped() {
+        let tape = compile(
+            &["k*x + 2 - 3/v".to_string(), "x".to_string()],
+            &names(),
+            "e",
+        )
+        .unwrap();
+        // k*x -> MulC, + 2 -> AddC, 3/v -> RDivC, - -> Sub: no Const left.
+        assert_eq!(tape.ops().len(), 4, "{:?}", tape.ops());
+        assert!(tape.ops().iter().all(|o| !matches!(o, Op::Const(_))));
+        let mut o = [0.0; 2];
+        tape.eval(&[1.5, 2.0], &[0.0], 0.0, &mut o);
+        assert_eq!(o, [2.0 * 1.5 + 2.0 - 1.5, 1.5]);
     }
 
     #[test]
