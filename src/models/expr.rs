@@ -505,6 +505,7 @@ impl Builder {
             },
         };
         // x + 0 and x * 1 are x.
+        #[allow(clippy::redundant_guards)] // float literals in patterns read worse
         match op {
             Op::AddC(a, z) if z == 0.0 => return a,
             Op::MulC(a, o) | Op::DivC(a, o) if o == 1.0 => return a,
