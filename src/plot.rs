@@ -359,12 +359,55 @@ where
             .label_font(("sans-serif", 14))
             .background_style(WHITE.mix(0.85))
             .border_style(RGBColor(150, 150, 150))
-            .position(SeriesLabelPosition::UpperRight)
+            .position(legend_corner(panel, &tr, (x_lo, x_hi), (y_lo, y_hi)))
             .draw()
             .map_err(e)?;
     }
     root.present().map_err(e)?;
     Ok(())
+}
+
+/// The corner of the chart with the fewest data points, for the legend.
+fn legend_corner(
+    panel: &Panel,
+    tr: &dyn Fn(f64) -> f64,
+    (x_lo, x_hi): (f64, f64),
+    (y_lo, y_hi): (f64, f64),
+) -> SeriesLabelPosition {
+    let (w, h) = (x_hi - x_lo, y_hi - y_lo);
+    let mut counts = [0usize; 4]; // UR, UL, LR, LL
+    for s in &panel.series {
+        // Densify polylines so long segments count too.
+        for k in 0..s.x.len() {
+            let (x1, y1) = (s.x[k], tr(s.y[k]));
+            let (x0, y0) = if k > 0 && s.style != Style::Points {
+                (s.x[k - 1], tr(s.y[k - 1]))
+            } else {
+                (x1, y1)
+            };
+            for j in 0..=8 {
+                let f = j as f64 / 8.0;
+                let (x, y) = (
+                    (x0 + f * (x1 - x0) - x_lo) / w,
+                    (y0 + f * (y1 - y0) - y_lo) / h,
+                );
+                if !(x.is_finite() && y.is_finite()) {
+                    continue;
+                }
+                let (right, left, top, bottom) = (x > 0.6, x < 0.4, y > 0.65, y < 0.35);
+                counts[0] += usize::from(right && top);
+                counts[1] += usize::from(left && top);
+                counts[2] += usize::from(right && bottom);
+                counts[3] += usize::from(left && bottom);
+            }
+        }
+    }
+    match (0..4).min_by_key(|&i| counts[i]).unwrap_or(0) {
+        0 => SeriesLabelPosition::UpperRight,
+        1 => SeriesLabelPosition::UpperLeft,
+        2 => SeriesLabelPosition::LowerRight,
+        _ => SeriesLabelPosition::LowerLeft,
+    }
 }
 
 fn fmt_tick(v: f64, span: f64) -> String {
