@@ -293,7 +293,7 @@ where
                     .filter(|(x, y)| x.is_finite() && ok(**y))
                     .map(|(x, y)| (*x, tr(*y)))
                     .collect();
-            let width = if si == 0 { 3 } else { 2 };
+            let width = 2;
             let line = color.stroke_width(width);
             match s.style {
                 Style::Line | Style::LinePoints => {
@@ -555,6 +555,14 @@ pub fn bound_plot(
         Series::line("bound (Theorem 1)", times.to_vec(), bound.to_vec()),
         Series::line("actual error", times.to_vec(), actual.to_vec()),
     ];
+    // A logarithmic axis when the curves span more than three decades.
+    let pos = bound
+        .iter()
+        .chain(actual)
+        .copied()
+        .filter(|v| v.is_finite() && *v > 0.0);
+    let (lo, hi) = pos.fold((f64::INFINITY, 0.0f64), |(l, h), v| (l.min(v), h.max(v)));
+    let log_y = hi > 0.0 && hi / lo > 1e3;
     save_figure(
         &Figure::new(
             title,
@@ -562,7 +570,7 @@ pub fn bound_plot(
             vec![Panel {
                 y_label: y_label.into(),
                 series,
-                log_y: false,
+                log_y,
             }],
         ),
         stem,

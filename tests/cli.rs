@@ -540,3 +540,35 @@ fn sweep_command() {
     }
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn simulate_rejects_bad_controls() {
+    let (d, p) = problem("sim-bad", DI);
+    let json = d.join("r.json");
+    let cases = [
+        ("t,u\n0,2\n4,2\n", "outside the box"),
+        ("t,u,w\n0,1,1\n4,1,1\n", "the model has 1"),
+        ("t,u\n0,1\n3,1\n", "before the horizon"),
+        ("t,u\n0,1\n1,x\n4,1\n", "'x' is not a number"),
+    ];
+    for (text, needle) in cases {
+        let c = d.join("c.csv");
+        std::fs::write(&c, text).unwrap();
+        let o = run(&[
+            "simulate",
+            p.to_str().unwrap(),
+            "--control",
+            c.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert_eq!(o.status.code(), Some(2), "{text}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains(needle),
+            "{text}: '{needle}' not in {}",
+            stderr(&o)
+        );
+        assert!(!json.exists());
+    }
+    std::fs::remove_dir_all(&d).unwrap();
+}
