@@ -16,7 +16,9 @@
 //! - [`optimize`]: the NLP over switching times and values (multi-start), sweeps over sigma;
 //!   [`lsq`] and [`qp`] are its solvers;
 //! - [`report`]: the JSON report of `specs/interface.md`;
-//! - [`models`]: the built-in systems, ODIN (Section IV.A) and the float (Section IV.B).
+//! - [`models`]: the built-in systems, ODIN (Section IV.A) and the float (Section IV.B);
+//! - [`ocean`]: ocean-model currents from CF NetCDF (eqs. 21-22), [`planner`]: the float's
+//!   reference planner (the paper's ref. [22]).
 
 pub mod bound;
 pub mod cli;
@@ -26,11 +28,17 @@ pub mod integrate;
 pub mod lognorm;
 pub mod lsq;
 pub mod models;
+pub mod ocean;
 pub mod optimize;
+<<<<<<< HEAD
 pub mod output;
 pub mod plot;
 pub mod problem;
+=======
+pub mod planner;
+>>>>>>> main
 pub mod qp;
+pub mod reference;
 pub mod report;
 pub mod signal;
 pub mod system;

@@ -8,6 +8,8 @@
 
 pub mod any; // AnyModel: every model a problem file can name (cli branch)
 pub mod expr; // kind = "expr": user models from expressions (cli branch)
+pub mod float;
+pub mod odin;
 
 use crate::error::{Error, Result};
 use crate::system::{Quantity, Scalar, System};
