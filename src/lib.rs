@@ -30,13 +30,10 @@ pub mod lsq;
 pub mod models;
 pub mod ocean;
 pub mod optimize;
-<<<<<<< HEAD
 pub mod output;
+pub mod planner;
 pub mod plot;
 pub mod problem;
-=======
-pub mod planner;
->>>>>>> main
 pub mod qp;
 pub mod reference;
 pub mod report;
