@@ -21,10 +21,11 @@ use crate::bound::{eq16, theorem1};
 use crate::error::Error;
 use crate::integrate::{simulate as integrate, Method, Trajectory};
 use crate::lognorm::Norm;
+use crate::models::any::AnyModel;
 use crate::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
 use crate::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
 use crate::plot;
-use crate::problem::{NormKind, Problem};
+use crate::problem::{NormKind, Problem, Reference};
 use crate::report::{build_report, Report};
 use crate::signal::{Pwc, Signal};
 use crate::system::System;
@@ -238,40 +239,128 @@ pub fn run(cli: Cli) -> Result<()> {
 // ---------------------------------------------------------------------------------------------
 // Hooks for the demos and the model-specific report keys
 
-/// ==== HOOK (lead): the demos. ===============================================================
-/// A demo is a problem on embedded defaults: return it here, e.g.
-/// `Demo::Odin => Problem::from_str(include_str!("../examples/odin.toml"), "demo odin", Path::new(env!("CARGO_MANIFEST_DIR")).join("examples"))`
-/// with a `[reference] kind = "time-optimal"` that `crate::problem::build_reference` computes
-/// (`pwc::models::odin`), and for the float `kind = "planner"` (`pwc::planner`).
-fn demo_problem(which: Demo) -> Result<Problem> {
-    let name = match which {
-        Demo::Odin => "odin",
-        Demo::Float => "float",
+/// The demos: the problem files `examples/odin.toml` and `examples/float.toml`, embedded in the
+/// binary (the float's currents are the MET Norway file embedded in the library), so a demo
+/// reads nothing from disk.
+pub fn demo_problem(which: Demo) -> crate::Result<Problem> {
+    let (text, name) = match which {
+        Demo::Odin => (
+            include_str!("../examples/odin.toml"),
+            "demo odin (examples/odin.toml)",
+        ),
+        Demo::Float => (
+            include_str!("../examples/float.toml"),
+            "demo float (examples/float.toml)",
+        ),
     };
-    Err(Error::input(
-        "demo",
-        format!("the {name} demo is not available in this build yet"),
-    )
-    .into())
+    Problem::from_str(text, name, Path::new("."))
 }
 
-/// ==== HOOK (lead): model-specific report keys and plots. ====================================
-/// Called after every solve. Put the float's start_lonlat, goal_lonlat, final_lonlat, miss_m,
-/// reference_miss_m, reference_final_lonlat, depths_m and ODIN's generalized_forces,
-/// reference_time_optimal_s into `report.extra`; with `out = Some(dir)` also draw e.g. the float
-/// map with [`plot::track_plot`] (start, goal, tolerance circle).
+/// Model-specific report keys (interface.md) and plots, after every solve or simulation:
+/// the reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...), for ODIN
+/// `generalized_forces` [sigma+1][6] (= B T per piece), for the float `start_lonlat`,
+/// `goal_lonlat`, `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`,
+/// `depths_m` and, with `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
 fn model_extras(
     problem: &Problem,
+    reference: &Reference,
     sol: &Solution,
     report: &mut Report,
     out: Option<&Path>,
 ) -> crate::Result<()> {
-    let _ = (sol, out);
-    if let Some(g) = &problem.goal {
-        report.extra.insert("goal_lonlat".into(), json!(g));
+    for (k, v) in &reference.extra {
+        report.extra.insert(k.clone(), v.clone());
     }
-    if let Some(s) = &problem.start {
-        report.extra.insert("start_lonlat".into(), json!(s));
+    match &problem.model {
+        AnyModel::Odin(odin) => {
+            let forces: Vec<[f64; 6]> = sol
+                .pwc
+                .values
+                .iter()
+                .map(|v| odin.generalized_forces(v))
+                .collect();
+            report
+                .extra
+                .insert("generalized_forces".into(), json!(forces));
+        }
+        AnyModel::Float(f) => {
+            let lonlat = |x: &[f64]| f.lonlat_of_state(x);
+            let final_ll = lonlat(&sol.final_state)?;
+            let ref_ll = lonlat(&sol.reference_final_state)?;
+            report.extra.insert("final_lonlat".into(), json!(final_ll));
+            report
+                .extra
+                .insert("reference_final_lonlat".into(), json!(ref_ll));
+            report.extra.insert(
+                "depths_m".into(),
+                json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
+            );
+            if let Some(s) = &problem.start {
+                report.extra.insert("start_lonlat".into(), json!(s));
+            }
+            if let Some(g) = &problem.goal {
+                let goal = [g[0], g[1]];
+                report.extra.insert("goal_lonlat".into(), json!(g));
+                report
+                    .extra
+                    .insert("miss_m".into(), json!(f.miss_m(&sol.final_state, goal)?));
+                report.extra.insert(
+                    "reference_miss_m".into(),
+                    json!(f.miss_m(&sol.reference_final_state, goal)?),
+                );
+            }
+            if let Some(dir) = out {
+                let track = |tr: &Trajectory| -> crate::Result<(Vec<f64>, Vec<f64>)> {
+                    let mut lon = Vec::with_capacity(tr.x.len());
+                    let mut lat = Vec::with_capacity(tr.x.len());
+                    for x in &tr.x {
+                        let ll = lonlat(x)?;
+                        lon.push(ll[0]);
+                        lat.push(ll[1]);
+                    }
+                    Ok((lon, lat))
+                };
+                let (rx, ry) = track(&sol.reference_trajectory)?;
+                let (px, py) = track(&sol.trajectory)?;
+                let mut markers = vec![];
+                let mut ellipses = vec![];
+                if let Some(s) = &problem.start {
+                    markers.push(plot::Marker {
+                        label: "start".into(),
+                        x: s[0],
+                        y: s[1],
+                    });
+                }
+                if let Some(g) = &problem.goal {
+                    markers.push(plot::Marker {
+                        label: "goal".into(),
+                        x: g[0],
+                        y: g[1],
+                    });
+                    let r = problem.tolerance_m.unwrap_or(400.0);
+                    ellipses.push(plot::Ellipse {
+                        label: format!("tolerance {r:.0} m"),
+                        cx: g[0],
+                        cy: g[1],
+                        rx: r / (111_320.0 * g[1].to_radians().cos()),
+                        ry: r / 110_540.0,
+                    });
+                }
+                plot::track_plot(
+                    &dir.join("track"),
+                    &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
+                    "lon [deg E]",
+                    "lat [deg N]",
+                    vec![
+                        plot::Series::line("reference (planner)", rx, ry),
+                        plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
+                    ],
+                    markers,
+                    ellipses,
+                )?;
+            }
+        }
+        _ => {}
     }
     Ok(())
 }
@@ -290,6 +379,20 @@ fn blame_expr(p: &Problem, e: Error) -> Error {
         ),
         e => e,
     }
+}
+
+/// The reference (with a spinner while it is computed) and the problem with the reference's
+/// horizon (T* for a time-optimal reference).
+fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
+    let pb = progress_bar(quiet, "reference");
+    let r = p
+        .reference(&|m: &str| pb.set_message(m.to_string()))
+        .map_err(|e| blame_expr(p, e));
+    pb.finish_and_clear();
+    let r = r?;
+    let mut q = p.clone();
+    q.horizon_s = r.horizon_s;
+    Ok((q, r))
 }
 
 fn norm_of(p: &Problem) -> Norm {
@@ -478,9 +581,11 @@ pub fn parse_range(s: &str) -> crate::Result<Vec<usize>> {
 // solve (and demo)
 
 fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
+    p.sigma(args.switchings)?;
+    let (p, reference) = reference_of(p, args.quiet)?;
+    let p = &p;
     let sigma = p.sigma(args.switchings)?;
-    let reference = p.reference_signal()?;
-    let problem = pwc_problem(p, reference, sigma);
+    let problem = pwc_problem(p, reference.signal.clone(), sigma);
     problem.validate(&p.model)?;
     let settings = settings_of(p);
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
@@ -494,7 +599,7 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
     }
-    model_extras(p, &sol, &mut report, args.out.as_deref())?;
+    model_extras(p, &reference, &sol, &mut report, args.out.as_deref())?;
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
         write_solution_files(p, &problem, &sol, dir)?;
@@ -654,7 +759,9 @@ fn run_reference(
     quiet: bool,
 ) -> Result<()> {
     let clock = Instant::now();
-    let ur = p.reference_signal()?;
+    let (p, reference) = reference_of(p, quiet)?;
+    let p = &p;
+    let ur = reference.signal.clone();
     let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
     let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
@@ -724,6 +831,14 @@ fn run_simulate(
     quiet: bool,
 ) -> Result<()> {
     let clock = Instant::now();
+    let (p, reference) = match &p.reference {
+        Some(_) => {
+            let (q, r) = reference_of(p, quiet)?;
+            (q, Some(r))
+        }
+        None => (p.clone(), None),
+    };
+    let p = &p;
     let signal = p.read_control_csv(control, "--control")?;
     let pwc = Pwc::from_signal(&signal).map_err(|e| match e {
         Error::Input { field, message } => {
@@ -754,7 +869,8 @@ fn run_simulate(
             })
         }
         Some(_) => {
-            let ur = p.reference_signal()?;
+            let reference = reference.expect("computed above");
+            let ur = reference.signal.clone();
             let problem = pwc_problem(p, ur.clone(), pwc.sigma());
             let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method)
                 .map_err(|e| blame_expr(p, e))?;
@@ -813,7 +929,7 @@ fn run_simulate(
             if let Some(dir) = out {
                 ensure_dir(dir)?;
             }
-            model_extras(p, &sol, &mut report, out)?;
+            model_extras(p, &reference, &sol, &mut report, out)?;
             if let Some(dir) = out {
                 write_solution_files(p, &problem, &sol, dir)?;
             }
@@ -866,8 +982,12 @@ fn run_sweep(
     for &s in sigmas {
         p.sigma(Some(s))?;
     }
-    let reference = p.reference_signal()?;
-    let problem = pwc_problem(p, reference, sigmas[0]);
+    let (p, reference) = reference_of(p, quiet)?;
+    let p = &p;
+    for &s in sigmas {
+        p.sigma(Some(s))?;
+    }
+    let problem = pwc_problem(p, reference.signal.clone(), sigmas[0]);
     problem.validate(&p.model)?;
     let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
@@ -909,7 +1029,7 @@ fn run_sweep(
                     ..problem.clone()
                 };
                 let mut report = build_report(&p.model, &pr, sol);
-                model_extras(p, sol, &mut report, None)?;
+                model_extras(p, &reference, sol, &mut report, None)?;
                 reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);

@@ -413,13 +413,20 @@ fn legend_corner(
 fn fmt_tick(v: f64, span: f64) -> String {
     let a = v.abs();
     if a <= 1e-9 * span {
-        "0".into()
-    } else if !(1e-3..1e5).contains(&a) {
-        format!("{v:.1e}")
+        return "0".into();
+    }
+    let mag = a.max(span);
+    if !(1e-3..1e7).contains(&mag) {
+        // Enough mantissa digits to tell ticks apart (about span / 10 apart).
+        let p = ((a / span).log10().ceil() + 1.0).clamp(1.0, 8.0) as usize;
+        return format!("{v:.p$e}");
+    }
+    let decimals = (1.0 - span.log10()).ceil().clamp(0.0, 8.0) as usize;
+    let s = format!("{v:.decimals$}");
+    if s.contains('.') {
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
     } else {
-        let s = format!("{v:.4}");
-        let s = s.trim_end_matches('0').trim_end_matches('.');
-        s.to_string()
+        s
     }
 }
 
@@ -450,6 +457,24 @@ pub fn save_figure(fig: &Figure, stem: &Path) -> Result<Vec<PathBuf>> {
     }
     commit_tmp(&tmp, &png_path)?;
     Ok(vec![svg_path, png_path])
+}
+
+/// A figure whose x axis is time in s: shown in hours when it spans more than 3 h.
+fn save_time_figure(mut fig: Figure, stem: &Path) -> Result<Vec<PathBuf>> {
+    let t_max = fig
+        .panels
+        .iter()
+        .flat_map(|p| p.series.iter().flat_map(|s| s.x.iter()))
+        .fold(0.0f64, |m, t| m.max(t.abs()));
+    if t_max > 3.0 * 3600.0 {
+        for p in &mut fig.panels {
+            for s in &mut p.series {
+                s.x.iter_mut().for_each(|t| *t /= 3600.0);
+            }
+        }
+        fig.x_label = "t [h]".into();
+    }
+    save_figure(&fig, stem)
 }
 
 /// Reference vs PWC control, one step plot per channel. `channels` are labels with units
@@ -485,7 +510,7 @@ pub fn controls_plot(
             }
         })
         .collect();
-    save_figure(&Figure::new(title, "t [s]", panels), stem)
+    save_time_figure(Figure::new(title, "t [s]", panels), stem)
 }
 
 /// States against time: one panel per state (labels with units), `runs` = (label, states[time][state]).
@@ -512,7 +537,7 @@ pub fn states_plot(
             log_y: false,
         })
         .collect();
-    save_figure(&Figure::new(title, "t [s]", panels), stem)
+    save_time_figure(Figure::new(title, "t [s]", panels), stem)
 }
 
 /// Final error against sigma, with further curves (bounds) as (label, values); log y axis.

@@ -62,8 +62,23 @@ pub enum ReferenceSpec {
     Csv(PathBuf),
     /// The time-optimal control to `target` (odin, linear, expr).
     TimeOptimal { target: Option<Vec<f64>> },
-    /// The float's A* + depth-choice planner.
-    Planner,
+    /// The float's graph-search + depth-choice planner, with its decision interval (s) and
+    /// search cell size (m) if given.
+    Planner {
+        decision_interval_s: Option<f64>,
+        cell_m: Option<f64>,
+    },
+}
+
+/// A reference control with its horizon and what its construction reports.
+#[derive(Debug, Clone)]
+pub struct Reference {
+    /// u* on [0, horizon_s], the model's control names.
+    pub signal: Signal,
+    /// The horizon (s): `problem.horizon`, or T* for a time-optimal reference.
+    pub horizon_s: f64,
+    /// Report keys about the reference (e.g. `reference_time_optimal_s`, `reference_miss_m`).
+    pub extra: serde_json::Map<String, serde_json::Value>,
 }
 
 /// The norm of the logarithmic norm and the bounds.
@@ -178,6 +193,8 @@ struct RawReference {
     csv: Option<String>,
     kind: Option<String>,
     target: Option<Vec<f64>>,
+    decision_interval_s: Option<f64>,
+    cell_m: Option<f64>,
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -315,7 +332,7 @@ const PROBLEM_KEYS: &[&str] = &[
     "tolerance_m",
 ];
 const CONTROL_KEYS: &[&str] = &["lower", "upper", "min_dwell"];
-const REFERENCE_KEYS: &[&str] = &["csv", "kind", "target"];
+const REFERENCE_KEYS: &[&str] = &["csv", "kind", "target", "decision_interval_s", "cell_m"];
 const OBJECTIVE_KEYS: &[&str] = &["weights", "norm"];
 const SOLVER_KEYS: &[&str] = &["step_s", "starts", "max_iter", "seed"];
 const LINEAR_KEYS: &[&str] = &["kind", "a", "b", "lower", "upper"];
@@ -323,6 +340,19 @@ const EXPR_KEYS: &[&str] = &[
     "kind", "states", "controls", "rhs", "params", "units", "lower", "upper",
 ];
 const PENDULUM_KEYS: &[&str] = &["kind", "g_over_l", "damping", "umax"];
+const FLOAT_KEYS: &[&str] = &[
+    "kind", "currents", "u", "v", "time", "depth", "x", "y", "lon", "lat",
+];
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct RawFloat {
+    #[allow(dead_code)]
+    kind: String,
+    currents: Option<String>,
+    #[serde(flatten)]
+    names: crate::ocean::VariableNames,
+}
 
 /// Parses a duration: a number of seconds, or a string with a unit `s`, `min`, `h`, `d`
 /// ("72h", "30min", "90 s", "1.5d"); a string without a unit is seconds.
@@ -390,10 +420,19 @@ fn matrix(rows: &[Vec<f64>], field: &str) -> Result<DMatrix<f64>> {
     Ok(DMatrix::from_fn(nr, nc, |i, j| rows[i][j]))
 }
 
-/// Builds the model of a `[model]` table. `odin` and `float` are hooks their owners complete
-/// (the table is passed through as written; `dir` resolves relative paths such as `currents`).
-pub fn build_model(kind: &str, table: &toml::Table, dir: &Path) -> Result<AnyModel> {
-    let _ = dir;
+/// Builds the model of a `[model]` table; `dir` resolves relative paths (the float's
+/// `currents`), `start_time` (ISO 8601 UTC, `problem.start_time`) is the float's t = 0.
+///
+/// - `odin`: any parameter of `specs/odin.md` by name (`tmax = 5.83`, `dq = 82.435`, ...);
+/// - `float`: `currents = "file.nc"` (CF NetCDF; default: the shipped MET Norway Arctic-20km
+///   file, 1-5 February 2016) and variable names `u v time depth x y lon lat` if not the CF
+///   defaults.
+pub fn build_model(
+    kind: &str,
+    table: &toml::Table,
+    dir: &Path,
+    start_time: Option<&str>,
+) -> Result<AnyModel> {
     let de = |what: &str, known: &[&str]| -> Result<()> {
         check_keys(table, "model", known).map_err(|e| annotate(e, what))
     };
@@ -401,7 +440,9 @@ pub fn build_model(kind: &str, table: &toml::Table, dir: &Path) -> Result<AnyMod
     match kind {
         "linear" => {
             de("linear", LINEAR_KEYS)?;
-            let raw: RawLinear = toml::Value::Table(table.clone()).try_into().map_err(typed)?;
+            let raw: RawLinear = toml::Value::Table(table.clone())
+                .try_into()
+                .map_err(typed)?;
             let mut lin = Linear::new(matrix(&raw.a, "model.a")?, matrix(&raw.b, "model.b")?)?;
             let m = lin.b.ncols();
             if let Some(l) = raw.lower {
@@ -417,21 +458,48 @@ pub fn build_model(kind: &str, table: &toml::Table, dir: &Path) -> Result<AnyMod
         }
         "expr" => {
             de("expr", EXPR_KEYS)?;
-            let raw: RawExpr = toml::Value::Table(table.clone()).try_into().map_err(typed)?;
-            Ok(ExprModel::new(raw.states, raw.controls, raw.rhs, raw.params, raw.units, raw.lower, raw.upper)?.into())
+            let raw: RawExpr = toml::Value::Table(table.clone())
+                .try_into()
+                .map_err(typed)?;
+            Ok(ExprModel::new(
+                raw.states,
+                raw.controls,
+                raw.rhs,
+                raw.params,
+                raw.units,
+                raw.lower,
+                raw.upper,
+            )?
+            .into())
         }
         "pendulum" => {
             de("pendulum", PENDULUM_KEYS)?;
-            let raw: RawPendulum = toml::Value::Table(table.clone()).try_into().map_err(typed)?;
+            let raw: RawPendulum = toml::Value::Table(table.clone())
+                .try_into()
+                .map_err(typed)?;
             let d = Pendulum::default();
-            let p = Pendulum { g_over_l: raw.g_over_l.unwrap_or(d.g_over_l), damping: raw.damping.unwrap_or(d.damping), umax: raw.umax.unwrap_or(d.umax) };
-            for (k, v) in [("g_over_l", p.g_over_l), ("damping", p.damping), ("umax", p.umax)] {
+            let p = Pendulum {
+                g_over_l: raw.g_over_l.unwrap_or(d.g_over_l),
+                damping: raw.damping.unwrap_or(d.damping),
+                umax: raw.umax.unwrap_or(d.umax),
+            };
+            for (k, v) in [
+                ("g_over_l", p.g_over_l),
+                ("damping", p.damping),
+                ("umax", p.umax),
+            ] {
                 if !v.is_finite() {
-                    return Err(Error::input(format!("model.{k}"), format!("must be a finite number, got {v}")));
+                    return Err(Error::input(
+                        format!("model.{k}"),
+                        format!("must be a finite number, got {v}"),
+                    ));
                 }
             }
             if p.umax <= 0.0 {
-                return Err(Error::input("model.umax", format!("must be positive, got {}", p.umax)));
+                return Err(Error::input(
+                    "model.umax",
+                    format!("must be positive, got {}", p.umax),
+                ));
             }
             Ok(p.into())
         }
@@ -439,12 +507,45 @@ pub fn build_model(kind: &str, table: &toml::Table, dir: &Path) -> Result<AnyMod
             de("double_integrator", &["kind"])?;
             Ok(Linear::double_integrator().into())
         }
-        // ==== HOOK (lead): odin and float models. ====================================
-        // Build them from `table` (parameters by name, `currents` relative to `dir`), e.g.
-        //   "odin" => Ok(crate::models::odin::Odin::from_table(table)?.into()),
-        //   "float" => Ok(crate::models::float::Float::from_table(table, dir)?.into()),
-        // after adding their variants to `any_model!` in src/models/any.rs.
-        "odin" | "float" => Err(Error::input("model.kind", format!("'{kind}' models are not available in this build yet (the model lands with the {kind} demo)"))),
+        "odin" => {
+            let defaults = toml::Table::try_from(crate::models::odin::OdinParams::default())
+                .map_err(|e| Error::input("model", e.to_string()))?;
+            let mut known: Vec<&str> = vec!["kind"];
+            known.extend(defaults.keys().map(|k| k.as_str()));
+            de("odin", &known)?;
+            let mut t = table.clone();
+            t.remove("kind");
+            let params: crate::models::odin::OdinParams =
+                toml::Value::Table(t).try_into().map_err(typed)?;
+            Ok(crate::models::odin::Odin::new(params)?.into())
+        }
+        "float" => {
+            de("float", FLOAT_KEYS)?;
+            let raw: RawFloat = toml::Value::Table(table.clone())
+                .try_into()
+                .map_err(typed)?;
+            let currents = match &raw.currents {
+                None => crate::ocean::OceanModel::arctic20()?,
+                Some(c) => {
+                    let path = Path::new(c);
+                    let path = if path.is_absolute() {
+                        path.to_path_buf()
+                    } else {
+                        dir.join(path)
+                    };
+                    crate::ocean::OceanModel::open(&path, &raw.names)?
+                }
+            };
+            let start_time = start_time.ok_or_else(|| {
+                Error::input(
+                    "problem.start_time",
+                    "missing: the float's t = 0, ISO 8601 UTC, e.g. \"2016-02-01T12:00:00Z\"",
+                )
+            })?;
+            let epoch = crate::ocean::parse_utc(start_time)
+                .map_err(|e| Error::input("problem.start_time", e.to_string()))?;
+            Ok(crate::models::float::Float::new(currents, epoch)?.into())
+        }
         _ => Err(unknown_kind(kind)),
     }
 }
@@ -558,7 +659,11 @@ impl Problem {
         if !MODEL_KINDS.contains(&kind.as_str()) {
             return Err(unknown_kind(&kind));
         }
-        let model = build_model(&kind, &model_table, dir)?;
+        let start_time = match table.get("problem").and_then(|p| p.get("start_time")) {
+            Some(toml::Value::String(s)) => Some(s.clone()),
+            _ => None,
+        };
+        let model = build_model(&kind, &model_table, dir, start_time.as_deref())?;
         let n = model.n_states();
         let m = model.n_controls();
         let state_names: Vec<String> = model.states().into_iter().map(|q| q.name).collect();
@@ -568,7 +673,17 @@ impl Problem {
         let p = raw.problem;
         let x0 = match (p.x0, &p.start) {
             (Some(x0), _) => x0,
-            (None, Some(start)) if kind == "float" => start.clone(),
+            (None, Some(start)) if kind == "float" => match (&model, start.as_slice()) {
+                (AnyModel::Float(f), &[lon, lat]) => f
+                    .state_of_lonlat([lon, lat])
+                    .map_err(|e| Error::input("problem.start", e.to_string()))?,
+                _ => {
+                    return Err(Error::input(
+                        "problem.start",
+                        "must be [lon, lat] in degrees",
+                    ))
+                }
+            },
             (None, _) => {
                 return Err(Error::input(
                     "problem.x0",
@@ -667,6 +782,9 @@ impl Problem {
             Some(r) => Some(match (r.csv, r.kind.as_deref()) {
                 (Some(_), Some(_)) => return Err(Error::input("reference", "give either csv = \"file.csv\" or kind = \"time-optimal\"/\"planner\", not both")),
                 (Some(csv), None) => {
+                    if r.decision_interval_s.is_some() || r.cell_m.is_some() {
+                        return Err(Error::input("reference", "decision_interval_s and cell_m only go with kind = \"planner\""));
+                    }
                     if r.target.is_some() {
                         return Err(Error::input("reference.target", "only goes with kind = \"time-optimal\""));
                     }
@@ -680,7 +798,16 @@ impl Problem {
                     }
                     ReferenceSpec::TimeOptimal { target: r.target }
                 }
-                (None, Some("planner")) => ReferenceSpec::Planner,
+                (None, Some("planner")) => {
+                    for (k, v) in [("reference.decision_interval_s", r.decision_interval_s), ("reference.cell_m", r.cell_m)] {
+                        if let Some(v) = v {
+                            if !(v.is_finite() && v > 0.0) {
+                                return Err(Error::input(k, format!("must be a positive number, got {v}")));
+                            }
+                        }
+                    }
+                    ReferenceSpec::Planner { decision_interval_s: r.decision_interval_s, cell_m: r.cell_m }
+                }
                 (None, Some(k)) => {
                     let hint = did_you_mean(k, &["time-optimal", "planner"]).map(|k| format!("did you mean \"{k}\"? ")).unwrap_or_default();
                     return Err(Error::input("reference.kind", format!("unknown reference kind '{k}'; {hint}kinds: time-optimal, planner (or give csv = \"file.csv\")")));
@@ -811,27 +938,141 @@ impl Problem {
         Ok(s)
     }
 
-    /// The reference control u* on [0, horizon]. CSV references are read here;
-    /// `time-optimal` and `planner` go to [`build_reference`].
-    pub fn reference_signal(&self) -> Result<Signal> {
+    /// The reference control u* with its horizon. CSV references are read here;
+    /// `time-optimal` and `planner` are computed by [`build_reference`] (`progress` gets
+    /// one-line status messages).
+    pub fn reference(&self, progress: &dyn Fn(&str)) -> Result<Reference> {
         match &self.reference {
             None => Err(Error::input("reference", "missing section [reference]: give csv = \"file.csv\" or kind = \"time-optimal\" / \"planner\"")),
-            Some(ReferenceSpec::Csv(path)) => self.read_control_csv(path, "reference.csv"),
-            Some(spec) => build_reference(self, spec),
+            Some(ReferenceSpec::Csv(path)) => Ok(Reference {
+                signal: self.read_control_csv(path, "reference.csv")?,
+                horizon_s: self.horizon_s,
+                extra: serde_json::Map::new(),
+            }),
+            Some(spec) => build_reference(self, spec, progress),
         }
     }
 }
 
-/// ==== HOOK (lead): computed references. ====================================================
-/// `kind = "time-optimal"` (odin, linear, expr) and `kind = "planner"` (float) are built here,
-/// e.g. `crate::reference::time_optimal(&p.model, &p.x0, target, p.horizon_s, &p.lower, &p.upper)`
-/// and `crate::planner::plan(..)`. The result must cover [0, p.horizon_s].
-pub fn build_reference(p: &Problem, spec: &ReferenceSpec) -> Result<Signal> {
-    let _ = p;
+/// Computed references: `kind = "time-optimal"` (any model; `problem.horizon` is the first
+/// guess of the minimum time T*, which becomes the horizon; the model's control box is used)
+/// and `kind = "planner"` (the float).
+pub fn build_reference(
+    p: &Problem,
+    spec: &ReferenceSpec,
+    progress: &dyn Fn(&str),
+) -> Result<Reference> {
+    use serde_json::json;
+    let mut extra = serde_json::Map::new();
     match spec {
-        ReferenceSpec::TimeOptimal { .. } => Err(Error::input("reference.kind", "\"time-optimal\" references are not available in this build yet: give reference.csv")),
-        ReferenceSpec::Planner => Err(Error::input("reference.kind", "\"planner\" references are only available for the float model, which is not in this build yet")),
-        ReferenceSpec::Csv(_) => unreachable!("CSV references are read by Problem::reference_signal"),
+        ReferenceSpec::TimeOptimal { target } => {
+            let target = match (target, &p.model) {
+                (Some(t), _) => t.clone(),
+                (None, AnyModel::Odin(_)) => crate::reference::ODIN_PAPER_TARGET.to_vec(),
+                (None, _) => {
+                    return Err(Error::input(
+                        "reference.target",
+                        "missing: the state to reach in minimum time, one entry per state",
+                    ))
+                }
+            };
+            let settings = crate::reference::TimeOptimalSettings {
+                t_guess_s: p.horizon_s,
+                ..Default::default()
+            };
+            let r = crate::reference::time_optimal(&p.model, &p.x0, &target, &settings, progress)?;
+            extra.insert("reference_time_optimal_s".into(), json!(r.t_min_s));
+            extra.insert(
+                "reference_time_optimal_lower_bound_s".into(),
+                json!(r.lower_bound_s),
+            );
+            extra.insert("reference_target".into(), json!(target));
+            extra.insert("reference_target_miss".into(), json!(r.miss));
+            let mut signal = r.signal;
+            signal.names = p.control_names();
+            Ok(Reference {
+                signal,
+                horizon_s: r.t_min_s,
+                extra,
+            })
+        }
+        ReferenceSpec::Planner {
+            decision_interval_s,
+            cell_m,
+        } => {
+            use crate::ocean::CurrentField;
+            let AnyModel::Float(f) = &p.model else {
+                return Err(Error::input(
+                    "reference.kind",
+                    "\"planner\" plans depth schedules for the float: use it with kind = \"float\"",
+                ));
+            };
+            let (start, goal) = match (&p.start, &p.goal) {
+                (Some(s), Some(g)) => ([s[0], s[1]], [g[0], g[1]]),
+                (None, _) => {
+                    return Err(Error::input(
+                        "problem.start",
+                        "missing: the planner needs start = [lon, lat]",
+                    ))
+                }
+                (_, None) => {
+                    return Err(Error::input(
+                        "problem.goal",
+                        "missing: the planner needs goal = [lon, lat]",
+                    ))
+                }
+            };
+            let d = crate::planner::FloatScenario::default();
+            let sc = crate::planner::FloatScenario {
+                start_lonlat: start,
+                goal_lonlat: goal,
+                start_time: p.start_time.clone().unwrap_or(d.start_time),
+                horizon_s: p.horizon_s,
+                tolerance_m: p.tolerance_m.unwrap_or(d.tolerance_m),
+                depth_min_m: p.lower[0],
+                depth_max_m: p.upper[0],
+                decision_interval_s: decision_interval_s.unwrap_or(d.decision_interval_s),
+                cell_m: cell_m.unwrap_or(d.cell_m),
+                step_s: p.solver.step_s.unwrap_or(d.step_s),
+            };
+            let (t0, t1) = f.currents.time_span();
+            if f.epoch_unix_s < t0 || f.epoch_unix_s + p.horizon_s > t1 {
+                return Err(Error::input(
+                    "problem.horizon",
+                    format!(
+                        "the problem runs {} .. {}, the currents cover {} .. {}",
+                        crate::ocean::format_utc(f.epoch_unix_s),
+                        crate::ocean::format_utc(f.epoch_unix_s + p.horizon_s),
+                        crate::ocean::format_utc(t0),
+                        crate::ocean::format_utc(t1)
+                    ),
+                ));
+            }
+            let s = f
+                .currents
+                .lonlat_to_grid(start)
+                .map_err(|e| Error::input("problem.start", e.to_string()))?;
+            let g = f
+                .currents
+                .lonlat_to_grid(goal)
+                .map_err(|e| Error::input("problem.goal", e.to_string()))?;
+            let r = crate::planner::plan(f, s, g, &sc, progress)?;
+            extra.insert("reference_miss_m".into(), json!(r.miss_m));
+            extra.insert("reference_final_lonlat".into(), json!(r.final_lonlat));
+            extra.insert("reference_reached".into(), json!(r.reached));
+            extra.insert(
+                "reference_waypoints_lonlat".into(),
+                json!(r.waypoints_lonlat),
+            );
+            let mut signal = r.depths;
+            signal.names = p.control_names();
+            Ok(Reference {
+                signal,
+                horizon_s: p.horizon_s,
+                extra,
+            })
+        }
+        ReferenceSpec::Csv(_) => unreachable!("CSV references are read by Problem::reference"),
     }
 }
 

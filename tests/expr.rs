@@ -264,7 +264,7 @@ proptest! {
         let text = format!("[model]\nkind = \"{kind}\"\nstates = [\"x\", \"v\"]\ncontrols = [\"u\"]\nrhs = {rhs}\na = [[0.0, 1.0], [0.0, 0.0]]\nb = [[0.0], [1.0]]\n[problem]\nx0 = [{}]\nhorizon = {horizon}\nswitchings = {sw}\n{extra}", x0s.join(", "));
         if let Ok(p) = Problem::from_str(&text, "p.toml", Path::new(".")) {
             let _ = p.sigma(None);
-            let _ = p.reference_signal();
+            let _ = p.reference(&|_| {});
         }
     }
 }

@@ -54,5 +54,10 @@ macro_rules! any_model {
     };
 }
 
-// The lead adds `Odin(crate::models::odin::Odin)` and `Float(crate::models::float::Float)` here.
-any_model!(Linear(Linear), Pendulum(Pendulum), Expr(ExprModel));
+any_model!(
+    Linear(Linear),
+    Pendulum(Pendulum),
+    Expr(ExprModel),
+    Odin(crate::models::odin::Odin),
+    Float(crate::models::float::Float),
+);
