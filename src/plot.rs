@@ -189,7 +189,8 @@ where
     let e = |e: DrawingAreaErrorKind<DB::ErrorType>| e.to_string();
     root.fill(&WHITE).map_err(e)?;
     let root = root.titled(&fig.title, ("sans-serif", 22)).map_err(e)?;
-    let areas = root.split_evenly((fig.panels.len().max(1), 1));
+    let (rows, cols) = grid_of(fig.panels.len());
+    let areas = root.split_evenly((rows, cols));
     let (x_lo, x_hi) = {
         let mut it = fig
             .panels
@@ -254,7 +255,8 @@ where
             }
         }
         let (y_lo, y_hi) = range(yvals.into_iter());
-        let last = pi + 1 == npanels;
+        // Panels fill the grid row by row; the x label goes on the bottom panel of each column.
+        let last = pi + cols >= npanels;
         let mut chart = ChartBuilder::on(area)
             .margin(12)
             .x_label_area_size(if last { 45 } else { 30 })
@@ -430,11 +432,21 @@ fn fmt_tick(v: f64, span: f64) -> String {
     }
 }
 
+/// Rows and columns of the panel grid: one column up to 4 panels, two beyond.
+fn grid_of(panels: usize) -> (usize, usize) {
+    let cols = if panels > 4 { 2 } else { 1 };
+    (panels.max(1).div_ceil(cols), cols)
+}
+
 fn size(fig: &Figure) -> (u32, u32) {
     if !fig.markers.is_empty() || !fig.ellipses.is_empty() {
         return (900, 800);
     }
-    (1000, (70 + 290 * fig.panels.len().max(1) as u32).max(480))
+    let (rows, cols) = grid_of(fig.panels.len());
+    (
+        if cols == 1 { 1000 } else { 1500 },
+        (70 + 260 * rows as u32).max(480),
+    )
 }
 
 /// Writes `<stem>.svg` and `<stem>.png`. Returns the two paths.
@@ -724,5 +736,24 @@ mod tests {
         )
         .unwrap();
         assert!(!dir.join("track.tmp.png").exists());
+        // Many channels: two columns.
+        let names: Vec<String> = (1..=7).map(|j| format!("T{j} [N]")).collect();
+        let rv6: Vec<Vec<f64>> = rv
+            .iter()
+            .map(|v| (0..7).map(|j| v[0] * (j as f64 + 1.0) / 7.0).collect())
+            .collect();
+        let pv6: Vec<Vec<f64>> = pv
+            .iter()
+            .map(|v| (0..7).map(|j| v[0] * (7.0 - j as f64) / 7.0).collect())
+            .collect();
+        controls_plot(
+            &dir.join("controls7"),
+            "Seven channels",
+            &names,
+            (&rk, &rv6),
+            Some((&pk, &pv6)),
+            "PWC",
+        )
+        .unwrap();
     }
 }

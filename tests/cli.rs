@@ -572,3 +572,144 @@ fn simulate_rejects_bad_controls() {
     }
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn float_example_reaches_the_goal_with_few_switchings() {
+    let d = scratch("float");
+    let out = d.join("out");
+    let o = run(&[
+        "solve",
+        examples().join("float.toml").to_str().unwrap(),
+        "--switchings",
+        "6",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read_json(&out.join("report.json"));
+    check_report(&r, 6, 72.0 * 3600.0, 0.0, 2000.0);
+    assert_eq!(r["model"], "float");
+    for key in [
+        "start_lonlat",
+        "goal_lonlat",
+        "final_lonlat",
+        "miss_m",
+        "reference_miss_m",
+        "reference_final_lonlat",
+        "depths_m",
+    ] {
+        assert!(r.get(key).is_some(), "float key {key} missing");
+    }
+    assert!(
+        r["miss_m"].as_f64().unwrap() < 400.0,
+        "miss {}",
+        r["miss_m"]
+    );
+    assert!(r["reference_switching_count"].as_u64().unwrap() > 20);
+    assert_eq!(nums(&r["depths_m"]).len(), 7);
+    assert!(out.join("track.png").exists() && out.join("track.svg").exists());
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn float_bad_input() {
+    let text = std::fs::read_to_string(examples().join("float.toml")).unwrap();
+    bad_input(
+        "float-epoch",
+        &text.replace("2016-02-01T12:00:00Z", "2016-03-01T12:00:00Z"),
+        &["problem.start_time", "outside the currents' time span"],
+    );
+    bad_input(
+        "float-time",
+        &text.replace("2016-02-01T12:00:00Z", "2016-02-04T00:00:00Z"),
+        &["problem.horizon", "the currents cover"],
+    );
+    bad_input(
+        "float-start",
+        &text.replace("start_time = \"2016-02-01T12:00:00Z\"\n", ""),
+        &["problem.start_time", "missing"],
+    );
+    bad_input(
+        "float-key",
+        &text.replace("kind = \"float\"", "kind = \"float\"\ncurrent = \"x.nc\""),
+        &["model.current", "did you mean `currents`?"],
+    );
+    bad_input(
+        "float-file",
+        &text.replace(
+            "kind = \"float\"",
+            "kind = \"float\"\ncurrents = \"none.nc\"",
+        ),
+        &["none.nc"],
+    );
+}
+
+#[test]
+fn odin_bad_input() {
+    let text = std::fs::read_to_string(examples().join("odin.toml")).unwrap();
+    bad_input(
+        "odin-key",
+        &text.replace("kind = \"odin\"", "kind = \"odin\"\ntmx = 5.0"),
+        &["model.tmx", "did you mean `tmax`?"],
+    );
+    bad_input(
+        "odin-x0",
+        &text.replace(
+            "x0 = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            "x0 = [0.0, 0.0]",
+        ),
+        &["problem.x0", "expected 12"],
+    );
+    bad_input(
+        "odin-target",
+        &text.replace(
+            "target = [5.0, 4.0, 1.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]",
+            "target = [5.0]",
+        ),
+        &["reference.target", "expected 12"],
+    );
+}
+
+/// Minutes in a debug build (the time-optimal reference and a 12-state solve): run with
+/// `cargo test --release --test cli -- --ignored`.
+#[test]
+#[ignore]
+fn demo_odin_end_to_end() {
+    let d = scratch("odin");
+    let out = d.join("out");
+    let o = run(&["demo", "odin", "--out", out.to_str().unwrap(), "--quiet"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read_json(&out.join("report.json"));
+    let t = r["horizon_s"].as_f64().unwrap();
+    check_report(&r, 2, t, -5.83, 5.83);
+    assert!((t - r["reference_time_optimal_s"].as_f64().unwrap()).abs() < 1e-12);
+    assert!(t > 16.0 && t < 18.5, "T* = {t}");
+    assert_eq!(r["generalized_forces"].as_array().unwrap().len(), 3);
+    assert!(r["final_error_norm"].as_f64().unwrap() < 1.0);
+    std::fs::remove_dir_all(&d).unwrap();
+}
+
+#[test]
+fn demo_float_runs_on_embedded_defaults() {
+    // From an empty folder: nothing outside the binary is read.
+    let d = scratch("demo-float");
+    let o = bin()
+        .current_dir(&d)
+        .args([
+            "demo",
+            "float",
+            "--switchings",
+            "3",
+            "--json",
+            "-",
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    check_report(&r, 3, 72.0 * 3600.0, 0.0, 2000.0);
+    assert!(r["miss_m"].as_f64().is_some());
+    std::fs::remove_dir_all(&d).unwrap();
+}
