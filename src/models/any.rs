@@ -14,6 +14,7 @@ macro_rules! any_model {
     ($($variant:ident($ty:ty)),* $(,)?) => {
         /// One of the models a problem file can name.
         #[derive(Debug, Clone)]
+        #[allow(clippy::large_enum_variant)] // built once per run; boxing buys nothing
         pub enum AnyModel {
             $($variant($ty),)*
         }
