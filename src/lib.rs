@@ -23,6 +23,7 @@
 pub mod bound;
 pub mod cli;
 pub mod error;
+pub mod experiments;
 pub mod guess;
 pub mod integrate;
 pub mod lognorm;

@@ -45,6 +45,8 @@ pub struct Report {
     pub reference_switchings: Vec<f64>,
     pub reference_switching_count: usize,
     pub solve_seconds: f64,
+    /// Seconds per phase of the solve: reference, guesses, nlp, bounds.
+    pub phase_seconds: serde_json::Map<String, serde_json::Value>,
     /// Levenberg-Marquardt iterations of the best start.
     pub iterations: usize,
     /// Every start: label, error before and after, iterations, seconds.
@@ -53,6 +55,9 @@ pub struct Report {
     pub best_start: String,
     pub min_dwell_s: f64,
     pub weights: Vec<f64>,
+    /// The final state aimed at when it is not the reference's (objective.target).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_state: Option<Vec<f64>>,
     #[serde(flatten)]
     pub extra: serde_json::Map<String, serde_json::Value>,
 }
@@ -98,11 +103,17 @@ pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Sol
         reference_switching_count: sw.len(),
         reference_switchings: sw,
         solve_seconds: sol.solve_seconds,
+        phase_seconds: sol
+            .phase_seconds
+            .iter()
+            .map(|(k, v)| (k.clone(), serde_json::json!(v)))
+            .collect(),
         iterations: sol.iterations,
         starts: sol.starts.clone(),
         best_start: sol.best_start.clone(),
         min_dwell_s: problem.min_dwell_s,
         weights: problem.weights.clone(),
+        target_state: problem.target.clone(),
         extra: serde_json::Map::new(),
     }
 }
