@@ -431,6 +431,7 @@ fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> PwcProblem {
         min_dwell_s: p.min_dwell_s,
         weights: p.weights.clone(),
         norm: norm_of(p),
+        target: None,
     }
 }
 
@@ -918,6 +919,7 @@ fn run_simulate(
                 best_start: "given control".into(),
                 iterations: 0,
                 solve_seconds: clock.elapsed().as_secs_f64(),
+                phase_seconds: vec![],
                 reference_trajectory: xr,
                 trajectory: xp.clone(),
                 pwc: pwc.clone(),
