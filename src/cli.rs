@@ -190,10 +190,7 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { which, args } => {
-            let problem = demo_problem(which)?;
-            run_solve(&problem, &args)
-        }
+        Command::Demo { which, args } => run_demo(which, &args),
         Command::Solve { problem, args } => {
             let p = Problem::load(&problem)?;
             run_solve(&p, &args)
@@ -239,9 +236,9 @@ pub fn run(cli: Cli) -> Result<()> {
 // ---------------------------------------------------------------------------------------------
 // Hooks for the demos and the model-specific report keys
 
-/// The demos: the problem files `examples/odin.toml` and `examples/float.toml`, embedded in the
-/// binary (the float's currents are the MET Norway file embedded in the library), so a demo
-/// reads nothing from disk.
+/// The demos as problem files: `examples/odin.toml` and `examples/float.toml`, embedded in the
+/// binary (the float's currents are the MET Norway file embedded in the library). `pwc demo`
+/// itself runs [`crate::experiments`]; these are the same problems for `solve`, `sweep`, ...
 pub fn demo_problem(which: Demo) -> crate::Result<Problem> {
     let (text, name) = match which {
         Demo::Odin => (
@@ -257,10 +254,11 @@ pub fn demo_problem(which: Demo) -> crate::Result<Problem> {
 }
 
 /// Model-specific report keys (interface.md) and plots, after every solve or simulation:
-/// the reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...), for ODIN
-/// `generalized_forces` [sigma+1][6] (= B T per piece), for the float `start_lonlat`,
-/// `goal_lonlat`, `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`,
-/// `depths_m` and, with `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
+/// the reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...); for ODIN
+/// [`crate::experiments::odin_extras`] (`generalized_forces` [sigma+1][6] = B T per piece, ...);
+/// for the float [`crate::experiments::float_extras`] (`start_lonlat`, `goal_lonlat`,
+/// `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`, `depths_m`) and, with
+/// `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
 fn model_extras(
     problem: &Problem,
     reference: &Reference,
@@ -272,96 +270,235 @@ fn model_extras(
         report.extra.insert(k.clone(), v.clone());
     }
     match &problem.model {
-        AnyModel::Odin(odin) => {
-            let forces: Vec<[f64; 6]> = sol
-                .pwc
-                .values
-                .iter()
-                .map(|v| odin.generalized_forces(v))
-                .collect();
-            report
+        AnyModel::Odin(odin) => match &reference.time_optimal {
+            Some(to) => report
                 .extra
-                .insert("generalized_forces".into(), json!(forces));
-        }
-        AnyModel::Float(f) => {
-            let lonlat = |x: &[f64]| f.lonlat_of_state(x);
-            let final_ll = lonlat(&sol.final_state)?;
-            let ref_ll = lonlat(&sol.reference_final_state)?;
-            report.extra.insert("final_lonlat".into(), json!(final_ll));
-            report
-                .extra
-                .insert("reference_final_lonlat".into(), json!(ref_ll));
-            report.extra.insert(
-                "depths_m".into(),
-                json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
-            );
-            if let Some(s) = &problem.start {
-                report.extra.insert("start_lonlat".into(), json!(s));
-            }
-            if let Some(g) = &problem.goal {
-                let goal = [g[0], g[1]];
-                report.extra.insert("goal_lonlat".into(), json!(g));
+                .extend(crate::experiments::odin_extras(odin, to, sol)),
+            None => {
+                let forces: Vec<[f64; 6]> = sol
+                    .pwc
+                    .values
+                    .iter()
+                    .map(|v| odin.generalized_forces(v))
+                    .collect();
                 report
                     .extra
-                    .insert("miss_m".into(), json!(f.miss_m(&sol.final_state, goal)?));
-                report.extra.insert(
-                    "reference_miss_m".into(),
-                    json!(f.miss_m(&sol.reference_final_state, goal)?),
-                );
+                    .insert("generalized_forces".into(), json!(forces));
+            }
+        },
+        AnyModel::Float(f) => {
+            let (start, goal) = (problem.start.clone(), problem.goal.clone());
+            match &reference.planner {
+                Some((sc, fr)) => report
+                    .extra
+                    .extend(crate::experiments::float_extras(f, sc, fr, sol)?),
+                None => {
+                    report.extra.insert(
+                        "final_lonlat".into(),
+                        json!(f.lonlat_of_state(&sol.final_state)?),
+                    );
+                    report.extra.insert(
+                        "reference_final_lonlat".into(),
+                        json!(f.lonlat_of_state(&sol.reference_final_state)?),
+                    );
+                    report.extra.insert(
+                        "depths_m".into(),
+                        json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
+                    );
+                    if let Some(s) = &start {
+                        report.extra.insert("start_lonlat".into(), json!(s));
+                    }
+                    if let Some(g) = &goal {
+                        let gg = [g[0], g[1]];
+                        report.extra.insert("goal_lonlat".into(), json!(g));
+                        report
+                            .extra
+                            .insert("miss_m".into(), json!(f.miss_m(&sol.final_state, gg)?));
+                        report.extra.insert(
+                            "reference_miss_m".into(),
+                            json!(f.miss_m(&sol.reference_final_state, gg)?),
+                        );
+                    }
+                }
             }
             if let Some(dir) = out {
-                let track = |tr: &Trajectory| -> crate::Result<(Vec<f64>, Vec<f64>)> {
-                    let mut lon = Vec::with_capacity(tr.x.len());
-                    let mut lat = Vec::with_capacity(tr.x.len());
-                    for x in &tr.x {
-                        let ll = lonlat(x)?;
-                        lon.push(ll[0]);
-                        lat.push(ll[1]);
-                    }
-                    Ok((lon, lat))
-                };
-                let (rx, ry) = track(&sol.reference_trajectory)?;
-                let (px, py) = track(&sol.trajectory)?;
-                let mut markers = vec![];
-                let mut ellipses = vec![];
-                if let Some(s) = &problem.start {
-                    markers.push(plot::Marker {
-                        label: "start".into(),
-                        x: s[0],
-                        y: s[1],
-                    });
-                }
-                if let Some(g) = &problem.goal {
-                    markers.push(plot::Marker {
-                        label: "goal".into(),
-                        x: g[0],
-                        y: g[1],
-                    });
-                    let r = problem.tolerance_m.unwrap_or(400.0);
-                    ellipses.push(plot::Ellipse {
-                        label: format!("tolerance {r:.0} m"),
-                        cx: g[0],
-                        cy: g[1],
-                        rx: r / (111_320.0 * g[1].to_radians().cos()),
-                        ry: r / 110_540.0,
-                    });
-                }
-                plot::track_plot(
-                    &dir.join("track"),
-                    &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
-                    "lon [deg E]",
-                    "lat [deg N]",
-                    vec![
-                        plot::Series::line("reference (planner)", rx, ry),
-                        plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
-                    ],
-                    markers,
-                    ellipses,
+                let ll = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
+                float_map(
+                    f,
+                    ll(&start),
+                    ll(&goal),
+                    problem.tolerance_m.unwrap_or(400.0),
+                    sol,
+                    dir,
                 )?;
             }
         }
         _ => {}
     }
+    Ok(())
+}
+
+/// The float map `track.svg/png`: the reference and PWC tracks in lon/lat, start, goal and the
+/// tolerance circle (m).
+fn float_map(
+    f: &crate::models::float::Float,
+    start: Option<[f64; 2]>,
+    goal: Option<[f64; 2]>,
+    tolerance_m: f64,
+    sol: &Solution,
+    dir: &Path,
+) -> crate::Result<()> {
+    let track = |tr: &Trajectory| -> crate::Result<(Vec<f64>, Vec<f64>)> {
+        let mut lon = Vec::with_capacity(tr.x.len());
+        let mut lat = Vec::with_capacity(tr.x.len());
+        for x in &tr.x {
+            let ll = f.lonlat_of_state(x)?;
+            lon.push(ll[0]);
+            lat.push(ll[1]);
+        }
+        Ok((lon, lat))
+    };
+    let (rx, ry) = track(&sol.reference_trajectory)?;
+    let (px, py) = track(&sol.trajectory)?;
+    let mut markers = vec![];
+    let mut ellipses = vec![];
+    if let Some(s) = start {
+        markers.push(plot::Marker {
+            label: "start".into(),
+            x: s[0],
+            y: s[1],
+        });
+    }
+    if let Some(g) = goal {
+        markers.push(plot::Marker {
+            label: "goal".into(),
+            x: g[0],
+            y: g[1],
+        });
+        ellipses.push(plot::Ellipse {
+            label: format!("tolerance {tolerance_m:.0} m"),
+            cx: g[0],
+            cy: g[1],
+            rx: tolerance_m / (111_320.0 * g[1].to_radians().cos()),
+            ry: tolerance_m / 110_540.0,
+        });
+    }
+    plot::track_plot(
+        &dir.join("track"),
+        &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
+        "lon [deg E]",
+        "lat [deg N]",
+        vec![
+            plot::Series::line("reference (planner)", rx, ry),
+            plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
+        ],
+        markers,
+        ellipses,
+    )?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// demo
+
+/// `pwc demo odin|float`: the paper's experiments of [`crate::experiments`] on embedded
+/// defaults (ODIN's spec parameters and its time-optimal reference; the float's default scenario
+/// on the MET Norway currents embedded in the library), written like a solve.
+fn run_demo(which: Demo, args: &SolveArgs) -> Result<()> {
+    let pb = progress_bar(
+        args.quiet,
+        &format!(
+            "demo {}",
+            match which {
+                Demo::Odin => "odin",
+                Demo::Float => "float",
+            }
+        ),
+    );
+    let log = |m: &str| pb.set_message(m.to_string());
+    let progress = progress_fn(&pb);
+    let (name, problem, sol, report, extra_files): (
+        String,
+        PwcProblem,
+        Solution,
+        Report,
+        Box<dyn Fn(&Path) -> crate::Result<()>>,
+    );
+    match which {
+        Demo::Odin => {
+            let sigma = args.switchings.unwrap_or(2);
+            let e = crate::experiments::odin(
+                crate::models::odin::Odin::default(),
+                &[sigma],
+                &[],
+                false,
+                &crate::experiments::odin_settings(),
+                &log,
+                &progress,
+            );
+            pb.finish_and_clear();
+            let e = e.context("demo odin")?;
+            let (p, s, r) = e.solves.into_iter().next().context("demo odin: no solve")?;
+            name = "odin".into();
+            (problem, sol, report) = (p, s, r);
+            let odin = e.odin;
+            let (pp, ss) = (problem.clone(), sol.clone());
+            extra_files = Box::new(move |dir: &Path| write_solution_files(&odin, &pp, &ss, dir));
+        }
+        Demo::Float => {
+            let sigma = args.switchings.unwrap_or(8);
+            let e = crate::experiments::float(
+                crate::planner::FloatScenario::default(),
+                crate::ocean::OceanModel::arctic20()?,
+                sigma,
+                &[],
+                None,
+                &SolveSettings::default(),
+                &log,
+                &progress,
+            );
+            pb.finish_and_clear();
+            let e = e.context("demo float")?;
+            name = "float".into();
+            (problem, sol, report) = (e.problem, e.solution, e.report);
+            let (float, sc) = (e.float, e.scenario);
+            let (pp, ss) = (problem.clone(), sol.clone());
+            extra_files = Box::new(move |dir: &Path| {
+                write_solution_files(&float, &pp, &ss, dir)?;
+                float_map(
+                    &float,
+                    Some(sc.start_lonlat),
+                    Some(sc.goal_lonlat),
+                    sc.tolerance_m,
+                    &ss,
+                    dir,
+                )
+            });
+        }
+    }
+    let value = serde_json::to_value(&report).context("serialising the report")?;
+    if let Some(dir) = &args.out {
+        ensure_dir(dir)?;
+        extra_files(dir)?;
+    }
+    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    let summary = format!(
+        "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",
+        sol.pwc.sigma(),
+        sol.final_error_norm,
+        sol.bound_theorem1,
+        sol.bound_eq16,
+        fmt_duration(problem.horizon_s),
+        sol.solve_seconds,
+        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
+    );
+    let names: Vec<String> = report.control_names.clone();
+    let details = if args.out.is_some() || args.json.is_some() {
+        String::new()
+    } else {
+        solution_text(&names, &sol)
+    };
+    finish(args.quiet, args.json.as_deref(), &details, &summary);
     Ok(())
 }
 
@@ -489,6 +626,15 @@ fn finish(quiet: bool, json: Option<&Path>, details: &str, summary: &str) {
     }
 }
 
+/// A duration in s, in hours beyond 3 h.
+fn fmt_duration(s: f64) -> String {
+    if s > 3.0 * 3600.0 {
+        format!("{:.2} h", s / 3600.0)
+    } else {
+        format!("{s:.2} s")
+    }
+}
+
 fn fmt_vec(v: &[f64]) -> String {
     let parts: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
     format!("[{}]", parts.join(", "))
@@ -603,10 +749,10 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     model_extras(p, &reference, &sol, &mut report, args.out.as_deref())?;
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
-        write_solution_files(p, &problem, &sol, dir)?;
+        write_solution_files(&p.model, &problem, &sol, dir)?;
     }
     write_report(&value, args.out.as_deref(), args.json.as_deref())?;
-    let details = solution_text(p, &sol);
+    let details = solution_text(&p.control_names(), &sol);
     let summary = format!(
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
         p.model.name(),
@@ -630,8 +776,7 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     Ok(())
 }
 
-fn solution_text(p: &Problem, sol: &Solution) -> String {
-    let names = p.control_names();
+fn solution_text(names: &[String], sol: &Solution) -> String {
     let mut s = format!(
         "switching times [s]: {}\n",
         fmt_vec(&sol.pwc.switching_times)
@@ -666,13 +811,13 @@ fn solution_text(p: &Problem, sol: &Solution) -> String {
     s
 }
 
-fn write_solution_files(
-    p: &Problem,
+fn write_solution_files<S: System>(
+    model: &S,
     problem: &PwcProblem,
     sol: &Solution,
     dir: &Path,
 ) -> crate::Result<()> {
-    let names = p.control_names();
+    let names = model.control_names();
     let up = sol.pwc.to_signal(&names);
     let ur = problem.reference.truncate(problem.horizon_s);
     write_atomic(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
@@ -681,7 +826,7 @@ fn write_solution_files(
     knots.extend_from_slice(&ur.knots);
     let grid = time_grid(problem.horizon_s, 500, &knots);
     let csv = trajectories_csv(
-        &p.model,
+        model,
         &grid,
         &[
             ("", &sol.trajectory, &up),
@@ -690,7 +835,7 @@ fn write_solution_files(
     );
     write_atomic(&dir.join("trajectory.csv"), csv.as_bytes())?;
     draw_comparison(
-        p,
+        model,
         &ur,
         Some((&up, &format!("PWC, sigma = {}", sol.pwc.sigma()))),
         &sol.reference_trajectory,
@@ -702,7 +847,7 @@ fn write_solution_files(
         &dir.join("bound"),
         &format!(
             "{}: Theorem-1 bound and actual error, sigma = {}",
-            p.model.name(),
+            model.name(),
             sol.pwc.sigma()
         ),
         &format!("|x~(t) - x*(t)|, {}-norm", problem.norm.label()),
@@ -714,8 +859,8 @@ fn write_solution_files(
 }
 
 /// controls.svg/png (reference and PWC per channel) and states.svg/png.
-fn draw_comparison(
-    p: &Problem,
+fn draw_comparison<S: System>(
+    model: &S,
     ur: &Signal,
     up: Option<(&Signal, &str)>,
     xr: &Trajectory,
@@ -723,9 +868,9 @@ fn draw_comparison(
     grid: &[f64],
     dir: &Path,
 ) -> crate::Result<()> {
-    let channels: Vec<String> = p.model.controls().iter().map(with_unit).collect();
-    let states: Vec<String> = p.model.states().iter().map(with_unit).collect();
-    let name = p.model.name();
+    let channels: Vec<String> = model.controls().iter().map(with_unit).collect();
+    let states: Vec<String> = model.states().iter().map(with_unit).collect();
+    let name = model.name();
     plot::controls_plot(
         &dir.join("controls"),
         &format!("{name}: controls"),
@@ -792,7 +937,7 @@ fn run_reference(
             &dir.join("trajectory.csv"),
             trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]).as_bytes(),
         )?;
-        draw_comparison(p, &ur, None, &xr, None, &grid, dir)?;
+        draw_comparison(&p.model, &ur, None, &xr, None, &grid, dir)?;
     }
     write_report(&report, out, json_out)?;
     let details = format!(
@@ -933,12 +1078,12 @@ fn run_simulate(
             }
             model_extras(p, &reference, &sol, &mut report, out)?;
             if let Some(dir) = out {
-                write_solution_files(p, &problem, &sol, dir)?;
+                write_solution_files(&p.model, &problem, &sol, dir)?;
             }
             let v = serde_json::to_value(&report).context("serialising the report")?;
             write_report(&v, out, json_out)?;
             let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
-            let details = solution_text(p, &sol);
+            let details = solution_text(&p.control_names(), &sol);
             finish(
                 quiet,
                 json_out,

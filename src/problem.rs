@@ -79,6 +79,13 @@ pub struct Reference {
     pub horizon_s: f64,
     /// Report keys about the reference (e.g. `reference_time_optimal_s`, `reference_miss_m`).
     pub extra: serde_json::Map<String, serde_json::Value>,
+    /// The time-optimal solve, for `kind = "time-optimal"`.
+    pub time_optimal: Option<crate::reference::TimeOptimal>,
+    /// The scenario and the planner's result, for `kind = "planner"`.
+    pub planner: Option<(
+        crate::planner::FloatScenario,
+        crate::planner::FloatReference,
+    )>,
 }
 
 /// The norm of the logarithmic norm and the bounds.
@@ -948,6 +955,8 @@ impl Problem {
                 signal: self.read_control_csv(path, "reference.csv")?,
                 horizon_s: self.horizon_s,
                 extra: serde_json::Map::new(),
+                time_optimal: None,
+                planner: None,
             }),
             Some(spec) => build_reference(self, spec, progress),
         }
@@ -988,12 +997,14 @@ pub fn build_reference(
             );
             extra.insert("reference_target".into(), json!(target));
             extra.insert("reference_target_miss".into(), json!(r.miss));
-            let mut signal = r.signal;
+            let mut signal = r.signal.clone();
             signal.names = p.control_names();
             Ok(Reference {
                 signal,
                 horizon_s: r.t_min_s,
                 extra,
+                time_optimal: Some(r),
+                planner: None,
             })
         }
         ReferenceSpec::Planner {
@@ -1064,12 +1075,14 @@ pub fn build_reference(
                 "reference_waypoints_lonlat".into(),
                 json!(r.waypoints_lonlat),
             );
-            let mut signal = r.depths;
+            let mut signal = r.depths.clone();
             signal.names = p.control_names();
             Ok(Reference {
                 signal,
                 horizon_s: p.horizon_s,
                 extra,
+                time_optimal: None,
+                planner: Some((sc, r)),
             })
         }
         ReferenceSpec::Csv(_) => unreachable!("CSV references are read by Problem::reference"),
