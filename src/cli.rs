@@ -401,6 +401,9 @@ fn float_map(
 // ---------------------------------------------------------------------------------------------
 // demo
 
+/// Writes a demo's output files into a folder.
+type FileWriter = Box<dyn Fn(&Path) -> crate::Result<()>>;
+
 /// `pwc demo odin|float`: the paper's experiments of [`crate::experiments`] on embedded
 /// defaults (ODIN's spec parameters and its time-optimal reference; the float's default scenario
 /// on the MET Norway currents embedded in the library), written like a solve.
