@@ -425,7 +425,7 @@ fn run_demo(which: Demo, args: &SolveArgs) -> Result<()> {
         PwcProblem,
         Solution,
         Report,
-        Box<dyn Fn(&Path) -> crate::Result<()>>,
+        FileWriter,
     );
     match which {
         Demo::Odin => {
