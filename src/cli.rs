@@ -17,7 +17,6 @@
 //! with a one-line summary (on stderr when stdout carries JSON). `anyhow` is used here and in
 //! `main.rs` only; the library returns [`crate::Error`].
 
-use crate::bound::{eq16, theorem1};
 use crate::error::Error;
 use crate::integrate::{simulate as integrate, Method, Trajectory};
 use crate::lognorm::Norm;
@@ -1021,57 +1020,21 @@ fn run_simulate(
             let reference = reference.expect("computed above");
             let ur = reference.signal.clone();
             let problem = pwc_problem(p, ur.clone(), pwc.sigma());
-            let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method)
-                .map_err(|e| blame_expr(p, e))?;
-            let norm = norm_of(p);
-            let th1 = theorem1(
-                &p.model,
-                &norm,
-                &xr,
-                &ur,
-                &xp,
-                &up,
-                p.horizon_s,
-                settings.bound_grid,
-            )?;
-            let b16 = eq16(
-                &p.model,
-                &norm,
-                &xr,
-                &ur,
-                &pwc.switching_times,
-                p.horizon_s,
-                settings.guess_samples,
-            )?;
-            let final_error: Vec<f64> = xp
-                .final_state()
-                .iter()
-                .zip(xr.final_state())
-                .map(|(a, b)| a - b)
-                .collect();
-            let sol = Solution {
-                final_state: xp.final_state().to_vec(),
-                reference_final_state: xr.final_state().to_vec(),
-                final_error_norm: final_error.iter().map(|e| e * e).sum::<f64>().sqrt(),
-                weighted_error_norm: final_error
-                    .iter()
-                    .zip(&p.weights)
-                    .map(|(e, w)| (e * w).powi(2))
-                    .sum::<f64>()
-                    .sqrt(),
-                final_error,
-                bound_theorem1: th1.final_bound(),
-                bound_eq16: b16,
-                theorem1: th1,
-                starts: vec![],
-                best_start: "given control".into(),
-                iterations: 0,
-                solve_seconds: clock.elapsed().as_secs_f64(),
-                phase_seconds: vec![],
-                reference_trajectory: xr,
-                trajectory: xp.clone(),
-                pwc: pwc.clone(),
+            // The given control evaluated by the solver's own path (trajectories, bounds,
+            // report fields): its only start, with no iteration.
+            let eval_settings = SolveSettings {
+                max_iter: 0,
+                screen_iter: 0,
+                keep: 1,
+                random_starts: 0,
+                warm_start: Some(pwc.clone()),
+                only_starts: vec!["warm-start".into()],
+                ..settings.clone()
             };
+            let mut sol = optimize::solve(&p.model, &problem, &eval_settings, &|_| {})
+                .map_err(|e| blame_expr(p, e))?;
+            sol.best_start = "given control".into();
+            sol.solve_seconds = clock.elapsed().as_secs_f64();
             let mut report = build_report(&p.model, &problem, &sol);
             report
                 .extra
