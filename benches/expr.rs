@@ -2,6 +2,11 @@
 //! Target: expr within 3x of the built-in model.
 //!
 //!     cargo bench --bench expr
+//!
+//! Measured here (2 shared cores, criterion medians): rhs double integrator expr 3.7 ns vs
+//! built-in `Linear` 11.0 ns (0.3x: `Linear` loops over a dynamic matrix); rhs pendulum 13.6-15.8 ns
+//! vs 6.0-6.2 ns (2.2-2.6x); Jacobian (8-lane vector duals) double integrator 121-135 ns vs
+//! 108-121 ns (1.1x), pendulum 179-207 ns vs 106-112 ns (1.7-1.9x).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use pwc::models::expr::ExprModel;

@@ -1215,3 +1215,48 @@ fn run_sweep(
     }
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exit_codes() {
+        let bad = anyhow::Error::new(Error::input("problem.x0", "wrong")).context("solving");
+        assert_eq!(exit_code(&bad), 2);
+        let failed = anyhow::Error::new(Error::Solve("no progress".into())).context("solving");
+        assert_eq!(exit_code(&failed), 1);
+        let nan = anyhow::Error::new(Error::NonFinite {
+            t_s: 1.0,
+            state: "v".into(),
+            value: f64::NAN,
+        });
+        assert_eq!(exit_code(&nan), 1);
+    }
+
+    #[test]
+    fn ranges() {
+        assert_eq!(parse_range("1..4").unwrap(), vec![1, 2, 3, 4]);
+        assert_eq!(parse_range("1..=3").unwrap(), vec![1, 2, 3]);
+        assert_eq!(parse_range("2, 5,8").unwrap(), vec![2, 5, 8]);
+        assert_eq!(parse_range("7").unwrap(), vec![7]);
+        for bad in ["", "a..b", "5..2", "1..1000", "1,,2", "-1..3"] {
+            assert!(parse_range(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn clap_definition_is_valid() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn demo_problems_parse() {
+        let o = demo_problem(Demo::Odin).unwrap();
+        assert_eq!((o.model.n_states(), o.model.n_controls()), (12, 8));
+        let f = demo_problem(Demo::Float).unwrap();
+        assert_eq!(f.model_kind, "float");
+        assert_eq!(f.horizon_s, 72.0 * 3600.0);
+    }
+}
