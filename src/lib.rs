@@ -21,6 +21,7 @@
 //!   reference planner (the paper's ref. [22]).
 
 pub mod bound;
+pub mod cli;
 pub mod error;
 pub mod experiments;
 pub mod guess;
@@ -30,7 +31,10 @@ pub mod lsq;
 pub mod models;
 pub mod ocean;
 pub mod optimize;
+pub mod output;
 pub mod planner;
+pub mod plot;
+pub mod problem;
 pub mod qp;
 pub mod reference;
 pub mod report;

@@ -6,6 +6,8 @@
 //! - [`odin`]: the ODIN 6-DOF AUV of the paper's Section IV.A.
 //! - [`float`]: the profiling float of Section IV.B (not control-affine).
 
+pub mod any; // AnyModel: every model a problem file can name (cli branch)
+pub mod expr; // kind = "expr": user models from expressions (cli branch)
 pub mod float;
 pub mod odin;
 

@@ -1,0 +1,1262 @@
+//! The `pwc` command line (the contract is `specs/interface.md`).
+//!
+//! ```text
+//! pwc demo odin|float [--switchings N] [--out DIR] [--json FILE] [--quiet]
+//! pwc solve PROBLEM.toml [--switchings N] [--out DIR] [--json FILE] [--quiet]
+//! pwc reference PROBLEM.toml [--out DIR] [--json FILE]
+//! pwc simulate PROBLEM.toml --control FILE [--json FILE]
+//! pwc sweep PROBLEM.toml --switchings 1..12 [--out DIR]
+//! ```
+//!
+//! Exit codes: 0 success, 2 bad input (the message names the field), 1 a solve that failed.
+//! Outputs are written only after the computation succeeded, each file atomically
+//! ([`crate::output`]), so a failed run leaves no report behind.
+//!
+//! Streams: progress bars (indicatif) on stderr, hidden with `--quiet` or when stderr is not a
+//! terminal; a human-readable result on stdout (unless `--json -` puts the report there) ending
+//! with a one-line summary (on stderr when stdout carries JSON). `anyhow` is used here and in
+//! `main.rs` only; the library returns [`crate::Error`].
+
+use crate::error::Error;
+use crate::integrate::{simulate as integrate, Method, Trajectory};
+use crate::lognorm::Norm;
+use crate::models::any::AnyModel;
+use crate::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
+use crate::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
+use crate::plot;
+use crate::problem::{NormKind, Problem, Reference};
+use crate::report::{build_report, Report};
+use crate::signal::{Pwc, Signal};
+use crate::system::System;
+use anyhow::{Context, Result};
+use clap::{Args, Parser, Subcommand, ValueEnum};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use serde_json::{json, Value};
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+const ABOUT: &str =
+    "Piecewise-constant controls with few switchings that track a reference control";
+
+const LONG_ABOUT: &str = "\
+Computes a piecewise-constant (PWC) control with a given number of switchings whose final state \
+is as close as possible to that of a reference control u* which no actuator can follow, with \
+the error bounds of Theorem 1 (eq. 3) and eq. (16) of \"Reducing Actuator Switchings for \
+Motion Control of Autonomous Underwater Vehicles\".
+
+A problem is a TOML file with the sections [model], [problem], [control], [reference], \
+[objective] and optionally [solver]; see examples/*.toml.";
+
+const EXAMPLES: &str = "\
+Examples:
+  pwc solve examples/double_integrator.toml --switchings 3 --out out/
+  pwc solve examples/pendulum.toml --json -            # report on stdout
+  pwc reference examples/double_integrator.toml --out ref/
+  pwc simulate examples/double_integrator.toml --control out/pwc.csv
+  pwc sweep examples/double_integrator.toml --switchings 1..8 --out sweep/
+  pwc demo odin --switchings 4 --out odin/
+
+Exit codes: 0 success, 2 bad input (the message names the field), 1 solve failed.";
+
+/// The command line.
+#[derive(Debug, Parser)]
+#[command(name = "pwc", version, about = ABOUT, long_about = LONG_ABOUT, after_help = EXAMPLES)]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The built-in demos of the paper's Section IV.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum Demo {
+    /// The ODIN AUV (Section IV.A): 6-DOF, 8 thrusters, time-optimal reference.
+    Odin,
+    /// The profiling float (Section IV.B): depth control in ocean currents, planner reference.
+    Float,
+}
+
+/// Options shared by the solving commands.
+#[derive(Debug, Clone, Args)]
+pub struct SolveArgs {
+    /// Number of switchings (interior switching instants); overrides problem.switchings.
+    #[arg(long, value_name = "N")]
+    pub switchings: Option<usize>,
+    /// Folder for report.json, pwc.csv, reference.csv, trajectory.csv and the plots (SVG, PNG).
+    #[arg(long, value_name = "DIR")]
+    pub out: Option<PathBuf>,
+    /// Write the JSON report to FILE ("-" for stdout).
+    #[arg(long, value_name = "FILE")]
+    pub json: Option<PathBuf>,
+    /// No progress bars and no summary.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Run a built-in demo of the paper on embedded defaults.
+    #[command(
+        after_help = "Example:\n  pwc demo odin --switchings 4 --out odin/\n  pwc demo float --json float.json"
+    )]
+    Demo {
+        #[arg(value_enum)]
+        which: Demo,
+        #[command(flatten)]
+        args: SolveArgs,
+    },
+    /// Compute the PWC control of a problem file.
+    #[command(
+        after_help = "Example:\n  pwc solve examples/double_integrator.toml --switchings 3 --out out/ --json out/report.json"
+    )]
+    Solve {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        #[command(flatten)]
+        args: SolveArgs,
+    },
+    /// Build the reference control only (and simulate it).
+    #[command(
+        after_help = "Example:\n  pwc reference examples/double_integrator.toml --out ref/ --json -"
+    )]
+    Reference {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        /// Folder for reference.csv, trajectory.csv, report.json and the plots.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Write the JSON report to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// No summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Simulate a given PWC control (CSV, header t,<controls>; last row at t = horizon) and
+    /// compare it with the reference.
+    #[command(
+        after_help = "Example:\n  pwc simulate examples/double_integrator.toml --control out/pwc.csv --json -"
+    )]
+    Simulate {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        /// The PWC control (CSV), e.g. the pwc.csv of a solve.
+        #[arg(long, value_name = "FILE")]
+        control: PathBuf,
+        /// Write the JSON report to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// Folder for report.json, trajectory.csv and the plots.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// No summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// One solve per switching count, in parallel; a table and a plot of the final error
+    /// against sigma.
+    #[command(
+        after_help = "Example:\n  pwc sweep examples/double_integrator.toml --switchings 1..8 --out sweep/\n\nRANGE: 1..12 (both ends included), 1..=12, or a list 1,2,4,8."
+    )]
+    Sweep {
+        /// The problem file (TOML).
+        problem: PathBuf,
+        /// The switching counts.
+        #[arg(long, value_name = "RANGE", default_value = "1..12")]
+        switchings: String,
+        /// Folder for sweep.csv, sweep.json and sweep.svg/png.
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Write all reports as one JSON object to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        json: Option<PathBuf>,
+        /// No progress bars and no summary.
+        #[arg(long)]
+        quiet: bool,
+    },
+}
+
+/// The exit code for an error: 2 for bad input, 1 for a solve that failed.
+pub fn exit_code(e: &anyhow::Error) -> u8 {
+    match e.chain().find_map(|c| c.downcast_ref::<Error>()) {
+        Some(err) if err.is_bad_input() => 2,
+        Some(_) => 1,
+        None => 2,
+    }
+}
+
+/// Runs a parsed command line.
+pub fn run(cli: Cli) -> Result<()> {
+    match cli.command {
+        Command::Demo { which, args } => run_demo(which, &args),
+        Command::Solve { problem, args } => {
+            let p = Problem::load(&problem)?;
+            run_solve(&p, &args)
+        }
+        Command::Reference {
+            problem,
+            out,
+            json,
+            quiet,
+        } => run_reference(
+            &Problem::load(&problem)?,
+            out.as_deref(),
+            json.as_deref(),
+            quiet,
+        ),
+        Command::Simulate {
+            problem,
+            control,
+            json,
+            out,
+            quiet,
+        } => run_simulate(
+            &Problem::load(&problem)?,
+            &control,
+            out.as_deref(),
+            json.as_deref(),
+            quiet,
+        ),
+        Command::Sweep {
+            problem,
+            switchings,
+            out,
+            json,
+            quiet,
+        } => {
+            let p = Problem::load(&problem)?;
+            let sigmas = parse_range(&switchings)?;
+            run_sweep(&p, &sigmas, out.as_deref(), json.as_deref(), quiet)
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------------------------
+// Hooks for the demos and the model-specific report keys
+
+/// The demos as problem files: `examples/odin.toml` and `examples/float.toml`, embedded in the
+/// binary (the float's currents are the MET Norway file embedded in the library). `pwc demo`
+/// itself runs [`crate::experiments`]; these are the same problems for `solve`, `sweep`, ...
+pub fn demo_problem(which: Demo) -> crate::Result<Problem> {
+    let (text, name) = match which {
+        Demo::Odin => (
+            include_str!("../examples/odin.toml"),
+            "demo odin (examples/odin.toml)",
+        ),
+        Demo::Float => (
+            include_str!("../examples/float.toml"),
+            "demo float (examples/float.toml)",
+        ),
+    };
+    Problem::from_str(text, name, Path::new("."))
+}
+
+/// Model-specific report keys (interface.md) and plots, after every solve or simulation:
+/// the reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...); for ODIN
+/// [`crate::experiments::odin_extras`] (`generalized_forces` [sigma+1][6] = B T per piece, ...);
+/// for the float [`crate::experiments::float_extras`] (`start_lonlat`, `goal_lonlat`,
+/// `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`, `depths_m`) and, with
+/// `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
+fn model_extras(
+    problem: &Problem,
+    reference: &Reference,
+    sol: &Solution,
+    report: &mut Report,
+    out: Option<&Path>,
+) -> crate::Result<()> {
+    for (k, v) in &reference.extra {
+        report.extra.insert(k.clone(), v.clone());
+    }
+    match &problem.model {
+        AnyModel::Odin(odin) => match &reference.time_optimal {
+            Some(to) => report
+                .extra
+                .extend(crate::experiments::odin_extras(odin, to, sol)),
+            None => {
+                let forces: Vec<[f64; 6]> = sol
+                    .pwc
+                    .values
+                    .iter()
+                    .map(|v| odin.generalized_forces(v))
+                    .collect();
+                report
+                    .extra
+                    .insert("generalized_forces".into(), json!(forces));
+            }
+        },
+        AnyModel::Float(f) => {
+            let (start, goal) = (problem.start.clone(), problem.goal.clone());
+            match &reference.planner {
+                Some((sc, fr)) => report
+                    .extra
+                    .extend(crate::experiments::float_extras(f, sc, fr, sol)?),
+                None => {
+                    report.extra.insert(
+                        "final_lonlat".into(),
+                        json!(f.lonlat_of_state(&sol.final_state)?),
+                    );
+                    report.extra.insert(
+                        "reference_final_lonlat".into(),
+                        json!(f.lonlat_of_state(&sol.reference_final_state)?),
+                    );
+                    report.extra.insert(
+                        "depths_m".into(),
+                        json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
+                    );
+                    if let Some(s) = &start {
+                        report.extra.insert("start_lonlat".into(), json!(s));
+                    }
+                    if let Some(g) = &goal {
+                        let gg = [g[0], g[1]];
+                        report.extra.insert("goal_lonlat".into(), json!(g));
+                        report
+                            .extra
+                            .insert("miss_m".into(), json!(f.miss_m(&sol.final_state, gg)?));
+                        report.extra.insert(
+                            "reference_miss_m".into(),
+                            json!(f.miss_m(&sol.reference_final_state, gg)?),
+                        );
+                    }
+                }
+            }
+            if let Some(dir) = out {
+                let ll = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
+                float_map(
+                    f,
+                    ll(&start),
+                    ll(&goal),
+                    problem.tolerance_m.unwrap_or(400.0),
+                    sol,
+                    dir,
+                )?;
+            }
+        }
+        _ => {}
+    }
+    Ok(())
+}
+
+/// The float map `track.svg/png`: the reference and PWC tracks in lon/lat, start, goal and the
+/// tolerance circle (m).
+fn float_map(
+    f: &crate::models::float::Float,
+    start: Option<[f64; 2]>,
+    goal: Option<[f64; 2]>,
+    tolerance_m: f64,
+    sol: &Solution,
+    dir: &Path,
+) -> crate::Result<()> {
+    let track = |tr: &Trajectory| -> crate::Result<(Vec<f64>, Vec<f64>)> {
+        let mut lon = Vec::with_capacity(tr.x.len());
+        let mut lat = Vec::with_capacity(tr.x.len());
+        for x in &tr.x {
+            let ll = f.lonlat_of_state(x)?;
+            lon.push(ll[0]);
+            lat.push(ll[1]);
+        }
+        Ok((lon, lat))
+    };
+    let (rx, ry) = track(&sol.reference_trajectory)?;
+    let (px, py) = track(&sol.trajectory)?;
+    let mut markers = vec![];
+    let mut ellipses = vec![];
+    if let Some(s) = start {
+        markers.push(plot::Marker {
+            label: "start".into(),
+            x: s[0],
+            y: s[1],
+        });
+    }
+    if let Some(g) = goal {
+        markers.push(plot::Marker {
+            label: "goal".into(),
+            x: g[0],
+            y: g[1],
+        });
+        ellipses.push(plot::Ellipse {
+            label: format!("tolerance {tolerance_m:.0} m"),
+            cx: g[0],
+            cy: g[1],
+            rx: tolerance_m / (111_320.0 * g[1].to_radians().cos()),
+            ry: tolerance_m / 110_540.0,
+        });
+    }
+    plot::track_plot(
+        &dir.join("track"),
+        &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
+        "lon [deg E]",
+        "lat [deg N]",
+        vec![
+            plot::Series::line("reference (planner)", rx, ry),
+            plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
+        ],
+        markers,
+        ellipses,
+    )?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// demo
+
+/// Writes a demo's output files into a folder.
+type FileWriter = Box<dyn Fn(&Path) -> crate::Result<()>>;
+
+/// `pwc demo odin|float`: the paper's experiments of [`crate::experiments`] on embedded
+/// defaults (ODIN's spec parameters and its time-optimal reference; the float's default scenario
+/// on the MET Norway currents embedded in the library), written like a solve.
+fn run_demo(which: Demo, args: &SolveArgs) -> Result<()> {
+    let pb = progress_bar(
+        args.quiet,
+        &format!(
+            "demo {}",
+            match which {
+                Demo::Odin => "odin",
+                Demo::Float => "float",
+            }
+        ),
+    );
+    let log = |m: &str| pb.set_message(m.to_string());
+    let progress = progress_fn(&pb);
+    let (name, problem, sol, report, extra_files): (
+        String,
+        PwcProblem,
+        Solution,
+        Report,
+        FileWriter,
+    );
+    match which {
+        Demo::Odin => {
+            let sigma = args.switchings.unwrap_or(2);
+            let e = crate::experiments::odin(
+                crate::models::odin::Odin::default(),
+                &[sigma],
+                &[],
+                false,
+                &crate::experiments::odin_settings(),
+                &log,
+                &progress,
+            );
+            pb.finish_and_clear();
+            let e = e.context("demo odin")?;
+            let (p, s, r) = e.solves.into_iter().next().context("demo odin: no solve")?;
+            name = "odin".into();
+            (problem, sol, report) = (p, s, r);
+            let odin = e.odin;
+            let (pp, ss) = (problem.clone(), sol.clone());
+            extra_files = Box::new(move |dir: &Path| write_solution_files(&odin, &pp, &ss, dir));
+        }
+        Demo::Float => {
+            let sigma = args.switchings.unwrap_or(8);
+            let e = crate::experiments::float(
+                crate::planner::FloatScenario::default(),
+                crate::ocean::OceanModel::arctic20()?,
+                sigma,
+                &[],
+                None,
+                &SolveSettings::default(),
+                &log,
+                &progress,
+            );
+            pb.finish_and_clear();
+            let e = e.context("demo float")?;
+            name = "float".into();
+            (problem, sol, report) = (e.problem, e.solution, e.report);
+            let (float, sc) = (e.float, e.scenario);
+            let (pp, ss) = (problem.clone(), sol.clone());
+            extra_files = Box::new(move |dir: &Path| {
+                write_solution_files(&float, &pp, &ss, dir)?;
+                float_map(
+                    &float,
+                    Some(sc.start_lonlat),
+                    Some(sc.goal_lonlat),
+                    sc.tolerance_m,
+                    &ss,
+                    dir,
+                )
+            });
+        }
+    }
+    let value = serde_json::to_value(&report).context("serialising the report")?;
+    if let Some(dir) = &args.out {
+        ensure_dir(dir)?;
+        extra_files(dir)?;
+    }
+    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    let summary = format!(
+        "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",
+        sol.pwc.sigma(),
+        sol.final_error_norm,
+        sol.bound_theorem1,
+        sol.bound_eq16,
+        fmt_duration(problem.horizon_s),
+        sol.solve_seconds,
+        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
+    );
+    let names: Vec<String> = report.control_names.clone();
+    let details = if args.out.is_some() || args.json.is_some() {
+        String::new()
+    } else {
+        solution_text(&names, &sol)
+    };
+    finish(args.quiet, args.json.as_deref(), &details, &summary);
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// Helpers
+
+/// A state that became NaN or infinite under a user's expression model comes from the
+/// expressions (a division by zero, `log`/`sqrt` of a negative number): reported as bad input
+/// naming `model.rhs`, with the time and the state. For built-in models it stays a failed solve.
+fn blame_expr(p: &Problem, e: Error) -> Error {
+    match e {
+        Error::NonFinite { .. } if p.model_kind == "expr" => Error::input(
+            "model.rhs",
+            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
+        ),
+        e => e,
+    }
+}
+
+/// The reference (with a spinner while it is computed) and the problem with the reference's
+/// horizon (T* for a time-optimal reference).
+fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
+    let pb = progress_bar(quiet, "reference");
+    let r = p
+        .reference(&|m: &str| pb.set_message(m.to_string()))
+        .map_err(|e| blame_expr(p, e));
+    pb.finish_and_clear();
+    let r = r?;
+    let mut q = p.clone();
+    q.horizon_s = r.horizon_s;
+    Ok((q, r))
+}
+
+fn norm_of(p: &Problem) -> Norm {
+    match p.norm {
+        NormKind::One => Norm::One,
+        NormKind::Two => Norm::Two,
+        NormKind::Inf => Norm::Inf,
+    }
+}
+
+fn settings_of(p: &Problem) -> SolveSettings {
+    let mut s = SolveSettings::default();
+    if let Some(h) = p.solver.step_s {
+        s.method = Method::Rk4 { step_s: h };
+    }
+    if let Some(n) = p.solver.max_iter {
+        s.max_iter = n;
+    }
+    if let Some(n) = p.solver.starts {
+        s.random_starts = n;
+    }
+    if let Some(n) = p.solver.seed {
+        s.seed = n;
+    }
+    s
+}
+
+fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> PwcProblem {
+    PwcProblem {
+        x0: p.x0.clone(),
+        horizon_s: p.horizon_s,
+        reference,
+        sigma,
+        lower: p.lower.clone(),
+        upper: p.upper.clone(),
+        min_dwell_s: p.min_dwell_s,
+        weights: p.weights.clone(),
+        norm: norm_of(p),
+        target: None,
+    }
+}
+
+fn with_unit(q: &crate::system::Quantity) -> String {
+    if q.unit.is_empty() {
+        q.name.clone()
+    } else {
+        format!("{} [{}]", q.name, q.unit)
+    }
+}
+
+/// A progress bar on stderr, hidden when quiet or when stderr is not a terminal.
+fn progress_bar(quiet: bool, what: &str) -> ProgressBar {
+    if quiet || !std::io::stderr().is_terminal() {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::with_draw_target(Some(1), ProgressDrawTarget::stderr());
+    pb.set_style(
+        ProgressStyle::with_template(
+            "{spinner} {prefix} [{bar:30}] {pos}/{len} {elapsed_precise} {msg}",
+        )
+        .unwrap()
+        .progress_chars("=> "),
+    );
+    pb.set_prefix(what.to_string());
+    pb.enable_steady_tick(std::time::Duration::from_millis(150));
+    pb
+}
+
+fn progress_fn(pb: &ProgressBar) -> impl Fn(Progress) + Sync + '_ {
+    move |p: Progress| {
+        pb.set_length(p.total as u64);
+        pb.set_position(p.done as u64);
+        pb.set_message(p.message);
+    }
+}
+
+fn to_stdout(json: Option<&Path>) -> bool {
+    json == Some(Path::new("-"))
+}
+
+/// Prints the human-readable block (stdout) and the one-line summary (last line; on stderr if
+/// stdout carries JSON).
+fn finish(quiet: bool, json: Option<&Path>, details: &str, summary: &str) {
+    if quiet {
+        return;
+    }
+    if to_stdout(json) {
+        eprintln!("{summary}");
+    } else {
+        if !details.is_empty() {
+            println!("{details}");
+        }
+        println!("{summary}");
+    }
+}
+
+/// A duration in s, in hours beyond 3 h.
+fn fmt_duration(s: f64) -> String {
+    if s > 3.0 * 3600.0 {
+        format!("{:.2} h", s / 3600.0)
+    } else {
+        format!("{s:.2} s")
+    }
+}
+
+fn fmt_vec(v: &[f64]) -> String {
+    let parts: Vec<String> = v.iter().map(|x| format!("{x:.6}")).collect();
+    format!("[{}]", parts.join(", "))
+}
+
+/// The states and controls of each run on a common grid: `t,<states>,<controls>` for the first
+/// run, then the same columns with the next run's prefix (`ref_` for the reference).
+fn trajectories_csv(
+    sys: &dyn SystemNames,
+    grid: &[f64],
+    runs: &[(&str, &Trajectory, &Signal)],
+) -> String {
+    let (sn, cn) = (sys.state_names(), sys.control_names());
+    let mut names = vec![];
+    for (prefix, _, _) in runs {
+        names.extend(sn.iter().chain(&cn).map(|n| format!("{prefix}{n}")));
+    }
+    let rows: Vec<Vec<f64>> = grid
+        .iter()
+        .map(|&t| {
+            runs.iter()
+                .flat_map(|(_, tr, u)| {
+                    tr.sample(t)
+                        .into_iter()
+                        .chain(u.value_at(t).iter().copied())
+                })
+                .collect()
+        })
+        .collect();
+    trajectory_csv(grid, &names, &rows, &[], &vec![vec![]; grid.len()])
+}
+
+/// Names of a model (object-safe, for the CSV helper).
+trait SystemNames {
+    fn state_names(&self) -> Vec<String>;
+    fn control_names(&self) -> Vec<String>;
+}
+impl<S: System> SystemNames for S {
+    fn state_names(&self) -> Vec<String> {
+        self.states().into_iter().map(|q| q.name).collect()
+    }
+    fn control_names(&self) -> Vec<String> {
+        self.controls().into_iter().map(|q| q.name).collect()
+    }
+}
+
+fn write_report(report: &Value, out: Option<&Path>, json: Option<&Path>) -> crate::Result<()> {
+    if let Some(dir) = out {
+        write_json(&dir.join("report.json"), report)?;
+    }
+    if let Some(j) = json {
+        write_json(j, report)?;
+    }
+    Ok(())
+}
+
+/// Parses `1..12` (inclusive), `1..=12`, `5` or `1,2,4`.
+pub fn parse_range(s: &str) -> crate::Result<Vec<usize>> {
+    let bad = || {
+        Error::input("--switchings", format!("'{s}' is not a range of switching counts: use 1..12 (both ends included), 1..=12 or 1,2,4"))
+    };
+    let s = s.trim();
+    let v: Vec<usize> = if let Some((a, b)) = s.split_once("..") {
+        let b = b.strip_prefix('=').unwrap_or(b);
+        let (a, b): (usize, usize) = (
+            a.trim().parse().map_err(|_| bad())?,
+            b.trim().parse().map_err(|_| bad())?,
+        );
+        if a > b {
+            return Err(Error::input(
+                "--switchings",
+                format!("range {s} is empty: the first count must not exceed the last"),
+            ));
+        }
+        (a..=b).collect()
+    } else {
+        s.split(',')
+            .map(|x| x.trim().parse::<usize>().map_err(|_| bad()))
+            .collect::<crate::Result<_>>()?
+    };
+    if v.is_empty() || v.len() > 200 {
+        return Err(Error::input(
+            "--switchings",
+            format!("give between 1 and 200 switching counts, got {}", v.len()),
+        ));
+    }
+    Ok(v)
+}
+
+// ---------------------------------------------------------------------------------------------
+// solve (and demo)
+
+fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
+    p.sigma(args.switchings)?;
+    let (p, reference) = reference_of(p, args.quiet)?;
+    let p = &p;
+    let sigma = p.sigma(args.switchings)?;
+    let problem = pwc_problem(p, reference.signal.clone(), sigma);
+    problem.validate(&p.model)?;
+    let settings = settings_of(p);
+    let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
+    let sol = optimize::solve(&p.model, &problem, &settings, &progress_fn(&pb))
+        .map_err(|e| blame_expr(p, e));
+    pb.finish_and_clear();
+    let sol =
+        sol.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
+    let mut report = build_report(&p.model, &problem, &sol);
+    // Everything is computed: only now are files written.
+    if let Some(dir) = &args.out {
+        ensure_dir(dir)?;
+    }
+    model_extras(p, &reference, &sol, &mut report, args.out.as_deref())?;
+    let value = serde_json::to_value(&report).context("serialising the report")?;
+    if let Some(dir) = &args.out {
+        write_solution_files(&p.model, &problem, &sol, dir)?;
+    }
+    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    let details = solution_text(&p.control_names(), &sol);
+    let summary = format!(
+        "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
+        p.model.name(),
+        sol.final_error_norm,
+        sol.bound_theorem1,
+        sol.bound_eq16,
+        sol.iterations,
+        sol.solve_seconds,
+        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
+    );
+    finish(
+        args.quiet,
+        args.json.as_deref(),
+        if args.out.is_some() || args.json.is_some() {
+            ""
+        } else {
+            &details
+        },
+        &summary,
+    );
+    Ok(())
+}
+
+fn solution_text(names: &[String], sol: &Solution) -> String {
+    let mut s = format!(
+        "switching times [s]: {}\n",
+        fmt_vec(&sol.pwc.switching_times)
+    );
+    let knots = sol.pwc.knots();
+    s.push_str(&format!(
+        "{:>12} {:>12}  {}\n",
+        "from [s]",
+        "to [s]",
+        names.join(", ")
+    ));
+    for (i, v) in sol.pwc.values.iter().enumerate() {
+        s.push_str(&format!(
+            "{:>12.6} {:>12.6}  {}\n",
+            knots[i],
+            knots[i + 1],
+            fmt_vec(v)
+        ));
+    }
+    s.push_str(&format!(
+        "final state:           {}\n",
+        fmt_vec(&sol.final_state)
+    ));
+    s.push_str(&format!(
+        "reference final state: {}\n",
+        fmt_vec(&sol.reference_final_state)
+    ));
+    s.push_str(&format!(
+        "final error:           {}",
+        fmt_vec(&sol.final_error)
+    ));
+    s
+}
+
+fn write_solution_files<S: System>(
+    model: &S,
+    problem: &PwcProblem,
+    sol: &Solution,
+    dir: &Path,
+) -> crate::Result<()> {
+    let names = model.control_names();
+    let up = sol.pwc.to_signal(&names);
+    let ur = problem.reference.truncate(problem.horizon_s);
+    write_atomic(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
+    write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+    let mut knots = up.knots.clone();
+    knots.extend_from_slice(&ur.knots);
+    let grid = time_grid(problem.horizon_s, 500, &knots);
+    let csv = trajectories_csv(
+        model,
+        &grid,
+        &[
+            ("", &sol.trajectory, &up),
+            ("ref_", &sol.reference_trajectory, &ur),
+        ],
+    );
+    write_atomic(&dir.join("trajectory.csv"), csv.as_bytes())?;
+    draw_comparison(
+        model,
+        &ur,
+        Some((&up, &format!("PWC, sigma = {}", sol.pwc.sigma()))),
+        &sol.reference_trajectory,
+        Some(&sol.trajectory),
+        &grid,
+        dir,
+    )?;
+    plot::bound_plot(
+        &dir.join("bound"),
+        &format!(
+            "{}: Theorem-1 bound and actual error, sigma = {}",
+            model.name(),
+            sol.pwc.sigma()
+        ),
+        &format!("|x~(t) - x*(t)|, {}-norm", problem.norm.label()),
+        &sol.theorem1.t,
+        &sol.theorem1.bound,
+        &sol.theorem1.actual,
+    )?;
+    Ok(())
+}
+
+/// controls.svg/png (reference and PWC per channel) and states.svg/png.
+fn draw_comparison<S: System>(
+    model: &S,
+    ur: &Signal,
+    up: Option<(&Signal, &str)>,
+    xr: &Trajectory,
+    xp: Option<&Trajectory>,
+    grid: &[f64],
+    dir: &Path,
+) -> crate::Result<()> {
+    let channels: Vec<String> = model.controls().iter().map(with_unit).collect();
+    let states: Vec<String> = model.states().iter().map(with_unit).collect();
+    let name = model.name();
+    plot::controls_plot(
+        &dir.join("controls"),
+        &format!("{name}: controls"),
+        &channels,
+        (&ur.knots, &ur.values),
+        up.map(|(s, _)| (s.knots.as_slice(), s.values.as_slice())),
+        up.map(|(_, l)| l).unwrap_or("PWC"),
+    )?;
+    let xr_g = xr.sample_grid(grid);
+    let xp_g = xp.map(|x| x.sample_grid(grid));
+    let mut runs: Vec<(&str, &[Vec<f64>])> = vec![("reference u*", &xr_g)];
+    if let (Some(g), Some((_, l))) = (&xp_g, up) {
+        runs.push((l, g));
+    }
+    plot::states_plot(
+        &dir.join("states"),
+        &format!("{name}: states"),
+        &states,
+        grid,
+        &runs,
+    )?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// reference
+
+fn run_reference(
+    p: &Problem,
+    out: Option<&Path>,
+    json_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    let clock = Instant::now();
+    let (p, reference) = reference_of(p, quiet)?;
+    let p = &p;
+    let ur = reference.signal.clone();
+    let settings = settings_of(p);
+    let method = settings.method_for(p.horizon_s);
+    let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
+    let switchings = ur.switchings(&p.lower, &p.upper);
+    let states = p.model.states();
+    let controls = p.model.controls();
+    let report = json!({
+        "model": p.model.name(),
+        "horizon_s": p.horizon_s,
+        "control_names": controls.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+        "control_units": controls.iter().map(|q| q.unit.clone()).collect::<Vec<_>>(),
+        "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+        "state_units": states.iter().map(|q| q.unit.clone()).collect::<Vec<_>>(),
+        "x0": p.x0,
+        "reference_final_state": xr.final_state(),
+        "reference_switchings": switchings,
+        "reference_switching_count": switchings.len(),
+        "reference_knots_s": ur.knots,
+        "reference_values": ur.values,
+        "seconds": clock.elapsed().as_secs_f64(),
+    });
+    if let Some(dir) = out {
+        ensure_dir(dir)?;
+        write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+        let grid = time_grid(p.horizon_s, 500, &ur.knots);
+        write_atomic(
+            &dir.join("trajectory.csv"),
+            trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]).as_bytes(),
+        )?;
+        draw_comparison(&p.model, &ur, None, &xr, None, &grid, dir)?;
+    }
+    write_report(&report, out, json_out)?;
+    let details = format!(
+        "reference final state: {}\nreference switchings ({}): {}",
+        fmt_vec(xr.final_state()),
+        switchings.len(),
+        fmt_vec(&switchings)
+    );
+    let summary = format!(
+        "{}: reference with {} pieces, {} switchings, final state {}",
+        p.model.name(),
+        ur.values.len(),
+        switchings.len(),
+        fmt_vec(xr.final_state())
+    );
+    finish(
+        quiet,
+        json_out,
+        if out.is_some() || json_out.is_some() {
+            ""
+        } else {
+            &details
+        },
+        &summary,
+    );
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// simulate
+
+fn run_simulate(
+    p: &Problem,
+    control: &Path,
+    out: Option<&Path>,
+    json_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    let clock = Instant::now();
+    let (p, reference) = match &p.reference {
+        Some(_) => {
+            let (q, r) = reference_of(p, quiet)?;
+            (q, Some(r))
+        }
+        None => (p.clone(), None),
+    };
+    let p = &p;
+    let signal = p.read_control_csv(control, "--control")?;
+    let pwc = Pwc::from_signal(&signal).map_err(|e| match e {
+        Error::Input { field, message } => {
+            Error::input(format!("--control {}: {field}", control.display()), message)
+        }
+        e => e,
+    })?;
+    let settings = settings_of(p);
+    let method = settings.method_for(p.horizon_s);
+    let xp =
+        integrate(&p.model, &p.x0, &signal, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
+    let names = p.control_names();
+    let up = pwc.to_signal(&names);
+    let value = match &p.reference {
+        None => {
+            // No reference: the final state only.
+            let states = p.model.states();
+            json!({
+                "model": p.model.name(),
+                "horizon_s": p.horizon_s,
+                "switchings": pwc.sigma(),
+                "switching_times_s": pwc.switching_times,
+                "values": pwc.values,
+                "control_names": names,
+                "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+                "x0": p.x0,
+                "final_state": xp.final_state(),
+            })
+        }
+        Some(_) => {
+            let reference = reference.expect("computed above");
+            let ur = reference.signal.clone();
+            let problem = pwc_problem(p, ur.clone(), pwc.sigma());
+            // The given control evaluated by the solver's own path (trajectories, bounds,
+            // report fields): its only start, with no iteration.
+            let eval_settings = SolveSettings {
+                max_iter: 0,
+                screen_iter: 0,
+                keep: 1,
+                random_starts: 0,
+                warm_start: Some(pwc.clone()),
+                only_starts: vec!["warm-start".into()],
+                ..settings.clone()
+            };
+            let mut sol = optimize::solve(&p.model, &problem, &eval_settings, &|_| {})
+                .map_err(|e| blame_expr(p, e))?;
+            sol.best_start = "given control".into();
+            sol.solve_seconds = clock.elapsed().as_secs_f64();
+            let mut report = build_report(&p.model, &problem, &sol);
+            report
+                .extra
+                .insert("control_file".into(), json!(control.display().to_string()));
+            if let Some(dir) = out {
+                ensure_dir(dir)?;
+            }
+            model_extras(p, &reference, &sol, &mut report, out)?;
+            if let Some(dir) = out {
+                write_solution_files(&p.model, &problem, &sol, dir)?;
+            }
+            let v = serde_json::to_value(&report).context("serialising the report")?;
+            write_report(&v, out, json_out)?;
+            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
+            let details = solution_text(&p.control_names(), &sol);
+            finish(
+                quiet,
+                json_out,
+                if out.is_some() || json_out.is_some() {
+                    ""
+                } else {
+                    &details
+                },
+                &summary,
+            );
+            return Ok(());
+        }
+    };
+    if let Some(dir) = out {
+        ensure_dir(dir)?;
+        let grid = time_grid(p.horizon_s, 500, &up.knots);
+        write_atomic(
+            &dir.join("trajectory.csv"),
+            trajectories_csv(&p.model, &grid, &[("", &xp, &up)]).as_bytes(),
+        )?;
+    }
+    write_report(&value, out, json_out)?;
+    let summary = format!(
+        "{}: given control with {} switchings, final state {}",
+        p.model.name(),
+        pwc.sigma(),
+        fmt_vec(xp.final_state())
+    );
+    finish(quiet, json_out, "", &summary);
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// sweep
+
+fn run_sweep(
+    p: &Problem,
+    sigmas: &[usize],
+    out: Option<&Path>,
+    json_out: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    for &s in sigmas {
+        p.sigma(Some(s))?;
+    }
+    let (p, reference) = reference_of(p, quiet)?;
+    let p = &p;
+    for &s in sigmas {
+        p.sigma(Some(s))?;
+    }
+    let problem = pwc_problem(p, reference.signal.clone(), sigmas[0]);
+    problem.validate(&p.model)?;
+    let settings = settings_of(p);
+    let pb = progress_bar(quiet, "sweep");
+    pb.set_length(sigmas.len() as u64);
+    let results: Vec<(usize, crate::Result<Solution>)> =
+        optimize::sweep(&p.model, &problem, sigmas, &settings, &progress_fn(&pb))
+            .into_iter()
+            .map(|(s, r)| (s, r.map_err(|e| blame_expr(p, e))))
+            .collect();
+    pb.finish_and_clear();
+
+    let mut table = format!(
+        "{:>6} {:>14} {:>14} {:>14} {:>10}\n",
+        "sigma", "final error", "bound (3)", "bound (16)", "seconds"
+    );
+    let mut csv = String::from(
+        "sigma,final_error_norm,bound_theorem1,bound_eq16,solve_seconds,iterations,error\n",
+    );
+    let mut reports = vec![];
+    let (mut ok_s, mut err_v, mut b1, mut b16) = (vec![], vec![], vec![], vec![]);
+    let mut failed = vec![];
+    for (s, r) in &results {
+        match r {
+            Ok(sol) => {
+                table.push_str(&format!(
+                    "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
+                    sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16, sol.solve_seconds
+                ));
+                csv.push_str(&format!(
+                    "{s},{:?},{:?},{:?},{:?},{},\n",
+                    sol.final_error_norm,
+                    sol.bound_theorem1,
+                    sol.bound_eq16,
+                    sol.solve_seconds,
+                    sol.iterations
+                ));
+                let pr = PwcProblem {
+                    sigma: *s,
+                    ..problem.clone()
+                };
+                let mut report = build_report(&p.model, &pr, sol);
+                model_extras(p, &reference, sol, &mut report, None)?;
+                reports.push(serde_json::to_value(&report).context("serialising a report")?);
+                ok_s.push(*s);
+                err_v.push(sol.final_error_norm);
+                b1.push(sol.bound_theorem1);
+                b16.push(sol.bound_eq16);
+            }
+            Err(e) => {
+                table.push_str(&format!("{s:>6}  failed: {e}\n"));
+                csv.push_str(&format!(
+                    "{s},,,,,,\"{}\"\n",
+                    e.to_string().replace('"', "'")
+                ));
+                failed.push((*s, e.clone()));
+            }
+        }
+    }
+    let value = json!({
+        "model": p.model.name(),
+        "horizon_s": p.horizon_s,
+        "switchings": results.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
+        "results": reports,
+        "failed": failed.iter().map(|(s, e)| json!({"switchings": s, "error": e.to_string()})).collect::<Vec<_>>(),
+    });
+    if let Some(dir) = out {
+        ensure_dir(dir)?;
+        write_atomic(&dir.join("sweep.csv"), csv.as_bytes())?;
+        write_json(&dir.join("sweep.json"), &value)?;
+        if !ok_s.is_empty() {
+            plot::sweep_plot(
+                &dir.join("sweep"),
+                &format!(
+                    "{}: final error against the number of switchings",
+                    p.model.name()
+                ),
+                "final error |x~(T) - x*(T)|",
+                &ok_s,
+                &[
+                    ("final error", &err_v),
+                    ("bound eq. (3)", &b1),
+                    ("bound eq. (16)", &b16),
+                ],
+            )?;
+        }
+    }
+    if let Some(j) = json_out {
+        write_json(j, &value)?;
+    }
+    let best = ok_s
+        .iter()
+        .zip(&err_v)
+        .min_by(|a, b| a.1.partial_cmp(b.1).unwrap());
+    let summary = format!(
+        "{}: sweep of {} counts, {} solved{}{}",
+        p.model.name(),
+        results.len(),
+        ok_s.len(),
+        best.map(|(s, e)| format!(", smallest final error {e:.4e} at sigma = {s}"))
+            .unwrap_or_default(),
+        out.map(|d| format!(", outputs in {}", d.display()))
+            .unwrap_or_default()
+    );
+    if !quiet && !to_stdout(json_out) {
+        print!("{table}");
+    }
+    finish(quiet, json_out, "", &summary);
+    if let Some((s, e)) = failed.into_iter().next() {
+        return Err(
+            anyhow::Error::new(e).context(format!("sweep: the solve with {s} switchings failed"))
+        );
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exit_codes() {
+        let bad = anyhow::Error::new(Error::input("problem.x0", "wrong")).context("solving");
+        assert_eq!(exit_code(&bad), 2);
+        let failed = anyhow::Error::new(Error::Solve("no progress".into())).context("solving");
+        assert_eq!(exit_code(&failed), 1);
+        let nan = anyhow::Error::new(Error::NonFinite {
+            t_s: 1.0,
+            state: "v".into(),
+            value: f64::NAN,
+        });
+        assert_eq!(exit_code(&nan), 1);
+    }
+
+    #[test]
+    fn ranges() {
+        assert_eq!(parse_range("1..4").unwrap(), vec![1, 2, 3, 4]);
+        assert_eq!(parse_range("1..=3").unwrap(), vec![1, 2, 3]);
+        assert_eq!(parse_range("2, 5,8").unwrap(), vec![2, 5, 8]);
+        assert_eq!(parse_range("7").unwrap(), vec![7]);
+        for bad in ["", "a..b", "5..2", "1..1000", "1,,2", "-1..3"] {
+            assert!(parse_range(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn clap_definition_is_valid() {
+        use clap::CommandFactory;
+        Cli::command().debug_assert();
+    }
+
+    #[test]
+    fn demo_problems_parse() {
+        let o = demo_problem(Demo::Odin).unwrap();
+        assert_eq!((o.model.n_states(), o.model.n_controls()), (12, 8));
+        let f = demo_problem(Demo::Float).unwrap();
+        assert_eq!(f.model_kind, "float");
+        assert_eq!(f.horizon_s, 72.0 * 3600.0);
+    }
+}
