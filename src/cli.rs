@@ -103,6 +103,9 @@ pub enum Command {
     Demo {
         #[arg(value_enum)]
         which: Demo,
+        /// Also sweep these switching counts (e.g. 1..12) and plot the error against them.
+        #[arg(long, value_name = "RANGE")]
+        sweep: Option<String>,
         #[command(flatten)]
         args: SolveArgs,
     },
@@ -189,7 +192,14 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { which, args } => run_demo(which, &args),
+        Command::Demo { which, sweep, args } => {
+            let sweep = sweep
+                .as_deref()
+                .map(parse_range)
+                .transpose()?
+                .unwrap_or_default();
+            run_demo(which, &sweep, &args)
+        }
         Command::Solve { problem, args } => {
             let p = Problem::load(&problem)?;
             run_solve(&p, &args)
@@ -337,6 +347,36 @@ fn model_extras(
     Ok(())
 }
 
+/// ODIN's generalized forces u = B T of the reference and of the PWC control (the paper's
+/// Figs. 1-2), as forces.svg/png.
+fn forces_plot(
+    odin: &crate::models::odin::Odin,
+    problem: &PwcProblem,
+    sol: &Solution,
+    dir: &Path,
+) -> crate::Result<()> {
+    let ur = problem.reference.truncate(problem.horizon_s);
+    let forces = |v: &[Vec<f64>]| {
+        v.iter()
+            .map(|t| odin.generalized_forces(t).to_vec())
+            .collect::<Vec<_>>()
+    };
+    let up = sol.pwc.to_signal(&ur.names);
+    let channels: Vec<String> = ["X [N]", "Y [N]", "Z [N]", "K [N m]", "M [N m]", "N [N m]"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    plot::controls_plot(
+        &dir.join("forces"),
+        "odin: generalized forces u = B T (paper, Figs. 1-2)",
+        &channels,
+        (&ur.knots, &forces(&ur.values)),
+        Some((&up.knots, &forces(&up.values))),
+        &format!("PWC, sigma = {}", sol.pwc.sigma()),
+    )?;
+    Ok(())
+}
+
 /// The float map `track.svg/png`: the reference and PWC tracks in lon/lat, start, goal and the
 /// tolerance circle (m).
 fn float_map(
@@ -406,7 +446,12 @@ type FileWriter = Box<dyn Fn(&Path) -> crate::Result<()>>;
 /// `pwc demo odin|float`: the paper's experiments of [`crate::experiments`] on embedded
 /// defaults (ODIN's spec parameters and its time-optimal reference; the float's default scenario
 /// on the MET Norway currents embedded in the library), written like a solve.
-fn run_demo(which: Demo, args: &SolveArgs) -> Result<()> {
+/// The demos run the paper's experiments ([`crate::experiments`]): ODIN with the requested
+/// sigma (default 2) and 10, the opposite-guesses check and an optional sweep; the float with the
+/// requested sigma (default 8, the paper's), the initial-guess experiment (10 switchings) and an
+/// optional sweep (aimed at the reference's final state and at the goal). The headline solve is
+/// report.json; everything else is its `experiment` key and experiment.json.
+fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()> {
     let pb = progress_bar(
         args.quiet,
         &format!(
@@ -419,33 +464,46 @@ fn run_demo(which: Demo, args: &SolveArgs) -> Result<()> {
     );
     let log = |m: &str| pb.set_message(m.to_string());
     let progress = progress_fn(&pb);
-    let (name, problem, sol, report, extra_files): (
+    let (name, problem, sol, mut report, extra_files, experiment, sweep_rows): (
         String,
         PwcProblem,
         Solution,
         Report,
         FileWriter,
+        serde_json::Value,
+        Vec<crate::experiments::SweepRow>,
     );
     match which {
         Demo::Odin => {
             let sigma = args.switchings.unwrap_or(2);
+            let sigmas: Vec<usize> = if sigma == 10 {
+                vec![10]
+            } else {
+                vec![sigma, 10]
+            };
             let e = crate::experiments::odin(
                 crate::models::odin::Odin::default(),
-                &[sigma],
-                &[],
-                false,
+                &sigmas,
+                sweep_sigmas,
+                true,
                 &crate::experiments::odin_settings(),
                 &log,
                 &progress,
             );
             pb.finish_and_clear();
             let e = e.context("demo odin")?;
-            let (p, s, r) = e.solves.into_iter().next().context("demo odin: no solve")?;
+            experiment = crate::experiments::odin_summary(&e);
+            sweep_rows = e.sweep.clone();
+            let mut solves = e.solves.into_iter();
+            let (p, s, r) = solves.next().context("demo odin: no solve")?;
             name = "odin".into();
             (problem, sol, report) = (p, s, r);
             let odin = e.odin;
             let (pp, ss) = (problem.clone(), sol.clone());
-            extra_files = Box::new(move |dir: &Path| write_solution_files(&odin, &pp, &ss, dir));
+            extra_files = Box::new(move |dir: &Path| {
+                write_solution_files(&odin, &pp, &ss, dir)?;
+                forces_plot(&odin, &pp, &ss, dir)
+            });
         }
         Demo::Float => {
             let sigma = args.switchings.unwrap_or(8);
@@ -453,14 +511,16 @@ fn run_demo(which: Demo, args: &SolveArgs) -> Result<()> {
                 crate::planner::FloatScenario::default(),
                 crate::ocean::OceanModel::arctic20()?,
                 sigma,
-                &[],
-                None,
+                sweep_sigmas,
+                Some(10),
                 &SolveSettings::default(),
                 &log,
                 &progress,
             );
             pb.finish_and_clear();
             let e = e.context("demo float")?;
+            experiment = crate::experiments::float_summary(&e);
+            sweep_rows = e.sweep_goal.clone();
             name = "float".into();
             (problem, sol, report) = (e.problem, e.solution, e.report);
             let (float, sc) = (e.float, e.scenario);
@@ -478,11 +538,34 @@ fn run_demo(which: Demo, args: &SolveArgs) -> Result<()> {
             });
         }
     }
+    report.extra.insert("experiment".into(), experiment.clone());
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
         extra_files(dir)?;
+        write_json(&dir.join("experiment.json"), &experiment)?;
+        if !sweep_rows.is_empty() {
+            let sigmas: Vec<usize> = sweep_rows.iter().map(|r| r.switchings).collect();
+            let err: Vec<f64> = sweep_rows
+                .iter()
+                .map(|r| r.miss_m.unwrap_or(r.final_error_norm))
+                .collect();
+            let b1: Vec<f64> = sweep_rows.iter().map(|r| r.bound_theorem1).collect();
+            let label = if name == "float" {
+                "miss to the goal [m]"
+            } else {
+                "final error"
+            };
+            plot::sweep_plot(
+                &dir.join("sweep"),
+                &format!("{name}: final error against the number of switchings"),
+                label,
+                &sigmas,
+                &[(label, &err), ("bound eq. (3)", &b1)],
+            )?;
+        }
     }
+    eprint!("{}", crate::experiments::summary_text(&experiment));
     write_report(&value, args.out.as_deref(), args.json.as_deref())?;
     let summary = format!(
         "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",

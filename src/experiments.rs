@@ -391,3 +391,106 @@ pub fn float(
         guesses,
     })
 }
+
+/// The ODIN experiment as JSON: the reference, each solve, the sweep and the opposite guesses.
+pub fn odin_summary(e: &OdinExperiment) -> Value {
+    json!({
+        "reference": {
+            "t_min_s": e.reference.t_min_s,
+            "paper_t_min_s": ODIN_PAPER_TIME_S,
+            "miss": e.reference.miss,
+            "switchings": e.solves.first().map(|s| s.2.reference_switching_count),
+            "seconds": e.reference.seconds,
+        },
+        "solves": e.solves.iter().map(|(_, s, r)| json!({
+            "switchings": s.pwc.sigma(),
+            "final_error_norm": s.final_error_norm,
+            "final_error_paper_units": r.extra.get("final_error_paper_units"),
+            "bound_theorem1": s.bound_theorem1,
+            "bound_eq16": s.bound_eq16,
+            "solve_seconds": s.solve_seconds,
+            "best_start": s.best_start,
+        })).collect::<Vec<_>>(),
+        "sweep": e.sweep,
+        "opposite_guesses": e.opposite,
+    })
+}
+
+/// The float experiment as JSON: the reference, the solve, both sweeps, the fewest switchings
+/// for 400/200/100 m and the initial-guess experiment.
+pub fn float_summary(e: &FloatExperiment) -> Value {
+    json!({
+        "reference": {
+            "switchings": e.reference.switchings,
+            "miss_m": e.reference.miss_m,
+            "final_lonlat": e.reference.final_lonlat,
+        },
+        "solve": {
+            "switchings": e.solution.pwc.sigma(),
+            "miss_m": e.report.extra.get("miss_m"),
+            "final_error_m": e.solution.final_error_norm,
+            "switching_ratio": e.solution.pwc.sigma() as f64 / e.reference.switchings.max(1) as f64,
+            "solve_seconds": e.solution.solve_seconds,
+        },
+        "sweep_aimed_at_reference": e.sweep_reference,
+        "sweep_aimed_at_goal": e.sweep_goal,
+        "fewest_switchings": e.fewest.iter().map(|(d, s)| json!({"within_m": d, "switchings": s})).collect::<Vec<_>>(),
+        "initial_guess_experiment": e.guesses,
+    })
+}
+
+/// A few human-readable lines of an experiment summary (for stderr).
+pub fn summary_text(v: &Value) -> String {
+    let mut out = String::new();
+    if let Some(solves) = v["solves"].as_array() {
+        out += &format!(
+            "reference: T* = {:.3} s (paper {} s)\n",
+            v["reference"]["t_min_s"].as_f64().unwrap_or(f64::NAN),
+            ODIN_PAPER_TIME_S
+        );
+        for s in solves {
+            let u = &s["final_error_paper_units"];
+            out += &format!(
+                "sigma = {:>2}: final error {:.4} ({:.1} cm, {:.1} deg, {:.1} cm/s, {:.1} deg/s), {:.2} s\n",
+                s["switchings"],
+                s["final_error_norm"].as_f64().unwrap_or(f64::NAN),
+                u["position_norm_cm"].as_f64().unwrap_or(f64::NAN),
+                u["attitude_norm_deg"].as_f64().unwrap_or(f64::NAN),
+                u["velocity_norm_cm_s"].as_f64().unwrap_or(f64::NAN),
+                u["rate_norm_deg_s"].as_f64().unwrap_or(f64::NAN),
+                s["solve_seconds"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        if let Some(o) = v["opposite_guesses"].as_object() {
+            out += &format!(
+                "opposite guesses (sigma = {}): zero thrust -> {:.4}, full thrust -> {:.4}: {:.1}% apart (paper: 9.3%)\n",
+                o["switchings"], o["zero_final_error_norm"].as_f64().unwrap_or(f64::NAN), o["full_final_error_norm"].as_f64().unwrap_or(f64::NAN), o["relative_difference_percent"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+    } else {
+        out += &format!(
+            "reference: {} switchings, {:.0} m from the goal\n",
+            v["reference"]["switchings"],
+            v["reference"]["miss_m"].as_f64().unwrap_or(f64::NAN)
+        );
+        out += &format!(
+            "PWC: {} switchings ({:.0}% of the reference's), {:.0} m from the goal\n",
+            v["solve"]["switchings"],
+            100.0 * v["solve"]["switching_ratio"].as_f64().unwrap_or(f64::NAN),
+            v["solve"]["miss_m"].as_f64().unwrap_or(f64::NAN)
+        );
+        if let Some(g) = v["initial_guess_experiment"].as_object() {
+            out += &format!(
+                "initial guess, {} switchings: sampled reference -> {:.0} m, eq. (19) -> {:.0} m from the goal\n",
+                g["switchings"], g["sampled_reference_miss_m"].as_f64().unwrap_or(f64::NAN), g["eq19_miss_m"].as_f64().unwrap_or(f64::NAN)
+            );
+        }
+        for f in v["fewest_switchings"].as_array().into_iter().flatten() {
+            out += &format!(
+                "fewest switchings within {} m of the goal: {}\n",
+                f["within_m"], f["switchings"]
+            );
+        }
+    }
+    out
+}

@@ -43,7 +43,11 @@ fn float_pwc_schedule_reaches_the_goal_with_few_switchings() {
     // The fewest switchings aimed at the goal: one is enough here, and the sweep never gets worse.
     assert_eq!(e.fewest[0], (400.0, Some(1)));
     for w in e.sweep_goal.windows(2) {
-        assert!(w[1].miss_m.unwrap() <= w[0].miss_m.unwrap() + 1e-3, "{:?}", e.sweep_goal);
+        assert!(
+            w[1].miss_m.unwrap() <= w[0].miss_m.unwrap() + 1e-3,
+            "{:?}",
+            e.sweep_goal
+        );
     }
     // The report's positions are lon/lat near the goal, depths inside [0, 2000] m.
     let fl = e.report.extra["final_lonlat"].as_array().unwrap();
