@@ -671,10 +671,8 @@ fn odin_bad_input() {
     );
 }
 
-/// Minutes in a debug build (the time-optimal reference and a 12-state solve): run with
-/// `cargo test --release --test cli -- --ignored`.
+/// The ODIN demo end to end (a few seconds in release, as CI runs the tests; minutes in debug).
 #[test]
-#[ignore]
 fn demo_odin_end_to_end() {
     let d = scratch("odin");
     let out = d.join("out");
@@ -687,6 +685,30 @@ fn demo_odin_end_to_end() {
     assert!(t > 16.0 && t < 18.5, "T* = {t}");
     assert_eq!(r["generalized_forces"].as_array().unwrap().len(), 3);
     assert!(r["final_error_norm"].as_f64().unwrap() < 1.0);
+    // The whole experiment: sigma = 2 and 10, the opposite guesses; the plots of Figs. 1-4.
+    let x = &r["experiment"];
+    assert_eq!(x["solves"].as_array().unwrap().len(), 2);
+    assert!(
+        x["solves"][1]["final_error_norm"].as_f64().unwrap()
+            < r["final_error_norm"].as_f64().unwrap()
+    );
+    assert!(x["opposite_guesses"]["relative_difference_percent"]
+        .as_f64()
+        .unwrap()
+        .is_finite());
+    for f in [
+        "controls.png",
+        "controls.svg",
+        "forces.png",
+        "states.png",
+        "bound.png",
+        "experiment.json",
+        "pwc.csv",
+        "reference.csv",
+        "trajectory.csv",
+    ] {
+        assert!(out.join(f).is_file(), "{f} missing");
+    }
     std::fs::remove_dir_all(&d).unwrap();
 }
 
