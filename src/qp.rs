@@ -39,7 +39,8 @@ pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
     let p = CscMatrix::new_from_triplets(n, n, pi, pj, pv);
     let (mut ai, mut aj, mut av, mut b) = (vec![], vec![], vec![], vec![]);
     let mut row = 0;
-    for (r, rhs) in &qp.eq {
+    // Equalities first (the zero cone), then inequalities (the nonnegative cone).
+    for (r, rhs) in qp.eq.iter().chain(&qp.ineq) {
         for &(j, v) in r {
             ai.push(row);
             aj.push(j);
@@ -48,16 +49,7 @@ pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
         b.push(*rhs);
         row += 1;
     }
-    let n_eq = row;
-    for (r, rhs) in &qp.ineq {
-        for &(j, v) in r {
-            ai.push(row);
-            aj.push(j);
-            av.push(v);
-        }
-        b.push(*rhs);
-        row += 1;
-    }
+    let n_eq = qp.eq.len();
     for j in 0..n {
         if qp.upper.get(j).is_some_and(|u| u.is_finite()) {
             ai.push(row);

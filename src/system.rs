@@ -9,7 +9,7 @@
 use crate::error::{Error, Result};
 use nalgebra::SVector;
 use nalgebra::{DMatrix, DVector};
-use num_dual::{Derivative, Dual64, DualNum, DualSVec64};
+use num_dual::{Derivative, DualNum, DualSVec64};
 
 /// The scalar types a model is evaluated with: `f64` and the dual numbers used for Jacobians.
 pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
@@ -188,20 +188,7 @@ pub fn state_jacobian<S: System + ?Sized>(
     u: &[f64],
     t: f64,
 ) -> Result<DMatrix<f64>> {
-    let n = x.len();
-    let mut xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
-    let ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
-    let mut out = vec![Dual64::from(0.0); n];
-    let mut a = DMatrix::zeros(n, n);
-    for j in 0..n {
-        xd[j].eps = 1.0;
-        sys.rhs(&xd, &ud, t, &mut out)?;
-        for i in 0..n {
-            a[(i, j)] = out[i].eps;
-        }
-        xd[j].eps = 0.0;
-    }
-    Ok(a)
+    Ok(jacobians(sys, x, u, t)?.1)
 }
 
 /// g(x, t) = dF/du for a control-affine system (eq. 1); for other systems the local input matrix
@@ -212,21 +199,7 @@ pub fn input_matrix<S: System + ?Sized>(
     u: &[f64],
     t: f64,
 ) -> Result<DMatrix<f64>> {
-    let n = x.len();
-    let m = u.len();
-    let xd: Vec<Dual64> = x.iter().map(|&v| Dual64::from(v)).collect();
-    let mut ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
-    let mut out = vec![Dual64::from(0.0); n];
-    let mut b = DMatrix::zeros(n, m);
-    for j in 0..m {
-        ud[j].eps = 1.0;
-        sys.rhs(&xd, &ud, t, &mut out)?;
-        for i in 0..n {
-            b[(i, j)] = out[i].eps;
-        }
-        ud[j].eps = 0.0;
-    }
-    Ok(b)
+    Ok(jacobians(sys, x, u, t)?.2)
 }
 
 /// Checks a control box: same length as the model's controls, finite, lower <= upper.
