@@ -145,6 +145,12 @@ fn lin_v(lon: f64, lat: f64, z: f64, t: f64) -> f64 {
 /// A lon/lat file with linear u (double) and v (int16, scale 1e-4); `fill` puts _FillValue at
 /// lon 11, lat 69.5, depth 100 m, every time; `with_u` false drops u.
 fn linear_file(fill: bool, with_u: bool) -> Vec<u8> {
+    linear_file_named(fill, with_u, true)
+}
+
+/// As [`linear_file`]; with `cf` false the velocities are named `cur_east`, `cur_north` and carry no
+/// standard names, so a problem file must name them.
+fn linear_file_named(fill: bool, with_u: bool, cf: bool) -> Vec<u8> {
     let (nt, nz, ny, nx) = (3, 3, 4, 3);
     let mut u = vec![];
     let mut v = vec![];
@@ -206,23 +212,34 @@ fn linear_file(fill: bool, with_u: bool) -> Vec<u8> {
     ];
     if with_u {
         vars.push(Var {
-            name: "uo",
+            name: if cf { "uo" } else { "cur_east" },
             dims: vec![3, 2, 1, 0],
-            atts: vec![
-                ("standard_name", Att::Text("eastward_sea_water_velocity")),
-                ("_FillValue", Att::F64(-999.0)),
-            ],
+            atts: if cf {
+                vec![
+                    ("standard_name", Att::Text("eastward_sea_water_velocity")),
+                    ("_FillValue", Att::F64(-999.0)),
+                ]
+            } else {
+                vec![("_FillValue", Att::F64(-999.0))]
+            },
             data: Data::F64(u),
         });
     }
     vars.push(Var {
-        name: "vo",
+        name: if cf { "vo" } else { "cur_north" },
         dims: vec![3, 2, 1, 0],
-        atts: vec![
-            ("standard_name", Att::Text("northward_sea_water_velocity")),
-            ("_FillValue", Att::F64(-32767.0)),
-            ("scale_factor", Att::F64(1e-4)),
-        ],
+        atts: if cf {
+            vec![
+                ("standard_name", Att::Text("northward_sea_water_velocity")),
+                ("_FillValue", Att::F64(-32767.0)),
+                ("scale_factor", Att::F64(1e-4)),
+            ]
+        } else {
+            vec![
+                ("_FillValue", Att::F64(-32767.0)),
+                ("scale_factor", Att::F64(1e-4)),
+            ]
+        },
         data: Data::I16(v),
     });
     write_cdf(
@@ -831,4 +848,70 @@ fn eastward_velocities_on_a_projected_grid_are_rotated_to_the_grid() {
             "{a:?} vs {b:?}"
         );
     }
+}
+
+/// The same commands on another CF file: a lon/lat grid whose velocities have no standard names,
+/// named in the problem file; without the names the error says which key to set.
+#[test]
+fn solve_on_another_current_file_named_in_the_problem_file() {
+    let dir = std::env::temp_dir().join(format!("pwc-other-nc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("other.nc"), linear_file_named(false, true, false)).unwrap();
+    std::fs::write(
+        dir.join("depths.csv"),
+        "t,depth\n0,0\n21600,100\n43200,100\n",
+    )
+    .unwrap();
+    let problem = |names: &str| {
+        format!(
+            "[model]\nkind = \"float\"\ncurrents = \"other.nc\"\n{names}\n[problem]\nstart = [10.2, 68.6]\nstart_time = \"2016-02-01T12:00:00Z\"\ngoal = [10.3, 68.7]\nhorizon = \"12h\"\nswitchings = 1\n[control]\nlower = [0.0]\nupper = [100.0]\n[reference]\ncsv = \"depths.csv\"\n"
+        )
+    };
+    std::fs::write(
+        dir.join("named.toml"),
+        problem("u = \"cur_east\"\nv = \"cur_north\""),
+    )
+    .unwrap();
+    std::fs::write(dir.join("unnamed.toml"), problem("")).unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pwc"))
+        .args([
+            "solve",
+            dir.join("named.toml").to_str().unwrap(),
+            "--json",
+            "-",
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["model"], "float");
+    // The reference is itself PWC with one switching: recovered (lon/lat degrees, error in deg).
+    assert!(
+        r["final_error_norm"].as_f64().unwrap() < 1e-6,
+        "{}",
+        r["final_error_norm"]
+    );
+    assert!(
+        (r["switching_times_s"][0].as_f64().unwrap() - 21_600.0).abs() < 1.0,
+        "{}",
+        r["switching_times_s"]
+    );
+    assert!(r["final_lonlat"].is_array() && r["miss_m"].as_f64().unwrap().is_finite());
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pwc"))
+        .args([
+            "solve",
+            dir.join("unnamed.toml").to_str().unwrap(),
+            "--quiet",
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("model.u"), "{err}");
+    std::fs::remove_dir_all(&dir).unwrap();
 }
