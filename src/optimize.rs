@@ -665,9 +665,11 @@ fn nlp<S: System + ?Sized>(
             sigma: problem.sigma + 1,
             ..problem.clone()
         };
+        // Only a source of starts: its best control alone goes on to the end.
         let st = SolveSettings {
             coarsen_levels: settings.coarsen_levels - 1,
             warm_start: None,
+            keep: 1,
             ..settings.clone()
         };
         if let Ok((o, i)) = nlp(sys, &up, &st, xr, x_ref_t, method, &|_| {}) {
