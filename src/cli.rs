@@ -1,7 +1,8 @@
-//! The `pwc` command line (the contract is `specs/interface.md`).
+//! The `pwc` command line (the contract is `specs/interface.md`): a module of the binary, over
+//! the library's API (ripgrep's thin-binary layout), so `anyhow` stays out of the library.
 //!
 //! ```text
-//! pwc demo odin|float [--switchings N] [--out DIR] [--json FILE] [--quiet]
+//! pwc demo odin|float [--switchings N] [--sweep RANGE] [--out DIR] [--json FILE] [--quiet]
 //! pwc solve PROBLEM.toml [--switchings N] [--out DIR] [--json FILE] [--quiet]
 //! pwc reference PROBLEM.toml [--out DIR] [--json FILE]
 //! pwc simulate PROBLEM.toml --control FILE [--json FILE]
@@ -10,27 +11,27 @@
 //!
 //! Exit codes: 0 success, 2 bad input (the message names the field), 1 a solve that failed.
 //! Outputs are written only after the computation succeeded, each file atomically
-//! ([`crate::output`]), so a failed run leaves no report behind.
+//! ([`pwc::output`]), so a failed run leaves no report behind.
 //!
 //! Streams: progress bars (indicatif) on stderr, hidden with `--quiet` or when stderr is not a
 //! terminal; a human-readable result on stdout (unless `--json -` puts the report there) ending
 //! with a one-line summary (on stderr when stdout carries JSON). `anyhow` is used here and in
-//! `main.rs` only; the library returns [`crate::Error`].
+//! `main.rs` only; the library returns [`pwc::Error`].
 
-use crate::error::Error;
-use crate::integrate::{simulate as integrate, Method, Trajectory};
-use crate::lognorm::Norm;
-use crate::models::any::AnyModel;
-use crate::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
-use crate::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
-use crate::plot;
-use crate::problem::{NormKind, Problem, Reference};
-use crate::report::{build_report, Report};
-use crate::signal::{Pwc, Signal};
-use crate::system::System;
 use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+use pwc::error::Error;
+use pwc::integrate::{simulate as integrate, Method, Trajectory};
+use pwc::lognorm::Norm;
+use pwc::models::any::AnyModel;
+use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
+use pwc::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
+use pwc::plot;
+use pwc::problem::{NormKind, Problem, Reference};
+use pwc::report::{build_report, Report};
+use pwc::signal::{Pwc, Signal};
+use pwc::system::System;
 use serde_json::{json, Value};
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
@@ -243,29 +244,12 @@ pub fn run(cli: Cli) -> Result<()> {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Hooks for the demos and the model-specific report keys
-
-/// The demos as problem files: `examples/odin.toml` and `examples/float.toml`, embedded in the
-/// binary (the float's currents are the MET Norway file embedded in the library). `pwc demo`
-/// itself runs [`crate::experiments`]; these are the same problems for `solve`, `sweep`, ...
-pub fn demo_problem(which: Demo) -> crate::Result<Problem> {
-    let (text, name) = match which {
-        Demo::Odin => (
-            include_str!("../examples/odin.toml"),
-            "demo odin (examples/odin.toml)",
-        ),
-        Demo::Float => (
-            include_str!("../examples/float.toml"),
-            "demo float (examples/float.toml)",
-        ),
-    };
-    Problem::from_str(text, name, Path::new("."))
-}
+// The model-specific report keys and plots
 
 /// Model-specific report keys (interface.md) and plots, after every solve or simulation:
 /// the reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...); for ODIN
-/// [`crate::experiments::odin_extras`] (`generalized_forces` [sigma+1][6] = B T per piece, ...);
-/// for the float [`crate::experiments::float_extras`] (`start_lonlat`, `goal_lonlat`,
+/// [`pwc::experiments::odin_extras`] (`generalized_forces` [sigma+1][6] = B T per piece, ...);
+/// for the float [`pwc::experiments::float_extras`] (`start_lonlat`, `goal_lonlat`,
 /// `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`, `depths_m`) and, with
 /// `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
 fn model_extras(
@@ -274,7 +258,7 @@ fn model_extras(
     sol: &Solution,
     report: &mut Report,
     out: Option<&Path>,
-) -> crate::Result<()> {
+) -> pwc::Result<()> {
     for (k, v) in &reference.extra {
         report.extra.insert(k.clone(), v.clone());
     }
@@ -282,7 +266,7 @@ fn model_extras(
         AnyModel::Odin(odin) => match &reference.time_optimal {
             Some(to) => report
                 .extra
-                .extend(crate::experiments::odin_extras(odin, to, sol)),
+                .extend(pwc::experiments::odin_extras(odin, to, sol)),
             None => {
                 let forces: Vec<[f64; 6]> = sol
                     .pwc
@@ -300,7 +284,7 @@ fn model_extras(
             match &reference.planner {
                 Some((sc, fr)) => report
                     .extra
-                    .extend(crate::experiments::float_extras(f, sc, fr, sol)?),
+                    .extend(pwc::experiments::float_extras(f, sc, fr, sol)?),
                 None => {
                     report.extra.insert(
                         "final_lonlat".into(),
@@ -350,11 +334,11 @@ fn model_extras(
 /// ODIN's generalized forces u = B T of the reference and of the PWC control (the paper's
 /// Figs. 1-2), as forces.svg/png.
 fn forces_plot(
-    odin: &crate::models::odin::Odin,
+    odin: &pwc::models::odin::Odin,
     problem: &PwcProblem,
     sol: &Solution,
     dir: &Path,
-) -> crate::Result<()> {
+) -> pwc::Result<()> {
     let ur = problem.reference.truncate(problem.horizon_s);
     let forces = |v: &[Vec<f64>]| {
         v.iter()
@@ -380,14 +364,14 @@ fn forces_plot(
 /// The float map `track.svg/png`: the reference and PWC tracks in lon/lat, start, goal and the
 /// tolerance circle (m).
 fn float_map(
-    f: &crate::models::float::Float,
+    f: &pwc::models::float::Float,
     start: Option<[f64; 2]>,
     goal: Option<[f64; 2]>,
     tolerance_m: f64,
     sol: &Solution,
     dir: &Path,
-) -> crate::Result<()> {
-    let track = |tr: &Trajectory| -> crate::Result<(Vec<f64>, Vec<f64>)> {
+) -> pwc::Result<()> {
+    let track = |tr: &Trajectory| -> pwc::Result<(Vec<f64>, Vec<f64>)> {
         let mut lon = Vec::with_capacity(tr.x.len());
         let mut lat = Vec::with_capacity(tr.x.len());
         for x in &tr.x {
@@ -441,12 +425,12 @@ fn float_map(
 // demo
 
 /// Writes a demo's output files into a folder.
-type FileWriter = Box<dyn Fn(&Path) -> crate::Result<()>>;
+type FileWriter = Box<dyn Fn(&Path) -> pwc::Result<()>>;
 
-/// `pwc demo odin|float`: the paper's experiments of [`crate::experiments`] on embedded
+/// `pwc demo odin|float`: the paper's experiments of [`pwc::experiments`] on embedded
 /// defaults (ODIN's spec parameters and its time-optimal reference; the float's default scenario
 /// on the MET Norway currents embedded in the library), written like a solve.
-/// The demos run the paper's experiments ([`crate::experiments`]): ODIN with the requested
+/// The demos run the paper's experiments ([`pwc::experiments`]): ODIN with the requested
 /// sigma (default 2) and 10, the opposite-guesses check and an optional sweep; the float with the
 /// requested sigma (default 8, the paper's), the initial-guess experiment (10 switchings) and an
 /// optional sweep (aimed at the reference's final state and at the goal). The headline solve is
@@ -471,7 +455,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         Report,
         FileWriter,
         serde_json::Value,
-        Vec<crate::experiments::SweepRow>,
+        Vec<pwc::experiments::SweepRow>,
     );
     match which {
         Demo::Odin => {
@@ -481,18 +465,18 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             } else {
                 vec![sigma, 10]
             };
-            let e = crate::experiments::odin(
-                crate::models::odin::Odin::default(),
+            let e = pwc::experiments::odin(
+                pwc::models::odin::Odin::default(),
                 &sigmas,
                 sweep_sigmas,
                 true,
-                &crate::experiments::odin_settings(),
+                &pwc::experiments::odin_settings(),
                 &log,
                 &progress,
             );
             pb.finish_and_clear();
             let e = e.context("demo odin")?;
-            experiment = crate::experiments::odin_summary(&e);
+            experiment = pwc::experiments::odin_summary(&e);
             sweep_rows = e.sweep.clone();
             let mut solves = e.solves.into_iter();
             let (p, s, r) = solves.next().context("demo odin: no solve")?;
@@ -507,9 +491,9 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         }
         Demo::Float => {
             let sigma = args.switchings.unwrap_or(8);
-            let e = crate::experiments::float(
-                crate::planner::FloatScenario::default(),
-                crate::ocean::OceanModel::arctic20()?,
+            let e = pwc::experiments::float(
+                pwc::planner::FloatScenario::default(),
+                pwc::ocean::OceanModel::arctic20()?,
                 sigma,
                 sweep_sigmas,
                 Some(10),
@@ -519,7 +503,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             );
             pb.finish_and_clear();
             let e = e.context("demo float")?;
-            experiment = crate::experiments::float_summary(&e);
+            experiment = pwc::experiments::float_summary(&e);
             sweep_rows = e.sweep_goal.clone();
             name = "float".into();
             (problem, sol, report) = (e.problem, e.solution, e.report);
@@ -565,7 +549,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             )?;
         }
     }
-    eprint!("{}", crate::experiments::summary_text(&experiment));
+    eprint!("{}", pwc::experiments::summary_text(&experiment));
     write_report(&value, args.out.as_deref(), args.json.as_deref())?;
     let summary = format!(
         "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",
@@ -657,7 +641,7 @@ fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> PwcProblem {
     }
 }
 
-fn with_unit(q: &crate::system::Quantity) -> String {
+fn with_unit(q: &pwc::system::Quantity) -> String {
     if q.unit.is_empty() {
         q.name.clone()
     } else {
@@ -766,7 +750,7 @@ impl<S: System> SystemNames for S {
     }
 }
 
-fn write_report(report: &Value, out: Option<&Path>, json: Option<&Path>) -> crate::Result<()> {
+fn write_report(report: &Value, out: Option<&Path>, json: Option<&Path>) -> pwc::Result<()> {
     if let Some(dir) = out {
         write_json(&dir.join("report.json"), report)?;
     }
@@ -777,7 +761,7 @@ fn write_report(report: &Value, out: Option<&Path>, json: Option<&Path>) -> crat
 }
 
 /// Parses `1..12` (inclusive), `1..=12`, `5` or `1,2,4`.
-pub fn parse_range(s: &str) -> crate::Result<Vec<usize>> {
+pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
     let bad = || {
         Error::input("--switchings", format!("'{s}' is not a range of switching counts: use 1..12 (both ends included), 1..=12 or 1,2,4"))
     };
@@ -798,7 +782,7 @@ pub fn parse_range(s: &str) -> crate::Result<Vec<usize>> {
     } else {
         s.split(',')
             .map(|x| x.trim().parse::<usize>().map_err(|_| bad()))
-            .collect::<crate::Result<_>>()?
+            .collect::<pwc::Result<_>>()?
     };
     if v.is_empty() || v.len() > 200 {
         return Err(Error::input(
@@ -901,7 +885,7 @@ fn write_solution_files<S: System>(
     problem: &PwcProblem,
     sol: &Solution,
     dir: &Path,
-) -> crate::Result<()> {
+) -> pwc::Result<()> {
     let names = model.control_names();
     let up = sol.pwc.to_signal(&names);
     let ur = problem.reference.truncate(problem.horizon_s);
@@ -952,7 +936,7 @@ fn draw_comparison<S: System>(
     xp: Option<&Trajectory>,
     grid: &[f64],
     dir: &Path,
-) -> crate::Result<()> {
+) -> pwc::Result<()> {
     let channels: Vec<String> = model.controls().iter().map(with_unit).collect();
     let states: Vec<String> = model.states().iter().map(with_unit).collect();
     let name = model.name();
@@ -1188,7 +1172,7 @@ fn run_sweep(
     let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
     pb.set_length(sigmas.len() as u64);
-    let results: Vec<(usize, crate::Result<Solution>)> =
+    let results: Vec<(usize, pwc::Result<Solution>)> =
         optimize::sweep(&p.model, &problem, sigmas, &settings, &progress_fn(&pb))
             .into_iter()
             .map(|(s, r)| (s, r.map_err(|e| blame_expr(p, e))))
@@ -1332,6 +1316,23 @@ mod tests {
     fn clap_definition_is_valid() {
         use clap::CommandFactory;
         Cli::command().debug_assert();
+    }
+
+    /// The demos' problems as problem files: `examples/odin.toml` and `examples/float.toml`, embedded in the
+    /// binary (the float's currents are the MET Norway file embedded in the library). `pwc demo`
+    /// itself runs [`pwc::experiments`]; these are the same problems for `solve`, `sweep`, ...
+    fn demo_problem(which: Demo) -> pwc::Result<Problem> {
+        let (text, name) = match which {
+            Demo::Odin => (
+                include_str!("../examples/odin.toml"),
+                "demo odin (examples/odin.toml)",
+            ),
+            Demo::Float => (
+                include_str!("../examples/float.toml"),
+                "demo float (examples/float.toml)",
+            ),
+        };
+        Problem::from_str(text, name, Path::new("."))
     }
 
     #[test]

@@ -21,7 +21,6 @@
 //!   reference planner (the paper's ref. [22]).
 
 pub mod bound;
-pub mod cli;
 pub mod error;
 pub mod experiments;
 pub mod guess;
