@@ -11,6 +11,7 @@
 //!   not convex (the current is piecewise linear in depth): for one control a global search on a
 //!   fine grid of U refined by golden section; for several controls Levenberg-Marquardt from the
 //!   weighted mean. Candidates where the model has no value (no ocean data there) are skipped.
+//!
 //! The squared weighted 2-norm is used whatever the bound norm (eq. 19 as printed).
 //!
 //! **Switching times.** Evenly spaced; at the reference's largest jumps; and the optimal

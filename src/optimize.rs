@@ -459,9 +459,9 @@ pub fn starts<S: System + ?Sized>(
         ),
         (
             "sampled-reference".into(),
-            sampled_reference(ur, s, t, lo, hi).and_then(|mut p| {
+            sampled_reference(ur, s, t, lo, hi).map(|mut p| {
                 let _ = enforce_dwell(&mut p.switching_times, t, d);
-                Ok(p)
+                p
             }),
         ),
         (

@@ -135,6 +135,7 @@ pub fn jacobians<S: System + ?Sized>(
 /// 8-lane dual numbers as [`jacobians`] but seeded with the directions themselves, so the
 /// variational equations Phi' = A Phi, Psi' = A Psi + B need no Jacobian and no matrix product.
 /// `dx` is n x k and `du` is m x k, both column-major; `out` receives n x k, column-major.
+#[allow(clippy::too_many_arguments)]
 pub fn tangents<S: System + ?Sized>(
     sys: &S,
     x: &[f64],
@@ -146,7 +147,7 @@ pub fn tangents<S: System + ?Sized>(
     out: &mut [f64],
 ) -> Result<()> {
     let (n, m) = (x.len(), u.len());
-    let k = if n > 0 { dx.len() / n } else { 0 };
+    let k = dx.len().checked_div(n).unwrap_or(0);
     let mut xd: Vec<Lanes> = x.iter().map(|&v| Lanes::from_re(v)).collect();
     let mut ud: Vec<Lanes> = u.iter().map(|&v| Lanes::from_re(v)).collect();
     let mut res = vec![Lanes::from_re(0.0); n];
