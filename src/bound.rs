@@ -725,7 +725,9 @@ impl Eq16Samples {
             // The control on the side of each sample that lies inside the piece.
             let tc: Vec<f64> = (0..ts.len())
                 .map(|i| {
-                    if i + 1 == ts.len() {
+                    if ts.len() == 1 {
+                        ts[0]
+                    } else if i + 1 == ts.len() {
                         0.5 * (ts[i] + ts[i - 1])
                     } else {
                         0.5 * (ts[i] + ts[i + 1])

@@ -1087,18 +1087,8 @@ fn run_simulate(
             let reference = reference.expect("computed above");
             let ur = reference.signal.clone();
             let problem = pwc_problem(p, ur.clone(), pwc.sigma());
-            // The given control evaluated by the solver's own path (trajectories, bounds,
-            // report fields): its only start, with no iteration.
-            let eval_settings = SolveSettings {
-                max_iter: 0,
-                screen_iter: 0,
-                keep: 1,
-                random_starts: 0,
-                warm_start: Some(pwc.clone()),
-                only_starts: vec!["warm-start".into()],
-                ..settings.clone()
-            };
-            let mut sol = optimize::solve(&p.model, &problem, &eval_settings, &|_| {})
+            // The given control evaluated (trajectories, errors, bounds), not optimised.
+            let mut sol = optimize::evaluate(&p.model, &problem, &pwc, &settings)
                 .map_err(|e| blame_expr(p, e))?;
             sol.best_start = "given control".into();
             sol.solve_seconds = clock.elapsed().as_secs_f64();

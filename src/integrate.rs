@@ -298,12 +298,14 @@ where
                 let last = t + h >= b - 1e-12 * b.abs().max(1.0);
                 let hh = if last { b - t } else { h };
                 let (yn, fnew, err) = dopri_try(rhs, t, &y, &f, hh, rtol, atol)?;
-                let fac = if err > 0.0 {
+                let fac = if !err.is_finite() {
+                    0.2
+                } else if err > 0.0 {
                     (0.9 * err.powf(-0.2)).clamp(0.2, 5.0)
                 } else {
                     5.0
                 };
-                if err <= 1.0 || hh < 1e-12 * (b - a).max(1.0) {
+                if (err.is_finite() && err <= 1.0) || hh < 1e-12 * (b - a).max(1.0) {
                     t = if last { b } else { t + hh };
                     y = yn;
                     f = fnew;

@@ -36,6 +36,16 @@ pub struct Bounds {
 }
 
 impl Bounds {
+    /// The linear rows hold at p, to a relative 1e-9 (the box is enforced by clamping).
+    fn satisfies_rows(&self, p: &[f64]) -> bool {
+        self.constraints.iter().all(|c| {
+            let (ap, size) = c.coeffs.iter().fold((0.0, 0.0), |(s, m), &(j, a)| {
+                (s + a * p[j], m + (a * p[j]).abs())
+            });
+            ap <= c.rhs + 1e-9 * (1.0 + c.rhs.abs() + size)
+        })
+    }
+
     fn feasible(&self, p: &[f64], tol: f64) -> bool {
         p.iter()
             .enumerate()
@@ -782,10 +792,19 @@ where
         } else {
             lm_step(&j, &r, &d2, lambda, &p, bounds)
         };
+        // A step that failed, or (from an inexact QP) leaves the linear constraints, is
+        // rejected like a bad one: more damping.
         let dp = match step {
-            Ok(dp) => dp,
-            Err(_) => {
+            Ok(dp)
+                if bounds.satisfies_rows(&(0..np).map(|c| p[c] + dp[c]).collect::<Vec<f64>>()) =>
+            {
+                dp
+            }
+            _ => {
                 lambda *= 10.0;
+                if !lambda.is_finite() || lambda > 1e30 {
+                    break;
+                }
                 continue;
             }
         };

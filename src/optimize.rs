@@ -261,8 +261,11 @@ pub struct Solution {
     pub final_error: Vec<f64>,
     /// Euclidean norm of final_error (unweighted).
     pub final_error_norm: f64,
-    /// ||W final_error||_2: the NLP's objective.
+    /// ||W final_error||_2 (against the reference's final state).
     pub weighted_error_norm: f64,
+    /// ||W (final_state - aim)||_2, aim = problem.target or the reference's final state: the
+    /// NLP's objective.
+    pub objective_norm: f64,
     /// Eq. (3) at the horizon for the returned control: for the 2-norm the Euclidean bound with
     /// the optimal diagonal scaling (never above `bound_theorem1_unscaled`), else in the norm.
     pub bound_theorem1: f64,
@@ -492,7 +495,20 @@ pub fn starts<S: System + ?Sized>(
     }
     if let Some(w) = &settings.warm_start {
         if w.sigma() == s && (w.horizon - t).abs() <= 1e-9 * t {
-            out.push(("warm-start".into(), Ok(w.clone())));
+            // Used as it is, so it must fit: ordered inside (0, T), pieces >= min_dwell, in the box.
+            let k = w.knots();
+            let fits = Pwc::new(w.switching_times.clone(), w.values.clone(), w.horizon)
+                .and_then(|p| p.check_in_box(lo, hi))
+                .and_then(
+                    |_| match (0..w.values.len()).find(|&i| k[i + 1] - k[i] < d) {
+                        Some(i) => Err(Error::input(
+                            format!("warm start: piece {i}"),
+                            format!("is shorter than control.min_dwell = {d} s"),
+                        )),
+                        None => Ok(()),
+                    },
+                );
+            out.push(("warm-start".into(), fits.map(|_| w.clone())));
         }
     }
     out
@@ -523,10 +539,8 @@ fn run_starts<S: System + ?Sized>(
                 o.iterations += it;
                 o.pwc = Some(pwc);
             }
-            Err(e) => {
-                o.error = Some(e.to_string());
-                o.cost = f64::INFINITY;
-            }
+            // A failed continuation keeps what screening found (and its cost).
+            Err(e) => o.error = Some(e.to_string()),
         }
         o.seconds += t0.elapsed().as_secs_f64();
     };
@@ -699,19 +713,107 @@ pub fn solve<S: System + ?Sized>(
         problem.horizon_s,
         method,
     )?;
-    let x_ref_t = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
+    let x_aim = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
     let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
-    let (outcomes, best) = nlp(sys, problem, settings, &xr, &x_ref_t, method, progress)?;
-    let best = &outcomes[best];
-    let pwc = best.pwc.clone().unwrap();
-    let names = problem.reference.names.clone();
-    let up = pwc.to_signal(&names);
+    let (outcomes, best) = nlp(sys, problem, settings, &xr, &x_aim, method, progress)?;
+    phases.push(("nlp".into(), clock.elapsed().as_secs_f64() - phases[0].1));
+    let (pwc, label, iterations) = (
+        outcomes[best].pwc.clone().unwrap(),
+        outcomes[best].label.clone(),
+        outcomes[best].iterations,
+    );
+    finish(
+        sys, problem, settings, method, xr, pwc, outcomes, label, iterations, clock, phases,
+    )
+}
+
+/// The trajectories, errors and bounds of a given PWC control (no optimisation): what
+/// `pwc simulate` reports. The control must fit the problem: sigma switchings inside (0, T),
+/// pieces of at least min_dwell, values in the box.
+pub fn evaluate<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    pwc: &Pwc,
+    settings: &SolveSettings,
+) -> Result<Solution> {
+    let clock = Instant::now();
+    problem.validate(sys)?;
+    let pwc = Pwc::new(pwc.switching_times.clone(), pwc.values.clone(), pwc.horizon)?;
+    if (pwc.horizon - problem.horizon_s).abs() > 1e-9 * problem.horizon_s {
+        return Err(Error::input(
+            "control",
+            format!(
+                "ends at {} s, the problem's horizon is {} s",
+                pwc.horizon, problem.horizon_s
+            ),
+        ));
+    }
+    if pwc.values[0].len() != problem.lower.len() {
+        return Err(Error::input(
+            "control",
+            format!(
+                "has {} components, the model has {} controls",
+                pwc.values[0].len(),
+                problem.lower.len()
+            ),
+        ));
+    }
+    pwc.check_in_box(&problem.lower, &problem.upper)?;
+    let knots = pwc.knots();
+    if let Some(i) = (0..pwc.values.len()).find(|&i| knots[i + 1] - knots[i] < problem.min_dwell_s)
+    {
+        return Err(Error::input(
+            format!("control: piece {i}"),
+            format!(
+                "lasts {} s, less than control.min_dwell = {} s",
+                knots[i + 1] - knots[i],
+                problem.min_dwell_s
+            ),
+        ));
+    }
+    let method = settings.method_for(problem.horizon_s);
+    method.check()?;
+    let xr = simulate(
+        sys,
+        &problem.x0,
+        &problem.reference,
+        problem.horizon_s,
+        method,
+    )?;
+    let phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
+    finish(
+        sys,
+        problem,
+        settings,
+        method,
+        xr,
+        pwc,
+        vec![],
+        "given control".into(),
+        0,
+        clock,
+        phases,
+    )
+}
+
+/// The solution of a chosen control: its trajectory, errors and bounds.
+#[allow(clippy::too_many_arguments)]
+fn finish<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    method: Method,
+    xr: Trajectory,
+    pwc: Pwc,
+    starts: Vec<StartOutcome>,
+    best_start: String,
+    iterations: usize,
+    clock: Instant,
+    mut phases: Vec<(String, f64)>,
+) -> Result<Solution> {
+    let t0 = clock.elapsed().as_secs_f64();
+    let up = pwc.to_signal(&problem.reference.names);
     let xp = simulate(sys, &problem.x0, &up, problem.horizon_s, method)?;
-    let t_nlp = clock.elapsed().as_secs_f64();
-    phases.push((
-        "nlp".into(),
-        t_nlp - phases.iter().map(|p| p.1).sum::<f64>(),
-    ));
     // Eq. (16) sampled as densely as the Theorem-1 grid (at least guess_samples per piece).
     let per_piece = settings
         .guess_samples
@@ -736,14 +838,17 @@ pub fn solve<S: System + ?Sized>(
         .zip(&reference_final_state)
         .map(|(a, b)| a - b)
         .collect();
-    let final_error_norm = Norm::Two.vector(&final_error);
-    let weighted_error_norm = Norm::Weighted2(problem.weights.clone()).vector(&final_error);
+    let aim = problem.target.as_deref().unwrap_or(&reference_final_state);
+    let miss: Vec<f64> = final_state.iter().zip(aim).map(|(a, b)| a - b).collect();
+    let weights = Norm::Weighted2(problem.weights.clone());
+    phases.push(("bounds".into(), clock.elapsed().as_secs_f64() - t0));
     Ok(Solution {
-        weighted_error_norm,
+        weighted_error_norm: weights.vector(&final_error),
+        objective_norm: weights.vector(&miss),
+        final_error_norm: Norm::Two.vector(&final_error),
         final_state,
         reference_final_state,
         final_error,
-        final_error_norm,
         bound_theorem1: b.theorem1.final_bound(),
         bound_eq16: b.eq16.bound,
         bound_theorem1_unscaled: b.theorem1_unscaled,
@@ -754,14 +859,11 @@ pub fn solve<S: System + ?Sized>(
         bound_seconds: b.seconds,
         theorem1: b.theorem1,
         eq16: b.eq16,
-        best_start: best.label.clone(),
-        iterations: best.iterations,
-        starts: outcomes.clone(),
+        best_start,
+        iterations,
+        starts,
         solve_seconds: clock.elapsed().as_secs_f64(),
-        phase_seconds: {
-            phases.push(("bounds".into(), clock.elapsed().as_secs_f64() - t_nlp));
-            phases
-        },
+        phase_seconds: phases,
         reference_trajectory: xr,
         trajectory: xp,
         pwc,
@@ -833,7 +935,7 @@ pub fn sweep<S: System + ?Sized>(
             Err(_) => continue,
         };
         let worse = match &results[k].1 {
-            Ok(c) => c.weighted_error_norm > prev.weighted_error_norm,
+            Ok(c) => c.objective_norm > prev.objective_norm,
             Err(_) => true,
         };
         if worse {
@@ -847,15 +949,17 @@ pub fn sweep<S: System + ?Sized>(
                     sigma: cur_s,
                     ..problem.clone()
                 };
+                // The refined control alone (the other starts gave results[k] already).
                 let st = SolveSettings {
                     warm_start: Some(w),
+                    only_starts: vec!["warm-start".into()],
                     ..inner.clone()
                 };
                 if let Ok(sol) = solve(sys, &p, &st, &|_| {}) {
                     if results[k]
                         .1
                         .as_ref()
-                        .map(|c| sol.final_error_norm < c.final_error_norm)
+                        .map(|c| sol.objective_norm < c.objective_norm)
                         .unwrap_or(true)
                     {
                         results[k].1 = Ok(sol);

@@ -333,3 +333,49 @@ fn non_finite_state_names_time_and_state() {
         other => panic!("expected NonFinite, got {other:?}"),
     }
 }
+
+/// x' = -100 (x - 0.5) + 1e-3 sqrt(x): a large trial step leaves the domain (NaN error
+/// estimate); the adaptive method must shrink the step, not grow it.
+struct SqrtDecay;
+impl System for SqrtDecay {
+    fn name(&self) -> String {
+        "sqrt-decay".into()
+    }
+    fn states(&self) -> Vec<Quantity> {
+        vec![Quantity::new("x", "")]
+    }
+    fn controls(&self) -> Vec<Quantity> {
+        vec![Quantity::new("u", "")]
+    }
+    fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        (vec![0.0], vec![1.0])
+    }
+    fn rhs<D: Scalar>(&self, x: &[D], _u: &[D], _t: f64, dx: &mut [D]) -> pwc::Result<()> {
+        dx[0] = (x[0] - 0.5) * -100.0 + x[0].sqrt() * 1e-3;
+        Ok(())
+    }
+}
+
+#[test]
+fn adaptive_steps_shrink_after_a_nan_error_estimate() {
+    let u = constant(&["u"], vec![0.0], 10.0);
+    let tr = simulate(
+        &SqrtDecay,
+        &[1.0],
+        &u,
+        10.0,
+        Method::Dopri {
+            rtol: 1e-6,
+            atol: 1e-9,
+            max_step_s: 10.0,
+        },
+    )
+    .unwrap();
+    let rk4 = simulate(&SqrtDecay, &[1.0], &u, 10.0, Method::Rk4 { step_s: 0.001 }).unwrap();
+    assert!(
+        (tr.final_state()[0] - rk4.final_state()[0]).abs() < 1e-6,
+        "{} vs {}",
+        tr.final_state()[0],
+        rk4.final_state()[0]
+    );
+}

@@ -373,3 +373,56 @@ fn an_explicit_target_replaces_the_reference_final_state() {
         .to_string()
         .contains("objective.target"));
 }
+
+#[test]
+fn a_given_control_is_evaluated_unchanged_or_rejected() {
+    let sys = Linear::double_integrator();
+    let reference = Pwc::new(vec![1.0], vec![vec![1.0], vec![-1.0]], 6.0)
+        .unwrap()
+        .to_signal(&["u1".into()]);
+    let mut problem = PwcProblem::new(&sys, vec![0.0, 0.0], 6.0, reference, 1);
+    problem.min_dwell_s = 0.5;
+    let st = SolveSettings {
+        method: Method::Rk4 { step_s: 0.01 },
+        ..Default::default()
+    };
+    let given = Pwc::new(vec![2.5], vec![vec![0.3], vec![-0.2]], 6.0).unwrap();
+    let sol = pwc::optimize::evaluate(&sys, &problem, &given, &st).unwrap();
+    assert_eq!(sol.pwc, given);
+    // x(6) for u = 0.3 on [0, 2.5], -0.2 on [2.5, 6]: v = 0.75 - 0.7, x = 0.9375 + 0.75 * 3.5 - 0.1 * 3.5^2.
+    assert!(
+        (sol.final_state[1] - 0.05).abs() < 1e-12
+            && (sol.final_state[0] - (0.9375 + 2.625 - 1.225)).abs() < 1e-9,
+        "{:?}",
+        sol.final_state
+    );
+    // A piece shorter than the dwell, a value outside the box, the wrong horizon: errors, not silent changes.
+    for (bad, expect) in [
+        (
+            Pwc::new(vec![0.2], vec![vec![0.3], vec![-0.2]], 6.0).unwrap(),
+            "min_dwell",
+        ),
+        (
+            Pwc::new(vec![2.5], vec![vec![3.0], vec![-0.2]], 6.0).unwrap(),
+            "outside the box",
+        ),
+        (
+            Pwc::new(vec![2.5], vec![vec![0.3], vec![-0.2]], 5.0).unwrap(),
+            "horizon",
+        ),
+    ] {
+        let e = pwc::optimize::evaluate(&sys, &problem, &bad, &st).unwrap_err();
+        assert!(e.is_bad_input() && e.to_string().contains(expect), "{e}");
+    }
+    // As a warm start, a control that does not fit is reported as a failed start.
+    let warm = SolveSettings {
+        warm_start: Some(Pwc::new(vec![0.2], vec![vec![0.3], vec![-0.2]], 6.0).unwrap()),
+        ..st
+    };
+    let sol = solve(&sys, &problem, &warm, &quiet).unwrap();
+    let w = sol.starts.iter().find(|s| s.label == "warm-start").unwrap();
+    assert!(
+        w.error.as_deref().unwrap_or("").contains("min_dwell"),
+        "{w:?}"
+    );
+}
