@@ -30,6 +30,9 @@ pub struct Report {
     pub final_error_norm: f64,
     /// ||W final_error||_2: the NLP's objective.
     pub weighted_final_error_norm: f64,
+    /// ||W (final_state - aim)||_2 with aim = target_state or reference_final_state: what the NLP
+    /// minimised.
+    pub objective_norm: f64,
     /// The norm of the bounds ("1", "2", "inf", "weighted 2").
     pub bound_norm: String,
     /// final_error in the bound norm.
@@ -108,6 +111,7 @@ pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Sol
         final_error: sol.final_error.clone(),
         final_error_norm: sol.final_error_norm,
         weighted_final_error_norm: sol.weighted_error_norm,
+        objective_norm: sol.objective_norm,
         bound_norm: problem.norm.label(),
         final_error_in_bound_norm: in_norm,
         bound_theorem1: sol.bound_theorem1,
