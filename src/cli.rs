@@ -192,6 +192,18 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
+    // Every output file of the command appears together at the end, or none does.
+    pwc::output::begin_batch();
+    match run_command(cli) {
+        Ok(()) => Ok(pwc::output::commit_batch()?),
+        Err(e) => {
+            pwc::output::abort_batch();
+            Err(e)
+        }
+    }
+}
+
+fn run_command(cli: Cli) -> Result<()> {
     match cli.command {
         Command::Demo { which, sweep, args } => {
             let sweep = sweep
@@ -549,7 +561,9 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             )?;
         }
     }
-    eprint!("{}", pwc::experiments::summary_text(&experiment));
+    if !args.quiet {
+        eprint!("{}", pwc::experiments::summary_text(&experiment));
+    }
     write_report(&value, args.out.as_deref(), args.json.as_deref())?;
     let summary = format!(
         "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",

@@ -338,19 +338,24 @@ pub fn float(
             .collect();
         (r, g)
     };
-    let fewest = [400.0, 200.0, 100.0]
-        .iter()
-        .map(|&d| {
-            (
-                d,
-                sweep_goal
-                    .iter()
-                    .filter(|r: &&SweepRow| r.miss_m.is_some_and(|m| m <= d))
-                    .map(|r| r.switchings)
-                    .min(),
-            )
-        })
-        .collect();
+    // Only known from the goal-aimed sweep.
+    let fewest = if sweep_goal.is_empty() {
+        &[][..]
+    } else {
+        &[400.0, 200.0, 100.0][..]
+    }
+    .iter()
+    .map(|&d| {
+        (
+            d,
+            sweep_goal
+                .iter()
+                .filter(|r: &&SweepRow| r.miss_m.is_some_and(|m| m <= d))
+                .map(|r| r.switchings)
+                .min(),
+        )
+    })
+    .collect();
     let guesses = match guess_sigma {
         Some(gs) => {
             let p = PwcProblem {

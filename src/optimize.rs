@@ -695,6 +695,30 @@ fn nlp<S: System + ?Sized>(
     run_starts(sys, problem, settings, x_ref_t, method, &list, progress)
 }
 
+/// More pieces than integration steps over the horizon cannot be resolved (and the NLP's cost
+/// grows with the cube of sigma): such a count is refused, naming the fix.
+fn check_resolution(problem: &PwcProblem, method: Method) -> Result<()> {
+    let max_sigma = match method {
+        Method::Rk4 { step_s } => ((problem.horizon_s / step_s).floor() as usize)
+            .saturating_sub(1)
+            .min(MAX_SWITCHINGS),
+        Method::Dopri { .. } => MAX_SWITCHINGS,
+    };
+    if problem.sigma > max_sigma {
+        return Err(Error::input(
+            "problem.switchings",
+            format!(
+                "{} switchings are more than this problem resolves (at most {max_sigma}: one per integration step of solver.step_s, and never more than {MAX_SWITCHINGS}): use fewer switchings or a smaller solver.step_s",
+                problem.sigma
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// The largest number of switchings pwc accepts.
+pub const MAX_SWITCHINGS: usize = 1000;
+
 /// Solves the PWC problem: all starts, the best kept, with its bounds.
 pub fn solve<S: System + ?Sized>(
     sys: &S,
@@ -706,6 +730,7 @@ pub fn solve<S: System + ?Sized>(
     problem.validate(sys)?;
     let method = settings.method_for(problem.horizon_s);
     method.check()?;
+    check_resolution(problem, method)?;
     let xr = simulate(
         sys,
         &problem.x0,
@@ -773,6 +798,7 @@ pub fn evaluate<S: System + ?Sized>(
     }
     let method = settings.method_for(problem.horizon_s);
     method.check()?;
+    check_resolution(problem, method)?;
     let xr = simulate(
         sys,
         &problem.x0,

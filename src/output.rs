@@ -38,6 +38,16 @@ pub fn tmp_path(path: &Path) -> PathBuf {
 
 /// Flushes `tmp` to disk and renames it over `path` (removing `tmp` if that fails).
 pub fn commit_tmp(tmp: &Path, path: &Path) -> Result<()> {
+    if let Some(batch) = BATCH.lock().unwrap_or_else(|e| e.into_inner()).as_mut() {
+        // Inside a batch the rename waits for commit_batch (all files appear together).
+        if let Err(e) = File::open(tmp).and_then(|f| f.sync_all()) {
+            let _ = std::fs::remove_file(tmp);
+            return Err(io_err(path, e));
+        }
+        batch.retain(|(_, p)| p != path);
+        batch.push((tmp.to_path_buf(), path.to_path_buf()));
+        return Ok(());
+    }
     let r = (|| -> std::io::Result<()> {
         File::open(tmp)?.sync_all()?;
         std::fs::rename(tmp, path)
@@ -60,6 +70,53 @@ pub fn commit_tmp(tmp: &Path, path: &Path) -> Result<()> {
 }
 
 /// Writes `bytes` to `path` atomically (tmp file in the same folder, fsync, rename).
+/// Files written (as temporaries) while a batch is open, renamed into place by
+/// [`commit_batch`]: a command's outputs appear together or not at all (a run that fails after
+/// writing some plots leaves neither them nor a report next to an older run's files).
+static BATCH: std::sync::Mutex<Option<Vec<(PathBuf, PathBuf)>>> = std::sync::Mutex::new(None);
+
+/// Opens a batch (see [`BATCH`]); files written from now on wait for [`commit_batch`].
+pub fn begin_batch() {
+    *BATCH.lock().unwrap_or_else(|e| e.into_inner()) = Some(vec![]);
+}
+
+/// Renames every file of the batch into place, any `report.json` last, and closes the batch.
+pub fn commit_batch() -> Result<()> {
+    let mut files = BATCH
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .take()
+        .unwrap_or_default();
+    let is_report = |p: &Path| p.file_name().is_some_and(|n| n == "report.json");
+    files.sort_by_key(|(_, p)| is_report(p));
+    // An older report goes first, so a commit that fails half-way leaves no report beside files
+    // of another run.
+    for (_, p) in files.iter().filter(|(_, p)| is_report(p)) {
+        let _ = std::fs::remove_file(p);
+    }
+    for (i, (tmp, path)) in files.iter().enumerate() {
+        if let Err(e) = std::fs::rename(tmp, path) {
+            for (t, _) in &files[i..] {
+                let _ = std::fs::remove_file(t);
+            }
+            return Err(io_err(path, e));
+        }
+    }
+    Ok(())
+}
+
+/// Deletes the batch's temporaries (nothing appears) and closes it.
+pub fn abort_batch() {
+    for (tmp, _) in BATCH
+        .lock()
+        .unwrap_or_else(|e| e.into_inner())
+        .take()
+        .unwrap_or_default()
+    {
+        let _ = std::fs::remove_file(tmp);
+    }
+}
+
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     let tmp = tmp_path(path);
     let r = (|| -> std::io::Result<()> {

@@ -934,6 +934,22 @@ impl Problem {
                 ),
             ));
         }
+        // With several controls the columns must carry the model's names in its order (a
+        // thruster column in the wrong place would silently drive the wrong thruster); a single
+        // column cannot be misplaced and may have any name.
+        if let Some(j) = (0..names.len()).find(|&j| names.len() > 1 && s.names[j] != names[j]) {
+            return Err(Error::input(
+                field,
+                format!(
+                    "{}: column {} is '{}', the model's control there is '{}': use the header t,{}",
+                    path.display(),
+                    j + 2,
+                    s.names[j],
+                    names[j],
+                    names.join(",")
+                ),
+            ));
+        }
         s.names = names;
         s.check_covers(self.horizon_s, field)?;
         let s = if s.end() > self.horizon_s {

@@ -104,7 +104,7 @@ impl Signal {
 
     /// Error unless the signal covers [0, horizon].
     pub fn check_covers(&self, horizon: f64, what: &str) -> Result<()> {
-        if self.start() > 0.0 {
+        if self.start() != 0.0 {
             return Err(Error::input(
                 what,
                 format!("starts at t = {} s, it must start at t = 0", self.start()),
