@@ -361,6 +361,15 @@ pub fn plan<C: CurrentField>(
 ) -> Result<FloatReference> {
     sc.check()?;
     let cur = &float.currents;
+    // The start and the goal must be in the ocean data (not on land, not outside the grid).
+    for (field, p) in [("problem.start", start), ("problem.goal", goal)] {
+        cur.deepest_valid_depth(p).map_err(|e| {
+            Error::input(
+                field,
+                format!("{e}: choose a position at sea inside the current file"),
+            )
+        })?;
+    }
     let depths = candidate_depths(
         &cur.depth_levels(),
         float.depth_min_m.max(sc.depth_min_m),

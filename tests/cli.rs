@@ -735,3 +735,53 @@ fn demo_float_runs_on_embedded_defaults() {
     assert!(r["miss_m"].as_f64().is_some());
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+/// Review findings: each must stay fixed.
+#[test]
+fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
+    let d = scratch("review");
+    // More switchings than integration steps: refused at once (it used to allocate or hang).
+    let o = run(&[
+        "solve",
+        examples().join("double_integrator.toml").to_str().unwrap(),
+        "--switchings",
+        "4294967296",
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("problem.switchings"), "{}", stderr(&o));
+    // A float starting on land.
+    let text = std::fs::read_to_string(examples().join("float.toml"))
+        .unwrap()
+        .replace("start = [10.637, 68.746]", "start = [18.0, 69.0]");
+    std::fs::write(d.join("land.toml"), text).unwrap();
+    let o = run(&["solve", d.join("land.toml").to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("problem.start") && stderr(&o).contains("land"),
+        "{}",
+        stderr(&o)
+    );
+    // Two controls with their columns swapped in the reference CSV.
+    std::fs::write(d.join("ref.csv"), "t,u2,u1\n0,1,0\n1,-1,0\n2,-1,0\n").unwrap();
+    std::fs::write(
+        d.join("two.toml"),
+        "[model]\nkind = \"linear\"\na = [[0.0, 1.0], [0.0, 0.0]]\nb = [[1.0, 0.0], [0.0, 1.0]]\n[problem]\nx0 = [0.0, 0.0]\nhorizon = 2.0\nswitchings = 1\n[reference]\ncsv = \"ref.csv\"\n",
+    )
+    .unwrap();
+    let o = run(&[
+        "solve",
+        d.join("two.toml").to_str().unwrap(),
+        "--out",
+        d.join("out").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("column 2 is 'u2'") && stderr(&o).contains("t,u1,u2"),
+        "{}",
+        stderr(&o)
+    );
+    assert!(!d.join("out").exists(), "no output folder for bad input");
+    std::fs::remove_dir_all(&d).unwrap();
+}

@@ -315,6 +315,23 @@ pub fn time_optimal<S: System>(
     settings: &TimeOptimalSettings,
     progress: &dyn Fn(&str),
 ) -> Result<TimeOptimal> {
+    // A diverging trajectory while searching for T* means the target asks for more than the
+    // model can do (speeds where the fixed-step integration blows up): say which input.
+    time_optimal_inner(sys, x0, target, settings, progress).map_err(|e| match e {
+        Error::NonFinite { .. } => Error::Solve(format!(
+            "reference.target: the search for the minimum time diverged ({e}); the target is probably out of reach: bring it closer or use more intervals (finer steps)"
+        )),
+        e => e,
+    })
+}
+
+fn time_optimal_inner<S: System>(
+    sys: &S,
+    x0: &[f64],
+    target: &[f64],
+    settings: &TimeOptimalSettings,
+    progress: &dyn Fn(&str),
+) -> Result<TimeOptimal> {
     let start = Instant::now();
     let n = sys.n_states();
     let m = sys.n_controls();
