@@ -588,7 +588,13 @@ impl OceanModel {
 
     /// The shipped MET Norway Arctic-20km currents, 1-5 February 2016 (embedded in the library).
     pub fn arctic20() -> Result<Self> {
-        Self::from_bytes(ARCTIC20_BYTES, ARCTIC20_NAME, &VariableNames::default())
+        Self::arctic20_named(&VariableNames::default())
+    }
+
+    /// The shipped file with explicit variable names (a problem file's `model.u`, ... without
+    /// `model.currents`).
+    pub fn arctic20_named(names: &VariableNames) -> Result<Self> {
+        Self::from_bytes(ARCTIC20_BYTES, ARCTIC20_NAME, names)
     }
 
     /// Grid x axis: metres (projected) or degrees longitude, increasing.
@@ -1099,6 +1105,32 @@ fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Ocean
         &["v", "vo", "water_v", "V"],
         "y/northward",
     )?;
+    // A velocity must be in m/s (CF: "m s-1"); a variable in other units (temperature, cm/s)
+    // would give plausible-looking but wrong drift.
+    for (key, var) in [("u", u), ("v", v)] {
+        if let Some(units) = attr_str(var, "units") {
+            let k = units.trim().to_ascii_lowercase().replace(['.', '*'], " ");
+            if !matches!(
+                k.as_str(),
+                "m/s"
+                    | "m s-1"
+                    | "m s^-1"
+                    | "meter second-1"
+                    | "meters/second"
+                    | "meter/second"
+                    | "metre/second"
+                    | "metres/second"
+                    | "m/sec"
+                    | "meters per second"
+                    | "m s**-1"
+            ) {
+                return Err(Error::input(
+                    format!("model.{key}"),
+                    format!("variable '{}' of {label} has units '{units}', not m/s: name the velocity variable (in m/s) with model.{key}", var.name),
+                ));
+            }
+        }
+    }
     if u.dimensions.len() != 4 {
         return Err(Error::input(
             "model.u",

@@ -532,7 +532,7 @@ pub fn build_model(
                 .try_into()
                 .map_err(typed)?;
             let currents = match &raw.currents {
-                None => crate::ocean::OceanModel::arctic20()?,
+                None => crate::ocean::OceanModel::arctic20_named(&raw.names)?,
                 Some(c) => {
                     let path = Path::new(c);
                     let path = if path.is_absolute() {

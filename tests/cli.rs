@@ -762,6 +762,18 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
         "{}",
         stderr(&o)
     );
+    // A current variable that is not a velocity (the shipped file's temperature, in Celsius).
+    let text = std::fs::read_to_string(examples().join("float.toml"))
+        .unwrap()
+        .replace("kind = \"float\"", "kind = \"float\"\nu = \"temperature\"");
+    std::fs::write(d.join("temp.toml"), text).unwrap();
+    let o = run(&["solve", d.join("temp.toml").to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("model.u") && stderr(&o).contains("not m/s"),
+        "{}",
+        stderr(&o)
+    );
     // Two controls with their columns swapped in the reference CSV.
     std::fs::write(d.join("ref.csv"), "t,u2,u1\n0,1,0\n1,-1,0\n2,-1,0\n").unwrap();
     std::fs::write(
