@@ -495,19 +495,8 @@ pub fn starts<S: System + ?Sized>(
     }
     if let Some(w) = &settings.warm_start {
         if w.sigma() == s && (w.horizon - t).abs() <= 1e-9 * t {
-            // Used as it is, so it must fit: ordered inside (0, T), pieces >= min_dwell, in the box.
-            let k = w.knots();
-            let fits = Pwc::new(w.switching_times.clone(), w.values.clone(), w.horizon)
-                .and_then(|p| p.check_in_box(lo, hi))
-                .and_then(
-                    |_| match (0..w.values.len()).find(|&i| k[i + 1] - k[i] < d) {
-                        Some(i) => Err(Error::input(
-                            format!("warm start: piece {i}"),
-                            format!("is shorter than control.min_dwell = {d} s"),
-                        )),
-                        None => Ok(()),
-                    },
-                );
+            // Used as it is, so it must fit the problem.
+            let fits = check_fits(problem, w);
             out.push(("warm-start".into(), fits.map(|_| w.clone())));
         }
     }
@@ -719,51 +708,10 @@ fn check_resolution(problem: &PwcProblem, method: Method) -> Result<()> {
 /// The largest number of switchings pwc accepts.
 pub const MAX_SWITCHINGS: usize = 1000;
 
-/// Solves the PWC problem: all starts, the best kept, with its bounds.
-pub fn solve<S: System + ?Sized>(
-    sys: &S,
-    problem: &PwcProblem,
-    settings: &SolveSettings,
-    progress: &(dyn Fn(Progress) + Sync),
-) -> Result<Solution> {
-    let clock = Instant::now();
-    problem.validate(sys)?;
-    let method = settings.method_for(problem.horizon_s);
-    method.check()?;
-    check_resolution(problem, method)?;
-    let xr = simulate(
-        sys,
-        &problem.x0,
-        &problem.reference,
-        problem.horizon_s,
-        method,
-    )?;
-    let x_aim = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
-    let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
-    let (outcomes, best) = nlp(sys, problem, settings, &xr, &x_aim, method, progress)?;
-    phases.push(("nlp".into(), clock.elapsed().as_secs_f64() - phases[0].1));
-    let (pwc, label, iterations) = (
-        outcomes[best].pwc.clone().unwrap(),
-        outcomes[best].label.clone(),
-        outcomes[best].iterations,
-    );
-    finish(
-        sys, problem, settings, method, xr, pwc, outcomes, label, iterations, clock, phases,
-    )
-}
-
-/// The trajectories, errors and bounds of a given PWC control (no optimisation): what
-/// `pwc simulate` reports. The control must fit the problem: sigma switchings inside (0, T),
+/// Error unless `pwc` fits the problem as it is: its horizon, ordered times inside (0, T),
 /// pieces of at least min_dwell, values in the box.
-pub fn evaluate<S: System + ?Sized>(
-    sys: &S,
-    problem: &PwcProblem,
-    pwc: &Pwc,
-    settings: &SolveSettings,
-) -> Result<Solution> {
-    let clock = Instant::now();
-    problem.validate(sys)?;
-    let pwc = Pwc::new(pwc.switching_times.clone(), pwc.values.clone(), pwc.horizon)?;
+fn check_fits(problem: &PwcProblem, pwc: &Pwc) -> Result<()> {
+    let pwc = &Pwc::new(pwc.switching_times.clone(), pwc.values.clone(), pwc.horizon)?;
     if (pwc.horizon - problem.horizon_s).abs() > 1e-9 * problem.horizon_s {
         return Err(Error::input(
             "control",
@@ -796,6 +744,16 @@ pub fn evaluate<S: System + ?Sized>(
             ),
         ));
     }
+    Ok(())
+}
+
+/// Checks the problem and the settings, and integrates the reference: what every solve needs.
+fn prepare<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+) -> Result<(Method, Trajectory)> {
+    problem.validate(sys)?;
     let method = settings.method_for(problem.horizon_s);
     method.check()?;
     check_resolution(problem, method)?;
@@ -806,6 +764,45 @@ pub fn evaluate<S: System + ?Sized>(
         problem.horizon_s,
         method,
     )?;
+    Ok((method, xr))
+}
+
+/// Solves the PWC problem: all starts, the best kept, with its bounds.
+pub fn solve<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Solution> {
+    let clock = Instant::now();
+    let (method, xr) = prepare(sys, problem, settings)?;
+    let x_aim = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
+    let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
+    let (outcomes, best) = nlp(sys, problem, settings, &xr, &x_aim, method, progress)?;
+    phases.push(("nlp".into(), clock.elapsed().as_secs_f64() - phases[0].1));
+    let (pwc, label, iterations) = (
+        outcomes[best].pwc.clone().unwrap(),
+        outcomes[best].label.clone(),
+        outcomes[best].iterations,
+    );
+    finish(
+        sys, problem, settings, method, xr, pwc, outcomes, label, iterations, clock, phases,
+    )
+}
+
+/// The trajectories, errors and bounds of a given PWC control (no optimisation): what
+/// `pwc simulate` reports. The control must fit the problem: sigma switchings inside (0, T),
+/// pieces of at least min_dwell, values in the box.
+pub fn evaluate<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    pwc: &Pwc,
+    settings: &SolveSettings,
+) -> Result<Solution> {
+    let clock = Instant::now();
+    let (method, xr) = prepare(sys, problem, settings)?;
+    check_fits(problem, pwc)?;
+    let pwc = pwc.clone();
     let phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
     finish(
         sys,
