@@ -310,13 +310,18 @@ pub fn float(
     ));
     let x0 = float.state_of_lonlat(scenario.start_lonlat)?;
     let goal = float.state_of_lonlat(scenario.goal_lonlat)?;
-    let problem = PwcProblem::new(
-        &float,
-        x0,
-        scenario.horizon_s,
-        reference.depths.clone(),
-        sigma,
-    );
+    // A float needs time to change depth: each depth is held for at least the planner's
+    // decision interval (1 h), so no schedule has pieces of seconds.
+    let problem = PwcProblem {
+        min_dwell_s: scenario.decision_interval_s,
+        ..PwcProblem::new(
+            &float,
+            x0,
+            scenario.horizon_s,
+            reference.depths.clone(),
+            sigma,
+        )
+    };
     let solution = solve(&float, &problem, settings, progress)?;
     let mut report = build_report(&float, &problem, &solution);
     report.extra = float_extras(&float, &scenario, &reference, &solution)?;
