@@ -576,12 +576,13 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
     );
     let names: Vec<String> = report.control_names.clone();
-    let details = if args.out.is_some() || args.json.is_some() {
-        String::new()
-    } else {
-        solution_text(&names, &sol)
-    };
-    finish(args.quiet, args.json.as_deref(), &details, &summary);
+    finish(
+        args.quiet,
+        args.out.as_deref(),
+        args.json.as_deref(),
+        &solution_text(&names, &sol),
+        &summary,
+    );
     Ok(())
 }
 
@@ -695,14 +696,16 @@ fn to_stdout(json: Option<&Path>) -> bool {
 
 /// Prints the human-readable block (stdout) and the one-line summary (last line; on stderr if
 /// stdout carries JSON).
-fn finish(quiet: bool, json: Option<&Path>, details: &str, summary: &str) {
+/// Ends a command on the terminal: the `details` (the full result as text) only when the
+/// result goes to no file, then the one-line summary (on stderr when stdout carries JSON).
+fn finish(quiet: bool, out: Option<&Path>, json: Option<&Path>, details: &str, summary: &str) {
     if quiet {
         return;
     }
     if to_stdout(json) {
         eprintln!("{summary}");
     } else {
-        if !details.is_empty() {
+        if !details.is_empty() && out.is_none() && json.is_none() {
             println!("{details}");
         }
         println!("{summary}");
@@ -848,12 +851,9 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     );
     finish(
         args.quiet,
+        args.out.as_deref(),
         args.json.as_deref(),
-        if args.out.is_some() || args.json.is_some() {
-            ""
-        } else {
-            &details
-        },
+        &details,
         &summary,
     );
     Ok(())
@@ -1036,16 +1036,7 @@ fn run_reference(
         switchings.len(),
         fmt_vec(xr.final_state())
     );
-    finish(
-        quiet,
-        json_out,
-        if out.is_some() || json_out.is_some() {
-            ""
-        } else {
-            &details
-        },
-        &summary,
-    );
+    finish(quiet, out, json_out, &details, &summary);
     Ok(())
 }
 
@@ -1121,16 +1112,7 @@ fn run_simulate(
             write_report(&v, out, json_out)?;
             let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
             let details = solution_text(&p.control_names(), &sol);
-            finish(
-                quiet,
-                json_out,
-                if out.is_some() || json_out.is_some() {
-                    ""
-                } else {
-                    &details
-                },
-                &summary,
-            );
+            finish(quiet, out, json_out, &details, &summary);
             return Ok(());
         }
     };
@@ -1149,7 +1131,7 @@ fn run_simulate(
         pwc.sigma(),
         fmt_vec(xp.final_state())
     );
-    finish(quiet, json_out, "", &summary);
+    finish(quiet, out, json_out, "", &summary);
     Ok(())
 }
 
@@ -1278,7 +1260,7 @@ fn run_sweep(
     if !quiet && !to_stdout(json_out) {
         print!("{table}");
     }
-    finish(quiet, json_out, "", &summary);
+    finish(quiet, out, json_out, "", &summary);
     if let Some((s, e)) = failed.into_iter().next() {
         return Err(
             anyhow::Error::new(e).context(format!("sweep: the solve with {s} switchings failed"))
