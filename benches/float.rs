@@ -2,7 +2,8 @@
 //! reference planner on the default scenario.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use pwc::ocean::{OceanModel, VariableNames, ARCTIC20_BYTES};
+use pwc::assets::ARCTIC20_BYTES;
+use pwc::ocean::{OceanModel, VariableNames};
 use pwc::planner::{build, FloatScenario};
 use std::hint::black_box;
 
@@ -27,7 +28,7 @@ fn read_file(c: &mut Criterion) {
 }
 
 fn planner(c: &mut Criterion) {
-    let ocean = OceanModel::arctic20().unwrap();
+    let ocean = pwc::assets::arctic20().unwrap();
     let sc = FloatScenario::default();
     let mut g = c.benchmark_group("float");
     g.sample_size(10);

@@ -5,10 +5,11 @@
 //! float one solve < 2 s, sweep < 20 s.
 
 use criterion::{criterion_group, criterion_main, Criterion};
+use pwc::assets::build_default;
 use pwc::experiments::odin_settings;
 use pwc::models::odin::Odin;
 use pwc::optimize::{solve, sweep, PwcProblem, SolveSettings};
-use pwc::planner::{build_default, FloatScenario};
+use pwc::planner::FloatScenario;
 use pwc::reference::odin_paper_reference;
 
 fn bench_solve(c: &mut Criterion) {

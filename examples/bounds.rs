@@ -4,12 +4,13 @@
 //!
 //!     cargo run --release --example bounds [odin|float]
 
+use pwc::assets::build_default;
 use pwc::bound::{bounds, eq16, theorem1, ScalingSettings};
 use pwc::integrate::simulate;
 use pwc::lognorm::Norm;
 use pwc::models::odin::Odin;
 use pwc::optimize::{solve, PwcProblem, SolveSettings};
-use pwc::planner::{build_default, FloatScenario};
+use pwc::planner::FloatScenario;
 use pwc::reference::odin_paper_reference;
 use pwc::signal::{Pwc, Signal};
 use pwc::system::System;

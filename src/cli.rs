@@ -24,7 +24,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use pwc::error::Error;
 use pwc::integrate::{simulate as integrate, Method, Trajectory};
 use pwc::lognorm::Norm;
-use pwc::models::any::AnyModel;
+use pwc::models::AnyModel;
 use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
 use pwc::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
 use pwc::plot;
@@ -505,7 +505,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             let sigma = args.switchings.unwrap_or(8);
             let e = pwc::experiments::float(
                 pwc::planner::FloatScenario::default(),
-                pwc::ocean::OceanModel::arctic20()?,
+                pwc::assets::arctic20()?,
                 sigma,
                 sweep_sigmas,
                 Some(10),

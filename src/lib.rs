@@ -1,43 +1,29 @@
-//! # pwc: piecewise-constant controls with few switchings
+//! # pwc: the application crate
 //!
-//! Given a control system x' = F(x, u, t), a reference control u* that no actuator can follow and
-//! a number of switchings sigma, pwc computes a piecewise-constant control with sigma switchings
-//! whose final state is as close as possible to the reference's, with the error bounds of
-//! Theorem 1 (eq. 3) and eq. (16) of "Reducing Actuator Switchings for Motion Control of
-//! Autonomous Underwater Vehicles".
+//! Problem files (TOML), the JSON report, atomic output files, plots, the paper's demos and the
+//! embedded data, over the two libraries [`pwc_core`] (the method) and [`pwc_ocean`] (currents,
+//! the float, its planner). The `pwc` binary's command line lives in `src/cli.rs`.
 //!
-//! Modules follow the paper:
-//! - [`system`]: control systems x' = F(x, u, t), eq. (1), with exact dual-number Jacobians;
-//! - [`signal`]: the reference u* and the PWC control u~ (zero-order-hold signals, CSV/JSON);
-//! - [`integrate`]: trajectories and exact final-state sensitivities;
-//! - [`lognorm`]: logarithmic norms, eq. (2);
-//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16);
-//! - [`guess`]: the initial guess, eq. (19), and switching-time placements;
-//! - [`optimize`]: the NLP over switching times and values (multi-start), sweeps over sigma;
-//!   [`lsq`] and [`qp`] are its solvers;
-//! - [`report`]: the JSON report of `specs/interface.md`;
-//! - [`models`]: the built-in systems, ODIN (Section IV.A) and the float (Section IV.B);
-//! - [`ocean`]: ocean-model currents from CF NetCDF (eqs. 21-22), [`planner`]: the float's
-//!   reference planner (the paper's ref. [22]).
+//! The libraries' modules are re-exported here under their old names, so `pwc::optimize`,
+//! `pwc::ocean` (= `pwc_ocean::currents`) and `pwc::models::float` keep working.
+//!
+//! ```
+//! // The embedded Arctic-20km currents open without any file.
+//! let ocean = pwc::assets::arctic20().unwrap();
+//! assert_eq!(ocean.times().len(), 5);
+//! ```
 
-pub mod bound;
-pub mod error;
+pub mod assets;
 pub mod experiments;
-pub mod guess;
-pub mod integrate;
-pub mod lognorm;
-pub mod lsq;
 pub mod models;
-pub mod ocean;
-pub mod optimize;
 pub mod output;
-pub mod planner;
 pub mod plot;
 pub mod problem;
-pub mod qp;
-pub mod reference;
 pub mod report;
-pub mod signal;
-pub mod system;
 
-pub use error::{Error, Result};
+pub use pwc_core::{
+    bound, error, guess, integrate, lognorm, lsq, optimize, qp, reference, signal, system,
+};
+pub use pwc_core::{Error, Result};
+pub use pwc_ocean::currents as ocean;
+pub use pwc_ocean::planner;

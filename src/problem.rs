@@ -35,8 +35,8 @@
 //! ([`Problem::model_table`]) and are built by [`build_model`], the hook their owners complete.
 
 use crate::error::{Error, Result};
-use crate::models::any::AnyModel;
 use crate::models::expr::ExprModel;
+use crate::models::AnyModel;
 use crate::models::{Linear, Pendulum};
 use crate::signal::Signal;
 use crate::system::System;
@@ -532,7 +532,7 @@ pub fn build_model(
                 .try_into()
                 .map_err(typed)?;
             let currents = match &raw.currents {
-                None => crate::ocean::OceanModel::arctic20_named(&raw.names)?,
+                None => crate::assets::arctic20_named(&raw.names)?,
                 Some(c) => {
                     let path = Path::new(c);
                     let path = if path.is_absolute() {

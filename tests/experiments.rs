@@ -1,14 +1,13 @@
 //! The paper's applications end to end (Section IV): what `pwc demo` reports must hold.
 use pwc::experiments;
 use pwc::models::odin::Odin;
-use pwc::ocean::OceanModel;
 use pwc::optimize::SolveSettings;
 
 #[test]
 fn float_pwc_schedule_reaches_the_goal_with_few_switchings() {
     let e = experiments::float(
         Default::default(),
-        OceanModel::arctic20().unwrap(),
+        pwc::assets::arctic20().unwrap(),
         8,
         &[1, 2, 3],
         Some(10),

@@ -2,6 +2,7 @@
 //! and the reference planner (src/planner.rs), on the shipped MET Norway file and on small
 //! NetCDF-3 files written here.
 
+use pwc::assets::{build_default, ARCTIC20_BYTES};
 use pwc::error::Error;
 use pwc::integrate::{simulate, Method};
 use pwc::models::float::Float;
@@ -249,7 +250,7 @@ fn linear_file_named(fill: bool, with_u: bool, cf: bool) -> Vec<u8> {
 }
 
 fn arctic() -> OceanModel {
-    OceanModel::arctic20().expect("the shipped file reads")
+    pwc::assets::arctic20().expect("the shipped file reads")
 }
 
 // ---------------------------------------------------------------------------------------------

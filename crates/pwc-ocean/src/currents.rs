@@ -31,18 +31,13 @@
 //! real part, the weights from the dual values, so the Jacobians of the float's rhs are exact
 //! (piecewise-linear field: exact inside a cell).
 
-use crate::error::{Error, Result};
-use crate::system::Scalar;
+use pwc_core::error::{Error, Result};
+use pwc_core::system::Scalar;
 use serde::Deserialize;
 use std::path::Path;
 
 /// Earth radius (m) for haversine distances and m/s to deg/s conversion (spec `float.md`).
 pub const EARTH_RADIUS_M: f64 = 6_371_000.0;
-
-/// The shipped MET Norway Arctic-20km file (credit: Norwegian Meteorological Institute, CC BY 4.0 / NLOD).
-pub static ARCTIC20_BYTES: &[u8] = include_bytes!("../assets/ocean/Arctic20_1to5Feb_2016.nc");
-/// Name of the shipped file, as error messages show it.
-pub const ARCTIC20_NAME: &str = "assets/ocean/Arctic20_1to5Feb_2016.nc";
 
 /// Explicit variable names in a currents file (problem-file keys `model.u`, `model.v`, ...); a
 /// `None` is found from CF `standard_name` / `axis` attributes.
@@ -584,17 +579,6 @@ impl OceanModel {
                 message: "malformed NetCDF file (the reader failed on it)".into(),
             }),
         }
-    }
-
-    /// The shipped MET Norway Arctic-20km currents, 1-5 February 2016 (embedded in the library).
-    pub fn arctic20() -> Result<Self> {
-        Self::arctic20_named(&VariableNames::default())
-    }
-
-    /// The shipped file with explicit variable names (a problem file's `model.u`, ... without
-    /// `model.currents`).
-    pub fn arctic20_named(names: &VariableNames) -> Result<Self> {
-        Self::from_bytes(ARCTIC20_BYTES, ARCTIC20_NAME, names)
     }
 
     /// Grid x axis: metres (projected) or degrees longitude, increasing.
@@ -1487,7 +1471,11 @@ mod tests {
 
     #[test]
     fn ocean_arctic20_reads() {
-        let m = OceanModel::arctic20().unwrap();
+        let bytes = include_bytes!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../assets/ocean/Arctic20_1to5Feb_2016.nc"
+        ));
+        let m = OceanModel::from_bytes(bytes, "Arctic20", &VariableNames::default()).unwrap();
         assert_eq!(m.grid_kind(), GridKind::Projected);
         assert_eq!(m.depth_levels().len(), 17);
         assert_eq!(m.time_span().0, 1_454_328_000.0);

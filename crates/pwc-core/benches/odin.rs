@@ -6,6 +6,7 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use pwc::models::odin::Odin;
 use pwc::reference::odin_paper_reference;
 use pwc::system::jacobians;
+use pwc_core as pwc;
 use std::hint::black_box;
 
 fn bench_odin(c: &mut Criterion) {

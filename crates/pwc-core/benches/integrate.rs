@@ -3,6 +3,7 @@ use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use pwc::integrate::{final_sensitivities, simulate, Method};
 use pwc::models::Pendulum;
 use pwc::signal::Pwc;
+use pwc_core as pwc;
 
 fn bench(c: &mut Criterion) {
     let sys = Pendulum::default();

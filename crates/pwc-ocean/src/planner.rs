@@ -30,11 +30,11 @@
 //! metres on projected grids). Like the paper's reference (45 switchings in 62 h) it switches
 //! often: on the default scenario 47 switchings in 72 h, 174 m from the goal.
 
-use crate::error::{Error, Result};
-use crate::integrate::{simulate, Method};
-use crate::models::float::Float;
-use crate::ocean::{format_utc, parse_utc, CurrentField, GridKind, OceanModel, EARTH_RADIUS_M};
-use crate::signal::Signal;
+use crate::currents::{format_utc, parse_utc, CurrentField, GridKind, EARTH_RADIUS_M};
+use crate::float::Float;
+use pwc_core::error::{Error, Result};
+use pwc_core::integrate::{simulate, Method};
+use pwc_core::signal::Signal;
 
 /// A float scenario: where and when it starts, where it must be at the horizon.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -515,9 +515,4 @@ pub fn build<C: CurrentField>(
         .map_err(|e| Error::input("problem.goal", e.to_string()))?;
     let reference = plan(&float, start, goal, sc, progress)?;
     Ok((float, reference))
-}
-
-/// The default scenario on the shipped MET Norway currents (see [`FloatScenario::default`]).
-pub fn build_default(progress: &dyn Fn(&str)) -> Result<(Float<OceanModel>, FloatReference)> {
-    build(&FloatScenario::default(), OceanModel::arctic20()?, progress)
 }

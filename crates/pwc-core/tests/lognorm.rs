@@ -1,6 +1,7 @@
 //! Logarithmic norms (eq. 2): closed forms against hand-computed values and the limit definition.
 use nalgebra::DMatrix;
 use pwc::lognorm::{log_norm_quotient, Norm};
+use pwc_core as pwc;
 
 fn a() -> DMatrix<f64> {
     DMatrix::from_row_slice(3, 3, &[-2.0, 1.0, 0.5, -3.0, -1.0, 2.0, 0.0, 4.0, -5.0])

@@ -1,6 +1,7 @@
 //! The dense active-set box QP against the interior-point QP on random problems.
 use nalgebra::{DMatrix, DVector};
 use pwc::qp::{box_qp, solve_qp, Qp};
+use pwc_core as pwc;
 
 #[test]
 fn box_qp_matches_clarabel_on_random_problems() {

@@ -3,6 +3,7 @@ use nalgebra::{DMatrix, DVector};
 use pwc::lsq::{
     box_step, box_step_by, box_step_qp, solve_lsq, Bounds, BoxMethod, LinearConstraint, LsqSettings,
 };
+use pwc_core as pwc;
 
 fn rosenbrock(p: &[f64]) -> pwc::Result<(DVector<f64>, DMatrix<f64>)> {
     let r = DVector::from_vec(vec![10.0 * (p[1] - p[0] * p[0]), 1.0 - p[0]]);

@@ -4,11 +4,11 @@
 //!   exponentials), and [`Linear::double_integrator`].
 //! - [`Pendulum`]: a damped, torque-driven pendulum, a small nonlinear control-affine system.
 //! - [`odin`]: the ODIN 6-DOF AUV of the paper's Section IV.A.
-//! - [`float`]: the profiling float of Section IV.B (not control-affine).
+//! - [`expr`]: user models written as expressions (problem-file kind = "expr").
+//!
+//! The profiling float of Section IV.B needs ocean data and lives in `pwc-ocean`.
 
-pub mod any; // AnyModel: every model a problem file can name (cli branch)
-pub mod expr; // kind = "expr": user models from expressions (cli branch)
-pub mod float;
+pub mod expr;
 pub mod odin;
 
 use crate::error::{Error, Result};

@@ -12,6 +12,7 @@ use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use pwc::models::expr::ExprModel;
 use pwc::models::{Linear, Pendulum};
 use pwc::system::{jacobians, System};
+use pwc_core as pwc;
 use std::collections::BTreeMap;
 
 fn expr(states: &[&str], rhs: &[&str], params: &[(&str, f64)]) -> ExprModel {

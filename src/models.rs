@@ -1,3 +1,5 @@
+//! The models a problem file can name: the core's built-ins (re-exported: [`Linear`],
+//! [`Pendulum`], [`odin`], [`expr`]), the float of `pwc-ocean` ([`float`]), and
 //! [`AnyModel`]: every model a problem file can name, behind one type that implements
 //! [`System`] by delegation (static dispatch through a `match`, so `rhs` stays generic over the
 //! scalar and dual-number Jacobians work unchanged).
@@ -5,10 +7,12 @@
 //! Adding a variant is a three-line change: one line in the `any_model!` list below, one `use`,
 //! and one arm in `crate::problem::build_model`.
 
+pub use pwc_core::models::*;
+pub use pwc_ocean::float;
+
 use crate::error::Result;
-use crate::models::expr::ExprModel;
-use crate::models::{Linear, Pendulum};
 use crate::system::{Quantity, Scalar, System};
+use expr::ExprModel;
 
 macro_rules! any_model {
     ($($variant:ident($ty:ty)),* $(,)?) => {
@@ -59,6 +63,6 @@ any_model!(
     Linear(Linear),
     Pendulum(Pendulum),
     Expr(ExprModel),
-    Odin(crate::models::odin::Odin),
-    Float(crate::models::float::Float),
+    Odin(odin::Odin),
+    Float(float::Float),
 );

@@ -15,9 +15,9 @@
 //! Time t (s) counts from the problem's start time, `epoch_unix_s` (UTC s since 1970).
 //! The system is not control-affine (the current is piecewise linear in depth).
 
-use crate::error::{Error, Result};
-use crate::ocean::{CurrentField, GridKind, OceanModel, EARTH_RADIUS_M};
-use crate::system::{Quantity, Scalar, System};
+use crate::currents::{CurrentField, GridKind, OceanModel, EARTH_RADIUS_M};
+use pwc_core::error::{Error, Result};
+use pwc_core::system::{Quantity, Scalar, System};
 
 /// The float model x' = F(x, u, t) of eq. (22) over a current field `C`.
 #[derive(Debug, Clone)]
@@ -73,9 +73,9 @@ impl<C: CurrentField> Float<C> {
                 "problem.start_time",
                 format!(
                     "{} is outside the currents' time span {} .. {}",
-                    crate::ocean::format_utc(epoch_unix_s),
-                    crate::ocean::format_utc(t0),
-                    crate::ocean::format_utc(t1)
+                    crate::currents::format_utc(epoch_unix_s),
+                    crate::currents::format_utc(t0),
+                    crate::currents::format_utc(t1)
                 ),
             ));
         }

@@ -6,6 +6,7 @@ use pwc::models::{Linear, Pendulum};
 use pwc::signal::{Pwc, Signal};
 use pwc::system::{jacobians, Quantity, Scalar, System};
 use pwc::Error;
+use pwc_core as pwc;
 
 /// x' = u - x^2 (scalar Riccati): for constant u = c^2 > 0, x(t) = c tanh(c t + atanh(x0 / c)).
 struct Riccati;

@@ -8,6 +8,7 @@ use pwc::reference::{
 };
 use pwc::system::{eval, System};
 use pwc::Error;
+use pwc_core as pwc;
 
 fn norm_diff(a: &[f64], b: &[f64]) -> f64 {
     a.iter()

@@ -8,6 +8,7 @@ use pwc::models::{Linear, Pendulum};
 use pwc::optimize::{solve, sweep, PwcProblem, SolveSettings};
 use pwc::qp::{solve_qp, Qp};
 use pwc::signal::{Pwc, Signal};
+use pwc_core as pwc;
 
 fn quiet(_: pwc::optimize::Progress) {}
 

@@ -1,0 +1,24 @@
+//! # pwc-ocean: currents, the profiling float and its planner
+//!
+//! The paper's second application (Section IV.B): a float that can only choose its depth and
+//! drifts with the currents of that depth (eqs. 21-22).
+//! - [`currents`]: ocean-model currents from CF NetCDF (z-levels), interpolated in time, depth
+//!   and the horizontal, and analytic fields for tests;
+//! - [`float`]: the float model x' = c(x, y, d, t) as a [`pwc_core::system::System`];
+//! - [`planner`]: the float's reference planner (the paper's ref. [22]): A* over cells and
+//!   depth choices.
+//!
+//! It embeds no data: `pwc` ships the Arctic-20km file and opens it with
+//! [`currents::OceanModel::from_bytes`].
+//!
+//! ```
+//! use pwc_ocean::currents::{CurrentField, ShearedCurrent};
+//! // An analytic field: its velocity at the surface, the origin, t = 0.
+//! let field = ShearedCurrent::default();
+//! let w = field.velocity([0.0_f64, 0.0], 0.0, 0.0).unwrap();
+//! assert!(w.iter().all(|c| c.is_finite()));
+//! ```
+
+pub mod currents;
+pub mod float;
+pub mod planner;

@@ -1,0 +1,29 @@
+//! The data shipped inside the binary: MET Norway's Arctic-20km currents (credit: Norwegian
+//! Meteorological Institute, CC BY 4.0 / NLOD; see `assets/ocean/README.md`), so the demos and
+//! a float problem without `model.currents` need no file at run time.
+
+use crate::ocean::{OceanModel, VariableNames};
+use crate::planner::{build, FloatReference, FloatScenario};
+use crate::Result;
+use pwc_ocean::float::Float;
+
+/// The shipped MET Norway Arctic-20km file, 1-5 February 2016.
+pub static ARCTIC20_BYTES: &[u8] = include_bytes!("../assets/ocean/Arctic20_1to5Feb_2016.nc");
+/// Name of the shipped file, as error messages and reports show it.
+pub const ARCTIC20_NAME: &str = "assets/ocean/Arctic20_1to5Feb_2016.nc";
+
+/// The shipped Arctic-20km currents.
+pub fn arctic20() -> Result<OceanModel> {
+    arctic20_named(&VariableNames::default())
+}
+
+/// The shipped file with explicit variable names (a problem file's `model.u`, ... without
+/// `model.currents`).
+pub fn arctic20_named(names: &VariableNames) -> Result<OceanModel> {
+    OceanModel::from_bytes(ARCTIC20_BYTES, ARCTIC20_NAME, names)
+}
+
+/// The default float scenario (see [`FloatScenario::default`]) on the shipped currents.
+pub fn build_default(progress: &dyn Fn(&str)) -> Result<(Float<OceanModel>, FloatReference)> {
+    build(&FloatScenario::default(), arctic20()?, progress)
+}
