@@ -13,9 +13,10 @@
 //!
 //! ```
 //! use pwc_ocean::currents::{CurrentField, ShearedCurrent};
-//! // An analytic field: its velocity at the surface, the origin, t = 0.
+//! // An analytic field: its velocity at the surface, the origin, at the field's first time.
 //! let field = ShearedCurrent::default();
-//! let w = field.velocity([0.0_f64, 0.0], 0.0, 0.0).unwrap();
+//! let (t0, _) = field.time_span();
+//! let w = field.velocity([0.0_f64, 0.0], 0.0, t0).unwrap();
 //! assert!(w.iter().all(|c| c.is_finite()));
 //! ```
 
