@@ -23,8 +23,8 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use pwc::error::Error;
 use pwc::integrate::{simulate as integrate, Method, Trajectory};
+use pwc::kinds::Run;
 use pwc::lognorm::Norm;
-use pwc::models::AnyModel;
 use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
 use pwc::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
 use pwc::plot;
@@ -258,15 +258,13 @@ fn run_command(cli: Cli) -> Result<()> {
 // ---------------------------------------------------------------------------------------------
 // The model-specific report keys and plots
 
-/// Model-specific report keys (interface.md) and plots, after every solve or simulation:
-/// the reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...); for ODIN
-/// [`pwc::experiments::odin_extras`] (`generalized_forces` [sigma+1][6] = B T per piece, ...);
-/// for the float [`pwc::experiments::float_extras`] (`start_lonlat`, `goal_lonlat`,
-/// `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`, `depths_m`) and, with
-/// `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
+/// Model-specific report keys (interface.md) and plots, after every solve or simulation: the
+/// reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...), then the kind's
+/// ([`pwc::kinds::ModelKind::report_keys`]) and, with `out`, its plots.
 fn model_extras(
     problem: &Problem,
     reference: &Reference,
+    pwc_problem: &PwcProblem,
     sol: &Solution,
     report: &mut Report,
     out: Option<&Path>,
@@ -274,162 +272,16 @@ fn model_extras(
     for (k, v) in &reference.extra {
         report.extra.insert(k.clone(), v.clone());
     }
-    match &problem.model {
-        AnyModel::Odin(odin) => match &reference.time_optimal {
-            Some(to) => report
-                .extra
-                .extend(pwc::experiments::odin_extras(odin, to, sol)),
-            None => {
-                let forces: Vec<[f64; 6]> = sol
-                    .pwc
-                    .values
-                    .iter()
-                    .map(|v| odin.generalized_forces(v))
-                    .collect();
-                report
-                    .extra
-                    .insert("generalized_forces".into(), json!(forces));
-            }
-        },
-        AnyModel::Float(f) => {
-            let (start, goal) = (problem.start.clone(), problem.goal.clone());
-            match &reference.planner {
-                Some((sc, fr)) => report
-                    .extra
-                    .extend(pwc::experiments::float_extras(f, sc, fr, sol)?),
-                None => {
-                    report.extra.insert(
-                        "final_lonlat".into(),
-                        json!(f.lonlat_of_state(&sol.final_state)?),
-                    );
-                    report.extra.insert(
-                        "reference_final_lonlat".into(),
-                        json!(f.lonlat_of_state(&sol.reference_final_state)?),
-                    );
-                    report.extra.insert(
-                        "depths_m".into(),
-                        json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
-                    );
-                    if let Some(s) = &start {
-                        report.extra.insert("start_lonlat".into(), json!(s));
-                    }
-                    if let Some(g) = &goal {
-                        let gg = [g[0], g[1]];
-                        report.extra.insert("goal_lonlat".into(), json!(g));
-                        report
-                            .extra
-                            .insert("miss_m".into(), json!(f.miss_m(&sol.final_state, gg)?));
-                        report.extra.insert(
-                            "reference_miss_m".into(),
-                            json!(f.miss_m(&sol.reference_final_state, gg)?),
-                        );
-                    }
-                }
-            }
-            if let Some(dir) = out {
-                let ll = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
-                float_map(
-                    f,
-                    ll(&start),
-                    ll(&goal),
-                    problem.tolerance_m.unwrap_or(400.0),
-                    sol,
-                    dir,
-                )?;
-            }
-        }
-        _ => {}
-    }
-    Ok(())
-}
-
-/// ODIN's generalized forces u = B T of the reference and of the PWC control (the paper's
-/// Figs. 1-2), as forces.svg/png.
-fn forces_plot(
-    odin: &pwc::models::odin::Odin,
-    problem: &PwcProblem,
-    sol: &Solution,
-    dir: &Path,
-) -> pwc::Result<()> {
-    let ur = problem.reference.truncate(problem.horizon_s);
-    let forces = |v: &[Vec<f64>]| {
-        v.iter()
-            .map(|t| odin.generalized_forces(t).to_vec())
-            .collect::<Vec<_>>()
+    let run = Run {
+        problem,
+        reference,
+        pwc_problem,
+        solution: sol,
     };
-    let up = sol.pwc.to_signal(&ur.names);
-    let channels: Vec<String> = ["X [N]", "Y [N]", "Z [N]", "K [N m]", "M [N m]", "N [N m]"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    plot::controls_plot(
-        &dir.join("forces"),
-        "odin: generalized forces u = B T (paper, Figs. 1-2)",
-        &channels,
-        (&ur.knots, &forces(&ur.values)),
-        Some((&up.knots, &forces(&up.values))),
-        &format!("PWC, sigma = {}", sol.pwc.sigma()),
-    )?;
-    Ok(())
-}
-
-/// The float map `track.svg/png`: the reference and PWC tracks in lon/lat, start, goal and the
-/// tolerance circle (m).
-fn float_map(
-    f: &pwc::models::float::Float,
-    start: Option<[f64; 2]>,
-    goal: Option<[f64; 2]>,
-    tolerance_m: f64,
-    sol: &Solution,
-    dir: &Path,
-) -> pwc::Result<()> {
-    let track = |tr: &Trajectory| -> pwc::Result<(Vec<f64>, Vec<f64>)> {
-        let mut lon = Vec::with_capacity(tr.x.len());
-        let mut lat = Vec::with_capacity(tr.x.len());
-        for x in &tr.x {
-            let ll = f.lonlat_of_state(x)?;
-            lon.push(ll[0]);
-            lat.push(ll[1]);
-        }
-        Ok((lon, lat))
-    };
-    let (rx, ry) = track(&sol.reference_trajectory)?;
-    let (px, py) = track(&sol.trajectory)?;
-    let mut markers = vec![];
-    let mut ellipses = vec![];
-    if let Some(s) = start {
-        markers.push(plot::Marker {
-            label: "start".into(),
-            x: s[0],
-            y: s[1],
-        });
+    report.extra.extend(problem.kind.report_keys(&run)?);
+    if let Some(dir) = out {
+        problem.kind.plots(&run, dir)?;
     }
-    if let Some(g) = goal {
-        markers.push(plot::Marker {
-            label: "goal".into(),
-            x: g[0],
-            y: g[1],
-        });
-        ellipses.push(plot::Ellipse {
-            label: format!("tolerance {tolerance_m:.0} m"),
-            cx: g[0],
-            cy: g[1],
-            rx: tolerance_m / (111_320.0 * g[1].to_radians().cos()),
-            ry: tolerance_m / 110_540.0,
-        });
-    }
-    plot::track_plot(
-        &dir.join("track"),
-        &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
-        "lon [deg E]",
-        "lat [deg N]",
-        vec![
-            plot::Series::line("reference (planner)", rx, ry),
-            plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
-        ],
-        markers,
-        ellipses,
-    )?;
     Ok(())
 }
 
@@ -498,7 +350,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             let (pp, ss) = (problem.clone(), sol.clone());
             extra_files = Box::new(move |dir: &Path| {
                 write_solution_files(&odin, &pp, &ss, dir)?;
-                forces_plot(&odin, &pp, &ss, dir)
+                pwc::kinds::forces_plot(&odin, &pp, &ss, dir)
             });
         }
         Demo::Float => {
@@ -523,7 +375,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             let (pp, ss) = (problem.clone(), sol.clone());
             extra_files = Box::new(move |dir: &Path| {
                 write_solution_files(&float, &pp, &ss, dir)?;
-                float_map(
+                pwc::kinds::float_map(
                     &float,
                     Some(sc.start_lonlat),
                     Some(sc.goal_lonlat),
@@ -589,17 +441,10 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
-/// A state that became NaN or infinite under a user's expression model comes from the
-/// expressions (a division by zero, `log`/`sqrt` of a negative number): reported as bad input
-/// naming `model.rhs`, with the time and the state. For built-in models it stays a failed solve.
+/// A failed integration's error as the problem's kind words it (see
+/// [`pwc::kinds::ModelKind::blame`]).
 fn blame_expr(p: &Problem, e: Error) -> Error {
-    match e {
-        Error::NonFinite { .. } if p.model_kind == "expr" => Error::input(
-            "model.rhs",
-            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
-        ),
-        e => e,
-    }
+    p.kind.blame(e)
 }
 
 /// The reference (with a spinner while it is computed) and the problem with the reference's
@@ -832,7 +677,14 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
     }
-    model_extras(p, &reference, &sol, &mut report, args.out.as_deref())?;
+    model_extras(
+        p,
+        &reference,
+        &problem,
+        &sol,
+        &mut report,
+        args.out.as_deref(),
+    )?;
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
         write_solution_files(&p.model, &problem, &sol, dir)?;
@@ -1104,7 +956,7 @@ fn run_simulate(
             if let Some(dir) = out {
                 ensure_dir(dir)?;
             }
-            model_extras(p, &reference, &sol, &mut report, out)?;
+            model_extras(p, &reference, &problem, &sol, &mut report, out)?;
             if let Some(dir) = out {
                 write_solution_files(&p.model, &problem, &sol, dir)?;
             }
@@ -1195,7 +1047,7 @@ fn run_sweep(
                     ..problem.clone()
                 };
                 let mut report = build_report(&p.model, &pr, sol);
-                model_extras(p, &reference, sol, &mut report, None)?;
+                model_extras(p, &reference, &pr, sol, &mut report, None)?;
                 reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);

@@ -18,7 +18,7 @@ use crate::optimize::{solve, sweep, Progress, PwcProblem, Solution, SolveSetting
 use crate::planner::{FloatReference, FloatScenario};
 use crate::reference::time_optimal::{odin_paper_reference, TimeOptimal, ODIN_PAPER_TIME_S};
 use crate::report::{build_report, Report};
-use serde_json::{json, Map, Value};
+use serde_json::{json, Value};
 
 /// One row of a sweep over the number of switchings.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -105,46 +105,6 @@ pub fn odin_settings() -> SolveSettings {
     }
 }
 
-/// The ODIN keys of the report: generalized forces u = B T per piece, the reference's minimum
-/// time, and the final error in the paper's units.
-pub fn odin_extras(odin: &Odin, reference: &TimeOptimal, sol: &Solution) -> Map<String, Value> {
-    let e = &sol.final_error;
-    let cm = |i: usize| e[i] * 100.0;
-    let deg = |i: usize| e[i].to_degrees();
-    let norm3 = |v: [f64; 3]| (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-    let mut m = Map::new();
-    m.insert(
-        "generalized_forces".into(),
-        json!(sol
-            .pwc
-            .values
-            .iter()
-            .map(|t| odin.generalized_forces(t).to_vec())
-            .collect::<Vec<_>>()),
-    );
-    m.insert(
-        "generalized_force_names".into(),
-        json!(["X [N]", "Y [N]", "Z [N]", "K [N m]", "M [N m]", "N [N m]"]),
-    );
-    m.insert("reference_time_optimal_s".into(), json!(reference.t_min_s));
-    m.insert("paper_time_optimal_s".into(), json!(ODIN_PAPER_TIME_S));
-    m.insert("reference_target_miss".into(), json!(reference.miss));
-    m.insert(
-        "final_error_paper_units".into(),
-        json!({
-            "position_cm": [cm(0), cm(1), cm(2)],
-            "attitude_deg": [deg(3), deg(4), deg(5)],
-            "velocity_cm_s": [cm(6), cm(7), cm(8)],
-            "rate_deg_s": [deg(9), deg(10), deg(11)],
-            "position_norm_cm": norm3([cm(0), cm(1), cm(2)]),
-            "attitude_norm_deg": norm3([deg(3), deg(4), deg(5)]),
-            "velocity_norm_cm_s": norm3([cm(6), cm(7), cm(8)]),
-            "rate_norm_deg_s": norm3([deg(9), deg(10), deg(11)]),
-        }),
-    );
-    m
-}
-
 /// Runs the ODIN experiment: the reference, one solve per `sigmas`, the sweep over
 /// `sweep_sigmas` (empty: none) and, if `opposite`, the opposite-guesses check at sigmas[0].
 pub fn odin(
@@ -180,7 +140,7 @@ pub fn odin(
             sol.final_error_norm, sol.solve_seconds, sol.best_start
         ));
         let mut report = build_report(&odin, &problem, &sol);
-        report.extra = odin_extras(&odin, &reference, &sol);
+        report.extra = crate::kinds::odin_report_keys(&odin, Some(&reference), &sol);
         solves.push((problem, sol, report));
     }
     let sweep = if sweep_sigmas.is_empty() {
@@ -221,45 +181,6 @@ pub fn odin(
         sweep,
         opposite,
     })
-}
-
-/// The float keys of the report (positions in lon/lat degrees, distances in grid metres).
-pub fn float_extras(
-    float: &Float<OceanModel>,
-    sc: &FloatScenario,
-    reference: &FloatReference,
-    sol: &Solution,
-) -> Result<Map<String, Value>> {
-    let mut m = Map::new();
-    m.insert("start_lonlat".into(), json!(sc.start_lonlat));
-    m.insert("goal_lonlat".into(), json!(sc.goal_lonlat));
-    m.insert(
-        "final_lonlat".into(),
-        json!(float.lonlat_of_state(&sol.final_state)?),
-    );
-    m.insert(
-        "miss_m".into(),
-        json!(float.miss_m(&sol.final_state, sc.goal_lonlat)?),
-    );
-    m.insert("reference_miss_m".into(), json!(reference.miss_m));
-    m.insert(
-        "reference_final_lonlat".into(),
-        json!(reference.final_lonlat),
-    );
-    m.insert("tolerance_m".into(), json!(sc.tolerance_m));
-    m.insert(
-        "depths_m".into(),
-        json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
-    );
-    m.insert(
-        "distance_kind".into(),
-        json!(crate::ocean::CurrentField::distance_kind(&float.currents)),
-    );
-    m.insert(
-        "currents".into(),
-        json!(crate::ocean::CurrentField::describe(&float.currents)),
-    );
-    Ok(m)
 }
 
 /// The paper's initial-guess experiment: the evenly sampled reference against eq. (19).
@@ -324,7 +245,14 @@ pub fn float(
     };
     let solution = solve(&float, &problem, settings, progress)?;
     let mut report = build_report(&float, &problem, &solution);
-    report.extra = float_extras(&float, &scenario, &reference, &solution)?;
+    report.extra = crate::kinds::float_report_keys(
+        &float,
+        Some(scenario.start_lonlat),
+        Some(scenario.goal_lonlat),
+        Some(scenario.tolerance_m),
+        Some(&reference),
+        &solution,
+    )?;
     let miss = |s: &Solution| float.miss_m(&s.final_state, scenario.goal_lonlat).ok();
     let (sweep_reference, sweep_goal) = if sweep_sigmas.is_empty() {
         (vec![], vec![])

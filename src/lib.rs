@@ -15,6 +15,7 @@
 
 pub mod assets;
 pub mod experiments;
+pub mod kinds;
 pub mod models;
 pub mod output;
 pub mod plot;

@@ -35,25 +35,13 @@
 //! ([`Problem::model_table`]) and are built by [`build_model`], the hook their owners complete.
 
 use crate::error::{Error, Result};
-use crate::models::expr::ExprModel;
+use crate::kinds::{BuildContext, ModelKind, Registry};
 use crate::models::AnyModel;
-use crate::models::{Linear, Pendulum};
 use crate::signal::Signal;
 use crate::system::System;
-use nalgebra::DMatrix;
 use serde::Deserialize;
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// The model kinds a problem file may name.
-pub const MODEL_KINDS: &[&str] = &[
-    "odin",
-    "float",
-    "linear",
-    "expr",
-    "pendulum",
-    "double_integrator",
-];
+use std::sync::Arc;
 
 /// Where the reference control u* comes from.
 #[derive(Debug, Clone, PartialEq)]
@@ -131,6 +119,8 @@ pub struct Problem {
     pub dir: PathBuf,
     /// `model.kind`.
     pub model_kind: String,
+    /// The kind itself (its keys, build, references, report keys, plots).
+    pub kind: Arc<dyn ModelKind>,
     /// The `[model]` table as written (odin/float parameters are read from it by their hooks).
     pub model_table: toml::Table,
     /// The model.
@@ -223,44 +213,6 @@ struct RawFile {
     solver: Option<SolverSection>,
 }
 
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawLinear {
-    #[allow(dead_code)]
-    kind: String,
-    a: Vec<Vec<f64>>,
-    b: Vec<Vec<f64>>,
-    lower: Option<Vec<f64>>,
-    upper: Option<Vec<f64>>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawExpr {
-    #[allow(dead_code)]
-    kind: String,
-    states: Vec<String>,
-    #[serde(default)]
-    controls: Vec<String>,
-    rhs: Vec<String>,
-    #[serde(default)]
-    params: BTreeMap<String, f64>,
-    #[serde(default)]
-    units: BTreeMap<String, String>,
-    lower: Option<Vec<f64>>,
-    upper: Option<Vec<f64>>,
-}
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawPendulum {
-    #[allow(dead_code)]
-    kind: String,
-    g_over_l: Option<f64>,
-    damping: Option<f64>,
-    umax: Option<f64>,
-}
-
 // ---------------------------------------------------------------------------------------------
 // Key checks with hints
 
@@ -342,24 +294,6 @@ const CONTROL_KEYS: &[&str] = &["lower", "upper", "min_dwell"];
 const REFERENCE_KEYS: &[&str] = &["csv", "kind", "target", "decision_interval_s", "cell_m"];
 const OBJECTIVE_KEYS: &[&str] = &["weights", "norm"];
 const SOLVER_KEYS: &[&str] = &["step_s", "starts", "max_iter", "seed"];
-const LINEAR_KEYS: &[&str] = &["kind", "a", "b", "lower", "upper"];
-const EXPR_KEYS: &[&str] = &[
-    "kind", "states", "controls", "rhs", "params", "units", "lower", "upper",
-];
-const PENDULUM_KEYS: &[&str] = &["kind", "g_over_l", "damping", "umax"];
-const FLOAT_KEYS: &[&str] = &[
-    "kind", "currents", "u", "v", "time", "depth", "x", "y", "lon", "lat",
-];
-
-#[derive(Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct RawFloat {
-    #[allow(dead_code)]
-    kind: String,
-    currents: Option<String>,
-    #[serde(flatten)]
-    names: crate::ocean::VariableNames,
-}
 
 /// Parses a duration: a number of seconds, or a string with a unit `s`, `min`, `h`, `d`
 /// ("72h", "30min", "90 s", "1.5d"); a string without a unit is seconds.
@@ -396,7 +330,7 @@ fn check_finite(v: &[f64], field: &str) -> Result<()> {
     Ok(())
 }
 
-fn check_len(v: &[f64], n: usize, field: &str, what: &str) -> Result<()> {
+pub(crate) fn check_len(v: &[f64], n: usize, field: &str, what: &str) -> Result<()> {
     if v.len() != n {
         return Err(Error::input(
             field,
@@ -412,149 +346,27 @@ fn toml_error(file: &str, e: &toml::de::Error) -> Error {
     Error::input(file, msg.replace("TOML parse error", "TOML error"))
 }
 
-fn matrix(rows: &[Vec<f64>], field: &str) -> Result<DMatrix<f64>> {
-    let nr = rows.len();
-    let nc = rows.first().map(|r| r.len()).unwrap_or(0);
-    if let Some(i) = rows.iter().position(|r| r.len() != nc) {
-        return Err(Error::input(
-            format!("{field}[{i}]"),
-            format!(
-                "has {} entries, row 0 has {nc}: all rows need the same length",
-                rows[i].len()
-            ),
-        ));
-    }
-    Ok(DMatrix::from_fn(nr, nc, |i, j| rows[i][j]))
-}
-
-/// Builds the model of a `[model]` table; `dir` resolves relative paths (the float's
-/// `currents`), `start_time` (ISO 8601 UTC, `problem.start_time`) is the float's t = 0.
-///
-/// - `odin`: any parameter of `specs/odin.md` by name (`tmax = 5.83`, `dq = 82.435`, ...);
-/// - `float`: `currents = "file.nc"` (CF NetCDF; default: the shipped MET Norway Arctic-20km
-///   file, 1-5 February 2016) and variable names `u v time depth x y lon lat` if not the CF
-///   defaults.
+/// Builds the model of a `[model]` table of one of the built-in kinds ([`Registry::builtin`]);
+/// `dir` resolves relative paths (the float's `currents`), `start_time` (ISO 8601 UTC,
+/// `problem.start_time`) is the float's t = 0. The keys are checked first (unknown keys are errors
+/// with a hint).
 pub fn build_model(
     kind: &str,
     table: &toml::Table,
     dir: &Path,
     start_time: Option<&str>,
 ) -> Result<AnyModel> {
-    let de = |what: &str, known: &[&str]| -> Result<()> {
-        check_keys(table, "model", known).map_err(|e| annotate(e, what))
-    };
-    let typed = |e: toml::de::Error| Error::input("model", e.message().to_string());
-    match kind {
-        "linear" => {
-            de("linear", LINEAR_KEYS)?;
-            let raw: RawLinear = toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(typed)?;
-            let mut lin = Linear::new(matrix(&raw.a, "model.a")?, matrix(&raw.b, "model.b")?)?;
-            let m = lin.b.ncols();
-            if let Some(l) = raw.lower {
-                check_len(&l, m, "model.lower", "one per control, the columns of b")?;
-                lin.lower = l;
-            }
-            if let Some(u) = raw.upper {
-                check_len(&u, m, "model.upper", "one per control, the columns of b")?;
-                lin.upper = u;
-            }
-            crate::system::check_box(&lin.lower, &lin.upper, m)?;
-            Ok(lin.into())
-        }
-        "expr" => {
-            de("expr", EXPR_KEYS)?;
-            let raw: RawExpr = toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(typed)?;
-            Ok(ExprModel::new(
-                raw.states,
-                raw.controls,
-                raw.rhs,
-                raw.params,
-                raw.units,
-                raw.lower,
-                raw.upper,
-            )?
-            .into())
-        }
-        "pendulum" => {
-            de("pendulum", PENDULUM_KEYS)?;
-            let raw: RawPendulum = toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(typed)?;
-            let d = Pendulum::default();
-            let p = Pendulum {
-                g_over_l: raw.g_over_l.unwrap_or(d.g_over_l),
-                damping: raw.damping.unwrap_or(d.damping),
-                umax: raw.umax.unwrap_or(d.umax),
-            };
-            for (k, v) in [
-                ("g_over_l", p.g_over_l),
-                ("damping", p.damping),
-                ("umax", p.umax),
-            ] {
-                if !v.is_finite() {
-                    return Err(Error::input(
-                        format!("model.{k}"),
-                        format!("must be a finite number, got {v}"),
-                    ));
-                }
-            }
-            if p.umax <= 0.0 {
-                return Err(Error::input(
-                    "model.umax",
-                    format!("must be positive, got {}", p.umax),
-                ));
-            }
-            Ok(p.into())
-        }
-        "double_integrator" => {
-            de("double_integrator", &["kind"])?;
-            Ok(Linear::double_integrator().into())
-        }
-        "odin" => {
-            let defaults = toml::Table::try_from(crate::models::odin::OdinParams::default())
-                .map_err(|e| Error::input("model", e.to_string()))?;
-            let mut known: Vec<&str> = vec!["kind"];
-            known.extend(defaults.keys().map(|k| k.as_str()));
-            de("odin", &known)?;
-            let mut t = table.clone();
-            t.remove("kind");
-            let params: crate::models::odin::OdinParams =
-                toml::Value::Table(t).try_into().map_err(typed)?;
-            Ok(crate::models::odin::Odin::new(params)?.into())
-        }
-        "float" => {
-            de("float", FLOAT_KEYS)?;
-            let raw: RawFloat = toml::Value::Table(table.clone())
-                .try_into()
-                .map_err(typed)?;
-            let currents = match &raw.currents {
-                None => crate::assets::arctic20_named(&raw.names)?,
-                Some(c) => {
-                    let path = Path::new(c);
-                    let path = if path.is_absolute() {
-                        path.to_path_buf()
-                    } else {
-                        dir.join(path)
-                    };
-                    crate::ocean::OceanModel::open(&path, &raw.names)?
-                }
-            };
-            let start_time = start_time.ok_or_else(|| {
-                Error::input(
-                    "problem.start_time",
-                    "missing: the float's t = 0, ISO 8601 UTC, e.g. \"2016-02-01T12:00:00Z\"",
-                )
-            })?;
-            let epoch = crate::ocean::parse_utc(start_time)
-                .map_err(|e| Error::input("problem.start_time", e.to_string()))?;
-            Ok(crate::models::float::Float::new(currents, epoch)?.into())
-        }
-        _ => Err(unknown_kind(kind)),
-    }
+    let kind = Registry::builtin().lookup(kind)?;
+    build_with(kind.as_ref(), table, &BuildContext { dir, start_time })
+}
+
+/// Checks a `[model]` table's keys against the kind's and builds its model.
+fn build_with(kind: &dyn ModelKind, table: &toml::Table, ctx: &BuildContext) -> Result<AnyModel> {
+    let mut known = vec!["kind".to_string()];
+    known.extend(kind.keys());
+    let known: Vec<&str> = known.iter().map(|k| k.as_str()).collect();
+    check_keys(table, "model", &known).map_err(|e| annotate(e, kind.name()))?;
+    kind.build(table, ctx)
 }
 
 fn annotate(e: Error, kind: &str) -> Error {
@@ -566,17 +378,278 @@ fn annotate(e: Error, kind: &str) -> Error {
     }
 }
 
-fn unknown_kind(kind: &str) -> Error {
-    let hint = did_you_mean(kind, MODEL_KINDS)
-        .map(|k| format!("did you mean \"{k}\"? "))
-        .unwrap_or_default();
-    Error::input(
-        "model.kind",
-        format!(
-            "unknown model kind '{kind}'; {hint}kinds: {}",
-            MODEL_KINDS.join(", ")
-        ),
-    )
+/// The model's state and control names, for messages.
+struct Names {
+    states: Vec<String>,
+    controls: Vec<String>,
+}
+
+impl Names {
+    fn of(model: &AnyModel) -> Self {
+        Names {
+            states: model.states().into_iter().map(|q| q.name).collect(),
+            controls: model.controls().into_iter().map(|q| q.name).collect(),
+        }
+    }
+    fn per_state(&self) -> String {
+        format!("one per state: {}", self.states.join(", "))
+    }
+    fn per_control(&self) -> String {
+        format!("one per control: {}", self.controls.join(", "))
+    }
+}
+
+/// Checks the top-level keys and the sections' keys; returns the `[model]` table.
+fn check_sections(table: &toml::Table) -> Result<toml::Table> {
+    check_keys(table, "", TOP_KEYS)?;
+    for (section, known) in [
+        ("problem", PROBLEM_KEYS),
+        ("control", CONTROL_KEYS),
+        ("reference", REFERENCE_KEYS),
+        ("objective", OBJECTIVE_KEYS),
+        ("solver", SOLVER_KEYS),
+    ] {
+        match table.get(section) {
+            Some(toml::Value::Table(t)) => check_keys(t, section, known)?,
+            Some(_) => {
+                return Err(Error::input(
+                    section,
+                    format!("must be a table: write it as a [{section}] section"),
+                ))
+            }
+            None => {}
+        }
+    }
+    for section in ["model", "problem"] {
+        if !table.contains_key(section) {
+            return Err(Error::input(
+                section,
+                format!("missing section [{section}]"),
+            ));
+        }
+    }
+    match table.get("model") {
+        Some(toml::Value::Table(t)) => Ok(t.clone()),
+        _ => Err(Error::input(
+            "model",
+            "must be a table: write it as a [model] section",
+        )),
+    }
+}
+
+/// `model.kind`, a string.
+fn kind_name(model_table: &toml::Table, registry: &Registry) -> Result<String> {
+    match model_table.get("kind") {
+        Some(toml::Value::String(s)) => Ok(s.clone()),
+        Some(v) => Err(Error::input(
+            "model.kind",
+            format!(
+                "must be a string, got {v}; kinds: {}",
+                registry.names().join(", ")
+            ),
+        )),
+        None => Err(Error::input(
+            "model.kind",
+            format!("missing; kinds: {}", registry.names().join(", ")),
+        )),
+    }
+}
+
+/// `problem.x0`, or the kind's initial state from `problem.start` (the float's lon, lat).
+fn initial_state(
+    kind: &dyn ModelKind,
+    model: &AnyModel,
+    x0: Option<Vec<f64>>,
+    start: Option<&[f64]>,
+    names: &Names,
+) -> Result<Vec<f64>> {
+    let n = names.states.len();
+    let x0 = match (x0, start.and_then(|s| kind.initial_state(model, s))) {
+        (Some(x0), _) => x0,
+        (None, Some(x0)) => x0?,
+        (None, None) => {
+            return Err(Error::input(
+                "problem.x0",
+                format!(
+                    "missing: give the initial state, {n} entries ({})",
+                    names.states.join(", ")
+                ),
+            ))
+        }
+    };
+    check_len(&x0, n, "problem.x0", &names.per_state())?;
+    check_finite(&x0, "problem.x0")?;
+    Ok(x0)
+}
+
+/// `problem.horizon` in seconds (a number, or a string with a unit).
+fn horizon(h: Option<Horizon>) -> Result<f64> {
+    let horizon_s = match h {
+        None => {
+            return Err(Error::input(
+                "problem.horizon",
+                "missing: give the horizon in s (or a string like \"72h\")",
+            ))
+        }
+        Some(Horizon::Seconds(v)) => v,
+        Some(Horizon::Text(s)) => {
+            parse_duration_s(&s).map_err(|m| Error::input("problem.horizon", m))?
+        }
+    };
+    if !(horizon_s.is_finite() && horizon_s > 0.0) {
+        return Err(Error::input(
+            "problem.horizon",
+            format!("must be a positive, finite number of seconds, got {horizon_s}"),
+        ));
+    }
+    Ok(horizon_s)
+}
+
+/// `[control]`: the box (default: the model's) and the minimum dwell (s).
+fn control_box(
+    c: RawControl,
+    model: &AnyModel,
+    names: &Names,
+    horizon_s: f64,
+) -> Result<(Vec<f64>, Vec<f64>, f64)> {
+    let m = names.controls.len();
+    let (dl, du) = model.control_bounds();
+    let lower = c.lower.unwrap_or(dl);
+    let upper = c.upper.unwrap_or(du);
+    check_len(&lower, m, "control.lower", &names.per_control())?;
+    check_len(&upper, m, "control.upper", &names.per_control())?;
+    crate::system::check_box(&lower, &upper, m)?;
+    let min_dwell_s = c.min_dwell.unwrap_or(0.0);
+    if !(min_dwell_s.is_finite() && min_dwell_s >= 0.0) {
+        return Err(Error::input(
+            "control.min_dwell",
+            format!("must be 0 or a positive number of seconds, got {min_dwell_s}"),
+        ));
+    }
+    if min_dwell_s >= horizon_s {
+        return Err(Error::input(
+            "control.min_dwell",
+            format!("{min_dwell_s} s is not shorter than the horizon {horizon_s} s"),
+        ));
+    }
+    Ok((lower, upper, min_dwell_s))
+}
+
+/// `[reference]`: a CSV file, a time-optimal solve or the planner.
+fn reference_spec(r: RawReference, dir: &Path, names: &Names) -> Result<ReferenceSpec> {
+    Ok(match (r.csv, r.kind.as_deref()) {
+        (Some(_), Some(_)) => {
+            return Err(Error::input(
+                "reference",
+                "give either csv = \"file.csv\" or kind = \"time-optimal\"/\"planner\", not both",
+            ))
+        }
+        (Some(csv), None) => {
+            if r.decision_interval_s.is_some() || r.cell_m.is_some() {
+                return Err(Error::input(
+                    "reference",
+                    "decision_interval_s and cell_m only go with kind = \"planner\"",
+                ));
+            }
+            if r.target.is_some() {
+                return Err(Error::input(
+                    "reference.target",
+                    "only goes with kind = \"time-optimal\"",
+                ));
+            }
+            let path = Path::new(&csv);
+            ReferenceSpec::Csv(if path.is_absolute() {
+                path.to_path_buf()
+            } else {
+                dir.join(path)
+            })
+        }
+        (None, Some("time-optimal")) => {
+            if let Some(t) = &r.target {
+                check_len(
+                    t,
+                    names.states.len(),
+                    "reference.target",
+                    &names.per_state(),
+                )?;
+                check_finite(t, "reference.target")?;
+            }
+            ReferenceSpec::TimeOptimal { target: r.target }
+        }
+        (None, Some("planner")) => {
+            for (k, v) in [
+                ("reference.decision_interval_s", r.decision_interval_s),
+                ("reference.cell_m", r.cell_m),
+            ] {
+                if let Some(v) = v {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(Error::input(
+                            k,
+                            format!("must be a positive number, got {v}"),
+                        ));
+                    }
+                }
+            }
+            ReferenceSpec::Planner {
+                decision_interval_s: r.decision_interval_s,
+                cell_m: r.cell_m,
+            }
+        }
+        (None, Some(k)) => {
+            let hint = did_you_mean(k, &["time-optimal", "planner"])
+                .map(|k| format!("did you mean \"{k}\"? "))
+                .unwrap_or_default();
+            return Err(Error::input("reference.kind", format!("unknown reference kind '{k}'; {hint}kinds: time-optimal, planner (or give csv = \"file.csv\")")));
+        }
+        (None, None) => {
+            return Err(Error::input(
+                "reference",
+                "give csv = \"file.csv\" or kind = \"time-optimal\" / \"planner\"",
+            ))
+        }
+    })
+}
+
+/// `[objective]`: the final-state weights (default all ones) and the norm of the bounds.
+fn objective(o: RawObjective, names: &Names) -> Result<(Vec<f64>, NormKind)> {
+    let n = names.states.len();
+    let weights = o.weights.unwrap_or_else(|| vec![1.0; n]);
+    check_len(&weights, n, "objective.weights", &names.per_state())?;
+    check_finite(&weights, "objective.weights")?;
+    if let Some(i) = weights.iter().position(|w| *w < 0.0) {
+        return Err(Error::input(
+            format!("objective.weights[{i}]"),
+            format!("must be 0 or positive, got {}", weights[i]),
+        ));
+    }
+    let norm = match o.norm.as_deref() {
+        None | Some("2") => NormKind::Two,
+        Some("1") => NormKind::One,
+        Some("inf") | Some("Inf") | Some("infinity") => NormKind::Inf,
+        Some(s) => {
+            return Err(Error::input(
+                "objective.norm",
+                format!("unknown norm '{s}': use \"1\", \"2\" or \"inf\""),
+            ))
+        }
+    };
+    Ok((weights, norm))
+}
+
+/// `[solver]`, checked.
+fn solver_section(solver: SolverSection) -> Result<SolverSection> {
+    if let Some(h) = solver.step_s {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Error::input(
+                "solver.step_s",
+                format!("must be a positive number of seconds, got {h}"),
+            ));
+        }
+    }
+    if solver.starts == Some(0) {
+        return Err(Error::input("solver.starts", "must be at least 1"));
+    }
+    Ok(solver)
 }
 
 impl Problem {
@@ -604,128 +677,38 @@ impl Problem {
         Problem::from_str(&text, &path.display().to_string(), &dir)
     }
 
-    /// Parses and checks problem-file text; `file` names it in errors, `dir` resolves relative paths.
+    /// Parses and checks problem-file text of the built-in kinds; `file` names it in errors, `dir`
+    /// resolves relative paths.
     pub fn from_str(text: &str, file: &str, dir: &Path) -> Result<Problem> {
+        Problem::from_str_with(text, file, dir, &Registry::builtin())
+    }
+
+    /// Parses and checks problem-file text whose `model.kind` is one of `registry`'s.
+    pub fn from_str_with(
+        text: &str,
+        file: &str,
+        dir: &Path,
+        registry: &Registry,
+    ) -> Result<Problem> {
         let table: toml::Table = toml::from_str(text).map_err(|e| toml_error(file, &e))?;
-        check_keys(&table, "", TOP_KEYS)?;
-        for (section, known) in [
-            ("problem", PROBLEM_KEYS),
-            ("control", CONTROL_KEYS),
-            ("reference", REFERENCE_KEYS),
-            ("objective", OBJECTIVE_KEYS),
-            ("solver", SOLVER_KEYS),
-        ] {
-            match table.get(section) {
-                Some(toml::Value::Table(t)) => check_keys(t, section, known)?,
-                Some(_) => {
-                    return Err(Error::input(
-                        section,
-                        format!("must be a table: write it as a [{section}] section"),
-                    ))
-                }
-                None => {}
-            }
-        }
-        for section in ["model", "problem"] {
-            if !table.contains_key(section) {
-                return Err(Error::input(
-                    section,
-                    format!("missing section [{section}]"),
-                ));
-            }
-        }
-        let model_table = match table.get("model") {
-            Some(toml::Value::Table(t)) => t.clone(),
-            _ => {
-                return Err(Error::input(
-                    "model",
-                    "must be a table: write it as a [model] section",
-                ))
-            }
-        };
+        let model_table = check_sections(&table)?;
         let raw: RawFile = toml::from_str(text).map_err(|e| toml_error(file, &e))?;
 
-        let kind = match model_table.get("kind") {
-            Some(toml::Value::String(s)) => s.clone(),
-            Some(v) => {
-                return Err(Error::input(
-                    "model.kind",
-                    format!(
-                        "must be a string, got {v}; kinds: {}",
-                        MODEL_KINDS.join(", ")
-                    ),
-                ))
-            }
-            None => {
-                return Err(Error::input(
-                    "model.kind",
-                    format!("missing; kinds: {}", MODEL_KINDS.join(", ")),
-                ))
-            }
-        };
-        if !MODEL_KINDS.contains(&kind.as_str()) {
-            return Err(unknown_kind(&kind));
-        }
+        let kind = registry.lookup(&kind_name(&model_table, registry)?)?;
         let start_time = match table.get("problem").and_then(|p| p.get("start_time")) {
-            Some(toml::Value::String(s)) => Some(s.clone()),
+            Some(toml::Value::String(s)) => Some(s.as_str()),
             _ => None,
         };
-        let model = build_model(&kind, &model_table, dir, start_time.as_deref())?;
-        let n = model.n_states();
-        let m = model.n_controls();
-        let state_names: Vec<String> = model.states().into_iter().map(|q| q.name).collect();
-        let control_names: Vec<String> = model.controls().into_iter().map(|q| q.name).collect();
-
-        // [problem]
-        let p = raw.problem;
-        let x0 = match (p.x0, &p.start) {
-            (Some(x0), _) => x0,
-            (None, Some(start)) if kind == "float" => match (&model, start.as_slice()) {
-                (AnyModel::Float(f), &[lon, lat]) => f
-                    .state_of_lonlat([lon, lat])
-                    .map_err(|e| Error::input("problem.start", e.to_string()))?,
-                _ => {
-                    return Err(Error::input(
-                        "problem.start",
-                        "must be [lon, lat] in degrees",
-                    ))
-                }
-            },
-            (None, _) => {
-                return Err(Error::input(
-                    "problem.x0",
-                    format!(
-                        "missing: give the initial state, {n} entries ({})",
-                        state_names.join(", ")
-                    ),
-                ))
-            }
-        };
-        check_len(
-            &x0,
-            n,
-            "problem.x0",
-            &format!("one per state: {}", state_names.join(", ")),
+        let model = build_with(
+            kind.as_ref(),
+            &model_table,
+            &BuildContext { dir, start_time },
         )?;
-        check_finite(&x0, "problem.x0")?;
-        let horizon_s = match p.horizon {
-            None => {
-                return Err(Error::input(
-                    "problem.horizon",
-                    "missing: give the horizon in s (or a string like \"72h\")",
-                ))
-            }
-            Some(Horizon::Seconds(v)) => v,
-            Some(Horizon::Text(s)) => {
-                parse_duration_s(&s).map_err(|m| Error::input("problem.horizon", m))?
-            }
-        };
-        if !(horizon_s.is_finite() && horizon_s > 0.0) {
-            return Err(Error::input(
-                "problem.horizon",
-                format!("must be a positive, finite number of seconds, got {horizon_s}"),
-            ));
-        }
+        let names = Names::of(&model);
+
+        let p = raw.problem;
+        let x0 = initial_state(kind.as_ref(), &model, p.x0, p.start.as_deref(), &names)?;
+        let horizon_s = horizon(p.horizon)?;
         let switchings = match p.switchings {
             None => None,
             Some(s) if s < 0 => {
@@ -750,125 +733,20 @@ impl Problem {
                 ));
             }
         }
-
-        // [control]
-        let c = raw.control.unwrap_or_default();
-        let (dl, du) = model.control_bounds();
-        let lower = c.lower.unwrap_or(dl);
-        let upper = c.upper.unwrap_or(du);
-        check_len(
-            &lower,
-            m,
-            "control.lower",
-            &format!("one per control: {}", control_names.join(", ")),
-        )?;
-        check_len(
-            &upper,
-            m,
-            "control.upper",
-            &format!("one per control: {}", control_names.join(", ")),
-        )?;
-        crate::system::check_box(&lower, &upper, m)?;
-        let min_dwell_s = c.min_dwell.unwrap_or(0.0);
-        if !(min_dwell_s.is_finite() && min_dwell_s >= 0.0) {
-            return Err(Error::input(
-                "control.min_dwell",
-                format!("must be 0 or a positive number of seconds, got {min_dwell_s}"),
-            ));
-        }
-        if min_dwell_s >= horizon_s {
-            return Err(Error::input(
-                "control.min_dwell",
-                format!("{min_dwell_s} s is not shorter than the horizon {horizon_s} s"),
-            ));
-        }
-
-        // [reference]
+        let (lower, upper, min_dwell_s) =
+            control_box(raw.control.unwrap_or_default(), &model, &names, horizon_s)?;
         let reference = match raw.reference {
             None => None,
-            Some(r) => Some(match (r.csv, r.kind.as_deref()) {
-                (Some(_), Some(_)) => return Err(Error::input("reference", "give either csv = \"file.csv\" or kind = \"time-optimal\"/\"planner\", not both")),
-                (Some(csv), None) => {
-                    if r.decision_interval_s.is_some() || r.cell_m.is_some() {
-                        return Err(Error::input("reference", "decision_interval_s and cell_m only go with kind = \"planner\""));
-                    }
-                    if r.target.is_some() {
-                        return Err(Error::input("reference.target", "only goes with kind = \"time-optimal\""));
-                    }
-                    let path = Path::new(&csv);
-                    ReferenceSpec::Csv(if path.is_absolute() { path.to_path_buf() } else { dir.join(path) })
-                }
-                (None, Some("time-optimal")) => {
-                    if let Some(t) = &r.target {
-                        check_len(t, n, "reference.target", &format!("one per state: {}", state_names.join(", ")))?;
-                        check_finite(t, "reference.target")?;
-                    }
-                    ReferenceSpec::TimeOptimal { target: r.target }
-                }
-                (None, Some("planner")) => {
-                    for (k, v) in [("reference.decision_interval_s", r.decision_interval_s), ("reference.cell_m", r.cell_m)] {
-                        if let Some(v) = v {
-                            if !(v.is_finite() && v > 0.0) {
-                                return Err(Error::input(k, format!("must be a positive number, got {v}")));
-                            }
-                        }
-                    }
-                    ReferenceSpec::Planner { decision_interval_s: r.decision_interval_s, cell_m: r.cell_m }
-                }
-                (None, Some(k)) => {
-                    let hint = did_you_mean(k, &["time-optimal", "planner"]).map(|k| format!("did you mean \"{k}\"? ")).unwrap_or_default();
-                    return Err(Error::input("reference.kind", format!("unknown reference kind '{k}'; {hint}kinds: time-optimal, planner (or give csv = \"file.csv\")")));
-                }
-                (None, None) => return Err(Error::input("reference", "give csv = \"file.csv\" or kind = \"time-optimal\" / \"planner\"")),
-            }),
+            Some(r) => Some(reference_spec(r, dir, &names)?),
         };
-
-        // [objective]
-        let o = raw.objective.unwrap_or_default();
-        let weights = o.weights.unwrap_or_else(|| vec![1.0; n]);
-        check_len(
-            &weights,
-            n,
-            "objective.weights",
-            &format!("one per state: {}", state_names.join(", ")),
-        )?;
-        check_finite(&weights, "objective.weights")?;
-        if let Some(i) = weights.iter().position(|w| *w < 0.0) {
-            return Err(Error::input(
-                format!("objective.weights[{i}]"),
-                format!("must be 0 or positive, got {}", weights[i]),
-            ));
-        }
-        let norm = match o.norm.as_deref() {
-            None | Some("2") => NormKind::Two,
-            Some("1") => NormKind::One,
-            Some("inf") | Some("Inf") | Some("infinity") => NormKind::Inf,
-            Some(s) => {
-                return Err(Error::input(
-                    "objective.norm",
-                    format!("unknown norm '{s}': use \"1\", \"2\" or \"inf\""),
-                ))
-            }
-        };
-
-        // [solver]
-        let solver = raw.solver.unwrap_or_default();
-        if let Some(h) = solver.step_s {
-            if !(h.is_finite() && h > 0.0) {
-                return Err(Error::input(
-                    "solver.step_s",
-                    format!("must be a positive number of seconds, got {h}"),
-                ));
-            }
-        }
-        if solver.starts == Some(0) {
-            return Err(Error::input("solver.starts", "must be at least 1"));
-        }
+        let (weights, norm) = objective(raw.objective.unwrap_or_default(), &names)?;
+        let solver = solver_section(raw.solver.unwrap_or_default())?;
 
         Ok(Problem {
             file: PathBuf::from(file),
             dir: dir.to_path_buf(),
-            model_kind: kind,
+            model_kind: kind.name().to_string(),
+            kind,
             model_table,
             model,
             x0,
@@ -967,142 +845,83 @@ impl Problem {
     pub fn reference(&self, progress: &dyn Fn(&str)) -> Result<Reference> {
         match &self.reference {
             None => Err(Error::input("reference", "missing section [reference]: give csv = \"file.csv\" or kind = \"time-optimal\" / \"planner\"")),
-            Some(ReferenceSpec::Csv(path)) => Ok(Reference {
-                signal: self.read_control_csv(path, "reference.csv")?,
-                horizon_s: self.horizon_s,
-                extra: serde_json::Map::new(),
-                time_optimal: None,
-                planner: None,
-            }),
             Some(spec) => build_reference(self, spec, progress),
         }
     }
 }
 
-/// Computed references: `kind = "time-optimal"` (any model; `problem.horizon` is the first
-/// guess of the minimum time T*, which becomes the horizon; the model's control box is used)
-/// and `kind = "planner"` (the float).
+/// Computed references: one of the kind's own (the float's `planner`: [`ModelKind::reference`]),
+/// or `kind = "time-optimal"` (any model; `problem.horizon` is the first guess of the minimum
+/// time T*, which becomes the horizon; the model's control box is used; the target defaults to
+/// the kind's, e.g. ODIN's paper target).
 pub fn build_reference(
     p: &Problem,
     spec: &ReferenceSpec,
     progress: &dyn Fn(&str),
 ) -> Result<Reference> {
-    use serde_json::json;
-    let mut extra = serde_json::Map::new();
+    if let Some(r) = p.kind.reference(p, spec, progress) {
+        return r;
+    }
     match spec {
         ReferenceSpec::TimeOptimal { target } => {
-            let target = match (target, &p.model) {
-                (Some(t), _) => t.clone(),
-                (None, AnyModel::Odin(_)) => crate::reference::ODIN_PAPER_TARGET.to_vec(),
-                (None, _) => {
-                    return Err(Error::input(
-                        "reference.target",
-                        "missing: the state to reach in minimum time, one entry per state",
-                    ))
-                }
-            };
-            let settings = crate::reference::TimeOptimalSettings {
-                t_guess_s: p.horizon_s,
-                ..Default::default()
-            };
-            let r = crate::reference::time_optimal(&p.model, &p.x0, &target, &settings, progress)?;
-            extra.insert("reference_time_optimal_s".into(), json!(r.t_min_s));
-            extra.insert(
-                "reference_time_optimal_lower_bound_s".into(),
-                json!(r.lower_bound_s),
-            );
-            extra.insert("reference_target".into(), json!(target));
-            extra.insert("reference_target_miss".into(), json!(r.miss));
-            let mut signal = r.signal.clone();
-            signal.names = p.control_names();
-            Ok(Reference {
-                signal,
-                horizon_s: r.t_min_s,
-                extra,
-                time_optimal: Some(r),
-                planner: None,
-            })
+            time_optimal_reference(p, target.as_deref(), progress)
         }
-        ReferenceSpec::Planner {
-            decision_interval_s,
-            cell_m,
-        } => {
-            use crate::ocean::CurrentField;
-            let AnyModel::Float(f) = &p.model else {
-                return Err(Error::input(
-                    "reference.kind",
-                    "\"planner\" plans depth schedules for the float: use it with kind = \"float\"",
-                ));
-            };
-            let (start, goal) = match (&p.start, &p.goal) {
-                (Some(s), Some(g)) => ([s[0], s[1]], [g[0], g[1]]),
-                (None, _) => {
-                    return Err(Error::input(
-                        "problem.start",
-                        "missing: the planner needs start = [lon, lat]",
-                    ))
-                }
-                (_, None) => {
-                    return Err(Error::input(
-                        "problem.goal",
-                        "missing: the planner needs goal = [lon, lat]",
-                    ))
-                }
-            };
-            let d = crate::planner::FloatScenario::default();
-            let sc = crate::planner::FloatScenario {
-                start_lonlat: start,
-                goal_lonlat: goal,
-                start_time: p.start_time.clone().unwrap_or(d.start_time),
-                horizon_s: p.horizon_s,
-                tolerance_m: p.tolerance_m.unwrap_or(d.tolerance_m),
-                depth_min_m: p.lower[0],
-                depth_max_m: p.upper[0],
-                decision_interval_s: decision_interval_s.unwrap_or(d.decision_interval_s),
-                cell_m: cell_m.unwrap_or(d.cell_m),
-                step_s: p.solver.step_s.unwrap_or(d.step_s),
-            };
-            let (t0, t1) = f.currents.time_span();
-            if f.epoch_unix_s < t0 || f.epoch_unix_s + p.horizon_s > t1 {
-                return Err(Error::input(
-                    "problem.horizon",
-                    format!(
-                        "the problem runs {} .. {}, the currents cover {} .. {}",
-                        crate::ocean::format_utc(f.epoch_unix_s),
-                        crate::ocean::format_utc(f.epoch_unix_s + p.horizon_s),
-                        crate::ocean::format_utc(t0),
-                        crate::ocean::format_utc(t1)
-                    ),
-                ));
-            }
-            let s = f
-                .currents
-                .lonlat_to_grid(start)
-                .map_err(|e| Error::input("problem.start", e.to_string()))?;
-            let g = f
-                .currents
-                .lonlat_to_grid(goal)
-                .map_err(|e| Error::input("problem.goal", e.to_string()))?;
-            let r = crate::planner::plan(f, s, g, &sc, progress)?;
-            extra.insert("reference_miss_m".into(), json!(r.miss_m));
-            extra.insert("reference_final_lonlat".into(), json!(r.final_lonlat));
-            extra.insert("reference_reached".into(), json!(r.reached));
-            extra.insert(
-                "reference_waypoints_lonlat".into(),
-                json!(r.waypoints_lonlat),
-            );
-            let mut signal = r.depths.clone();
-            signal.names = p.control_names();
-            Ok(Reference {
-                signal,
-                horizon_s: p.horizon_s,
-                extra,
-                time_optimal: None,
-                planner: Some((sc, r)),
-            })
-        }
-        ReferenceSpec::Csv(_) => unreachable!("CSV references are read by Problem::reference"),
+        ReferenceSpec::Planner { .. } => Err(Error::input(
+            "reference.kind",
+            "\"planner\" plans depth schedules for the float: use it with kind = \"float\"",
+        )),
+        ReferenceSpec::Csv(path) => Ok(Reference {
+            signal: p.read_control_csv(path, "reference.csv")?,
+            horizon_s: p.horizon_s,
+            extra: serde_json::Map::new(),
+            time_optimal: None,
+            planner: None,
+        }),
     }
+}
+
+/// `[reference] kind = "time-optimal"`: the minimum-time control to the target (the file's or the
+/// kind's default), with `reference_time_optimal_s` and friends as report keys.
+fn time_optimal_reference(
+    p: &Problem,
+    target: Option<&[f64]>,
+    progress: &dyn Fn(&str),
+) -> Result<Reference> {
+    use serde_json::json;
+    let target = match target
+        .map(|t| t.to_vec())
+        .or_else(|| p.kind.default_time_optimal_target())
+    {
+        Some(t) => t,
+        None => {
+            return Err(Error::input(
+                "reference.target",
+                "missing: the state to reach in minimum time, one entry per state",
+            ))
+        }
+    };
+    let settings = crate::reference::TimeOptimalSettings {
+        t_guess_s: p.horizon_s,
+        ..Default::default()
+    };
+    let r = crate::reference::time_optimal(&p.model, &p.x0, &target, &settings, progress)?;
+    let mut extra = serde_json::Map::new();
+    extra.insert("reference_time_optimal_s".into(), json!(r.t_min_s));
+    extra.insert(
+        "reference_time_optimal_lower_bound_s".into(),
+        json!(r.lower_bound_s),
+    );
+    extra.insert("reference_target".into(), json!(target));
+    extra.insert("reference_target_miss".into(), json!(r.miss));
+    let mut signal = r.signal.clone();
+    signal.names = p.control_names();
+    Ok(Reference {
+        signal,
+        horizon_s: r.t_min_s,
+        extra,
+        time_optimal: Some(r),
+        planner: None,
+    })
 }
 
 #[cfg(test)]

@@ -1,0 +1,335 @@
+//! `kind = "float"`: the profiling float of the paper's Section IV.B (eqs. 21-22) in ocean-model
+//! currents: `currents = "file.nc"` (CF NetCDF; default: the shipped MET Norway Arctic-20km
+//! file, 1-5 February 2016) and the variable names `u v time depth x y lon lat` where they are
+//! not the CF defaults. Its t = 0 is `problem.start_time`; its initial state may be given as
+//! `problem.start = [lon, lat]`; its own reference is the planner (`[reference] kind =
+//! "planner"`); its report keys are positions in lon/lat degrees and miss distances in metres;
+//! its plot, the map of the tracks.
+
+use super::{names, typed, BuildContext, ModelKind, Run};
+use crate::error::{Error, Result};
+use crate::integrate::Trajectory;
+use crate::models::AnyModel;
+use crate::ocean::{format_utc, parse_utc, CurrentField, OceanModel, VariableNames};
+use crate::optimize::Solution;
+use crate::planner::{plan, FloatReference, FloatScenario};
+use crate::plot;
+use crate::problem::{Problem, Reference, ReferenceSpec};
+use pwc_ocean::float::Float as FloatModel;
+use serde::Deserialize;
+use serde_json::{json, Map, Value};
+use std::path::Path;
+
+#[derive(Debug)]
+pub struct Float;
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Raw {
+    #[allow(dead_code)]
+    kind: String,
+    currents: Option<String>,
+    #[serde(flatten)]
+    names: VariableNames,
+}
+
+impl ModelKind for Float {
+    fn name(&self) -> &'static str {
+        "float"
+    }
+    fn keys(&self) -> Vec<String> {
+        names(&[
+            "currents", "u", "v", "time", "depth", "x", "y", "lon", "lat",
+        ])
+    }
+    fn build(&self, table: &toml::Table, ctx: &BuildContext) -> Result<AnyModel> {
+        let raw: Raw = typed(table)?;
+        let currents = match &raw.currents {
+            None => crate::assets::arctic20_named(&raw.names)?,
+            Some(c) => {
+                let path = Path::new(c);
+                let path = if path.is_absolute() {
+                    path.to_path_buf()
+                } else {
+                    ctx.dir.join(path)
+                };
+                OceanModel::open(&path, &raw.names)?
+            }
+        };
+        let start_time = ctx.start_time.ok_or_else(|| {
+            Error::input(
+                "problem.start_time",
+                "missing: the float's t = 0, ISO 8601 UTC, e.g. \"2016-02-01T12:00:00Z\"",
+            )
+        })?;
+        let epoch =
+            parse_utc(start_time).map_err(|e| Error::input("problem.start_time", e.to_string()))?;
+        Ok(FloatModel::new(currents, epoch)?.into())
+    }
+    fn initial_state(&self, model: &AnyModel, start: &[f64]) -> Option<Result<Vec<f64>>> {
+        Some(match (model, start) {
+            (AnyModel::Float(f), &[lon, lat]) => f
+                .state_of_lonlat([lon, lat])
+                .map_err(|e| Error::input("problem.start", e.to_string())),
+            _ => Err(Error::input(
+                "problem.start",
+                "must be [lon, lat] in degrees",
+            )),
+        })
+    }
+    fn reference(
+        &self,
+        p: &Problem,
+        spec: &ReferenceSpec,
+        progress: &dyn Fn(&str),
+    ) -> Option<Result<Reference>> {
+        match spec {
+            ReferenceSpec::Planner {
+                decision_interval_s,
+                cell_m,
+            } => Some(planner_reference(
+                p,
+                *decision_interval_s,
+                *cell_m,
+                progress,
+            )),
+            _ => None,
+        }
+    }
+    fn report_keys(&self, run: &Run) -> Result<Map<String, Value>> {
+        let AnyModel::Float(f) = &run.problem.model else {
+            return Err(Error::Model("kind float without a float model".into()));
+        };
+        let p = run.problem;
+        float_report_keys(
+            f,
+            lonlat(&p.start),
+            lonlat(&p.goal),
+            p.tolerance_m,
+            run.reference.planner.as_ref().map(|(_, r)| r),
+            run.solution,
+        )
+    }
+    fn plots(&self, run: &Run, dir: &Path) -> Result<()> {
+        let AnyModel::Float(f) = &run.problem.model else {
+            return Ok(());
+        };
+        let p = run.problem;
+        float_map(
+            f,
+            lonlat(&p.start),
+            lonlat(&p.goal),
+            p.tolerance_m
+                .unwrap_or(FloatScenario::default().tolerance_m),
+            run.solution,
+            dir,
+        )
+    }
+}
+
+fn lonlat(v: &Option<Vec<f64>>) -> Option<[f64; 2]> {
+    v.as_ref().map(|v| [v[0], v[1]])
+}
+
+/// The planner's reference (`[reference] kind = "planner"`): the scenario from `[problem]`
+/// (start, goal, start time, horizon, tolerance), the depth box from `[control]`, the planner's
+/// decision interval (s) and cell size (m) where given, else [`FloatScenario::default`]'s.
+fn planner_reference(
+    p: &Problem,
+    decision_interval_s: Option<f64>,
+    cell_m: Option<f64>,
+    progress: &dyn Fn(&str),
+) -> Result<Reference> {
+    let AnyModel::Float(f) = &p.model else {
+        return Err(Error::input(
+            "reference.kind",
+            "\"planner\" plans depth schedules for the float: use it with kind = \"float\"",
+        ));
+    };
+    let (start, goal) = match (lonlat(&p.start), lonlat(&p.goal)) {
+        (Some(s), Some(g)) => (s, g),
+        (None, _) => {
+            return Err(Error::input(
+                "problem.start",
+                "missing: the planner needs start = [lon, lat]",
+            ))
+        }
+        (_, None) => {
+            return Err(Error::input(
+                "problem.goal",
+                "missing: the planner needs goal = [lon, lat]",
+            ))
+        }
+    };
+    let d = FloatScenario::default();
+    let sc = FloatScenario {
+        start_lonlat: start,
+        goal_lonlat: goal,
+        start_time: p.start_time.clone().unwrap_or(d.start_time),
+        horizon_s: p.horizon_s,
+        tolerance_m: p.tolerance_m.unwrap_or(d.tolerance_m),
+        depth_min_m: p.lower[0],
+        depth_max_m: p.upper[0],
+        decision_interval_s: decision_interval_s.unwrap_or(d.decision_interval_s),
+        cell_m: cell_m.unwrap_or(d.cell_m),
+        step_s: p.solver.step_s.unwrap_or(d.step_s),
+    };
+    let (t0, t1) = f.currents.time_span();
+    if f.epoch_unix_s < t0 || f.epoch_unix_s + p.horizon_s > t1 {
+        return Err(Error::input(
+            "problem.horizon",
+            format!(
+                "the problem runs {} .. {}, the currents cover {} .. {}",
+                format_utc(f.epoch_unix_s),
+                format_utc(f.epoch_unix_s + p.horizon_s),
+                format_utc(t0),
+                format_utc(t1)
+            ),
+        ));
+    }
+    let s = f
+        .currents
+        .lonlat_to_grid(start)
+        .map_err(|e| Error::input("problem.start", e.to_string()))?;
+    let g = f
+        .currents
+        .lonlat_to_grid(goal)
+        .map_err(|e| Error::input("problem.goal", e.to_string()))?;
+    let r = plan(f, s, g, &sc, progress)?;
+    let mut extra = Map::new();
+    extra.insert("reference_miss_m".into(), json!(r.miss_m));
+    extra.insert("reference_final_lonlat".into(), json!(r.final_lonlat));
+    extra.insert("reference_reached".into(), json!(r.reached));
+    extra.insert(
+        "reference_waypoints_lonlat".into(),
+        json!(r.waypoints_lonlat),
+    );
+    let mut signal = r.depths.clone();
+    signal.names = p.control_names();
+    Ok(Reference {
+        signal,
+        horizon_s: p.horizon_s,
+        extra,
+        time_optimal: None,
+        planner: Some((sc, r)),
+    })
+}
+
+/// The float keys of the report (interface.md): `start_lonlat`, `goal_lonlat`, `final_lonlat`,
+/// `reference_final_lonlat` (degrees), `miss_m`, `reference_miss_m`, `tolerance_m` (metres, in
+/// the field's distance: see `distance_kind`), `depths_m` (= values), `currents` (the source).
+/// With the planner's reference its own final point and miss are reported.
+pub fn float_report_keys(
+    float: &FloatModel<OceanModel>,
+    start: Option<[f64; 2]>,
+    goal: Option<[f64; 2]>,
+    tolerance_m: Option<f64>,
+    planner: Option<&FloatReference>,
+    sol: &Solution,
+) -> Result<Map<String, Value>> {
+    let mut m = Map::new();
+    if let Some(s) = start {
+        m.insert("start_lonlat".into(), json!(s));
+    }
+    if let Some(g) = goal {
+        m.insert("goal_lonlat".into(), json!(g));
+    }
+    m.insert(
+        "final_lonlat".into(),
+        json!(float.lonlat_of_state(&sol.final_state)?),
+    );
+    if let Some(g) = goal {
+        m.insert("miss_m".into(), json!(float.miss_m(&sol.final_state, g)?));
+    }
+    match planner {
+        Some(r) => {
+            m.insert("reference_miss_m".into(), json!(r.miss_m));
+            m.insert("reference_final_lonlat".into(), json!(r.final_lonlat));
+        }
+        None => {
+            if let Some(g) = goal {
+                m.insert(
+                    "reference_miss_m".into(),
+                    json!(float.miss_m(&sol.reference_final_state, g)?),
+                );
+            }
+            m.insert(
+                "reference_final_lonlat".into(),
+                json!(float.lonlat_of_state(&sol.reference_final_state)?),
+            );
+        }
+    }
+    if let Some(t) = tolerance_m {
+        m.insert("tolerance_m".into(), json!(t));
+    }
+    m.insert(
+        "depths_m".into(),
+        json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
+    );
+    m.insert(
+        "distance_kind".into(),
+        json!(float.currents.distance_kind()),
+    );
+    m.insert("currents".into(), json!(float.currents.describe()));
+    Ok(m)
+}
+
+/// The float map `track.svg/png` in `dir`: the reference and PWC tracks in lon/lat, start, goal
+/// and the tolerance circle (m).
+pub fn float_map(
+    f: &FloatModel<OceanModel>,
+    start: Option<[f64; 2]>,
+    goal: Option<[f64; 2]>,
+    tolerance_m: f64,
+    sol: &Solution,
+    dir: &Path,
+) -> Result<()> {
+    let track = |tr: &Trajectory| -> Result<(Vec<f64>, Vec<f64>)> {
+        let mut lon = Vec::with_capacity(tr.x.len());
+        let mut lat = Vec::with_capacity(tr.x.len());
+        for x in &tr.x {
+            let ll = f.lonlat_of_state(x)?;
+            lon.push(ll[0]);
+            lat.push(ll[1]);
+        }
+        Ok((lon, lat))
+    };
+    let (rx, ry) = track(&sol.reference_trajectory)?;
+    let (px, py) = track(&sol.trajectory)?;
+    let mut markers = vec![];
+    let mut ellipses = vec![];
+    if let Some(s) = start {
+        markers.push(plot::Marker {
+            label: "start".into(),
+            x: s[0],
+            y: s[1],
+        });
+    }
+    if let Some(g) = goal {
+        markers.push(plot::Marker {
+            label: "goal".into(),
+            x: g[0],
+            y: g[1],
+        });
+        ellipses.push(plot::Ellipse {
+            label: format!("tolerance {tolerance_m:.0} m"),
+            cx: g[0],
+            cy: g[1],
+            rx: tolerance_m / (111_320.0 * g[1].to_radians().cos()),
+            ry: tolerance_m / 110_540.0,
+        });
+    }
+    plot::track_plot(
+        &dir.join("track"),
+        &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
+        "lon [deg E]",
+        "lat [deg N]",
+        vec![
+            plot::Series::line("reference (planner)", rx, ry),
+            plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
+        ],
+        markers,
+        ellipses,
+    )?;
+    Ok(())
+}
