@@ -20,7 +20,7 @@ use crate::guess::{
 };
 use crate::integrate::{final_sensitivities, simulate, Method, Trajectory};
 use crate::lognorm::Norm;
-use crate::lsq::{solve_lsq, Bounds, LinearConstraint, LsqSettings};
+use crate::lsq::{Bounds, LevenbergMarquardt, LinearConstraint, LsqSettings, LsqSolver};
 use crate::signal::{Pwc, Signal};
 use crate::system::{check_box, System};
 use nalgebra::{DMatrix, DVector};
@@ -189,6 +189,9 @@ pub struct SolveSettings {
     /// Only the starts with these labels (empty: all), e.g. `["sampled-reference"]` for the
     /// paper's naive-guess experiment.
     pub only_starts: Vec<String>,
+    /// The NLP method and its settings (its `max_iter` is set per phase from `screen_iter` and
+    /// `max_iter` above).
+    pub nlp: LevenbergMarquardt,
 }
 
 impl Default for SolveSettings {
@@ -206,6 +209,13 @@ impl Default for SolveSettings {
             bound_grid: 400,
             parallel: true,
             only_starts: vec![],
+            nlp: LevenbergMarquardt(LsqSettings {
+                hybrid: true,
+                // Stop when a step gains less than 1e-7 of the cost: the error norm has then
+                // converged to about 4 digits (1e-12 took 2x the time for the same ODIN result).
+                ftol: 1e-7,
+                ..Default::default()
+            }),
         }
     }
 }
@@ -368,6 +378,7 @@ fn optimise_start<S: System + ?Sized>(
     x_ref_t: &DVector<f64>,
     start: &Pwc,
     method: Method,
+    nlp: &dyn LsqSolver,
     max_iter: usize,
 ) -> Result<(Pwc, f64, usize)> {
     let (sigma, m) = (problem.sigma, problem.lower.len());
@@ -385,19 +396,8 @@ fn optimise_start<S: System + ?Sized>(
         }
         Ok((r, j))
     };
-    let out = solve_lsq(
-        f,
-        &pack(start),
-        &bounds,
-        &LsqSettings {
-            max_iter,
-            hybrid: true,
-            // Stop when a step gains less than 1e-7 of the cost: the error norm has then
-            // converged to about 4 digits (1e-12 took 2x the time for the same ODIN result).
-            ftol: 1e-7,
-            ..Default::default()
-        },
-    )?;
+    let mut f = f;
+    let out = nlp.minimize(&mut f, &pack(start), &bounds, max_iter)?;
     Ok((
         unpack(&out.p, sigma, m, problem.horizon_s),
         out.cost,
@@ -520,7 +520,7 @@ fn run_starts<S: System + ?Sized>(
     // One phase of one start: optimise from `from` for `iters` iterations.
     let run = |o: &mut StartOutcome, from: &Pwc, iters: usize| {
         let t0 = Instant::now();
-        match optimise_start(sys, problem, &x_ref_t, from, method, iters) {
+        match optimise_start(sys, problem, &x_ref_t, from, method, &settings.nlp, iters) {
             Ok((pwc, cost, it)) => {
                 o.final_error_norm =
                     error_norm(sys, problem, &x_ref_t, &pwc, method).unwrap_or(f64::NAN);

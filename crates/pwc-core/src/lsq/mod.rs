@@ -1,0 +1,296 @@
+//! Constrained nonlinear least squares: min 0.5 ||r(p)||^2 over a box and linear inequalities.
+//!
+//! This is the NLP of the paper's Section III.B in the form that fits it: the final-state error has
+//! n residuals (12 for ODIN, 2 for the float) with an exact Jacobian (from
+//! [`crate::integrate::final_sensitivities`]), so a Levenberg-Marquardt method uses the problem's
+//! structure better than a general NLP solver. Each step solves
+//!   min 0.5 ||J dp + r||^2 + 0.5 lambda ||D dp||^2   s.t. the constraints at p + dp,
+//! first without constraints through the n x n "push-through" form
+//! dp = -D^-2 J' (J D^-2 J' + lambda I)^-1 r when parameters outnumber residuals (else the normal
+//! equations (J'J + lambda D^2) dp = -J'r), and, if that
+//! step leaves the feasible set: with a box only, exactly by [`box_step`] (a semismooth Newton
+//! method on the n-dimensional dual, then a primal active-set method; O(n^2 p) per iteration, a
+//! few iterations), with linear constraints too (or should [`box_step`] not finish) as a QP
+//! (Clarabel) in a lifted form with e = J dp + r, scaled by ||r|| so that tiny residuals are still
+//! solved to full relative accuracy. On the ODIN time-optimal reference (p = 640, n = 12) the box
+//! step takes ~0.2 ms where the QP took ~14 ms.
+//! lambda follows the gain ratio (Nielsen's rule); D is Moré's running column scaling.
+
+mod box_step;
+mod steps;
+
+pub use box_step::{box_step, box_step_by, BoxMethod};
+pub use steps::box_step_qp;
+
+use crate::error::{Error, Result};
+use nalgebra::{DMatrix, DVector};
+use steps::{dense_step, lm_step};
+
+/// A linear inequality sum_j c_j p_j <= rhs.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearConstraint {
+    pub coeffs: Vec<(usize, f64)>,
+    pub rhs: f64,
+}
+
+/// The feasible set: a box and linear inequalities.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Bounds {
+    pub lower: Vec<f64>,
+    pub upper: Vec<f64>,
+    pub constraints: Vec<LinearConstraint>,
+}
+
+impl Bounds {
+    /// The linear rows hold at p, to a relative 1e-9 (the box is enforced by clamping).
+    fn satisfies_rows(&self, p: &[f64]) -> bool {
+        self.constraints.iter().all(|c| {
+            let (ap, size) = c.coeffs.iter().fold((0.0, 0.0), |(s, m), &(j, a)| {
+                (s + a * p[j], m + (a * p[j]).abs())
+            });
+            ap <= c.rhs + 1e-9 * (1.0 + c.rhs.abs() + size)
+        })
+    }
+
+    fn feasible(&self, p: &[f64], tol: f64) -> bool {
+        p.iter()
+            .enumerate()
+            .all(|(j, &v)| v >= self.lower[j] - tol && v <= self.upper[j] + tol)
+            && self
+                .constraints
+                .iter()
+                .all(|c| c.coeffs.iter().map(|&(j, a)| a * p[j]).sum::<f64>() <= c.rhs + tol)
+    }
+}
+
+/// Solver settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LsqSettings {
+    /// Maximum number of iterations (Jacobian evaluations).
+    pub max_iter: usize,
+    /// Stop when the actual and predicted relative cost reductions are below this.
+    pub ftol: f64,
+    /// Stop when the step is below xtol (||p|| + xtol) (in the scaled norm).
+    pub xtol: f64,
+    /// Initial damping relative to max(diag(J'J)).
+    pub lambda0: f64,
+    /// Hybrid Gauss-Newton / BFGS (Fletcher and Xu): the model Hessian is J'J after a step that
+    /// cut the cost by 20% or more, otherwise a BFGS update of the previous one. For problems whose
+    /// optimum keeps a residual (a PWC control cannot reach the reference's final state), where
+    /// plain Gauss-Newton ignores the curvature that decides the optimum and crawls. The steps are
+    /// dense in the parameters: meant for tens, not thousands, of parameters.
+    pub hybrid: bool,
+}
+
+impl Default for LsqSettings {
+    fn default() -> Self {
+        LsqSettings {
+            max_iter: 100,
+            ftol: 1e-12,
+            xtol: 1e-10,
+            lambda0: 1e-3,
+            hybrid: false,
+        }
+    }
+}
+
+/// The result of [`solve_lsq`].
+#[derive(Debug, Clone)]
+pub struct LsqOutcome {
+    pub p: Vec<f64>,
+    /// 0.5 ||r(p)||^2.
+    pub cost: f64,
+    pub residual: DVector<f64>,
+    /// Accepted and rejected iterations.
+    pub iterations: usize,
+    /// Residual/Jacobian evaluations.
+    pub evaluations: usize,
+}
+
+/// A least-squares problem: the residuals r(p) and their Jacobian dr/dp at p, in one call (the
+/// exact sensitivities give both at once). argmin's CostFunction + Jacobian; any
+/// `FnMut(&[f64]) -> Result<(r, J)>` is one. An error at p means p is not admissible.
+pub trait Residuals {
+    fn residuals(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>;
+}
+
+impl<F> Residuals for F
+where
+    F: FnMut(&[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>,
+{
+    fn residuals(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        self(p)
+    }
+}
+
+/// A method for min 0.5 ||r(p)||^2 over [`Bounds`] (argmin's Solver): the NLP of the PWC problem
+/// is solved through this trait, so another method (e.g. a PANOC or SQP solver) has one place to
+/// go. [`LevenbergMarquardt`] is the first.
+pub trait LsqSolver {
+    /// Minimises from `p0` with at most `max_iter` iterations.
+    fn minimize(
+        &self,
+        problem: &mut dyn Residuals,
+        p0: &[f64],
+        bounds: &Bounds,
+        max_iter: usize,
+    ) -> Result<LsqOutcome>;
+}
+
+/// The constrained Levenberg-Marquardt method of this module ([`solve_lsq`]) with its settings.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LevenbergMarquardt(pub LsqSettings);
+
+impl LsqSolver for LevenbergMarquardt {
+    fn minimize(
+        &self,
+        problem: &mut dyn Residuals,
+        p0: &[f64],
+        bounds: &Bounds,
+        max_iter: usize,
+    ) -> Result<LsqOutcome> {
+        let settings = LsqSettings {
+            max_iter,
+            ..self.0.clone()
+        };
+        solve_lsq(|p: &[f64]| problem.residuals(p), p0, bounds, &settings)
+    }
+}
+
+/// Projects p onto the box (linear constraints are the caller's to satisfy at p0).
+fn clamp(p: &mut [f64], b: &Bounds) {
+    for j in 0..p.len() {
+        p[j] = p[j].clamp(b.lower[j], b.upper[j]);
+    }
+}
+
+/// Minimises 0.5 ||r(p)||^2 over `bounds` from `p0` (projected onto the box first).
+/// `f(p)` returns (r(p), dr/dp); an error at a trial point rejects that step, at p0 it is returned.
+pub fn solve_lsq<F>(
+    mut f: F,
+    p0: &[f64],
+    bounds: &Bounds,
+    settings: &LsqSettings,
+) -> Result<LsqOutcome>
+where
+    F: FnMut(&[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>,
+{
+    let np = p0.len();
+    if bounds.lower.len() != np || bounds.upper.len() != np {
+        return Err(Error::input(
+            "bounds",
+            format!("need {np} lower and upper bounds"),
+        ));
+    }
+    let mut p = p0.to_vec();
+    clamp(&mut p, bounds);
+    let (mut r, mut j) = f(&p)?;
+    let mut evaluations = 1;
+    let mut cost = 0.5 * r.norm_squared();
+    let mut d2 = vec![0.0f64; np];
+    let mut lambda = -1.0;
+    let mut iterations = 0;
+    let mut nu = 2.0;
+    let mut grad = j.transpose() * &r;
+    let mut bm = if settings.hybrid {
+        j.transpose() * &j
+    } else {
+        DMatrix::zeros(0, 0)
+    };
+    while iterations < settings.max_iter && cost > 0.0 {
+        iterations += 1;
+        for c in 0..np {
+            d2[c] = d2[c].max(j.column(c).norm_squared()).max(1e-12);
+        }
+        if lambda < 0.0 {
+            lambda = settings.lambda0 * d2.iter().cloned().fold(0.0, f64::max);
+        }
+        let step = if settings.hybrid {
+            dense_step(&bm, &grad, &d2, lambda, &p, bounds)
+        } else {
+            lm_step(&j, &r, &d2, lambda, &p, bounds)
+        };
+        // A step that failed, or (from an inexact QP) leaves the linear constraints, is
+        // rejected like a bad one: more damping.
+        let dp = match step {
+            Ok(dp)
+                if bounds.satisfies_rows(&(0..np).map(|c| p[c] + dp[c]).collect::<Vec<f64>>()) =>
+            {
+                dp
+            }
+            _ => {
+                lambda *= 10.0;
+                if !lambda.is_finite() || lambda > 1e30 {
+                    break;
+                }
+                continue;
+            }
+        };
+        let pred = if settings.hybrid {
+            -(grad.dot(&dp) + 0.5 * dp.dot(&(&bm * &dp)))
+        } else {
+            cost - 0.5 * (&j * &dp + &r).norm_squared()
+        };
+        let mut trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
+        clamp(&mut trial, bounds);
+        let step_norm = (0..np).map(|c| d2[c] * dp[c] * dp[c]).sum::<f64>().sqrt();
+        let p_norm = (0..np).map(|c| d2[c] * p[c] * p[c]).sum::<f64>().sqrt();
+        if pred <= 0.0 || step_norm <= settings.xtol * (p_norm + settings.xtol) {
+            break;
+        }
+        match f(&trial) {
+            Ok((rt, jt)) => {
+                evaluations += 1;
+                let ct = 0.5 * rt.norm_squared();
+                let rho = (cost - ct) / pred;
+                if rho > 1e-4 {
+                    let rel_actual = (cost - ct) / cost;
+                    let rel_pred = pred / cost;
+                    let grad_new = jt.transpose() * &rt;
+                    if settings.hybrid {
+                        if rel_actual >= 0.2 {
+                            bm = jt.transpose() * &jt;
+                        } else {
+                            let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
+                            let yv = &grad_new - &grad;
+                            let sy = sv.dot(&yv);
+                            let bs = &bm * &sv;
+                            let sbs = sv.dot(&bs);
+                            if sy > 1e-12 * sv.norm() * yv.norm() && sbs > 0.0 {
+                                bm += &yv * yv.transpose() / sy - &bs * bs.transpose() / sbs;
+                            }
+                        }
+                    }
+                    grad = grad_new;
+                    p = trial;
+                    r = rt;
+                    j = jt;
+                    cost = ct;
+                    lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+                    nu = 2.0;
+                    if rel_actual.abs() < settings.ftol && rel_pred < settings.ftol {
+                        break;
+                    }
+                } else {
+                    lambda *= nu;
+                    nu *= 2.0;
+                }
+            }
+            Err(_) => {
+                evaluations += 1;
+                lambda *= nu;
+                nu *= 2.0;
+            }
+        }
+        if !lambda.is_finite() || lambda > 1e30 {
+            break;
+        }
+    }
+    Ok(LsqOutcome {
+        p,
+        cost,
+        residual: r,
+        iterations,
+        evaluations,
+    })
+}
