@@ -1,4 +1,4 @@
-//! The `pwc` command line (the contract is `specs/interface.md`): a module of the binary, over
+//! The `pwc` command line (the contract is `docs/problem-file.md` and `docs/report.md`): a module of the binary, over
 //! the library's API (ripgrep's thin-binary layout), so `anyhow` stays out of the library.
 //!
 //! ```text

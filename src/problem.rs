@@ -1,4 +1,4 @@
-//! Problem files (TOML), as `/work/shared/specs/interface.md` defines them.
+//! Problem files (TOML), as `docs/problem-file.md` defines them.
 //!
 //! ```toml
 //! [model]
@@ -21,8 +21,8 @@
 //! norm = "2"                          # "1" | "2" | "inf"
 //! [solver]                            # optional
 //! step_s = 0.01                       # RK4 step (s)
-//! starts = 8                          # random starts of the multi-start NLP
-//! max_iter = 200
+//! starts = 2                          # random starts added to the fixed ones (default 2)
+//! max_iter = 300                      # Levenberg-Marquardt iterations per start (default)
 //! seed = 1
 //! ```
 //!

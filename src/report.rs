@@ -1,4 +1,4 @@
-//! The solve report (JSON), with the keys of `specs/interface.md` (extended, never renamed).
+//! The solve report (JSON), with the keys of `docs/report.md` (extended, never renamed).
 //!
 //! Model-specific keys (the float's lon/lat and miss distances, ODIN's generalized forces) go in
 //! `extra`, flattened into the same JSON object.

@@ -1,4 +1,4 @@
-//! Tests of the ocean currents (src/ocean.rs), the float model (src/models/float.rs, eqs. 21-22)
+//! Tests of the ocean currents (crates/pwc-ocean/src/currents.rs), the float model (crates/pwc-ocean/src/float.rs, eqs. 21-22)
 //! and the reference planner (src/planner.rs), on the shipped MET Norway file and on small
 //! NetCDF-3 files written here.
 

@@ -1,4 +1,4 @@
-//! `kind = "odin"`: the ODIN 6-DOF AUV (paper, Section IV.A, eq. 20; `specs/odin.md`), any
+//! `kind = "odin"`: the ODIN 6-DOF AUV (paper, Section IV.A, eq. 20; `docs/models.md`), any
 //! parameter of [`OdinParams`] by name (`tmax = 5.83`, `dq = 82.435`, ...). Its time-optimal
 //! reference defaults to the paper's target; its report keys are the generalized forces
 //! u = B T of each piece and the final error in the paper's units; its plot, the forces

@@ -1,4 +1,4 @@
-//! The ODIN model (paper, Section IV.A, eq. (20), `specs/odin.md`) and its time-optimal reference.
+//! The ODIN model (paper, Section IV.A, eq. (20), `docs/models.md`) and its time-optimal reference.
 
 use pwc::integrate::{simulate, Method};
 use pwc::models::odin::{euler_rates, Odin, OdinParams};

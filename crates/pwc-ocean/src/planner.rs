@@ -64,7 +64,7 @@ pub struct FloatScenario {
 impl Default for FloatScenario {
     /// The spec's default: 2016-02-01 12:00 UTC at (10.637 E, 68.746 N), 72 h, goal
     /// (10.555 E, 68.886 N), tolerance 400 m, depths [0, 2000] m; decisions every hour, A* nodes
-    /// 1.5 km apart, 10-minute RK4 steps.
+    /// 1 km apart, 10-minute RK4 steps.
     fn default() -> Self {
         FloatScenario {
             start_lonlat: [10.637, 68.746],

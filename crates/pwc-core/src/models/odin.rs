@@ -1,5 +1,5 @@
 //! The ODIN 6-DOF AUV of the paper's Section IV.A, eq. (20), in Fossen's form, exactly as
-//! `specs/odin.md` fixes it:
+//! `docs/models.md` fixes it:
 //!
 //! ```text
 //!   eta' = J(eta) nu,                      J = blockdiag(R_zyx(phi, theta, psi), T_zyx(phi, theta))
@@ -27,7 +27,7 @@ use crate::system::{Quantity, Scalar, System};
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-/// Every parameter of `specs/odin.md`, by its spec name, with the spec's defaults.
+/// Every parameter of `docs/models.md`, by its spec name, with the spec's defaults.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct OdinParams {

@@ -2,7 +2,7 @@
 //! actuator can follow, which pwc then approximates with a few switchings.
 //!
 //! - [`time_optimal()`]: the minimum-time control between two states under the model's control box,
-//!   computed by a direct method (the ODIN reference of Section IV.A, eq. (20) and `specs/odin.md`:
+//!   computed by a direct method (the ODIN reference of Section IV.A, eq. (20) and `docs/models.md`:
 //!   bang arcs, singular arcs, many switchings, as in the paper's Fig. 1).
 
 pub mod time_optimal;

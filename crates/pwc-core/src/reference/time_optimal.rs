@@ -1,5 +1,5 @@
 //! The time-optimal reference control u* (paper, Section IV.A): the minimum time T* to steer
-//! x' = F(x, u) (for ODIN, eq. (20) with the box of `specs/odin.md`) from x0 to a target state, and
+//! x' = F(x, u) (for ODIN, eq. (20) with the box of `docs/models.md`) from x0 to a target state, and
 //! a control that does it.
 //!
 //! Direct method. The control is a zero-order hold on a grid of N equal intervals of [0, T]
