@@ -22,15 +22,13 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use pwc::error::Error;
-use pwc::integrate::{simulate as integrate, Method, Trajectory};
-use pwc::kinds::Run;
-use pwc::lognorm::Norm;
-use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
+use pwc::integrate::{simulate as integrate, Trajectory};
+use pwc::optimize::{Progress, PwcProblem, Solution, SolveSettings};
 use pwc::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
 use pwc::plot;
-use pwc::problem::{NormKind, Problem, Reference};
-use pwc::report::{build_report, Report};
-use pwc::signal::{Pwc, Signal};
+use pwc::problem::{Problem, Reference};
+use pwc::report::Report;
+use pwc::signal::Signal;
 use pwc::system::System;
 use serde_json::{json, Value};
 use std::io::IsTerminal;
@@ -258,33 +256,6 @@ fn run_command(cli: Cli) -> Result<()> {
 // ---------------------------------------------------------------------------------------------
 // The model-specific report keys and plots
 
-/// Model-specific report keys (interface.md) and plots, after every solve or simulation: the
-/// reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...), then the kind's
-/// ([`pwc::kinds::ModelKind::report_keys`]) and, with `out`, its plots.
-fn model_extras(
-    problem: &Problem,
-    reference: &Reference,
-    pwc_problem: &PwcProblem,
-    sol: &Solution,
-    report: &mut Report,
-    out: Option<&Path>,
-) -> pwc::Result<()> {
-    for (k, v) in &reference.extra {
-        report.extra.insert(k.clone(), v.clone());
-    }
-    let run = Run {
-        problem,
-        reference,
-        pwc_problem,
-        solution: sol,
-    };
-    report.extra.extend(problem.kind.report_keys(&run)?);
-    if let Some(dir) = out {
-        problem.kind.plots(&run, dir)?;
-    }
-    Ok(())
-}
-
 // ---------------------------------------------------------------------------------------------
 // demo
 
@@ -441,64 +412,13 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
-/// A failed integration's error as the problem's kind words it (see
-/// [`pwc::kinds::ModelKind::blame`]).
-fn blame_expr(p: &Problem, e: Error) -> Error {
-    p.kind.blame(e)
-}
-
 /// The reference (with a spinner while it is computed) and the problem with the reference's
-/// horizon (T* for a time-optimal reference).
+/// horizon ([`pwc::run::reference_of`]).
 fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     let pb = progress_bar(quiet, "reference");
-    let r = p
-        .reference(&|m: &str| pb.set_message(m.to_string()))
-        .map_err(|e| blame_expr(p, e));
+    let r = pwc::run::reference_of(p, &|m: &str| pb.set_message(m.to_string()));
     pb.finish_and_clear();
-    let r = r?;
-    let mut q = p.clone();
-    q.horizon_s = r.horizon_s;
-    Ok((q, r))
-}
-
-fn norm_of(p: &Problem) -> Norm {
-    match p.norm {
-        NormKind::One => Norm::One,
-        NormKind::Two => Norm::Two,
-        NormKind::Inf => Norm::Inf,
-    }
-}
-
-fn settings_of(p: &Problem) -> SolveSettings {
-    let mut s = SolveSettings::default();
-    if let Some(h) = p.solver.step_s {
-        s.method = Method::Rk4 { step_s: h };
-    }
-    if let Some(n) = p.solver.max_iter {
-        s.max_iter = n;
-    }
-    if let Some(n) = p.solver.starts {
-        s.random_starts = n;
-    }
-    if let Some(n) = p.solver.seed {
-        s.seed = n;
-    }
-    s
-}
-
-fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> PwcProblem {
-    PwcProblem {
-        x0: p.x0.clone(),
-        horizon_s: p.horizon_s,
-        reference,
-        sigma,
-        lower: p.lower.clone(),
-        upper: p.upper.clone(),
-        min_dwell_s: p.min_dwell_s,
-        weights: p.weights.clone(),
-        norm: norm_of(p),
-        target: None,
-    }
+    Ok(r?)
 }
 
 fn with_unit(q: &pwc::system::Quantity) -> String {
@@ -659,37 +579,31 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
 // solve (and demo)
 
 fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
-    p.sigma(args.switchings)?;
-    let (p, reference) = reference_of(p, args.quiet)?;
-    let p = &p;
     let sigma = p.sigma(args.switchings)?;
-    let problem = pwc_problem(p, reference.signal.clone(), sigma);
-    problem.validate(&p.model)?;
-    let settings = settings_of(p);
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
-    let sol = optimize::solve(&p.model, &problem, &settings, &progress_fn(&pb))
-        .map_err(|e| blame_expr(p, e));
+    let solved = pwc::run::solve_problem(
+        p,
+        args.switchings,
+        &|m: &str| pb.set_message(m.to_string()),
+        &progress_fn(&pb),
+    );
     pb.finish_and_clear();
-    let sol =
-        sol.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
-    let mut report = build_report(&p.model, &problem, &sol);
+    let solved =
+        solved.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
+    let value = solved.report_json();
     // Everything is computed: only now are files written.
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
-    }
-    model_extras(
-        p,
-        &reference,
-        &problem,
-        &sol,
-        &mut report,
-        args.out.as_deref(),
-    )?;
-    let value = serde_json::to_value(&report).context("serialising the report")?;
-    if let Some(dir) = &args.out {
-        write_solution_files(&p.model, &problem, &sol, dir)?;
+        p.kind.plots(&solved.run(), dir)?;
+        write_solution_files(
+            &solved.problem.model,
+            &solved.pwc_problem,
+            &solved.solution,
+            dir,
+        )?;
     }
     write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    let (p, sol) = (&solved.problem, &solved.solution);
     let details = solution_text(&p.control_names(), &sol);
     let summary = format!(
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
@@ -843,9 +757,10 @@ fn run_reference(
     let (p, reference) = reference_of(p, quiet)?;
     let p = &p;
     let ur = reference.signal.clone();
-    let settings = settings_of(p);
+    let settings = pwc::run::settings_of(p);
     let method = settings.method_for(p.horizon_s);
-    let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
+    let xr =
+        integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| pwc::run::blame(p, e))?;
     let switchings = ur.switchings(&p.lower, &p.upper);
     let states = p.model.states();
     let controls = p.model.controls();
@@ -902,88 +817,54 @@ fn run_simulate(
     json_out: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
-    let clock = Instant::now();
-    let (p, reference) = match &p.reference {
-        Some(_) => {
-            let (q, r) = reference_of(p, quiet)?;
-            (q, Some(r))
-        }
-        None => (p.clone(), None),
-    };
-    let p = &p;
-    let signal = p.read_control_csv(control, "--control")?;
-    let pwc = Pwc::from_signal(&signal).map_err(|e| match e {
-        Error::Input { field, message } => {
-            Error::input(format!("--control {}: {field}", control.display()), message)
-        }
-        e => e,
-    })?;
-    let settings = settings_of(p);
-    let method = settings.method_for(p.horizon_s);
-    let xp =
-        integrate(&p.model, &p.x0, &signal, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
-    let names = p.control_names();
-    let up = pwc.to_signal(&names);
-    let value = match &p.reference {
-        None => {
-            // No reference: the final state only.
-            let states = p.model.states();
-            json!({
-                "model": p.model.name(),
-                "horizon_s": p.horizon_s,
-                "switchings": pwc.sigma(),
-                "switching_times_s": pwc.switching_times,
-                "values": pwc.values,
-                "control_names": names,
-                "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
-                "x0": p.x0,
-                "final_state": xp.final_state(),
-            })
-        }
-        Some(_) => {
-            let reference = reference.expect("computed above");
-            let ur = reference.signal.clone();
-            let problem = pwc_problem(p, ur.clone(), pwc.sigma());
-            // The given control evaluated (trajectories, errors, bounds), not optimised.
-            let mut sol = optimize::evaluate(&p.model, &problem, &pwc, &settings)
-                .map_err(|e| blame_expr(p, e))?;
-            sol.best_start = "given control".into();
-            sol.solve_seconds = clock.elapsed().as_secs_f64();
-            let mut report = build_report(&p.model, &problem, &sol);
-            report
+    let pb = progress_bar(quiet, "reference");
+    let sim = pwc::run::simulate_problem(
+        p,
+        &pwc::run::Control::Csv {
+            path: control,
+            field: "--control",
+        },
+        &|m: &str| pb.set_message(m.to_string()),
+    );
+    pb.finish_and_clear();
+    match sim? {
+        pwc::run::Simulation::Evaluated(mut solved) => {
+            solved
+                .report
                 .extra
                 .insert("control_file".into(), json!(control.display().to_string()));
+            let (p, sol) = (&solved.problem, &solved.solution);
             if let Some(dir) = out {
                 ensure_dir(dir)?;
+                p.kind.plots(&solved.run(), dir)?;
+                write_solution_files(&p.model, &solved.pwc_problem, sol, dir)?;
             }
-            model_extras(p, &reference, &problem, &sol, &mut report, out)?;
-            if let Some(dir) = out {
-                write_solution_files(&p.model, &problem, &sol, dir)?;
-            }
-            let v = serde_json::to_value(&report).context("serialising the report")?;
-            write_report(&v, out, json_out)?;
-            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
-            let details = solution_text(&p.control_names(), &sol);
+            write_report(&solved.report_json(), out, json_out)?;
+            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), sol.pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
+            let details = solution_text(&p.control_names(), sol);
             finish(quiet, out, json_out, &details, &summary);
-            return Ok(());
         }
-    };
-    if let Some(dir) = out {
-        ensure_dir(dir)?;
-        let grid = time_grid(p.horizon_s, 500, &up.knots);
-        write_atomic(
-            &dir.join("trajectory.csv"),
-            trajectories_csv(&p.model, &grid, &[("", &xp, &up)]).as_bytes(),
-        )?;
+        pwc::run::Simulation::Plain(sim) => {
+            let p = &sim.problem;
+            if let Some(dir) = out {
+                ensure_dir(dir)?;
+                let grid = time_grid(p.horizon_s, 500, &sim.signal.knots);
+                write_atomic(
+                    &dir.join("trajectory.csv"),
+                    trajectories_csv(&p.model, &grid, &[("", &sim.trajectory, &sim.signal)])
+                        .as_bytes(),
+                )?;
+            }
+            write_report(&sim.report, out, json_out)?;
+            let summary = format!(
+                "{}: given control with {} switchings, final state {}",
+                p.model.name(),
+                sim.pwc.sigma(),
+                fmt_vec(sim.trajectory.final_state())
+            );
+            finish(quiet, out, json_out, "", &summary);
+        }
     }
-    write_report(&value, out, json_out)?;
-    let summary = format!(
-        "{}: given control with {} switchings, final state {}",
-        p.model.name(),
-        pwc.sigma(),
-        fmt_vec(xp.final_state())
-    );
-    finish(quiet, out, json_out, "", &summary);
     Ok(())
 }
 
@@ -997,25 +878,17 @@ fn run_sweep(
     json_out: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
-    for &s in sigmas {
-        p.sigma(Some(s))?;
-    }
-    let (p, reference) = reference_of(p, quiet)?;
-    let p = &p;
-    for &s in sigmas {
-        p.sigma(Some(s))?;
-    }
-    let problem = pwc_problem(p, reference.signal.clone(), sigmas[0]);
-    problem.validate(&p.model)?;
-    let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
     pb.set_length(sigmas.len() as u64);
-    let results: Vec<(usize, pwc::Result<Solution>)> =
-        optimize::sweep(&p.model, &problem, sigmas, &settings, &progress_fn(&pb))
-            .into_iter()
-            .map(|(s, r)| (s, r.map_err(|e| blame_expr(p, e))))
-            .collect();
+    let swept = pwc::run::sweep_problem(
+        p,
+        sigmas,
+        &|m: &str| pb.set_message(m.to_string()),
+        &progress_fn(&pb),
+    );
     pb.finish_and_clear();
+    let swept = swept?;
+    let (p, results) = (&swept.problem, &swept.results);
 
     let mut table = format!(
         "{:>6} {:>14} {:>14} {:>14} {:>10}\n",
@@ -1024,12 +897,11 @@ fn run_sweep(
     let mut csv = String::from(
         "sigma,final_error_norm,bound_theorem1,bound_eq16,solve_seconds,iterations,error\n",
     );
-    let mut reports = vec![];
     let (mut ok_s, mut err_v, mut b1, mut b16) = (vec![], vec![], vec![], vec![]);
     let mut failed = vec![];
-    for (s, r) in &results {
+    for (s, r) in results {
         match r {
-            Ok(sol) => {
+            Ok((sol, _)) => {
                 table.push_str(&format!(
                     "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
                     sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16, sol.solve_seconds
@@ -1042,13 +914,6 @@ fn run_sweep(
                     sol.solve_seconds,
                     sol.iterations
                 ));
-                let pr = PwcProblem {
-                    sigma: *s,
-                    ..problem.clone()
-                };
-                let mut report = build_report(&p.model, &pr, sol);
-                model_extras(p, &reference, &pr, sol, &mut report, None)?;
-                reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);
                 b1.push(sol.bound_theorem1);
@@ -1064,13 +929,7 @@ fn run_sweep(
             }
         }
     }
-    let value = json!({
-        "model": p.model.name(),
-        "horizon_s": p.horizon_s,
-        "switchings": results.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
-        "results": reports,
-        "failed": failed.iter().map(|(s, e)| json!({"switchings": s, "error": e.to_string()})).collect::<Vec<_>>(),
-    });
+    let value = swept.json();
     if let Some(dir) = out {
         ensure_dir(dir)?;
         write_atomic(&dir.join("sweep.csv"), csv.as_bytes())?;

@@ -21,6 +21,7 @@ pub mod output;
 pub mod plot;
 pub mod problem;
 pub mod report;
+pub mod run;
 
 pub use pwc_core::{
     bound, error, guess, integrate, lognorm, lsq, optimize, qp, reference, signal, system,
