@@ -177,6 +177,35 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Solve every job of a manifest (one JSON line each; a Slurm array or a Kubernetes indexed
+    /// job runs a shard), or merge the shards' results in job order.
+    #[command(
+        after_help = "Examples:\n  pwc batch manifest.toml --out runs/\n  pwc batch manifest.toml --out runs/ --shard 0/4      # or from SLURM_ARRAY_TASK_ID/COUNT\n  pwc batch --merge runs/ --out merged/\n\nManifest: problems = [\"a.toml\", ...] and/or [grid] problem = \"x.toml\" with lists of [problem] values\n(each combination is one job). A failed job is a line with its error; the others go on."
+    )]
+    Batch {
+        /// The manifest (TOML).
+        #[arg(required_unless_present = "merge", conflicts_with = "merge")]
+        manifest: Option<PathBuf>,
+        /// Merge these folders' results.jsonl (or their shard-*/results.jsonl) in job order.
+        #[arg(long, value_name = "DIR", num_args = 1..)]
+        merge: Vec<PathBuf>,
+        /// Folder for results.jsonl (a shard: DIR/shard-INDEX-of-COUNT/results.jsonl).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Run shard INDEX of COUNT (jobs i with i % COUNT == INDEX); default from
+        /// SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT or JOB_COMPLETION_INDEX.
+        #[arg(long, value_name = "INDEX/COUNT")]
+        shard: Option<String>,
+        /// The number of shards beside JOB_COMPLETION_INDEX (a Kubernetes indexed job's completions).
+        #[arg(long, value_name = "COUNT")]
+        shard_count: Option<usize>,
+        /// Also write the JSON lines to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        jsonl: Option<PathBuf>,
+        /// No summary.
+        #[arg(long)]
+        quiet: bool,
+    },
 }
 
 /// The exit code for an error: 2 for bad input, 1 for a solve that failed.
@@ -250,7 +279,112 @@ fn run_command(cli: Cli) -> Result<()> {
             let sigmas = parse_range(&switchings)?;
             run_sweep(&p, &sigmas, out.as_deref(), json.as_deref(), quiet)
         }
+        Command::Batch {
+            manifest,
+            merge,
+            out,
+            shard,
+            shard_count,
+            jsonl,
+            quiet,
+        } => run_batch(
+            manifest.as_deref(),
+            &merge,
+            out.as_deref(),
+            (shard.as_deref(), shard_count),
+            jsonl.as_deref(),
+            quiet,
+        ),
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// batch
+
+/// `pwc batch`: the jobs of this shard ([`pwc::batch`]) or the merge of shards' results.
+fn run_batch(
+    manifest: Option<&Path>,
+    merge: &[PathBuf],
+    out: Option<&Path>,
+    (shard, shard_count): (Option<&str>, Option<usize>),
+    jsonl: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    use pwc::batch::{Manifest, Shard};
+    if out.is_none() && jsonl.is_none() && manifest.is_some() {
+        return Err(Error::input(
+            "--out",
+            "give --out DIR (and/or --jsonl FILE) for the results",
+        )
+        .into());
+    }
+    let (lines, what, folder) = match manifest {
+        None => {
+            let mut files = vec![];
+            for d in merge {
+                files.extend(pwc::batch::results_files(d)?);
+            }
+            let lines = pwc::batch::merge(&files)?;
+            let what = format!("merged {} results from {} files", lines.len(), files.len());
+            (lines, what, None)
+        }
+        Some(m) => {
+            let manifest = Manifest::load(m)?;
+            let total = manifest.jobs.len();
+            let shard = Shard::resolve(shard, shard_count, &|k| std::env::var(k).ok())?;
+            let jobs = match shard {
+                Some(s) => s.select(&manifest.jobs),
+                None => manifest.jobs.iter().collect(),
+            };
+            let lines = pwc::batch::run_jobs(&jobs, total);
+            let failed = lines.iter().filter(|l| l.get("error").is_some()).count();
+            let what = format!(
+                "{}{} jobs of {total}, {failed} failed",
+                shard
+                    .map(|s| format!("shard {}/{}: ", s.index, s.count))
+                    .unwrap_or_default(),
+                lines.len()
+            );
+            (lines, what, shard.map(|s| s.folder()))
+        }
+    };
+    let text = pwc::batch::to_jsonl(&lines);
+    let mut written = vec![];
+    if let Some(dir) = out {
+        let dir = match &folder {
+            Some(f) => dir.join(f),
+            None => dir.to_path_buf(),
+        };
+        ensure_dir(&dir)?;
+        let file = dir.join("results.jsonl");
+        write_atomic(&file, text.as_bytes())?;
+        written.push(file.display().to_string());
+    }
+    match jsonl {
+        None if out.is_none() => print!("{text}"),
+        Some(j) if to_stdout(Some(j)) => print!("{text}"),
+        Some(j) => {
+            write_atomic(j, text.as_bytes())?;
+            written.push(j.display().to_string());
+        }
+        None => {}
+    }
+    if !quiet {
+        let summary = format!(
+            "batch: {what}{}",
+            if written.is_empty() {
+                String::new()
+            } else {
+                format!(", in {}", written.join(", "))
+            }
+        );
+        if to_stdout(jsonl) || (jsonl.is_none() && out.is_none()) {
+            eprintln!("{summary}");
+        } else {
+            println!("{summary}");
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------

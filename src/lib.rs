@@ -14,6 +14,7 @@
 //! ```
 
 pub mod assets;
+pub mod batch;
 pub mod experiments;
 pub mod kinds;
 pub mod models;

@@ -48,6 +48,10 @@ use std::sync::Arc;
 pub enum ReferenceSpec {
     /// A CSV file (header `t,<control names>`), path resolved against the problem file's folder.
     Csv(PathBuf),
+    /// Given in the file (`t = [...]`, `u = [[...], ...]`; what `pwc.Problem(reference=(t, u))`
+    /// writes): knots t_0 < ... < t_K (s) and one row of control values per piece [t_k, t_k+1)
+    /// (a K+1-th row, the CSV's end row, may follow and is ignored). Checked like a CSV reference.
+    Inline { t: Vec<f64>, u: Vec<Vec<f64>> },
     /// The time-optimal control to `target` (odin, linear, expr).
     TimeOptimal { target: Option<Vec<f64>> },
     /// The float's graph-search + depth-choice planner, with its decision interval (s) and
@@ -188,10 +192,20 @@ struct RawControl {
 #[serde(deny_unknown_fields)]
 struct RawReference {
     csv: Option<String>,
+    t: Option<Vec<f64>>,
+    u: Option<Vec<RawRow>>,
     kind: Option<String>,
     target: Option<Vec<f64>>,
     decision_interval_s: Option<f64>,
     cell_m: Option<f64>,
+}
+
+/// A row of `reference.u`: the values of all controls, or a number for a single control.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawRow {
+    One(f64),
+    Row(Vec<f64>),
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -281,7 +295,8 @@ const TOP_KEYS: &[&str] = &[
     "objective",
     "solver",
 ];
-const PROBLEM_KEYS: &[&str] = &[
+/// The keys of `[problem]` (also the keys a batch manifest's `[grid]` may vary).
+pub const PROBLEM_KEYS: &[&str] = &[
     "x0",
     "horizon",
     "switchings",
@@ -291,7 +306,15 @@ const PROBLEM_KEYS: &[&str] = &[
     "tolerance_m",
 ];
 const CONTROL_KEYS: &[&str] = &["lower", "upper", "min_dwell"];
-const REFERENCE_KEYS: &[&str] = &["csv", "kind", "target", "decision_interval_s", "cell_m"];
+const REFERENCE_KEYS: &[&str] = &[
+    "csv",
+    "t",
+    "u",
+    "kind",
+    "target",
+    "decision_interval_s",
+    "cell_m",
+];
 const OBJECTIVE_KEYS: &[&str] = &["weights", "norm"];
 const SOLVER_KEYS: &[&str] = &["step_s", "starts", "max_iter", "seed"];
 
@@ -537,6 +560,9 @@ fn control_box(
 
 /// `[reference]`: a CSV file, a time-optimal solve or the planner.
 fn reference_spec(r: RawReference, dir: &Path, names: &Names) -> Result<ReferenceSpec> {
+    if r.t.is_some() || r.u.is_some() {
+        return inline_reference(r);
+    }
     Ok(match (r.csv, r.kind.as_deref()) {
         (Some(_), Some(_)) => {
             return Err(Error::input(
@@ -608,6 +634,56 @@ fn reference_spec(r: RawReference, dir: &Path, names: &Names) -> Result<Referenc
             ))
         }
     })
+}
+
+/// `[reference] t = [...], u = [...]`: alone (no csv, kind, target, planner keys), both given.
+fn inline_reference(r: RawReference) -> Result<ReferenceSpec> {
+    if r.csv.is_some() || r.kind.is_some() || r.target.is_some() {
+        return Err(Error::input(
+            "reference",
+            "give either t = [...] and u = [...] or csv = \"file.csv\" or kind = \"time-optimal\"/\"planner\", not several",
+        ));
+    }
+    if r.decision_interval_s.is_some() || r.cell_m.is_some() {
+        return Err(Error::input(
+            "reference",
+            "decision_interval_s and cell_m only go with kind = \"planner\"",
+        ));
+    }
+    let (t, u) = match (r.t, r.u) {
+        (Some(t), Some(u)) => (t, u),
+        (None, _) => {
+            return Err(Error::input(
+                "reference.t",
+                "missing: the knot times (s) of u",
+            ))
+        }
+        (_, None) => {
+            return Err(Error::input(
+                "reference.u",
+                "missing: one row of control values per piece between the knots t",
+            ))
+        }
+    };
+    let u: Vec<Vec<f64>> = u
+        .into_iter()
+        .map(|r| match r {
+            RawRow::One(x) => vec![x],
+            RawRow::Row(v) => v,
+        })
+        .collect();
+    if !(u.len() + 1 == t.len() || u.len() == t.len()) {
+        return Err(Error::input(
+            "reference.u",
+            format!(
+                "has {} rows for {} knots t: give one row per piece ({}), or one per knot as in a CSV",
+                u.len(),
+                t.len(),
+                t.len().saturating_sub(1)
+            ),
+        ));
+    }
+    Ok(ReferenceSpec::Inline { t, u })
 }
 
 /// `[objective]`: the final-state weights (default all ones) and the norm of the bounds.
@@ -796,14 +872,20 @@ impl Problem {
     /// model's control names), covering [0, horizon] (cut there), inside the box. `field` names
     /// it in errors.
     pub fn read_control_csv(&self, path: &Path, field: &str) -> Result<Signal> {
-        let mut s = Signal::read_csv(path)?;
+        let s = Signal::read_csv(path)?;
+        self.check_control_signal(s, field, &path.display().to_string())
+    }
+
+    /// Checks a control signal for this problem (see [`Problem::read_control_csv`]); `what` names
+    /// its source in messages.
+    pub fn check_control_signal(&self, mut s: Signal, field: &str, what: &str) -> Result<Signal> {
         let names = self.control_names();
         if s.dim() != names.len() {
             return Err(Error::input(
                 field,
                 format!(
                     "{}: has {} control column{} ({}), the model has {} ({})",
-                    path.display(),
+                    what,
                     s.dim(),
                     if s.dim() == 1 { "" } else { "s" },
                     s.names.join(", "),
@@ -820,7 +902,7 @@ impl Problem {
                 field,
                 format!(
                     "{}: column {} is '{}', the model's control there is '{}': use the header t,{}",
-                    path.display(),
+                    what,
                     j + 2,
                     s.names[j],
                     names[j],
@@ -870,6 +952,29 @@ pub fn build_reference(
             "reference.kind",
             "\"planner\" plans depth schedules for the float: use it with kind = \"float\"",
         )),
+        ReferenceSpec::Inline { t, u } => {
+            let k = t.len().saturating_sub(1);
+            let names = p.control_names();
+            let signal = Signal::new(names, t.clone(), u[..k.min(u.len())].to_vec()).map_err(
+                |e| match e {
+                    Error::Input { field, message } => Error::input(
+                        field
+                            .replace("signal.t", "reference.t")
+                            .replace("signal.values", "reference.u")
+                            .replace("signal", "reference.u"),
+                        message,
+                    ),
+                    e => e,
+                },
+            )?;
+            Ok(Reference {
+                signal: p.check_control_signal(signal, "reference.u", "reference t, u")?,
+                horizon_s: p.horizon_s,
+                extra: serde_json::Map::new(),
+                time_optimal: None,
+                planner: None,
+            })
+        }
         ReferenceSpec::Csv(path) => Ok(Reference {
             signal: p.read_control_csv(path, "reference.csv")?,
             horizon_s: p.horizon_s,

@@ -20,8 +20,23 @@ use serde::Deserialize;
 use serde_json::{json, Map, Value};
 use std::path::Path;
 
-#[derive(Debug)]
-pub struct Float;
+/// The float kind. [`Float::with_currents_bytes`] gives one whose default currents (no
+/// `model.currents` key) are a NetCDF file held in memory (the Python package's
+/// `xarray.Dataset`), registered in place of the built-in kind.
+#[derive(Debug, Default)]
+pub struct Float {
+    in_memory: Option<(std::sync::Arc<[u8]>, String)>,
+}
+
+impl Float {
+    /// A float kind whose currents are the NetCDF file `bytes` (CF names; `label` names it in
+    /// messages) unless `model.currents` gives a file.
+    pub fn with_currents_bytes(bytes: std::sync::Arc<[u8]>, label: &str) -> Self {
+        Float {
+            in_memory: Some((bytes, label.to_string())),
+        }
+    }
+}
 
 #[derive(Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -45,7 +60,10 @@ impl ModelKind for Float {
     fn build(&self, table: &toml::Table, ctx: &BuildContext) -> Result<AnyModel> {
         let raw: Raw = typed(table)?;
         let currents = match &raw.currents {
-            None => crate::assets::arctic20_named(&raw.names)?,
+            None => match &self.in_memory {
+                Some((bytes, label)) => OceanModel::from_bytes(bytes, label, &raw.names)?,
+                None => crate::assets::arctic20_named(&raw.names)?,
+            },
             Some(c) => {
                 let path = Path::new(c);
                 let path = if path.is_absolute() {

@@ -17,7 +17,7 @@ mod linear;
 mod odin;
 mod pendulum;
 
-pub use float::{float_map, float_report_keys};
+pub use float::{float_map, float_report_keys, Float};
 pub use odin::{forces_plot, odin_report_keys};
 
 use crate::error::{Error, Result};
@@ -107,7 +107,7 @@ impl Registry {
         Registry {
             kinds: vec![
                 Arc::new(odin::Odin),
-                Arc::new(float::Float),
+                Arc::new(float::Float::default()),
                 Arc::new(linear::Linear),
                 Arc::new(expr::Expr),
                 Arc::new(pendulum::Pendulum),
