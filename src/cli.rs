@@ -26,7 +26,7 @@ use pwc::integrate::{simulate as integrate, Method, Trajectory};
 use pwc::lognorm::Norm;
 use pwc::models::AnyModel;
 use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
-use pwc::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
+use pwc::output::{csv_table, ensure_dir, time_grid, trajectory_csv, OutputBatch};
 use pwc::plot;
 use pwc::problem::{NormKind, Problem, Reference};
 use pwc::report::{build_report, Report};
@@ -193,29 +193,24 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     // Every output file of the command appears together at the end, or none does.
-    pwc::output::begin_batch();
-    match run_command(cli) {
-        Ok(()) => Ok(pwc::output::commit_batch()?),
-        Err(e) => {
-            pwc::output::abort_batch();
-            Err(e)
-        }
-    }
+    let mut files = OutputBatch::new();
+    run_command(cli, &mut files)?;
+    Ok(files.commit()?)
 }
 
-fn run_command(cli: Cli) -> Result<()> {
+fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
     match cli.command {
         Command::Demo { which, sweep, args } => {
             let sweep = sweep
                 .as_deref()
-                .map(parse_range)
+                .map(|r| parse_range(r, "--sweep"))
                 .transpose()?
                 .unwrap_or_default();
-            run_demo(which, &sweep, &args)
+            run_demo(files, which, &sweep, &args)
         }
         Command::Solve { problem, args } => {
             let p = Problem::load(&problem)?;
-            run_solve(&p, &args)
+            run_solve(files, &p, &args)
         }
         Command::Reference {
             problem,
@@ -223,6 +218,7 @@ fn run_command(cli: Cli) -> Result<()> {
             json,
             quiet,
         } => run_reference(
+            files,
             &Problem::load(&problem)?,
             out.as_deref(),
             json.as_deref(),
@@ -235,6 +231,7 @@ fn run_command(cli: Cli) -> Result<()> {
             out,
             quiet,
         } => run_simulate(
+            files,
             &Problem::load(&problem)?,
             &control,
             out.as_deref(),
@@ -249,8 +246,8 @@ fn run_command(cli: Cli) -> Result<()> {
             quiet,
         } => {
             let p = Problem::load(&problem)?;
-            let sigmas = parse_range(&switchings)?;
-            run_sweep(&p, &sigmas, out.as_deref(), json.as_deref(), quiet)
+            let sigmas = parse_range(&switchings, "--switchings")?;
+            run_sweep(files, &p, &sigmas, out.as_deref(), json.as_deref(), quiet)
         }
     }
 }
@@ -265,6 +262,7 @@ fn run_command(cli: Cli) -> Result<()> {
 /// `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`, `depths_m`) and, with
 /// `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
 fn model_extras(
+    files: &mut OutputBatch,
     problem: &Problem,
     reference: &Reference,
     sol: &Solution,
@@ -329,6 +327,7 @@ fn model_extras(
             if let Some(dir) = out {
                 let ll = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
                 float_map(
+                    files,
                     f,
                     ll(&start),
                     ll(&goal),
@@ -346,6 +345,7 @@ fn model_extras(
 /// ODIN's generalized forces u = B T of the reference and of the PWC control (the paper's
 /// Figs. 1-2), as forces.svg/png.
 fn forces_plot(
+    files: &mut OutputBatch,
     odin: &pwc::models::odin::Odin,
     problem: &PwcProblem,
     sol: &Solution,
@@ -363,6 +363,7 @@ fn forces_plot(
         .map(|s| s.to_string())
         .collect();
     plot::controls_plot(
+        files,
         &dir.join("forces"),
         "odin: generalized forces u = B T (paper, Figs. 1-2)",
         &channels,
@@ -376,6 +377,7 @@ fn forces_plot(
 /// The float map `track.svg/png`: the reference and PWC tracks in lon/lat, start, goal and the
 /// tolerance circle (m).
 fn float_map(
+    files: &mut OutputBatch,
     f: &pwc::models::float::Float,
     start: Option<[f64; 2]>,
     goal: Option<[f64; 2]>,
@@ -419,6 +421,7 @@ fn float_map(
         });
     }
     plot::track_plot(
+        files,
         &dir.join("track"),
         &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
         "lon [deg E]",
@@ -437,7 +440,7 @@ fn float_map(
 // demo
 
 /// Writes a demo's output files into a folder.
-type FileWriter = Box<dyn Fn(&Path) -> pwc::Result<()>>;
+type FileWriter = Box<dyn Fn(&mut OutputBatch, &Path) -> pwc::Result<()>>;
 
 /// `pwc demo odin|float`: the paper's experiments of [`pwc::experiments`] on embedded
 /// defaults (ODIN's spec parameters and its time-optimal reference; the float's default scenario
@@ -447,7 +450,12 @@ type FileWriter = Box<dyn Fn(&Path) -> pwc::Result<()>>;
 /// requested sigma (default 8, the paper's), the initial-guess experiment (10 switchings) and an
 /// optional sweep (aimed at the reference's final state and at the goal). The headline solve is
 /// report.json; everything else is its `experiment` key and experiment.json.
-fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()> {
+fn run_demo(
+    files: &mut OutputBatch,
+    which: Demo,
+    sweep_sigmas: &[usize],
+    args: &SolveArgs,
+) -> Result<()> {
     let pb = progress_bar(
         args.quiet,
         &format!(
@@ -496,9 +504,9 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             (problem, sol, report) = (p, s, r);
             let odin = e.odin;
             let (pp, ss) = (problem.clone(), sol.clone());
-            extra_files = Box::new(move |dir: &Path| {
-                write_solution_files(&odin, &pp, &ss, dir)?;
-                forces_plot(&odin, &pp, &ss, dir)
+            extra_files = Box::new(move |files: &mut OutputBatch, dir: &Path| {
+                write_solution_files(files, &odin, &pp, &ss, dir)?;
+                forces_plot(files, &odin, &pp, &ss, dir)
             });
         }
         Demo::Float => {
@@ -521,9 +529,10 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             (problem, sol, report) = (e.problem, e.solution, e.report);
             let (float, sc) = (e.float, e.scenario);
             let (pp, ss) = (problem.clone(), sol.clone());
-            extra_files = Box::new(move |dir: &Path| {
-                write_solution_files(&float, &pp, &ss, dir)?;
+            extra_files = Box::new(move |files: &mut OutputBatch, dir: &Path| {
+                write_solution_files(files, &float, &pp, &ss, dir)?;
                 float_map(
+                    files,
                     &float,
                     Some(sc.start_lonlat),
                     Some(sc.goal_lonlat),
@@ -538,8 +547,8 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
-        extra_files(dir)?;
-        write_json(&dir.join("experiment.json"), &experiment)?;
+        extra_files(files, dir)?;
+        files.write_json(&dir.join("experiment.json"), &experiment)?;
         if !sweep_rows.is_empty() {
             let sigmas: Vec<usize> = sweep_rows.iter().map(|r| r.switchings).collect();
             let err: Vec<f64> = sweep_rows
@@ -553,6 +562,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
                 "final error"
             };
             plot::sweep_plot(
+                files,
                 &dir.join("sweep"),
                 &format!("{name}: final error against the number of switchings"),
                 label,
@@ -562,9 +572,9 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         }
     }
     if !args.quiet {
-        eprint!("{}", pwc::experiments::summary_text(&experiment));
+        note(&pwc::experiments::summary_text(&experiment));
     }
-    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
     let summary = format!(
         "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",
         sol.pwc.sigma(),
@@ -582,7 +592,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         args.json.as_deref(),
         &solution_text(&names, &sol),
         &summary,
-    );
+    )?;
     Ok(())
 }
 
@@ -594,9 +604,18 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
 /// naming `model.rhs`, with the time and the state. For built-in models it stays a failed solve.
 fn blame_expr(p: &Problem, e: Error) -> Error {
     match e {
+        // A state that went to infinity grew without bound (a stiff or unstable model, or a
+        // step too large for it); a NaN comes from the expressions' arithmetic.
+        Error::NonFinite { t_s, ref state, value } if p.model_kind == "expr" && value.is_infinite() => Error::input(
+            "model.rhs",
+            format!("the state '{state}' grew without bound at t = {t_s} s: the model is unstable there or too stiff for the integration step; try a smaller solver.step_s (now {}) or check the expressions", match settings_of(p).method_for(p.horizon_s) {
+                Method::Rk4 { step_s } => format!("{step_s} s"),
+                m => format!("{m:?}"),
+            }),
+        ),
         Error::NonFinite { .. } if p.model_kind == "expr" => Error::input(
             "model.rhs",
-            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
+            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there, or the state grew without bound: try a smaller solver.step_s"),
         ),
         e => e,
     }
@@ -698,18 +717,49 @@ fn to_stdout(json: Option<&Path>) -> bool {
 /// stdout carries JSON).
 /// Ends a command on the terminal: the `details` (the full result as text) only when the
 /// result goes to no file, then the one-line summary (on stderr when stdout carries JSON).
-fn finish(quiet: bool, out: Option<&Path>, json: Option<&Path>, details: &str, summary: &str) {
+fn finish(
+    quiet: bool,
+    out: Option<&Path>,
+    json: Option<&Path>,
+    details: &str,
+    summary: &str,
+) -> pwc::Result<()> {
     if quiet {
-        return;
+        return Ok(());
     }
     if to_stdout(json) {
-        eprintln!("{summary}");
+        note(&format!("{summary}\n"));
+        Ok(())
     } else {
+        let mut text = String::new();
         if !details.is_empty() && out.is_none() && json.is_none() {
-            println!("{details}");
+            text = format!("{details}\n");
         }
-        println!("{summary}");
+        text.push_str(summary);
+        text.push('\n');
+        print_stdout(&text)
     }
+}
+
+/// Prints `text` on stdout. A reader that went away (`| head`) is not an error: nobody is left
+/// to read the rest. A stdout that cannot be written (`> /dev/full`) is, with the reason.
+fn print_stdout(text: &str) -> pwc::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(Error::Io {
+            path: "<stdout>".into(),
+            message: format!("cannot print the result: {e}"),
+        }),
+        Ok(()) => Ok(()),
+    }
+}
+
+/// Prints `text` on stderr, ignoring a stderr that cannot be written (nothing else could say so).
+pub fn note(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
 }
 
 /// A duration in s, in hours beyond 3 h.
@@ -732,7 +782,7 @@ fn trajectories_csv(
     sys: &dyn SystemNames,
     grid: &[f64],
     runs: &[(&str, &Trajectory, &Signal)],
-) -> String {
+) -> Vec<u8> {
     let (sn, cn) = (sys.state_names(), sys.control_names());
     let mut names = vec![];
     for (prefix, _, _) in runs {
@@ -767,20 +817,25 @@ impl<S: System> SystemNames for S {
     }
 }
 
-fn write_report(report: &Value, out: Option<&Path>, json: Option<&Path>) -> pwc::Result<()> {
+fn write_report(
+    files: &mut OutputBatch,
+    report: &Value,
+    out: Option<&Path>,
+    json: Option<&Path>,
+) -> pwc::Result<()> {
     if let Some(dir) = out {
-        write_json(&dir.join("report.json"), report)?;
+        files.write_json(&dir.join("report.json"), report)?;
     }
     if let Some(j) = json {
-        write_json(j, report)?;
+        files.write_json(j, report)?;
     }
     Ok(())
 }
 
-/// Parses `1..12` (inclusive), `1..=12`, `5` or `1,2,4`.
-pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
+/// Parses `1..12` (inclusive), `1..=12`, `5` or `1,2,4`; errors name `flag` (the option it came from).
+pub fn parse_range(s: &str, flag: &str) -> pwc::Result<Vec<usize>> {
     let bad = || {
-        Error::input("--switchings", format!("'{s}' is not a range of switching counts: use 1..12 (both ends included), 1..=12 or 1,2,4"))
+        Error::input(flag, format!("'{}' is not a range of switching counts: use 1..12 (both ends included), 1..=12 or 1,2,4", pwc::error::excerpt(s)))
     };
     let s = s.trim();
     let v: Vec<usize> = if let Some((a, b)) = s.split_once("..") {
@@ -791,7 +846,7 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
         );
         if a > b {
             return Err(Error::input(
-                "--switchings",
+                flag,
                 format!("range {s} is empty: the first count must not exceed the last"),
             ));
         }
@@ -803,7 +858,7 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
     };
     if v.is_empty() || v.len() > 200 {
         return Err(Error::input(
-            "--switchings",
+            flag,
             format!("give between 1 and 200 switching counts, got {}", v.len()),
         ));
     }
@@ -813,7 +868,7 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
 // ---------------------------------------------------------------------------------------------
 // solve (and demo)
 
-fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
+fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
     p.sigma(args.switchings)?;
     let (p, reference) = reference_of(p, args.quiet)?;
     let p = &p;
@@ -832,12 +887,12 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
     }
-    model_extras(p, &reference, &sol, &mut report, args.out.as_deref())?;
+    model_extras(files, p, &reference, &sol, &mut report, args.out.as_deref())?;
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
-        write_solution_files(&p.model, &problem, &sol, dir)?;
+        write_solution_files(files, &p.model, &problem, &sol, dir)?;
     }
-    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
     let details = solution_text(&p.control_names(), &sol);
     let summary = format!(
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
@@ -855,7 +910,7 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
         args.json.as_deref(),
         &details,
         &summary,
-    );
+    )?;
     Ok(())
 }
 
@@ -895,6 +950,7 @@ fn solution_text(names: &[String], sol: &Solution) -> String {
 }
 
 fn write_solution_files<S: System>(
+    files: &mut OutputBatch,
     model: &S,
     problem: &PwcProblem,
     sol: &Solution,
@@ -903,8 +959,8 @@ fn write_solution_files<S: System>(
     let names = model.control_names();
     let up = sol.pwc.to_signal(&names);
     let ur = problem.reference.truncate(problem.horizon_s);
-    write_atomic(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
-    write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+    files.write(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
+    files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
     let mut knots = up.knots.clone();
     knots.extend_from_slice(&ur.knots);
     let grid = time_grid(problem.horizon_s, 500, &knots);
@@ -916,8 +972,9 @@ fn write_solution_files<S: System>(
             ("ref_", &sol.reference_trajectory, &ur),
         ],
     );
-    write_atomic(&dir.join("trajectory.csv"), csv.as_bytes())?;
+    files.write(&dir.join("trajectory.csv"), &csv)?;
     draw_comparison(
+        files,
         model,
         &ur,
         Some((&up, &format!("PWC, sigma = {}", sol.pwc.sigma()))),
@@ -927,6 +984,7 @@ fn write_solution_files<S: System>(
         dir,
     )?;
     plot::bound_plot(
+        files,
         &dir.join("bound"),
         &format!(
             "{}: Theorem-1 bound and actual error, sigma = {}",
@@ -943,6 +1001,7 @@ fn write_solution_files<S: System>(
 
 /// controls.svg/png (reference and PWC per channel) and states.svg/png.
 fn draw_comparison<S: System>(
+    files: &mut OutputBatch,
     model: &S,
     ur: &Signal,
     up: Option<(&Signal, &str)>,
@@ -955,6 +1014,7 @@ fn draw_comparison<S: System>(
     let states: Vec<String> = model.states().iter().map(with_unit).collect();
     let name = model.name();
     plot::controls_plot(
+        files,
         &dir.join("controls"),
         &format!("{name}: controls"),
         &channels,
@@ -969,6 +1029,7 @@ fn draw_comparison<S: System>(
         runs.push((l, g));
     }
     plot::states_plot(
+        files,
         &dir.join("states"),
         &format!("{name}: states"),
         &states,
@@ -982,6 +1043,7 @@ fn draw_comparison<S: System>(
 // reference
 
 fn run_reference(
+    files: &mut OutputBatch,
     p: &Problem,
     out: Option<&Path>,
     json_out: Option<&Path>,
@@ -1014,15 +1076,15 @@ fn run_reference(
     });
     if let Some(dir) = out {
         ensure_dir(dir)?;
-        write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+        files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
         let grid = time_grid(p.horizon_s, 500, &ur.knots);
-        write_atomic(
+        files.write(
             &dir.join("trajectory.csv"),
-            trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]).as_bytes(),
+            &trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]),
         )?;
-        draw_comparison(&p.model, &ur, None, &xr, None, &grid, dir)?;
+        draw_comparison(files, &p.model, &ur, None, &xr, None, &grid, dir)?;
     }
-    write_report(&report, out, json_out)?;
+    write_report(files, &report, out, json_out)?;
     let details = format!(
         "reference final state: {}\nreference switchings ({}): {}",
         fmt_vec(xr.final_state()),
@@ -1036,7 +1098,7 @@ fn run_reference(
         switchings.len(),
         fmt_vec(xr.final_state())
     );
-    finish(quiet, out, json_out, &details, &summary);
+    finish(quiet, out, json_out, &details, &summary)?;
     Ok(())
 }
 
@@ -1044,6 +1106,7 @@ fn run_reference(
 // simulate
 
 fn run_simulate(
+    files: &mut OutputBatch,
     p: &Problem,
     control: &Path,
     out: Option<&Path>,
@@ -1104,34 +1167,34 @@ fn run_simulate(
             if let Some(dir) = out {
                 ensure_dir(dir)?;
             }
-            model_extras(p, &reference, &sol, &mut report, out)?;
+            model_extras(files, p, &reference, &sol, &mut report, out)?;
             if let Some(dir) = out {
-                write_solution_files(&p.model, &problem, &sol, dir)?;
+                write_solution_files(files, &p.model, &problem, &sol, dir)?;
             }
             let v = serde_json::to_value(&report).context("serialising the report")?;
-            write_report(&v, out, json_out)?;
+            write_report(files, &v, out, json_out)?;
             let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
             let details = solution_text(&p.control_names(), &sol);
-            finish(quiet, out, json_out, &details, &summary);
+            finish(quiet, out, json_out, &details, &summary)?;
             return Ok(());
         }
     };
     if let Some(dir) = out {
         ensure_dir(dir)?;
         let grid = time_grid(p.horizon_s, 500, &up.knots);
-        write_atomic(
+        files.write(
             &dir.join("trajectory.csv"),
-            trajectories_csv(&p.model, &grid, &[("", &xp, &up)]).as_bytes(),
+            &trajectories_csv(&p.model, &grid, &[("", &xp, &up)]),
         )?;
     }
-    write_report(&value, out, json_out)?;
+    write_report(files, &value, out, json_out)?;
     let summary = format!(
         "{}: given control with {} switchings, final state {}",
         p.model.name(),
         pwc.sigma(),
         fmt_vec(xp.final_state())
     );
-    finish(quiet, out, json_out, "", &summary);
+    finish(quiet, out, json_out, "", &summary)?;
     Ok(())
 }
 
@@ -1139,6 +1202,7 @@ fn run_simulate(
 // sweep
 
 fn run_sweep(
+    files: &mut OutputBatch,
     p: &Problem,
     sigmas: &[usize],
     out: Option<&Path>,
@@ -1169,9 +1233,18 @@ fn run_sweep(
         "{:>6} {:>14} {:>14} {:>14} {:>10}\n",
         "sigma", "final error", "bound (3)", "bound (16)", "seconds"
     );
-    let mut csv = String::from(
-        "sigma,final_error_norm,bound_theorem1,bound_eq16,solve_seconds,iterations,error\n",
-    );
+    let csv_header: Vec<String> = [
+        "sigma",
+        "final_error_norm",
+        "bound_theorem1",
+        "bound_eq16",
+        "solve_seconds",
+        "iterations",
+        "error",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut csv_rows: Vec<Vec<String>> = vec![];
     let mut reports = vec![];
     let (mut ok_s, mut err_v, mut b1, mut b16) = (vec![], vec![], vec![], vec![]);
     let mut failed = vec![];
@@ -1182,20 +1255,21 @@ fn run_sweep(
                     "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
                     sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16, sol.solve_seconds
                 ));
-                csv.push_str(&format!(
-                    "{s},{:?},{:?},{:?},{:?},{},\n",
-                    sol.final_error_norm,
-                    sol.bound_theorem1,
-                    sol.bound_eq16,
-                    sol.solve_seconds,
-                    sol.iterations
-                ));
+                csv_rows.push(vec![
+                    s.to_string(),
+                    format!("{:?}", sol.final_error_norm),
+                    format!("{:?}", sol.bound_theorem1),
+                    format!("{:?}", sol.bound_eq16),
+                    format!("{:?}", sol.solve_seconds),
+                    sol.iterations.to_string(),
+                    String::new(),
+                ]);
                 let pr = PwcProblem {
                     sigma: *s,
                     ..problem.clone()
                 };
                 let mut report = build_report(&p.model, &pr, sol);
-                model_extras(p, &reference, sol, &mut report, None)?;
+                model_extras(files, p, &reference, sol, &mut report, None)?;
                 reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);
@@ -1204,10 +1278,10 @@ fn run_sweep(
             }
             Err(e) => {
                 table.push_str(&format!("{s:>6}  failed: {e}\n"));
-                csv.push_str(&format!(
-                    "{s},,,,,,\"{}\"\n",
-                    e.to_string().replace('"', "'")
-                ));
+                let mut row = vec![String::new(); 7];
+                row[0] = s.to_string();
+                row[6] = e.to_string();
+                csv_rows.push(row);
                 failed.push((*s, e.clone()));
             }
         }
@@ -1221,10 +1295,11 @@ fn run_sweep(
     });
     if let Some(dir) = out {
         ensure_dir(dir)?;
-        write_atomic(&dir.join("sweep.csv"), csv.as_bytes())?;
-        write_json(&dir.join("sweep.json"), &value)?;
+        files.write(&dir.join("sweep.csv"), &csv_table(&csv_header, &csv_rows))?;
+        files.write_json(&dir.join("sweep.json"), &value)?;
         if !ok_s.is_empty() {
             plot::sweep_plot(
+                files,
                 &dir.join("sweep"),
                 &format!(
                     "{}: final error against the number of switchings",
@@ -1241,7 +1316,7 @@ fn run_sweep(
         }
     }
     if let Some(j) = json_out {
-        write_json(j, &value)?;
+        files.write_json(j, &value)?;
     }
     let best = ok_s
         .iter()
@@ -1258,9 +1333,9 @@ fn run_sweep(
             .unwrap_or_default()
     );
     if !quiet && !to_stdout(json_out) {
-        print!("{table}");
+        print_stdout(&table)?;
     }
-    finish(quiet, out, json_out, "", &summary);
+    finish(quiet, out, json_out, "", &summary)?;
     if let Some((s, e)) = failed.into_iter().next() {
         return Err(
             anyhow::Error::new(e).context(format!("sweep: the solve with {s} switchings failed"))
@@ -1289,13 +1364,17 @@ mod tests {
 
     #[test]
     fn ranges() {
-        assert_eq!(parse_range("1..4").unwrap(), vec![1, 2, 3, 4]);
-        assert_eq!(parse_range("1..=3").unwrap(), vec![1, 2, 3]);
-        assert_eq!(parse_range("2, 5,8").unwrap(), vec![2, 5, 8]);
-        assert_eq!(parse_range("7").unwrap(), vec![7]);
+        let r = |s: &str| parse_range(s, "--switchings");
+        assert_eq!(r("1..4").unwrap(), vec![1, 2, 3, 4]);
+        assert_eq!(r("1..=3").unwrap(), vec![1, 2, 3]);
+        assert_eq!(r("2, 5,8").unwrap(), vec![2, 5, 8]);
+        assert_eq!(r("7").unwrap(), vec![7]);
         for bad in ["", "a..b", "5..2", "1..1000", "1,,2", "-1..3"] {
-            assert!(parse_range(bad).is_err(), "{bad}");
+            assert!(r(bad).is_err(), "{bad}");
         }
+        // The error names the option the range came from.
+        let e = parse_range("5..1", "--sweep").unwrap_err().to_string();
+        assert!(e.starts_with("--sweep:") && e.contains("empty"), "{e}");
     }
 
     #[test]

@@ -8,10 +8,12 @@ use std::process::ExitCode;
 
 fn main() -> ExitCode {
     let cli = cli::Cli::parse();
+    // Ctrl-C / SIGTERM remove the temporaries of the outputs being written.
+    pwc::output::install_signal_cleanup();
     match cli::run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            cli::note(&format!("error: {e:#}\n"));
             ExitCode::from(cli::exit_code(&e))
         }
     }

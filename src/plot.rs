@@ -11,10 +11,13 @@
 //! - [`track_plot`]: an x-y track with markers and circles (the float map: start, goal,
 //!   tolerance circle).
 //!
-//! Every function writes `<stem>.svg` and `<stem>.png` atomically (see [`crate::output`]).
+//! Every function stages `<stem>.svg` and `<stem>.png` in the command's [`OutputBatch`] (see
+//! [`crate::output`]). A series of more than [`MAX_PLOT_POINTS`] points is thinned (the lowest
+//! and highest point of each bucket are kept, so steps and peaks stay visible): a reference of
+//! millions of pieces gives plots of kilobytes, not of tens of megabytes.
 
 use crate::error::{Error, Result};
-use crate::output::{commit_tmp, tmp_path, write_atomic};
+use crate::output::OutputBatch;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use std::path::{Path, PathBuf};
@@ -449,9 +452,52 @@ fn size(fig: &Figure) -> (u32, u32) {
     )
 }
 
-/// Writes `<stem>.svg` and `<stem>.png`. Returns the two paths.
-pub fn save_figure(fig: &Figure, stem: &Path) -> Result<Vec<PathBuf>> {
+/// The most points a series is drawn with (see the module doc).
+pub const MAX_PLOT_POINTS: usize = 4000;
+
+/// The series with at most about [`MAX_PLOT_POINTS`] points: per bucket of consecutive points
+/// its first, lowest and highest ones (in their order), and the last point.
+fn thinned(s: &Series) -> Series {
+    let n = s.x.len().min(s.y.len());
+    if n <= MAX_PLOT_POINTS {
+        return s.clone();
+    }
+    let bucket = n.div_ceil(MAX_PLOT_POINTS / 3);
+    let (mut x, mut y) = (vec![], vec![]);
+    for start in (0..n).step_by(bucket) {
+        let end = (start + bucket).min(n);
+        let idx = |better: fn(f64, f64) -> bool| {
+            (start..end).fold(start, |b, i| if better(s.y[i], s.y[b]) { i } else { b })
+        };
+        let mut keep = [start, idx(|a, b| a < b), idx(|a, b| a > b)];
+        keep.sort_unstable();
+        for (j, &i) in keep.iter().enumerate() {
+            if j == 0 || i != keep[j - 1] {
+                x.push(s.x[i]);
+                y.push(s.y[i]);
+            }
+        }
+    }
+    x.push(s.x[n - 1]);
+    y.push(s.y[n - 1]);
+    Series {
+        label: s.label.clone(),
+        x,
+        y,
+        style: s.style,
+    }
+}
+
+/// Stages `<stem>.svg` and `<stem>.png` in `out`. Returns the two paths.
+pub fn save_figure(out: &mut OutputBatch, fig: &Figure, stem: &Path) -> Result<Vec<PathBuf>> {
     register_font();
+    let mut fig = fig.clone();
+    for p in &mut fig.panels {
+        for s in &mut p.series {
+            *s = thinned(s);
+        }
+    }
+    let fig = &fig;
     let (w, h) = size(fig);
     let svg_path = stem.with_extension("svg");
     let mut svg = String::new();
@@ -460,19 +506,16 @@ pub fn save_figure(fig: &Figure, stem: &Path) -> Result<Vec<PathBuf>> {
         fig,
     )
     .map_err(|m| plot_err(&svg_path, m))?;
-    write_atomic(&svg_path, svg.as_bytes())?;
+    out.write(&svg_path, svg.as_bytes())?;
     let png_path = stem.with_extension("png");
-    let tmp = tmp_path(&png_path);
-    if let Err(m) = draw_figure(BitMapBackend::new(&tmp, (w, h)).into_drawing_area(), fig) {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(plot_err(&png_path, m));
-    }
-    commit_tmp(&tmp, &png_path)?;
+    out.write_file(&png_path, |tmp| {
+        draw_figure(BitMapBackend::new(tmp, (w, h)).into_drawing_area(), fig)
+    })?;
     Ok(vec![svg_path, png_path])
 }
 
 /// A figure whose x axis is time in s: shown in hours when it spans more than 3 h.
-fn save_time_figure(mut fig: Figure, stem: &Path) -> Result<Vec<PathBuf>> {
+fn save_time_figure(out: &mut OutputBatch, mut fig: Figure, stem: &Path) -> Result<Vec<PathBuf>> {
     let t_max = fig
         .panels
         .iter()
@@ -486,12 +529,13 @@ fn save_time_figure(mut fig: Figure, stem: &Path) -> Result<Vec<PathBuf>> {
         }
         fig.x_label = "t [h]".into();
     }
-    save_figure(&fig, stem)
+    save_figure(out, &fig, stem)
 }
 
 /// Reference vs PWC control, one step plot per channel. `channels` are labels with units
 /// ("u [m/s^2]"); a signal is (knots [s], values[piece][channel]).
 pub fn controls_plot(
+    out: &mut OutputBatch,
     stem: &Path,
     title: &str,
     channels: &[String],
@@ -522,11 +566,12 @@ pub fn controls_plot(
             }
         })
         .collect();
-    save_time_figure(Figure::new(title, "t [s]", panels), stem)
+    save_time_figure(out, Figure::new(title, "t [s]", panels), stem)
 }
 
 /// States against time: one panel per state (labels with units), `runs` = (label, states[time][state]).
 pub fn states_plot(
+    out: &mut OutputBatch,
     stem: &Path,
     title: &str,
     states: &[String],
@@ -549,11 +594,12 @@ pub fn states_plot(
             log_y: false,
         })
         .collect();
-    save_time_figure(Figure::new(title, "t [s]", panels), stem)
+    save_time_figure(out, Figure::new(title, "t [s]", panels), stem)
 }
 
 /// Final error against sigma, with further curves (bounds) as (label, values); log y axis.
 pub fn sweep_plot(
+    out: &mut OutputBatch,
     stem: &Path,
     title: &str,
     y_label: &str,
@@ -566,6 +612,7 @@ pub fn sweep_plot(
         .map(|(label, y)| Series::line(*label, x.clone(), y.to_vec()).with_style(Style::LinePoints))
         .collect();
     save_figure(
+        out,
         &Figure::new(
             title,
             "switchings sigma",
@@ -581,6 +628,7 @@ pub fn sweep_plot(
 
 /// The Theorem-1 bound (eq. 3) against the actual error |x~(t) - x*(t)| over time.
 pub fn bound_plot(
+    out: &mut OutputBatch,
     stem: &Path,
     title: &str,
     y_label: &str,
@@ -601,6 +649,7 @@ pub fn bound_plot(
     let (lo, hi) = pos.fold((f64::INFINITY, 0.0f64), |(l, h), v| (l.min(v), h.max(v)));
     let log_y = hi > 0.0 && hi / lo > 1e3;
     save_figure(
+        out,
         &Figure::new(
             title,
             "t [s]",
@@ -617,6 +666,7 @@ pub fn bound_plot(
 /// An x-y track plot with markers and ellipses (e.g. a lon/lat map with start, goal and the
 /// tolerance circle).
 pub fn track_plot(
+    out: &mut OutputBatch,
     stem: &Path,
     title: &str,
     x_label: &str,
@@ -636,7 +686,7 @@ pub fn track_plot(
         markers,
         ellipses,
     };
-    save_figure(&fig, stem)
+    save_figure(out, &fig, stem)
 }
 
 #[cfg(test)]
@@ -647,6 +697,7 @@ mod tests {
     fn all_plots_render() {
         let dir = std::env::temp_dir().join("pwc-plot-test");
         std::fs::create_dir_all(&dir).unwrap();
+        let mut out = OutputBatch::new();
         let rk = [0.0, 1.0, 2.0, 3.0, 4.0];
         let rv = vec![
             vec![1.0, 0.5],
@@ -657,6 +708,7 @@ mod tests {
         let pk = [0.0, 1.7, 4.0];
         let pv = vec![vec![0.8, 0.3], vec![-0.6, 0.0]];
         let f = controls_plot(
+            &mut out,
             &dir.join("controls"),
             "Controls",
             &["u1 [N]".into(), "u2 [N]".into()],
@@ -665,7 +717,6 @@ mod tests {
             "PWC, sigma = 1",
         )
         .unwrap();
-        assert!(f.iter().all(|p| std::fs::metadata(p).unwrap().len() > 1000));
         let t: Vec<f64> = (0..=40).map(|k| k as f64 * 0.1).collect();
         let a: Vec<Vec<f64>> = t.iter().map(|t| vec![t.sin(), t.cos()]).collect();
         let b: Vec<Vec<f64>> = t
@@ -673,6 +724,7 @@ mod tests {
             .map(|t| vec![t.sin() * 0.9, t.cos() * 1.1])
             .collect();
         states_plot(
+            &mut out,
             &dir.join("states"),
             "States",
             &["x [m]".into(), "v [m/s]".into()],
@@ -681,6 +733,7 @@ mod tests {
         )
         .unwrap();
         sweep_plot(
+            &mut out,
             &dir.join("sweep"),
             "Sweep",
             "final error",
@@ -692,6 +745,7 @@ mod tests {
         )
         .unwrap();
         bound_plot(
+            &mut out,
             &dir.join("bound"),
             "Bound",
             "|x~ - x*|",
@@ -701,6 +755,7 @@ mod tests {
         )
         .unwrap();
         track_plot(
+            &mut out,
             &dir.join("track"),
             "Float track",
             "lon [deg]",
@@ -735,7 +790,9 @@ mod tests {
             }],
         )
         .unwrap();
-        assert!(!dir.join("track.tmp.png").exists());
+        out.commit().unwrap();
+        assert!(f.iter().all(|p| std::fs::metadata(p).unwrap().len() > 1000));
+        let mut out = OutputBatch::new();
         // Many channels: two columns.
         let names: Vec<String> = (1..=7).map(|j| format!("T{j} [N]")).collect();
         let rv6: Vec<Vec<f64>> = rv
@@ -747,6 +804,7 @@ mod tests {
             .map(|v| (0..7).map(|j| v[0] * (7.0 - j as f64) / 7.0).collect())
             .collect();
         controls_plot(
+            &mut out,
             &dir.join("controls7"),
             "Seven channels",
             &names,
@@ -755,5 +813,22 @@ mod tests {
             "PWC",
         )
         .unwrap();
+        out.commit().unwrap();
+        assert!(dir.join("controls7.png").exists());
+    }
+
+    #[test]
+    fn long_series_are_thinned_keeping_extremes() {
+        let n = 2_000_000;
+        let x: Vec<f64> = (0..n).map(|k| k as f64).collect();
+        let y: Vec<f64> = (0..n)
+            .map(|k| if k == 1_234_567 { 9.0 } else { (k % 7) as f64 })
+            .collect();
+        let t = thinned(&Series::line("s", x, y));
+        assert!(t.x.len() <= MAX_PLOT_POINTS + 1, "{}", t.x.len());
+        assert!(t.x.windows(2).all(|w| w[0] < w[1]));
+        assert_eq!(t.y.iter().cloned().fold(0.0, f64::max), 9.0);
+        assert_eq!(t.y.iter().cloned().fold(9.0, f64::min), 0.0);
+        assert_eq!((t.x[0], *t.x.last().unwrap()), (0.0, (n - 1) as f64));
     }
 }

@@ -264,29 +264,12 @@ struct RawPendulum {
 // ---------------------------------------------------------------------------------------------
 // Key checks with hints
 
-/// Levenshtein distance (small strings, O(len^2)).
-pub fn levenshtein(a: &str, b: &str) -> usize {
-    let a: Vec<char> = a.chars().collect();
-    let b: Vec<char> = b.chars().collect();
-    let mut prev: Vec<usize> = (0..=b.len()).collect();
-    let mut cur = vec![0; b.len() + 1];
-    for i in 1..=a.len() {
-        cur[0] = i;
-        for j in 1..=b.len() {
-            let cost = usize::from(a[i - 1] != b[j - 1]);
-            cur[j] = (prev[j] + 1).min(cur[j - 1] + 1).min(prev[j - 1] + cost);
-        }
-        std::mem::swap(&mut prev, &mut cur);
-    }
-    prev[b.len()]
-}
-
 /// The closest known key, if it is close enough to be a likely typo.
 pub fn did_you_mean<'a>(key: &str, known: &[&'a str]) -> Option<&'a str> {
     let lk = key.to_lowercase();
     known
         .iter()
-        .map(|k| (levenshtein(&lk, k), *k))
+        .map(|k| (strsim::levenshtein(&lk, k), *k))
         .filter(|(d, k)| *d <= 2.max(k.len() / 3))
         .min_by_key(|(d, _)| *d)
         .map(|(_, k)| k)
@@ -582,14 +565,11 @@ fn unknown_kind(kind: &str) -> Error {
 impl Problem {
     /// Reads and checks a problem file.
     pub fn load(path: &Path) -> Result<Problem> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-            path: path.display().to_string(),
-            message: if e.kind() == std::io::ErrorKind::NotFound {
-                "no such problem file".into()
-            } else {
-                e.to_string()
-            },
-        })?;
+        let text = crate::limits::read_text_capped(
+            path,
+            crate::limits::MAX_PROBLEM_FILE_BYTES,
+            "problem file",
+        )?;
         let dir = path
             .parent()
             .map(|p| {
@@ -928,7 +908,7 @@ impl Problem {
                     path.display(),
                     s.dim(),
                     if s.dim() == 1 { "" } else { "s" },
-                    s.names.join(", "),
+                    pwc_core::error::excerpt(&s.names.join(", ")),
                     names.len(),
                     names.join(", ")
                 ),
@@ -944,7 +924,7 @@ impl Problem {
                     "{}: column {} is '{}', the model's control there is '{}': use the header t,{}",
                     path.display(),
                     j + 2,
-                    s.names[j],
+                    pwc_core::error::excerpt(&s.names[j]),
                     names[j],
                     names.join(",")
                 ),

@@ -58,3 +58,62 @@ impl Error {
 
 /// Result with the library's [`Error`].
 pub type Result<T> = std::result::Result<T, Error>;
+
+/// The longest text (in characters) a message echoes from the user's input.
+pub const ECHO_MAX_CHARS: usize = 200;
+
+/// `text` as echoed in a message: whole up to [`ECHO_MAX_CHARS`] characters, else its first
+/// characters and how long it is (a 200 KB expression or a 790 KB header line must not become
+/// the message).
+pub fn excerpt(text: &str) -> String {
+    excerpt_at(text, 1)
+}
+
+/// Like [`excerpt`], but around the 1-based character `column` (where a parse error is), with
+/// `...` marking what was cut on either side.
+pub fn excerpt_at(text: &str, column: usize) -> String {
+    let n = text.chars().count();
+    if n <= ECHO_MAX_CHARS {
+        return text.to_string();
+    }
+    let start = column
+        .saturating_sub(1)
+        .saturating_sub(ECHO_MAX_CHARS / 2)
+        .min(n - ECHO_MAX_CHARS);
+    let part: String = text.chars().skip(start).take(ECHO_MAX_CHARS).collect();
+    format!(
+        "{}{part}{} ({n} characters in all)",
+        if start > 0 { "..." } else { "" },
+        if start + ECHO_MAX_CHARS < n {
+            "..."
+        } else {
+            ""
+        },
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn excerpts_are_bounded() {
+        assert_eq!(excerpt("short"), "short");
+        let long = "a".repeat(10_000) + "X" + &"b".repeat(10_000);
+        let e = excerpt(&long);
+        assert!(
+            e.len() < ECHO_MAX_CHARS + 40 && e.contains("20001 characters"),
+            "{e}"
+        );
+        let e = excerpt_at(&long, 10_001);
+        assert!(
+            e.starts_with("...") && e.contains("aXb") && e.contains("b... ("),
+            "{e}"
+        );
+        let e = excerpt_at(&long, 20_001);
+        assert!(
+            e.starts_with("...") && !e.contains("b...") && e.contains('b'),
+            "{e}"
+        );
+    }
+}

@@ -112,17 +112,23 @@ impl Trajectory {
     }
 }
 
-/// The segments [a, b] of [0, t_end] between consecutive knots of the given signals.
+/// The segments [a, b] of [0, t_end] between consecutive knots of the given signals. Knots
+/// closer than 1e-12 max(t_end, 1) s to each other or to the ends are merged; the ends 0 and
+/// `t_end` are always kept, so there is at least one segment even for a horizon below that
+/// tolerance.
 pub fn segments(t_end: f64, knot_sets: &[&[f64]]) -> Vec<(f64, f64)> {
-    let mut ts: Vec<f64> = knot_sets
+    let tol = 1e-12 * t_end.max(1.0);
+    let mut inner: Vec<f64> = knot_sets
         .iter()
         .flat_map(|k| k.iter().copied())
-        .filter(|&t| t > 0.0 && t < t_end)
+        .filter(|&t| t > tol && t < t_end - tol)
         .collect();
+    inner.sort_by(|a, b| a.total_cmp(b));
+    inner.dedup_by(|a, b| (*a - *b).abs() <= tol);
+    let mut ts = Vec::with_capacity(inner.len() + 2);
     ts.push(0.0);
+    ts.extend(inner);
     ts.push(t_end);
-    ts.sort_by(|a, b| a.partial_cmp(b).unwrap());
-    ts.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * t_end.max(1.0));
     ts.windows(2).map(|w| (w[0], w[1])).collect()
 }
 

@@ -12,6 +12,7 @@
 //! - [`system`]: control systems x' = F(x, u, t), eq. (1), with exact dual-number Jacobians;
 //! - [`signal`]: the reference u* and the PWC control u~ (zero-order-hold signals, CSV/JSON);
 //! - [`integrate`]: trajectories and exact final-state sensitivities;
+//! - [`limits`]: caps on the files read and estimates of the work a problem asks for;
 //! - [`lognorm`]: logarithmic norms, eq. (2);
 //! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16);
 //! - [`guess`]: the initial guess, eq. (19), and switching-time placements;
@@ -40,6 +41,7 @@ pub mod bound;
 pub mod error;
 pub mod guess;
 pub mod integrate;
+pub mod limits;
 pub mod lognorm;
 pub mod lsq;
 pub mod models;

@@ -173,23 +173,23 @@ impl Signal {
         }
     }
 
-    /// CSV text: header `t,<names>`, one row per knot, the last row repeating the last values.
+    /// CSV text: header `t,<names>`, one row per knot, the last row repeating the last values
+    /// (through the `csv` crate: a name with a comma or a quote stays one cell; numbers in the
+    /// shortest form that reads back exactly).
     pub fn to_csv(&self) -> String {
-        let mut s = String::from("t");
-        for n in &self.names {
-            s.push(',');
-            s.push_str(n);
-        }
-        s.push('\n');
+        let mut w = csv::Writer::from_writer(vec![]);
+        let header = std::iter::once("t").chain(self.names.iter().map(|n| n.as_str()));
+        // Writing into memory cannot fail; every row has the header's length.
+        w.write_record(header).expect("CSV into memory");
+        let mut row: Vec<String> = Vec::with_capacity(self.names.len() + 1);
         for (k, t) in self.knots.iter().enumerate() {
             let v = &self.values[k.min(self.values.len() - 1)];
-            s.push_str(&format!("{t:?}"));
-            for x in v {
-                s.push_str(&format!(",{x:?}"));
-            }
-            s.push('\n');
+            row.clear();
+            row.push(format!("{t:?}"));
+            row.extend(v.iter().map(|x| format!("{x:?}")));
+            w.write_record(&row).expect("CSV into memory");
         }
-        s
+        String::from_utf8(w.into_inner().expect("CSV into memory")).expect("UTF-8 names")
     }
 
     /// Parses CSV text (see the module doc); `file` names the source in errors.
@@ -213,7 +213,10 @@ impl Signal {
             return Err(csv_err(
                 1,
                 "header",
-                format!("must be 't,<control names>', got '{}'", header.join(",")),
+                format!(
+                    "must be 't,<control names>', got '{}'",
+                    crate::error::excerpt(&header.join(","))
+                ),
             ));
         }
         let names: Vec<String> = header[1..].to_vec();
@@ -225,12 +228,23 @@ impl Signal {
             if rec.len() == 1 && rec.get(0) == Some("") {
                 continue;
             }
-            if rec.len() != header.len() {
+            if rec.len() < header.len() {
                 return Err(csv_err(
                     row,
-                    header.get(rec.len()).map(|s| s.as_str()).unwrap_or("t"),
+                    &crate::error::excerpt(&header[rec.len()]),
                     format!(
                         "has {} cells, the header has {} (truncated row?)",
+                        rec.len(),
+                        header.len()
+                    ),
+                ));
+            }
+            if rec.len() > header.len() {
+                return Err(csv_err(
+                    row,
+                    &format!("{} (past the last)", header.len() + 1),
+                    format!(
+                        "has {} cells, the header has {}: remove the extra cells or name their columns in the header",
                         rec.len(),
                         header.len()
                     ),
@@ -279,10 +293,8 @@ impl Signal {
 
     /// Reads a CSV file.
     pub fn read_csv(path: &Path) -> Result<Self> {
-        let text = std::fs::read_to_string(path).map_err(|e| Error::Io {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })?;
+        let text =
+            crate::limits::read_text_capped(path, crate::limits::MAX_CSV_FILE_BYTES, "CSV file")?;
         if text.trim().is_empty() {
             return Err(Error::Csv {
                 file: path.display().to_string(),

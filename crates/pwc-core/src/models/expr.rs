@@ -442,11 +442,46 @@ fn lex(src: &str) -> std::result::Result<Vec<(Tok, usize)>, ParseError> {
 }
 
 /// Builds a tape: leaves are fixed slots, constants are folded and fused into operations,
-/// identical operations are shared, and unused operations are dropped at the end.
+/// identical operations are shared (through a hash map of the operations already built, so
+/// parsing stays linear in the length of the expressions), and unused operations are dropped at
+/// the end.
 struct Builder {
     ops: Vec<Op>,
+    /// Slot of each operation built so far, keyed by [`OpKey`].
+    index: std::collections::HashMap<OpKey, u32>,
     n_states: u32,
     n_controls: u32,
+}
+
+/// An operation as a hashable key: the discriminant, the operand slots and the constants' bits
+/// (so two operations are shared exactly when they are bit-for-bit identical).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+struct OpKey(u8, u64, u64);
+
+impl OpKey {
+    fn of(op: &Op) -> OpKey {
+        let b = |x: f64| x.to_bits();
+        let s = |a: u32| u64::from(a);
+        match *op {
+            Op::Const(c) => OpKey(0, b(c), 0),
+            Op::Neg(a) => OpKey(1, s(a), 0),
+            Op::Add(a, c) => OpKey(2, s(a), s(c)),
+            Op::Sub(a, c) => OpKey(3, s(a), s(c)),
+            Op::Mul(a, c) => OpKey(4, s(a), s(c)),
+            Op::Div(a, c) => OpKey(5, s(a), s(c)),
+            Op::AddC(a, c) => OpKey(6, s(a), b(c)),
+            Op::MulC(a, c) => OpKey(7, s(a), b(c)),
+            Op::DivC(a, c) => OpKey(8, s(a), b(c)),
+            Op::RSubC(c, a) => OpKey(9, s(a), b(c)),
+            Op::RDivC(c, a) => OpKey(10, s(a), b(c)),
+            Op::Powi(a, n) => OpKey(11, s(a), n as u64),
+            Op::Powf(a, p) => OpKey(12, s(a), b(p)),
+            Op::Pow(a, c) => OpKey(13, s(a), s(c)),
+            Op::F1(f, a) => OpKey(14 + f as u8, s(a), 0),
+            Op::Min(a, c) => OpKey(30, s(a), s(c)),
+            Op::Max(a, c) => OpKey(31, s(a), s(c)),
+        }
+    }
 }
 
 impl Builder {
@@ -511,12 +546,16 @@ impl Builder {
             Op::MulC(a, o) | Op::DivC(a, o) if o == 1.0 => return a,
             _ => {}
         }
-        // Share identical operations (tapes are small: a linear search is fine).
-        if let Some(k) = self.ops.iter().position(|o| same(o, &op)) {
-            return self.base() + k as u32;
+        // Share identical operations.
+        let slot = self.base() + self.ops.len() as u32;
+        match self.index.entry(OpKey::of(&op)) {
+            std::collections::hash_map::Entry::Occupied(e) => *e.get(),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                e.insert(slot);
+                self.ops.push(op);
+                slot
+            }
         }
-        self.ops.push(op);
-        self.base() + (self.ops.len() - 1) as u32
     }
 
     /// Drops the operations no output depends on (e.g. constants fused into others).
@@ -553,21 +592,6 @@ impl Builder {
             self.n_states as usize,
             self.n_controls as usize,
         )
-    }
-}
-
-fn same(a: &Op, b: &Op) -> bool {
-    let bits = |x: &f64| x.to_bits();
-    match (a, b) {
-        (Op::Const(x), Op::Const(y)) => bits(x) == bits(y),
-        (Op::AddC(a, x), Op::AddC(b, y))
-        | (Op::MulC(a, x), Op::MulC(b, y))
-        | (Op::DivC(a, x), Op::DivC(b, y))
-        | (Op::Powf(a, x), Op::Powf(b, y)) => a == b && bits(x) == bits(y),
-        (Op::RSubC(x, a), Op::RSubC(y, b)) | (Op::RDivC(x, a), Op::RDivC(y, b)) => {
-            a == b && bits(x) == bits(y)
-        }
-        _ => a == b,
     }
 }
 
@@ -792,6 +816,7 @@ impl Parser<'_> {
 pub fn compile(exprs: &[String], names: &Names, field: &str) -> Result<Tape> {
     let mut b = Builder {
         ops: vec![],
+        index: Default::default(),
         n_states: names.states.len() as u32,
         n_controls: names.controls.len() as u32,
     };
@@ -803,7 +828,12 @@ pub fn compile(exprs: &[String], names: &Names, field: &str) -> Result<Tape> {
             Err(e) => {
                 return Err(Error::input(
                     format!("{field}[{i}]"),
-                    format!("column {}: {} in \"{src}\"", e.column, e.message),
+                    format!(
+                        "column {}: {} in \"{}\"",
+                        e.column,
+                        e.message,
+                        crate::error::excerpt_at(src, e.column)
+                    ),
                 ))
             }
         }

@@ -1,0 +1,236 @@
+//! Limits on what pwc reads and on the work a problem asks for, checked before the work starts.
+//!
+//! - Files are read through [`read_text_capped`]: a problem file of more than
+//!   [`MAX_PROBLEM_FILE_BYTES`] or a CSV of more than [`MAX_CSV_FILE_BYTES`] (or `/dev/zero`,
+//!   which never ends) is refused after reading one byte past the cap, never read to the end.
+//! - [`Work::estimate`] counts the integration steps of one simulation (the RK4 grid of
+//!   `solver.step_s` plus one step per control knot, Section III.B integrates piece by piece),
+//!   the memory of the trajectories and of the Theorem-1 samples (eq. 3) kept for the report, and
+//!   the size of the NLP (sigma switching times and (sigma + 1) m values, whose linear algebra
+//!   grows with the cube of the unknowns). [`Work::check`] refuses what cannot fit in memory and
+//!   returns a warning with the figures for what will take long.
+
+use crate::error::{Error, Result};
+use crate::integrate::Method;
+use std::io::Read;
+use std::path::Path;
+
+/// The largest problem file read (bytes): 64 MiB (a 200 000-term expression is 2 MB).
+pub const MAX_PROBLEM_FILE_BYTES: u64 = 64 << 20;
+/// The largest CSV signal read (bytes): 512 MiB (about 40 million rows of one control).
+pub const MAX_CSV_FILE_BYTES: u64 = 512 << 20;
+/// The estimated peak memory above which a problem is refused (bytes): 4 GiB.
+pub const MAX_MEMORY_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
+/// The estimated peak memory above which a warning is given (bytes): 1 GiB.
+pub const WARN_MEMORY_BYTES: f64 = (1u64 << 30) as f64;
+/// The estimated solve time above which a warning is given (s).
+pub const WARN_SECONDS: f64 = 60.0;
+
+/// Reads the text of `path`, refusing (as bad input naming `field`) a file larger than
+/// `max_bytes` without reading past the cap.
+pub fn read_text_capped(path: &Path, max_bytes: u64, field: &str) -> Result<String> {
+    let io = |message: String| Error::Io {
+        path: path.display().to_string(),
+        message,
+    };
+    let f = std::fs::File::open(path).map_err(|e| {
+        io(if e.kind() == std::io::ErrorKind::NotFound {
+            format!("no such {field}")
+        } else {
+            e.to_string()
+        })
+    })?;
+    let mut bytes = vec![];
+    f.take(max_bytes + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| io(e.to_string()))?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(Error::input(
+            field,
+            format!(
+                "{}: larger than {} MiB, the most pwc reads for it (is it the right file?)",
+                path.display(),
+                max_bytes >> 20
+            ),
+        ));
+    }
+    String::from_utf8(bytes).map_err(|e| {
+        Error::input(
+            field,
+            format!(
+                "{}: not UTF-8 text (byte {} is invalid)",
+                path.display(),
+                e.utf8_error().valid_up_to()
+            ),
+        )
+    })
+}
+
+/// Stored bytes per integration step of a trajectory of `n` states (time, state and F twice,
+/// each a vector with its header and allocation).
+fn bytes_per_step(n: usize) -> f64 {
+    8.0 + 3.0 * (24.0 + 16.0 + 8.0 * n as f64)
+}
+
+/// Microseconds of one RK4 step of the state with its sensitivities, per augmented component
+/// (measured on the double integrator and ODIN: about 0.02 us per component and step).
+const US_PER_STEP_COMPONENT: f64 = 0.02;
+/// Microseconds per cubed NLP unknown of one iteration (the dense least-squares and QP steps).
+const US_PER_UNKNOWN_CUBED: f64 = 0.002;
+
+/// The work of a problem (see the module doc).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Work {
+    /// Integration steps of one simulation over the horizon.
+    pub steps: f64,
+    /// Estimated peak memory (bytes).
+    pub bytes: f64,
+    /// NLP unknowns (0 without a solve).
+    pub unknowns: usize,
+    /// Estimated solve time (s; 0 without a solve).
+    pub seconds: f64,
+}
+
+impl Work {
+    /// The work of simulating `n` states and `m` controls over `horizon_s` with `method`, under a
+    /// reference of `pieces` pieces, and (with `solve = Some((sigma, starts, max_iter))`) of a
+    /// solve with sigma switchings from `starts` starts of at most `max_iter` iterations.
+    pub fn estimate(
+        horizon_s: f64,
+        method: Method,
+        n: usize,
+        m: usize,
+        pieces: usize,
+        solve: Option<(usize, usize, usize)>,
+    ) -> Work {
+        let grid = match method {
+            Method::Rk4 { step_s } if step_s > 0.0 => (horizon_s / step_s).ceil(),
+            Method::Rk4 { .. } => 200.0,
+            // The adaptive method takes at least ~100 steps per segment it is asked for.
+            Method::Dopri { max_step_s, .. } => (horizon_s / max_step_s).ceil().max(100.0),
+        };
+        let steps = grid + pieces as f64;
+        // The reference trajectory and, with a solve, the PWC one and the Theorem-1 samples
+        // (15 Jacobians of n x n and 4 vectors per grid interval).
+        let sample = 8.0 * (15.0 * (n * n) as f64 + 4.0 * n as f64) + 3.0 * 40.0;
+        let signal = pieces as f64 * (8.0 + 40.0 + 8.0 * m as f64);
+        let mut bytes = steps * bytes_per_step(n) + signal;
+        let (mut unknowns, mut seconds) = (0, 0.0);
+        if let Some((sigma, starts, max_iter)) = solve {
+            bytes += 2.0 * steps * bytes_per_step(n) + (pieces + sigma) as f64 * sample;
+            unknowns = sigma + (sigma + 1) * m;
+            let components = (n + n * n + n * m) as f64;
+            let per_iter = US_PER_STEP_COMPONENT * (grid + sigma as f64) * components
+                + US_PER_UNKNOWN_CUBED * (unknowns as f64).powi(3);
+            // Iterations typically stop at a fraction of max_iter; a tenth is the estimate.
+            seconds = 1e-6 * per_iter * (starts.max(1) * max_iter.max(1)) as f64 * 0.1
+                + 1e-6 * US_PER_STEP_COMPONENT * steps * n as f64 * 4.0;
+        }
+        Work {
+            steps,
+            bytes,
+            unknowns,
+            seconds,
+        }
+    }
+
+    /// Refuses (as bad input naming `step_field`, the setting that decides the step count) work
+    /// whose memory is above [`MAX_MEMORY_BYTES`]; returns a warning with the figures when the
+    /// memory is above [`WARN_MEMORY_BYTES`] or the solve time above [`WARN_SECONDS`].
+    pub fn check(&self, step_field: &str) -> Result<Option<String>> {
+        let figures = format!(
+            "about {:.1e} integration steps per simulation and {} of memory{}",
+            self.steps,
+            fmt_bytes(self.bytes),
+            if self.unknowns > 0 {
+                format!(
+                    ", an NLP of {} unknowns, roughly {} to solve",
+                    self.unknowns,
+                    fmt_seconds(self.seconds)
+                )
+            } else {
+                String::new()
+            }
+        );
+        if !(self.bytes <= MAX_MEMORY_BYTES) {
+            return Err(Error::input(
+                step_field,
+                format!(
+                    "this problem needs {figures}, more than the {} pwc allows: use a larger {step_field}, a shorter horizon or a reference with fewer pieces",
+                    fmt_bytes(MAX_MEMORY_BYTES)
+                ),
+            ));
+        }
+        if self.bytes > WARN_MEMORY_BYTES || self.seconds > WARN_SECONDS {
+            return Ok(Some(format!(
+                "this problem needs {figures}; fewer switchings, a larger {step_field} or a coarser reference would be faster"
+            )));
+        }
+        Ok(None)
+    }
+}
+
+fn fmt_bytes(b: f64) -> String {
+    if b >= 1e12 {
+        format!("{:.1} TB", b / 1e12)
+    } else if b >= 1e9 {
+        format!("{:.1} GB", b / 1e9)
+    } else {
+        format!("{:.0} MB", b / 1e6)
+    }
+}
+
+fn fmt_seconds(s: f64) -> String {
+    if s >= 3600.0 {
+        format!("{:.1} h", s / 3600.0)
+    } else if s >= 60.0 {
+        format!("{:.0} min", s / 60.0)
+    } else {
+        format!("{s:.0} s")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiny_steps_are_refused_with_the_figures() {
+        let w = Work::estimate(
+            4.0,
+            Method::Rk4 { step_s: 1e-9 },
+            2,
+            1,
+            5,
+            Some((2, 5, 300)),
+        );
+        assert!(w.steps >= 4e9);
+        let e = w.check("solver.step_s").unwrap_err().to_string();
+        assert!(
+            e.contains("solver.step_s") && e.contains("4.0e9") && e.contains("TB"),
+            "{e}"
+        );
+        let ok = Work::estimate(
+            4.0,
+            Method::Rk4 { step_s: 0.01 },
+            2,
+            1,
+            5,
+            Some((2, 5, 300)),
+        );
+        assert_eq!(ok.check("solver.step_s").unwrap(), None);
+    }
+
+    #[test]
+    fn capped_reads_stop_at_the_cap() {
+        #[cfg(unix)]
+        {
+            let e = read_text_capped(Path::new("/dev/zero"), 1 << 20, "problem file")
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("larger than 1 MiB"), "{e}");
+        }
+        let e = read_text_capped(Path::new("/no/such/file.toml"), 10, "problem file").unwrap_err();
+        assert!(e.to_string().contains("no such problem file"), "{e}");
+    }
+}
