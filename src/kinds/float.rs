@@ -12,6 +12,7 @@ use crate::integrate::Trajectory;
 use crate::models::AnyModel;
 use crate::ocean::{format_utc, parse_utc, CurrentField, OceanModel, VariableNames};
 use crate::optimize::Solution;
+use crate::output::OutputBatch;
 use crate::planner::{plan, FloatReference, FloatScenario};
 use crate::plot;
 use crate::problem::{Problem, Reference, ReferenceSpec};
@@ -110,12 +111,13 @@ impl ModelKind for Float {
             run.solution,
         )
     }
-    fn plots(&self, run: &Run, dir: &Path) -> Result<()> {
+    fn plots(&self, files: &mut OutputBatch, run: &Run, dir: &Path) -> Result<()> {
         let AnyModel::Float(f) = &run.problem.model else {
             return Ok(());
         };
         let p = run.problem;
         float_map(
+            files,
             f,
             lonlat(&p.start),
             lonlat(&p.goal),
@@ -277,6 +279,7 @@ pub fn float_report_keys(
 /// The float map `track.svg/png` in `dir`: the reference and PWC tracks in lon/lat, start, goal
 /// and the tolerance circle (m).
 pub fn float_map(
+    files: &mut OutputBatch,
     f: &FloatModel<OceanModel>,
     start: Option<[f64; 2]>,
     goal: Option<[f64; 2]>,
@@ -320,6 +323,7 @@ pub fn float_map(
         });
     }
     plot::track_plot(
+        files,
         &dir.join("track"),
         &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
         "lon [deg E]",
