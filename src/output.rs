@@ -537,7 +537,8 @@ mod tests {
         b.abort();
         assert_eq!(std::fs::read_to_string(&p).unwrap(), "three");
         assert!(no_temporaries(&dir));
-        assert!(live().is_empty());
+        // The registry is the process's: other tests may have live temporaries of their own.
+        assert!(!live().iter().any(|t| t.starts_with(&dir)));
         assert!(OutputBatch::new()
             .write(&dir.join("no/such/dir/f"), b"x")
             .is_err());
