@@ -86,7 +86,11 @@ pub enum Control<'a> {
 /// A failed integration's error as the problem's kind words it
 /// ([`crate::kinds::ModelKind::blame`]).
 pub fn blame(p: &Problem, e: Error) -> Error {
-    p.kind.blame(e)
+    let step_s = match settings_of(p).method_for(p.horizon_s) {
+        Method::Rk4 { step_s } => step_s,
+        _ => f64::NAN,
+    };
+    p.kind.blame(e, step_s)
 }
 
 /// The reference and the problem with the reference's horizon (T* for a time-optimal one).

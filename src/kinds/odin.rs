@@ -9,6 +9,7 @@ use crate::error::{Error, Result};
 use crate::models::odin::{Odin as OdinModel, OdinParams};
 use crate::models::AnyModel;
 use crate::optimize::{PwcProblem, Solution};
+use crate::output::OutputBatch;
 use crate::plot;
 use crate::reference::{TimeOptimal, ODIN_PAPER_TARGET, ODIN_PAPER_TIME_S};
 use serde_json::{json, Map, Value};
@@ -48,9 +49,9 @@ impl ModelKind for Odin {
             run.solution,
         ))
     }
-    fn plots(&self, run: &Run, dir: &Path) -> Result<()> {
+    fn plots(&self, files: &mut OutputBatch, run: &Run, dir: &Path) -> Result<()> {
         match &run.problem.model {
-            AnyModel::Odin(odin) => forces_plot(odin, run.pwc_problem, run.solution, dir),
+            AnyModel::Odin(odin) => forces_plot(files, odin, run.pwc_problem, run.solution, dir),
             _ => Ok(()),
         }
     }
@@ -103,6 +104,7 @@ pub fn odin_report_keys(
 /// ODIN's generalized forces u = B T of the reference and of the PWC control (the paper's
 /// Figs. 1-2), as forces.svg/png in `dir`.
 pub fn forces_plot(
+    files: &mut OutputBatch,
     odin: &OdinModel,
     problem: &PwcProblem,
     sol: &Solution,
@@ -117,6 +119,7 @@ pub fn forces_plot(
     let up = sol.pwc.to_signal(&ur.names);
     let channels: Vec<String> = FORCE_NAMES.iter().map(|s| s.to_string()).collect();
     plot::controls_plot(
+        files,
         &dir.join("forces"),
         "odin: generalized forces u = B T (paper, Figs. 1-2)",
         &channels,
