@@ -1,0 +1,208 @@
+"""The Python package against the command line: for each example the report equals the CLI's
+report.json (numbers, not timings); dtypes and shapes; ValueError with the CLI's message on bad
+input; an xarray Dataset gives the file's result; pickling; a dask.distributed LocalCluster with
+two worker processes solves 32 float problems like the serial solves, a bad one in its slot."""
+
+import glob
+import json
+import os
+import pickle
+import subprocess
+
+import numpy as np
+import pytest
+
+import pwc
+
+ROOT = os.path.abspath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
+EXAMPLES = sorted(glob.glob(os.path.join(ROOT, "examples", "*.toml")))
+OCEAN = os.path.join(ROOT, "assets", "ocean")
+PWC_BIN = os.environ.get("PWC_BIN", os.path.join(ROOT, "target", "release", "pwc"))
+
+
+def numbers(v):
+    """A report without its timings (keys ending in "seconds")."""
+    if isinstance(v, dict):
+        return {k: numbers(x) for k, x in v.items() if not k.endswith("seconds")}
+    if isinstance(v, list):
+        return [numbers(x) for x in v]
+    return v
+
+
+def cli_report(path, tmp_path):
+    out = tmp_path / "report.json"
+    subprocess.run([PWC_BIN, "solve", path, "--json", str(out), "--quiet"], check=True)
+    return json.loads(out.read_text())
+
+
+@pytest.mark.parametrize("path", EXAMPLES, ids=os.path.basename)
+def test_examples_equal_cli_report(path, tmp_path):
+    if not os.path.exists(PWC_BIN):
+        pytest.skip("no pwc binary: cargo build --release")
+    if os.path.basename(path) == "odin.toml" and os.environ.get("PWC_FAST"):
+        pytest.skip("PWC_FAST")
+    r = pwc.solve(pwc.Problem.from_toml(path))
+    assert numbers(r.report) == numbers(cli_report(path, tmp_path))
+    np.testing.assert_array_equal(r.switching_times, r.report["switching_times_s"])
+    np.testing.assert_array_equal(r.values, np.array(r.report["values"]))
+    np.testing.assert_array_equal(r.final_state, r.report["final_state"])
+
+
+DI = os.path.join(ROOT, "examples", "double_integrator.toml")
+
+
+def test_dtypes_and_shapes():
+    p = pwc.Problem.from_toml(DI)
+    r = pwc.solve(p, switchings=3)
+    assert r.switching_times.dtype == np.float64 and r.switching_times.shape == (3,)
+    assert r.values.dtype == np.float64 and r.values.shape == (4, 1)
+    assert r.final_state.shape == (2,)
+    t, x = r.trajectory
+    assert t.ndim == 1 and x.shape == (t.shape[0], 2) and x.dtype == np.float64
+    assert t[0] == 0.0 and t[-1] == pytest.approx(4.0)
+    np.testing.assert_allclose(x[-1], r.final_state, rtol=0, atol=1e-12)
+    assert np.all(np.diff(t) > 0)
+    assert r.report["switchings"] == 3
+    # The given control simulated again lands on the same final state.
+    s = pwc.simulate(p, r.switching_times, r.values)
+    np.testing.assert_allclose(s.final_state, r.final_state, atol=1e-12)
+
+
+def test_problem_from_python_values_equals_file():
+    t = [0.0, 0.5, 0.8, 1.5, 2.5, 3.0, 4.0]
+    u = np.array([1, -1, 1, -1, 1, -1, -1], dtype=float)  # one row per knot, as the CSV
+    p = pwc.Problem(
+        model={"kind": "expr", "states": ["x", "v"], "controls": ["u"], "rhs": ["v", "u"],
+               "units": {"x": "m", "v": "m/s", "u": "m/s^2"}},
+        x0=np.zeros(2), horizon=4.0, reference=(np.array(t), u), lower=[-1.0], upper=[1.0],
+        switchings=2, weights=[1.0, 1.0], norm="2", step_s=0.01,
+    )
+    a = pwc.solve(p).report
+    b = pwc.solve(pwc.Problem.from_toml(DI)).report
+    assert numbers(a) == numbers(b)
+
+
+def test_settings_and_sweep():
+    p = pwc.Problem.from_toml(DI)
+    r = pwc.solve(p, switchings=2, seed=7, starts=1)
+    assert r.report["switchings"] == 2
+    s = pwc.sweep(p, [1, 2, 3])
+    assert [k for k in s if k != "report"] == [1, 2, 3]
+    assert s["report"]["switchings"] == [1, 2, 3]
+    assert all(s[k].ok for k in (1, 2, 3))
+    with pytest.raises(ValueError, match="solver.setp_s"):
+        pwc.solve(p, setp_s=0.1)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(model="nope", x0=[0.0], horizon=1.0), "model.kind"),
+        (dict(model="pendulum", x0=[0.0], horizon=1.0), "problem.x0"),
+        (dict(model="pendulum", x0=[0.0, 0.0], horizon=-1.0), "problem.horizon"),
+        (dict(model="pendulum", x0=[0.0, 0.0], horizon=1.0, reference=([0.0, 1.0], [[1.0, 2.0]])),
+         "reference.u"),
+        (dict(model="pendulum", x0=[0.0, 0.0], horizon=1.0, lower=[1.0], upper=[0.0]), "control"),
+        (dict(model={"kind": "expr", "states": ["x"], "controls": ["u"], "rhs": ["x +"]},
+              x0=[0.0], horizon=1.0), "model.rhs"),
+    ],
+)
+def test_bad_input_raises_value_error_with_the_cli_message(kwargs, message):
+    # Some keys are checked when the problem is built, the reference when it is solved.
+    with pytest.raises(ValueError, match=message.replace(".", r"\.")):
+        pwc.solve(pwc.Problem(**kwargs), switchings=1)
+
+
+def test_bad_file_messages_equal_cli(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text(open(DI).read().replace("switchings = 2", "switchngs = 2"))
+    with pytest.raises(ValueError) as e:
+        pwc.Problem.from_toml(str(f))
+    assert "did you mean `switchings`?" in str(e.value)
+    if os.path.exists(PWC_BIN):
+        o = subprocess.run([PWC_BIN, "solve", str(f)], capture_output=True, text=True)
+        assert o.returncode == 2 and str(e.value) in o.stderr
+    with pytest.raises(ValueError, match="no such problem file"):
+        pwc.Problem.from_toml(str(tmp_path / "missing.toml"))
+    with pytest.raises(ValueError, match="problem.switchings"):
+        pwc.solve(pwc.Problem(model="pendulum", x0=[0.1, 0.0], horizon=1.0,
+                              reference={"kind": "time-optimal", "target": [0.0, 0.0]}))
+
+
+def test_pickle_round_trip():
+    p = pwc.Problem.from_toml(DI)
+    q = pickle.loads(pickle.dumps(p))
+    assert q.toml == p.toml and q.horizon_s == p.horizon_s
+    r = pwc.solve(p)
+    s = pickle.loads(pickle.dumps(r))
+    assert s.report == r.report
+    np.testing.assert_array_equal(s.trajectory.x, r.trajectory.x)
+
+
+def float_problem(currents=None, start=(10.637, 68.746), horizon="6h", switchings=2):
+    """A small float problem: 6 h from the example's start, 2 switchings, coarse planner."""
+    return pwc.Problem(
+        model={"kind": "float"}, currents=currents, start=list(start),
+        start_time="2016-02-01T12:00:00Z", goal=[10.6, 68.76], tolerance_m=400,
+        horizon=horizon, switchings=switchings, lower=[0.0], upper=[500.0], min_dwell=1800,
+        reference={"kind": "planner"}, starts=1,
+    )
+
+
+def test_xarray_dataset_equals_file():
+    xr = pytest.importorskip("xarray")
+    path = glob.glob(os.path.join(OCEAN, "*.nc"))[0]
+    ds = xr.open_dataset(path, decode_times=False, mask_and_scale=False)
+    a = pwc.solve(float_problem(currents=path)).report
+    b = pwc.solve(float_problem(currents=ds)).report
+    # The currents' description names its source (the file, or "xarray.Dataset"); the grid is one.
+    assert a.pop("currents").split(": ", 1)[1] == b.pop("currents").split(": ", 1)[1]
+    assert numbers(a) == numbers(b)
+    # The pickled problem carries the Dataset's bytes.
+    c = pwc.solve(pickle.loads(pickle.dumps(float_problem(currents=ds)))).report
+    c.pop("currents")
+    assert numbers(c) == numbers(b)
+
+
+def test_batch_in_process_keeps_order_and_failures():
+    p = pwc.Problem.from_toml(DI)
+    bad = pwc.Problem(model="pendulum", x0=[0.1, 0.0], horizon=1.0,
+                      reference={"kind": "time-optimal", "target": [0.0, 0.0]})
+    out = pwc.batch([p, bad, p], switchings=[1, None, 3])
+    assert [o.ok for o in out] == [True, False, True]
+    assert out[0].report["switchings"] == 1 and out[2].report["switchings"] == 3
+    assert out[1].kind == "ValueError" and "problem.switchings" in out[1].message
+    with pytest.raises(ValueError):
+        out[1].raise_()
+
+
+def test_dask_local_cluster_equals_serial():
+    distributed = pytest.importorskip("dask.distributed")
+    starts = [(10.637 + 0.004 * (i % 8), 68.746 + 0.004 * (i // 8)) for i in range(32)]
+    problems = [float_problem(start=s) for s in starts]
+    # Bad input found when solving: 40 pieces of at least 30 min do not fit in 6 h.
+    problems[13] = float_problem(switchings=39)
+    serial = pwc.batch(problems)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        with distributed.Client(cluster) as client:
+            out = pwc.batch(problems, client=client)
+    assert len(out) == 32
+    assert not out[13].ok and out[13].index == 13 and "control.min_dwell" in out[13].message
+    assert out[13] == serial[13]
+    for i, (a, b) in enumerate(zip(out, serial)):
+        if i != 13:
+            assert a.ok and b.ok, (i, a, b)
+            assert numbers(a.report) == numbers(b.report), i
+
+
+def test_load_manifest(tmp_path):
+    import shutil
+    shutil.copy(DI, tmp_path / "di.toml")
+    shutil.copy(os.path.join(ROOT, "examples", "bang_bang.csv"), tmp_path / "bang_bang.csv")
+    (tmp_path / "m.toml").write_text('[grid]\nproblem = "di.toml"\nswitchings = [1, 2]\n')
+    ps = pwc.load_manifest(str(tmp_path / "m.toml"))
+    assert [p.switchings for p in ps] == [1, 2]
+    with pytest.raises(ValueError, match="grid.problem"):
+        (tmp_path / "bad.toml").write_text('[grid]\nswitchings = [1]\n')
+        pwc.load_manifest(str(tmp_path / "bad.toml"))
