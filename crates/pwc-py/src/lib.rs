@@ -214,8 +214,15 @@ fn solve_one(p: &Problem, switchings: Option<usize>) -> pwc::Result<Payload> {
 #[pyo3(signature = (problem, switchings=None))]
 fn solve(py: Python<'_>, problem: &RawProblem, switchings: Option<usize>) -> PyResult<Py<PyDict>> {
     let p = &problem.inner;
-    let r = py.detach(|| solve_one(p, switchings));
-    r.map_err(py_err)?.into_py(py)
+    let (r, seconds) = py.detach(|| {
+        let clock = std::time::Instant::now();
+        let r = solve_one(p, switchings);
+        (r, clock.elapsed().as_secs_f64())
+    });
+    let d = r.map_err(py_err)?.into_py(py)?;
+    // The time spent in Rust (s), for the overhead benchmark (bench/overhead.py).
+    d.bind(py).set_item("rust_seconds", seconds)?;
+    Ok(d)
 }
 
 /// Simulates a given control (switching times in s, sigma + 1 rows of values); evaluated against

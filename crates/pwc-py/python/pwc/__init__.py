@@ -243,6 +243,8 @@ class Result:
         self.final_state: np.ndarray = d["final_state"]
         self.trajectory = Trajectory(d["t"], d["x"])
         self._report: Optional[dict] = None
+        # Time spent in Rust for this solve (s), when it was solved in this process.
+        self.rust_seconds: Optional[float] = d.get("rust_seconds")
 
     @property
     def report(self) -> dict:
