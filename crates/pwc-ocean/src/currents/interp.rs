@@ -1,0 +1,214 @@
+//! Linear interpolation of an [`OceanModel`] in time, depth and both horizontal coordinates
+//! (the H(b3, t) of the paper's eq. (21)), generic over [`Scalar`] so that the float's
+//! Jacobians are exact, and the rest of the [`CurrentField`] contract (deepest valid depth,
+//! grid/lon-lat maps, distances, description).
+
+use super::grid::{axis_at, frac_index, invert_bilinear_lonlat, locate};
+use super::time::format_utc;
+use super::{haversine_m, CurrentField, GridKind, OceanModel};
+use pwc_core::error::{Error, Result};
+use pwc_core::system::Scalar;
+
+impl CurrentField for OceanModel {
+    fn grid_kind(&self) -> GridKind {
+        self.kind
+    }
+
+    fn velocity<D: Scalar>(&self, p: [D; 2], depth: D, t: f64) -> Result<[D; 2]> {
+        let (pr, zr) = ([p[0].re(), p[1].re()], depth.re());
+        let ix = locate(&self.x, pr[0]);
+        let iy = locate(&self.y, pr[1]);
+        let (ix, iy) = match (ix, iy) {
+            (Some(a), Some(b)) => (a, b),
+            _ => return Err(self.no_data(pr, zr, t, "outside the model grid")),
+        };
+        let Some(it) = locate(&self.times, t) else {
+            return Err(self.no_data(
+                pr,
+                zr,
+                t,
+                &format!(
+                    "outside the model's time span {} .. {}",
+                    format_utc(self.times[0]),
+                    format_utc(*self.times.last().unwrap())
+                ),
+            ));
+        };
+        let Some(iz) = locate(&self.depths, zr) else {
+            return Err(self.no_data(
+                pr,
+                zr,
+                t,
+                &format!(
+                    "outside the model's depth range {} .. {} m",
+                    self.depths[0],
+                    self.depths.last().unwrap()
+                ),
+            ));
+        };
+        let (_, nz, ny, nx) = self.nodes();
+        let wt = (t - self.times[it]) / (self.times[it + 1] - self.times[it]);
+        // Time interpolation first (f64), 8 spatial corners for u and v.
+        let mut c = [[0.0f64; 2]; 8];
+        for dz in 0..2 {
+            for dy in 0..2 {
+                for dx in 0..2 {
+                    let base = ((iz + dz) * ny + iy + dy) * nx + ix + dx;
+                    let a = self.uv[it * nz * ny * nx + base];
+                    let b = self.uv[(it + 1) * nz * ny * nx + base];
+                    if a[0].is_nan() || a[1].is_nan() || b[0].is_nan() || b[1].is_nan() {
+                        let floor = self.deepest_valid_depth(pr).ok();
+                        let why = match floor {
+                            Some(f) if zr > f => {
+                                format!("below the seafloor (deepest valid depth here {f} m)")
+                            }
+                            None => "on land".to_string(),
+                            _ => "on land or below the seafloor at a neighbouring grid node"
+                                .to_string(),
+                        };
+                        return Err(self.no_data(pr, zr, t, &why));
+                    }
+                    c[dz * 4 + dy * 2 + dx] =
+                        [(1.0 - wt) * a[0] + wt * b[0], (1.0 - wt) * a[1] + wt * b[1]];
+                }
+            }
+        }
+        let wx = (p[0] - self.x[ix]) / (self.x[ix + 1] - self.x[ix]);
+        let wy = (p[1] - self.y[iy]) / (self.y[iy + 1] - self.y[iy]);
+        let wz = (depth - self.depths[iz]) / (self.depths[iz + 1] - self.depths[iz]);
+        let one = D::from(1.0);
+        let mut out = [D::from(0.0); 2];
+        for (k, out_k) in out.iter_mut().enumerate() {
+            let lerp = |a: f64, b: f64, w: D| (w * (b - a)) + a;
+            let mut zs = [D::from(0.0); 2];
+            for (dz, z) in zs.iter_mut().enumerate() {
+                let b = dz * 4;
+                let y0 = lerp(c[b][k], c[b + 1][k], wx);
+                let y1 = lerp(c[b + 2][k], c[b + 3][k], wx);
+                *z = y0 * (one - wy) + y1 * wy;
+            }
+            *out_k = zs[0] * (one - wz) + zs[1] * wz;
+        }
+        Ok(out)
+    }
+
+    fn deepest_valid_depth(&self, p: [f64; 2]) -> Result<f64> {
+        let (Some(ix), Some(iy)) = (locate(&self.x, p[0]), locate(&self.y, p[1])) else {
+            return Err(Error::Model(format!(
+                "{} is outside the model grid ({})",
+                self.where_str(p),
+                self.source
+            )));
+        };
+        let nx = self.x.len();
+        let k = [
+            iy * nx + ix,
+            iy * nx + ix + 1,
+            (iy + 1) * nx + ix,
+            (iy + 1) * nx + ix + 1,
+        ]
+        .iter()
+        .map(|&n| self.kmax[n])
+        .min()
+        .unwrap();
+        if k < 0 {
+            return Err(Error::Model(format!(
+                "{} is on land or next to land: no ocean current ({})",
+                self.where_str(p),
+                self.source
+            )));
+        }
+        Ok(self.depths[k as usize])
+    }
+
+    fn depth_levels(&self) -> Vec<f64> {
+        self.depths.clone()
+    }
+
+    fn time_span(&self) -> (f64, f64) {
+        (self.times[0], *self.times.last().unwrap())
+    }
+
+    fn grid_to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]> {
+        match self.kind {
+            GridKind::LonLat => Ok(p),
+            GridKind::Projected => {
+                let (fi, fj) = (frac_index(&self.x, p[0]), frac_index(&self.y, p[1]));
+                let (nx, ny) = (self.x.len() as f64, self.y.len() as f64);
+                let tol = 1e-9;
+                if !(fi >= -tol && fj >= -tol && fi <= nx - 1.0 + tol && fj <= ny - 1.0 + tol) {
+                    return Err(Error::Model(format!(
+                        "grid position X {:.3} km, Y {:.3} km is outside the model grid ({})",
+                        p[0] / 1e3,
+                        p[1] / 1e3,
+                        self.source
+                    )));
+                }
+                Ok(self.bilinear_lonlat(fi, fj))
+            }
+        }
+    }
+
+    fn lonlat_to_grid(&self, ll: [f64; 2]) -> Result<[f64; 2]> {
+        if !(ll[0].is_finite() && ll[1].is_finite() && ll[1].abs() <= 90.0) {
+            return Err(Error::input(
+                "position",
+                format!(
+                    "({}, {}) is not a longitude/latitude in degrees",
+                    ll[0], ll[1]
+                ),
+            ));
+        }
+        match self.kind {
+            GridKind::LonLat => {
+                // Use the longitude convention of the grid (e.g. 0..360).
+                let mut lon = ll[0];
+                let (a, b) = (self.x[0], *self.x.last().unwrap());
+                for shift in [0.0, 360.0, -360.0] {
+                    if lon + shift >= a && lon + shift <= b {
+                        lon += shift;
+                        break;
+                    }
+                }
+                Ok([lon, ll[1]])
+            }
+            GridKind::Projected => {
+                let (nx, ny) = (self.x.len(), self.y.len());
+                let Some([fi, fj]) = invert_bilinear_lonlat(&self.lon2d, &self.lat2d, nx, ny, ll)
+                else {
+                    return Err(Error::Model(format!(
+                        "lon {:.4} E, lat {:.4} N is outside the model grid ({})",
+                        ll[0], ll[1], self.source
+                    )));
+                };
+                Ok([
+                    axis_at(&self.x, fi.clamp(0.0, (nx - 1) as f64)),
+                    axis_at(&self.y, fj.clamp(0.0, (ny - 1) as f64)),
+                ])
+            }
+        }
+    }
+
+    fn distance_m(&self, a: [f64; 2], b: [f64; 2]) -> f64 {
+        match self.kind {
+            GridKind::Projected => ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt(),
+            GridKind::LonLat => haversine_m(a, b),
+        }
+    }
+
+    fn describe(&self) -> String {
+        let (nt, nz, ny, nx) = self.nodes();
+        format!(
+            "{}: {} grid {nx} x {ny}, {nz} depths {}..{} m, {nt} times {} .. {}",
+            self.source,
+            match self.kind {
+                GridKind::Projected => "projected",
+                GridKind::LonLat => "lon/lat",
+            },
+            self.depths[0],
+            self.depths.last().unwrap(),
+            format_utc(self.times[0]),
+            format_utc(*self.times.last().unwrap())
+        )
+    }
+}

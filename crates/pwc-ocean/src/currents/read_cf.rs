@@ -1,0 +1,435 @@
+//! The CF z-level reader: a NetCDF file with velocities u, v on (time, depth, y, x), 1-D time
+//! and depth coordinates and either a regular lon/lat grid or a projected grid with 2-D
+//! longitude/latitude arrays (see the `currents` module doc), read into an [`OceanModel`].
+//!
+//! [`read_netcdf`] runs the steps in order: find the velocities ([`find_velocities`]), the time
+//! axis ([`read_times`]), the depth axis ([`read_depths`]), the horizontal grid
+//! ([`read_horizontal`]), then builds the model and rotates east/north velocities on a
+//! projected grid to the grid axes.
+
+use super::grid::Horizontal;
+use super::ncfile::{attr_str, Nc};
+use super::time::parse_cf_time_units;
+use super::{GridKind, OceanModel, VariableNames};
+use netcdf_reader::NcVariable;
+use pwc_core::error::{Error, Result};
+use std::path::Path;
+
+const U_STANDARD_NAMES: [&str; 5] = [
+    "x_sea_water_velocity",
+    "sea_water_x_velocity",
+    "eastward_sea_water_velocity",
+    "baroclinic_eastward_sea_water_velocity",
+    "surface_eastward_sea_water_velocity",
+];
+const V_STANDARD_NAMES: [&str; 5] = [
+    "y_sea_water_velocity",
+    "sea_water_y_velocity",
+    "northward_sea_water_velocity",
+    "baroclinic_northward_sea_water_velocity",
+    "surface_northward_sea_water_velocity",
+];
+
+/// Spellings of m/s accepted on a velocity variable (lower case, '.' and '*' as spaces).
+const M_PER_S: [&str; 11] = [
+    "m/s",
+    "m s-1",
+    "m s^-1",
+    "meter second-1",
+    "meters/second",
+    "meter/second",
+    "metre/second",
+    "metres/second",
+    "m/sec",
+    "meters per second",
+    "m s**-1",
+];
+
+impl OceanModel {
+    /// Reads a CF NetCDF file (see the module doc); `names` overrides the variables found.
+    pub fn open(path: &Path, names: &VariableNames) -> Result<Self> {
+        let label = path.display().to_string();
+        let bytes = std::fs::read(path).map_err(|e| Error::Io {
+            path: label.clone(),
+            message: format!("cannot read the currents file: {e}"),
+        })?;
+        Self::from_bytes(&bytes, &label, names)
+    }
+
+    /// Reads a CF NetCDF file held in memory; `label` names it in messages.
+    pub fn from_bytes(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Self> {
+        // The reader returns errors for malformed files; the catch is a last line of defence so
+        // that user input can never abort the program.
+        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            read_netcdf(bytes, label, names)
+        })) {
+            Ok(r) => r,
+            Err(_) => Err(Error::Io {
+                path: label.to_string(),
+                message: "malformed NetCDF file (the reader failed on it)".into(),
+            }),
+        }
+    }
+}
+
+/// Reads a CF z-level file into a model (the steps are named in the module doc).
+fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<OceanModel> {
+    let nc = Nc::open(bytes, label)?;
+    let (u, v) = find_velocities(&nc, names)?;
+    let dims: Vec<String> = u.dimensions.iter().map(|d| d.name.clone()).collect();
+    let eastward = attr_str(u, "standard_name").is_some_and(|s| s.contains("eastward"));
+    let tvar = coordinate(&nc, u, "time", &names.time, &dims[0], "T", &["time"])?;
+    let times = read_times(&nc, tvar)?;
+    let zvar = coordinate(
+        &nc,
+        u,
+        "depth",
+        &names.depth,
+        &dims[1],
+        "Z",
+        &["depth", "depth_below_geoid"],
+    )?;
+    let depths = read_depths(&nc, zvar)?;
+    let horizontal = read_horizontal(&nc, u, names, &dims)?;
+    let uu = nc.read_f64(u)?;
+    let vv = nc.read_f64(v)?;
+    let mut model = OceanModel::new(horizontal, depths, times, uu, vv, label)?;
+    if eastward && model.kind == GridKind::Projected {
+        model.rotate_east_north_to_grid();
+    }
+    Ok(model)
+}
+
+/// One velocity variable: named by `model.<key>`, else the first 4-D variable with one of the
+/// standard names `stds`, else one named like `fallback`.
+fn find_velocity<'n>(
+    nc: &'n Nc,
+    key: &str,
+    n: &Option<String>,
+    stds: &[&str],
+    fallback: &[&str],
+    what: &str,
+) -> Result<&'n NcVariable> {
+    if let Some(v) = nc.explicit(key, n)? {
+        return Ok(v);
+    }
+    for s in stds {
+        if let Some(v) = nc.vars.iter().find(|v| {
+            attr_str(v, "standard_name").as_deref() == Some(*s) && v.dimensions.len() == 4
+        }) {
+            return Ok(v);
+        }
+    }
+    for f in fallback {
+        if let Some(v) = nc.by_name(f).filter(|v| v.dimensions.len() == 4) {
+            return Ok(v);
+        }
+    }
+    Err(Error::input(
+        format!("model.{key}"),
+        format!(
+            "{} has no {what} velocity variable (a 4-D variable with standard_name {} or named {}): set model.{key} = \"<variable name>\"; its variables are: {}",
+            nc.label,
+            stds[0],
+            fallback.join("/"),
+            nc.var_list()
+        ),
+    ))
+}
+
+/// The u and v variables, checked: units m/s (a variable in other units, temperature or cm/s,
+/// would give plausible-looking but wrong drift), 4 dimensions, the same for both.
+fn find_velocities<'n>(
+    nc: &'n Nc,
+    names: &VariableNames,
+) -> Result<(&'n NcVariable, &'n NcVariable)> {
+    let u = find_velocity(
+        nc,
+        "u",
+        &names.u,
+        &U_STANDARD_NAMES,
+        &["u", "uo", "water_u", "U"],
+        "x/eastward",
+    )?;
+    let v = find_velocity(
+        nc,
+        "v",
+        &names.v,
+        &V_STANDARD_NAMES,
+        &["v", "vo", "water_v", "V"],
+        "y/northward",
+    )?;
+    for (key, var) in [("u", u), ("v", v)] {
+        if let Some(units) = attr_str(var, "units") {
+            let k = units.trim().to_ascii_lowercase().replace(['.', '*'], " ");
+            if !M_PER_S.contains(&k.as_str()) {
+                return Err(Error::input(
+                    format!("model.{key}"),
+                    format!("variable '{}' of {} has units '{units}', not m/s: name the velocity variable (in m/s) with model.{key}", var.name, nc.label),
+                ));
+            }
+        }
+    }
+    if u.dimensions.len() != 4 {
+        return Err(Error::input(
+            "model.u",
+            format!(
+                "variable '{}' must have 4 dimensions (time, depth, y, x), it has {}",
+                u.name,
+                u.dimensions.len()
+            ),
+        ));
+    }
+    if v.dimensions != u.dimensions {
+        return Err(Error::input(
+            "model.v",
+            format!(
+                "variable '{}' must have the same dimensions as '{}' (time, depth, y, x)",
+                v.name, u.name
+            ),
+        ));
+    }
+    Ok((u, v))
+}
+
+/// The coordinate variable of dimension `dim` of `u`: named by `model.<key>`, a 1-D variable
+/// named like the dimension, or a 1-D variable along it with the expected `axis` or one of the
+/// standard names `stds`.
+fn coordinate<'n>(
+    nc: &'n Nc,
+    u: &NcVariable,
+    key: &str,
+    n: &Option<String>,
+    dim: &str,
+    axis: &str,
+    stds: &[&str],
+) -> Result<&'n NcVariable> {
+    if let Some(v) = nc.explicit(key, n)? {
+        return Ok(v);
+    }
+    if let Some(v) = nc.vars.iter().find(|v| v.is_coordinate_variable_for(dim)) {
+        return Ok(v);
+    }
+    if let Some(v) = nc.vars.iter().find(|v| {
+        v.dimensions.len() == 1
+            && v.dimensions[0].name == dim
+            && (attr_str(v, "axis").as_deref() == Some(axis)
+                || attr_str(v, "standard_name").is_some_and(|s| stds.contains(&s.as_str())))
+    }) {
+        return Ok(v);
+    }
+    Err(Error::input(
+        format!("model.{key}"),
+        format!("{}: no coordinate variable for dimension '{dim}' of '{}' (axis {axis}): set model.{key} = \"<variable name>\"; its variables are: {}", nc.label, u.name, nc.var_list()),
+    ))
+}
+
+/// A CF time coordinate as UTC seconds since 1970 (s): its `units` parsed, only the Gregorian
+/// calendars accepted.
+pub(super) fn read_times(nc: &Nc, tvar: &NcVariable) -> Result<Vec<f64>> {
+    let label = nc.label;
+    let units = attr_str(tvar, "units").ok_or_else(|| {
+        Error::input(
+            "model.time",
+            format!(
+                "{label}: time variable '{}' has no 'units' attribute",
+                tvar.name
+            ),
+        )
+    })?;
+    let (scale, epoch) = parse_cf_time_units(&units).map_err(|e| {
+        Error::input(
+            "model.time",
+            format!("{label}: variable '{}': {e}", tvar.name),
+        )
+    })?;
+    if let Some(cal) = attr_str(tvar, "calendar") {
+        let c = cal.to_ascii_lowercase();
+        if !["gregorian", "standard", "proleptic_gregorian", ""].contains(&c.as_str()) {
+            return Err(Error::input(
+                "model.time",
+                format!("{label}: calendar '{cal}' is not supported (only the Gregorian calendar)"),
+            ));
+        }
+    }
+    Ok(nc
+        .read_f64(tvar)?
+        .iter()
+        .map(|t| epoch + t * scale)
+        .collect())
+}
+
+/// The depth coordinate in metres, positive down (km and cm converted; `positive = "up"`, or
+/// all values <= 0 without a `positive` attribute, negated).
+fn read_depths(nc: &Nc, zvar: &NcVariable) -> Result<Vec<f64>> {
+    let mut depths = nc.read_f64(zvar)?;
+    let zunits = attr_str(zvar, "units")
+        .unwrap_or_default()
+        .to_ascii_lowercase();
+    let zscale = match zunits.as_str() {
+        "km" | "kilometer" | "kilometers" | "kilometre" | "kilometres" => 1000.0,
+        "cm" => 0.01,
+        _ => 1.0,
+    };
+    let up = attr_str(zvar, "positive").is_some_and(|s| s.eq_ignore_ascii_case("up"))
+        || (attr_str(zvar, "positive").is_none()
+            && depths.iter().all(|&d| d <= 0.0)
+            && depths.iter().any(|&d| d < 0.0));
+    for d in depths.iter_mut() {
+        *d *= if up { -zscale } else { zscale };
+    }
+    Ok(depths)
+}
+
+/// Metres per unit of a projected coordinate's `units`.
+fn metres_per_unit(var: &NcVariable) -> f64 {
+    match attr_str(var, "units")
+        .unwrap_or_default()
+        .to_ascii_lowercase()
+        .as_str()
+    {
+        "km" | "kilometer" | "kilometers" | "kilometre" | "kilometres" => 1000.0,
+        "100 km" | "100km" => 100_000.0,
+        _ => 1.0,
+    }
+}
+
+/// The horizontal grid of `u` (dimensions `dims` = (time, depth, y, x)): a regular lon/lat grid
+/// if its x coordinate is a 1-D longitude, else a projected grid with 2-D lon/lat arrays.
+fn read_horizontal(
+    nc: &Nc,
+    u: &NcVariable,
+    names: &VariableNames,
+    dims: &[String],
+) -> Result<Horizontal> {
+    let label = nc.label;
+    let one_d = |n: &Option<String>| {
+        n.clone()
+            .filter(|n| nc.by_name(n).is_some_and(|v| v.dimensions.len() == 1))
+    };
+    let xname = names.x.clone().or_else(|| one_d(&names.lon));
+    let yname = names.y.clone().or_else(|| one_d(&names.lat));
+    let xvar = coordinate(
+        nc,
+        u,
+        "x",
+        &xname,
+        &dims[3],
+        "X",
+        &["projection_x_coordinate", "longitude", "grid_longitude"],
+    )?;
+    let yvar = coordinate(
+        nc,
+        u,
+        "y",
+        &yname,
+        &dims[2],
+        "Y",
+        &["projection_y_coordinate", "latitude", "grid_latitude"],
+    )?;
+    let is_lon = |v: &NcVariable| {
+        attr_str(v, "standard_name").as_deref() == Some("longitude")
+            || attr_str(v, "units").is_some_and(|u| u.to_ascii_lowercase().starts_with("degree"))
+    };
+    let xs = nc.read_f64(xvar)?;
+    let ys = nc.read_f64(yvar)?;
+    let (nx, ny) = (u.dimensions[3].size as usize, u.dimensions[2].size as usize);
+    if xs.len() != nx || ys.len() != ny {
+        return Err(Error::input("model.x", format!("{label}: coordinates '{}' ({}) and '{}' ({}) do not match the grid of '{}' ({nx} x {ny})", xvar.name, xs.len(), yvar.name, ys.len(), u.name)));
+    }
+    if is_lon(xvar) && xvar.dimensions.len() == 1 {
+        return Ok(Horizontal::LonLat { lon: xs, lat: ys });
+    }
+    let (sx, sy) = (metres_per_unit(xvar), metres_per_unit(yvar));
+    let lonv = find_2d_lonlat(nc, u, "lon", &names.lon, "longitude")?;
+    let latv = find_2d_lonlat(nc, u, "lat", &names.lat, "latitude")?;
+    Ok(Horizontal::Projected {
+        x_m: xs.iter().map(|x| x * sx).collect(),
+        y_m: ys.iter().map(|y| y * sy).collect(),
+        lon: read_2d_yx(nc, lonv, dims, ny, nx)?,
+        lat: read_2d_yx(nc, latv, dims, ny, nx)?,
+    })
+}
+
+/// The 2-D longitude or latitude (`std`) of a projected grid: named by `model.<key>`, listed in
+/// the `coordinates` attribute of `u`, or any 2-D variable with that standard name or units.
+fn find_2d_lonlat<'n>(
+    nc: &'n Nc,
+    u: &NcVariable,
+    key: &str,
+    n: &Option<String>,
+    std: &str,
+) -> Result<&'n NcVariable> {
+    if let Some(v) = nc.explicit(key, n)? {
+        return Ok(v);
+    }
+    let coords_attr = attr_str(u, "coordinates").unwrap_or_default();
+    let units = format!(
+        "degrees_{}",
+        if std == "longitude" { "east" } else { "north" }
+    );
+    let fits = |v: &&NcVariable| {
+        v.dimensions.len() == 2
+            && (attr_str(v, "standard_name").as_deref() == Some(std)
+                || attr_str(v, "units").is_some_and(|u| u.to_ascii_lowercase() == units))
+    };
+    coords_attr
+        .split_whitespace()
+        .filter_map(|n| nc.by_name(n))
+        .find(fits)
+        .or_else(|| nc.vars.iter().find(fits))
+        .ok_or_else(|| {
+            Error::input(
+                format!("model.{key}"),
+                format!("{}: projected grid without a 2-D {std}(y, x) variable: set model.{key} = \"<variable name>\"", nc.label),
+            )
+        })
+}
+
+/// A 2-D variable on (y, x) row-major, transposed if the file stores it as (x, y).
+fn read_2d_yx(
+    nc: &Nc,
+    var: &NcVariable,
+    dims: &[String],
+    ny: usize,
+    nx: usize,
+) -> Result<Vec<f64>> {
+    let d: Vec<&str> = var.dimensions.iter().map(|d| d.name.as_str()).collect();
+    let a = nc.read_f64(var)?;
+    if d == [dims[2].as_str(), dims[3].as_str()] {
+        Ok(a)
+    } else if d == [dims[3].as_str(), dims[2].as_str()] {
+        Ok((0..ny * nx).map(|k| a[(k % nx) * ny + k / nx]).collect())
+    } else {
+        Err(Error::input(
+            "model.lon",
+            format!(
+                "{}: '{}' must have dimensions ({}, {})",
+                nc.label, var.name, dims[2], dims[3]
+            ),
+        ))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::currents::CurrentField;
+
+    #[test]
+    fn ocean_arctic20_reads() {
+        let bytes = include_bytes!(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/../../assets/ocean/Arctic20_1to5Feb_2016.nc"
+        ));
+        let m = OceanModel::from_bytes(bytes, "Arctic20", &VariableNames::default()).unwrap();
+        assert_eq!(m.grid_kind(), GridKind::Projected);
+        assert_eq!(m.depth_levels().len(), 17);
+        assert_eq!(m.time_span().0, 1_454_328_000.0);
+        let p = m.lonlat_to_grid([10.637, 68.746]).unwrap();
+        let f = m.deepest_valid_depth(p).unwrap();
+        assert!(f >= 2000.0, "{f}");
+        let w = m.velocity(p, 0.0, m.time_span().0).unwrap();
+        assert!(w[0].abs() < 2.0 && w[1].abs() < 2.0);
+    }
+}
