@@ -1,6 +1,7 @@
-//! The data shipped inside the binary: MET Norway's Arctic-20km currents (credit: Norwegian
-//! Meteorological Institute, CC BY 4.0 / NLOD; see `assets/ocean/README.md`), so the demos and
-//! a float problem without `model.currents` need no file at run time.
+//! The data shipped inside the binary: MET Norway's Arctic-20km currents and a crop of its
+//! Nordic-4km ROMS output (credit: Norwegian Meteorological Institute, CC BY 4.0 / NLOD; see
+//! `assets/ocean/README.md`), so the demos and a float problem without `model.currents` need no
+//! file at run time.
 
 use crate::ocean::{OceanModel, VariableNames};
 use crate::planner::{build, FloatReference, FloatScenario};
@@ -11,6 +12,17 @@ use pwc_ocean::float::Float;
 pub static ARCTIC20_BYTES: &[u8] = include_bytes!("../assets/ocean/Arctic20_1to5Feb_2016.nc");
 /// Name of the shipped file, as error messages and reports show it.
 pub const ARCTIC20_NAME: &str = "assets/ocean/Arctic20_1to5Feb_2016.nc";
+
+/// The shipped crop of MET Norway's Nordic-4km ROMS native output, 2-4 February 2016.
+pub static NORDIC4KM_BYTES: &[u8] =
+    include_bytes!("../assets/ocean/Nordic4km_crop_2to4Feb_2016.nc");
+/// Name of the shipped Nordic-4km file, as error messages and reports show it.
+pub const NORDIC4KM_NAME: &str = "assets/ocean/Nordic4km_crop_2to4Feb_2016.nc";
+
+/// The shipped Nordic-4km currents (ROMS C-grid, s-levels).
+pub fn nordic4km() -> Result<OceanModel> {
+    OceanModel::from_bytes(NORDIC4KM_BYTES, NORDIC4KM_NAME, &VariableNames::default())
+}
 
 /// The shipped Arctic-20km currents.
 pub fn arctic20() -> Result<OceanModel> {

@@ -1,9 +1,11 @@
 //! Ocean currents for the profiling float (paper, Section IV.B, eqs. (21)-(22); spec `float.md`).
 //!
 //! The float's horizontal velocity H(b3, t) of eq. (21) is the ocean current at its depth. This
-//! module reads it from a CF NetCDF file (NetCDF-3 or NetCDF-4, via `netcdf-reader`) and
-//! interpolates it linearly in time, depth and both horizontal coordinates (what OceanParcels
-//! calls 'linear'):
+//! module reads it from NetCDF files (NetCDF-3 or NetCDF-4, via the pure-Rust `netcdf-reader`)
+//! of two layouts, and interpolates it linearly in time, depth and both horizontal coordinates
+//! (what OceanParcels calls 'linear'): CF z-level files (below) and ROMS/CROCO native output on
+//! its staggered C-grid with s-levels ([`RomsModel`], module `roms`). One file or many files
+//! of one time series ([`OceanModel::open_files`], module `series`). A CF z-level file has:
 //!
 //! - velocities `u`, `v` (m/s) on (time, depth, y, x), found by CF `standard_name`
 //!   (`x_sea_water_velocity`, `eastward_sea_water_velocity`, ...) unless [`VariableNames`] names
@@ -37,22 +39,39 @@
 //!   directions;
 //! - `interp`: the linear interpolation behind [`CurrentField`] for [`OceanModel`];
 //! - `ncfile`: one NetCDF file: opening, truncation, variable look-up, reading;
+//! - `packing`: CF packing and masking by attribute type;
 //! - `read_cf`: the CF z-level NetCDF reader;
-//! - `analytic`: [`ShearedCurrent`], an analytic field for tests.
+//! - `roms`, `read_roms`: ROMS/CROCO native currents and their reader;
+//! - `series`: many files as one time series (sorted, checked for gaps and overlaps);
+//! - `analytic`: [`ShearedCurrent`], an analytic field for tests;
+//! - this file: the [`CurrentField`] trait and [`OceanModel`], the field read from files.
+//!
+//! Georeferencing: positions always come from the files' longitude/latitude arrays (2-D
+//! `longitude`/`latitude` of a projected CF grid, `lon_rho`/`lat_rho` of a ROMS grid), never
+//! from projection attributes (`proj4_string`, `grid_mapping`): for the shipped Arctic-20km
+//! file its proj4 string puts the points about one 20 km cell away from the arrays. The
+//! report's `currents` description says so ([`CurrentField::describe`]).
 
-use pwc_core::error::Result;
+use pwc_core::error::{Error, Result};
 use pwc_core::system::Scalar;
 use serde::Deserialize;
+use std::path::{Path, PathBuf};
 
 mod analytic;
 mod grid;
 mod interp;
 mod ncfile;
+mod packing;
 mod read_cf;
+mod read_roms;
+mod roms;
+mod series;
 mod time;
 
 pub use analytic::ShearedCurrent;
-pub use grid::{Horizontal, OceanModel};
+pub use grid::{Horizontal, ZLevelModel};
+pub use roms::{RomsModel, SLevels};
+pub use series::expand_paths;
 pub use time::{format_utc, parse_cf_time_units, parse_duration_s, parse_utc};
 
 /// Earth radius (m) for haversine distances and m/s to deg/s conversion (spec `float.md`).
@@ -121,8 +140,230 @@ pub trait CurrentField: Sync + Send {
             GridKind::LonLat => "haversine metres (R = 6371 km)",
         }
     }
-    /// A one-line description (source, grid, time span).
+    /// A one-line description (source, grid, time span, georeferencing).
     fn describe(&self) -> String;
+    /// Depth of the sea floor h (m, positive down, below mean sea level) at grid position `p`;
+    /// files without bathymetry give [`CurrentField::deepest_valid_depth`].
+    fn sea_floor_depth_m(&self, p: [f64; 2]) -> Result<f64> {
+        self.deepest_valid_depth(p)
+    }
+    /// True if grid position `p` is on land (ROMS: mask_rho; z-level files: no data at the
+    /// surface at a neighbouring node). An error outside the grid.
+    fn is_land(&self, p: [f64; 2]) -> Result<bool> {
+        match self.deepest_valid_depth(p) {
+            Ok(_) => Ok(false),
+            Err(Error::Model(m)) if m.contains("on land") => Ok(true),
+            Err(e) => Err(e),
+        }
+    }
+}
+
+/// What part of the files to read: a time window and a lon/lat box (with a margin in grid
+/// cells), so that a forecast of many gigabytes need not fit in memory. `None` reads all.
+/// Only ROMS files are cut in space; CF z-level files are read whole.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReadWindow {
+    /// [first, last] UTC s since 1970; the records around it are read too.
+    pub time_s: Option<[f64; 2]>,
+    /// [lon_min, lon_max, lat_min, lat_max] (deg) the scenario covers.
+    pub lonlat_box: Option<[f64; 4]>,
+    /// Grid cells read beyond the box on every side.
+    pub margin_cells: usize,
+}
+
+impl Default for ReadWindow {
+    fn default() -> Self {
+        ReadWindow {
+            time_s: None,
+            lonlat_box: None,
+            margin_cells: 3,
+        }
+    }
+}
+
+/// How to open currents files: variable names, the ROMS grid file, the window to read.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct OpenOptions {
+    pub names: VariableNames,
+    /// A ROMS grid file (`model.grid`), when the history files lack the grid.
+    pub grid: Option<PathBuf>,
+    pub window: ReadWindow,
+}
+
+/// Currents read from files: a CF z-level field or ROMS/CROCO native output.
+#[derive(Debug, Clone)]
+pub struct OceanModel(Source);
+
+#[derive(Debug, Clone)]
+enum Source {
+    ZLevel(ZLevelModel),
+    Roms(Box<RomsModel>),
+}
+
+impl From<ZLevelModel> for OceanModel {
+    fn from(m: ZLevelModel) -> Self {
+        OceanModel(Source::ZLevel(m))
+    }
+}
+
+impl From<RomsModel> for OceanModel {
+    fn from(m: RomsModel) -> Self {
+        OceanModel(Source::Roms(Box::new(m)))
+    }
+}
+
+/// Runs `f`, turning a panic of the NetCDF reader on a malformed file into an error: user
+/// input can never abort the program.
+fn guarded<T>(label: &str, f: impl FnOnce() -> Result<T>) -> Result<T> {
+    match std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)) {
+        Ok(r) => r,
+        Err(_) => Err(Error::Io {
+            path: label.to_string(),
+            message: "malformed NetCDF file (the reader failed on it)".into(),
+        }),
+    }
+}
+
+impl OceanModel {
+    /// A CF z-level model from arrays (see [`ZLevelModel::new`]).
+    pub fn new(
+        horizontal: Horizontal,
+        depths_m: Vec<f64>,
+        times_unix_s: Vec<f64>,
+        u: Vec<f64>,
+        v: Vec<f64>,
+        source: &str,
+    ) -> Result<Self> {
+        Ok(ZLevelModel::new(horizontal, depths_m, times_unix_s, u, v, source)?.into())
+    }
+
+    /// Reads one currents file, CF z-level or ROMS native (told apart by the ROMS dimensions);
+    /// `names` overrides the variables found.
+    pub fn open(path: &Path, names: &VariableNames) -> Result<Self> {
+        Self::open_files(
+            &[path.to_path_buf()],
+            &OpenOptions {
+                names: names.clone(),
+                ..OpenOptions::default()
+            },
+        )
+    }
+
+    /// Reads a currents file held in memory; `label` names it in messages.
+    pub fn from_bytes(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Self> {
+        guarded(label, || {
+            let nc = ncfile::Nc::from_bytes(bytes, label)?;
+            Self::read(&nc, None, names, &ReadWindow::default())
+        })
+    }
+
+    /// Reads several files as one time series (sorted by time; all on one grid; gaps and
+    /// overlaps refused, naming the files and times), only the window of `options`.
+    pub fn open_files(paths: &[PathBuf], options: &OpenOptions) -> Result<Self> {
+        series::open_series(paths, options)
+    }
+
+    /// Reads one opened file.
+    fn read(
+        nc: &ncfile::Nc,
+        grid: Option<&ncfile::Nc>,
+        names: &VariableNames,
+        window: &ReadWindow,
+    ) -> Result<Self> {
+        if read_roms::is_roms(nc) {
+            Ok(read_roms::read_roms(nc, grid, names, window)?.into())
+        } else {
+            Ok(read_cf::read_netcdf(nc, names)?.into())
+        }
+    }
+
+    /// The ROMS model inside, if the files were ROMS native output.
+    pub fn as_roms(&self) -> Option<&RomsModel> {
+        match &self.0 {
+            Source::Roms(r) => Some(r),
+            Source::ZLevel(_) => None,
+        }
+    }
+
+    /// The CF z-level model inside, if the files were CF z-level files.
+    pub fn as_z_level(&self) -> Option<&ZLevelModel> {
+        match &self.0 {
+            Source::ZLevel(z) => Some(z),
+            Source::Roms(_) => None,
+        }
+    }
+
+    /// Grid x axis of a z-level model: metres (projected) or degrees longitude, increasing;
+    /// empty for ROMS (a curvilinear grid has no 1-D axes).
+    pub fn x_axis(&self) -> &[f64] {
+        self.as_z_level().map_or(&[], |z| z.x_axis())
+    }
+    /// Grid y axis of a z-level model (see [`OceanModel::x_axis`]).
+    pub fn y_axis(&self) -> &[f64] {
+        self.as_z_level().map_or(&[], |z| z.y_axis())
+    }
+    /// Times (UTC s since 1970).
+    pub fn times(&self) -> &[f64] {
+        match &self.0 {
+            Source::ZLevel(z) => z.times(),
+            Source::Roms(r) => r.times(),
+        }
+    }
+    /// A grid-relative velocity `w` (m/s along +X, +Y) at grid position `p` as (east, north)
+    /// (m/s); the identity on lon/lat grids and ROMS (whose velocities are east/north).
+    pub fn grid_to_east_north(&self, p: [f64; 2], w: [f64; 2]) -> [f64; 2] {
+        self.as_z_level().map_or(w, |z| z.grid_to_east_north(p, w))
+    }
+    /// An (east, north) velocity (m/s) at grid position `p` as grid-relative (m/s along +X, +Y).
+    pub fn east_north_to_grid(&self, p: [f64; 2], w: [f64; 2]) -> [f64; 2] {
+        self.as_z_level().map_or(w, |z| z.east_north_to_grid(p, w))
+    }
+}
+
+/// Calls the same method on whichever model is inside.
+macro_rules! both {
+    ($self:ident, $m:ident => $e:expr) => {
+        match &$self.0 {
+            Source::ZLevel($m) => $e,
+            Source::Roms($m) => $e,
+        }
+    };
+}
+
+impl CurrentField for OceanModel {
+    fn grid_kind(&self) -> GridKind {
+        both!(self, m => m.grid_kind())
+    }
+    fn velocity<D: Scalar>(&self, p: [D; 2], depth: D, t_unix_s: f64) -> Result<[D; 2]> {
+        both!(self, m => m.velocity(p, depth, t_unix_s))
+    }
+    fn deepest_valid_depth(&self, p: [f64; 2]) -> Result<f64> {
+        both!(self, m => m.deepest_valid_depth(p))
+    }
+    fn depth_levels(&self) -> Vec<f64> {
+        both!(self, m => m.depth_levels())
+    }
+    fn time_span(&self) -> (f64, f64) {
+        both!(self, m => m.time_span())
+    }
+    fn grid_to_lonlat(&self, p: [f64; 2]) -> Result<[f64; 2]> {
+        both!(self, m => m.grid_to_lonlat(p))
+    }
+    fn lonlat_to_grid(&self, lonlat: [f64; 2]) -> Result<[f64; 2]> {
+        both!(self, m => m.lonlat_to_grid(lonlat))
+    }
+    fn distance_m(&self, a: [f64; 2], b: [f64; 2]) -> f64 {
+        both!(self, m => m.distance_m(a, b))
+    }
+    fn describe(&self) -> String {
+        both!(self, m => m.describe())
+    }
+    fn sea_floor_depth_m(&self, p: [f64; 2]) -> Result<f64> {
+        both!(self, m => m.sea_floor_depth_m(p))
+    }
+    fn is_land(&self, p: [f64; 2]) -> Result<bool> {
+        both!(self, m => m.is_land(p))
+    }
 }
 
 /// Haversine distance (m) between two (lon, lat) points in degrees, R = 6371 km.

@@ -1,4 +1,4 @@
-//! The gridded model [`OceanModel`] and its horizontal geometry (paper Section IV.B: the grid
+//! The gridded model [`ZLevelModel`] and its horizontal geometry (paper Section IV.B: the grid
 //! on which H(b3, t) of eq. (21) is given): the 1-D axes and the cell search on them, the 2-D
 //! longitude/latitude arrays of a projected grid, the map from grid metres to lon/lat
 //! (bilinear) and back (Newton's method on the bilinear map, [`invert_bilinear_lonlat`]), and
@@ -8,7 +8,7 @@ use super::time::format_utc;
 use super::{GridKind, EARTH_RADIUS_M};
 use pwc_core::error::{Error, Result};
 
-/// Horizontal grid of an [`OceanModel`] built from arrays.
+/// Horizontal grid of an [`ZLevelModel`] built from arrays.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Horizontal {
     /// Regular grid: longitudes and latitudes (deg), strictly monotonic.
@@ -25,7 +25,7 @@ pub enum Horizontal {
 
 /// Gridded ocean currents read from a CF NetCDF file (or built from arrays), linearly interpolated.
 #[derive(Debug, Clone)]
-pub struct OceanModel {
+pub struct ZLevelModel {
     pub(super) kind: GridKind,
     /// Grid x axis (m on projected grids, deg longitude on lon/lat grids), increasing.
     pub(super) x: Vec<f64>,
@@ -90,7 +90,7 @@ pub(super) fn wrap180(d: f64) -> f64 {
     (d + 180.0).rem_euclid(360.0) - 180.0
 }
 
-impl OceanModel {
+impl ZLevelModel {
     /// Builds a model from arrays: `u`, `v` (m/s) row-major on (time, depth, y, x) with NaN where
     /// missing; depths (m, positive down) and times (UTC s since 1970) strictly monotonic;
     /// decreasing axes are reversed. `source` names the data in messages.
@@ -230,7 +230,7 @@ impl OceanModel {
             }
             kmax[node] = k;
         }
-        Ok(OceanModel {
+        Ok(ZLevelModel {
             kind,
             x,
             y,
@@ -386,7 +386,7 @@ impl OceanModel {
 
 /// Fractional node index (i along x, j along y) of the point `ll` = (lon, lat) (deg) on a grid
 /// whose nodes have longitudes `lon2d` and latitudes `lat2d` (deg, (ny, nx) row-major): the
-/// nearest node, then Newton's method on the bilinear map. None outside the grid or if Newton
+/// nearest node (or node `start`), then Newton's method on the bilinear map. None outside the grid or if Newton
 /// does not converge.
 pub(super) fn invert_bilinear_lonlat(
     lon2d: &[f64],
@@ -394,11 +394,12 @@ pub(super) fn invert_bilinear_lonlat(
     nx: usize,
     ny: usize,
     ll: [f64; 2],
+    start: Option<usize>,
 ) -> Option<[f64; 2]> {
     let coslat = ll[1].to_radians().cos().max(1e-6);
-    // Nearest node.
-    let mut best = (f64::INFINITY, 0usize);
-    for k in 0..nx * ny {
+    // Nearest node (or the given start node).
+    let mut best = (f64::INFINITY, start.unwrap_or(0));
+    for k in 0..if start.is_some() { 0 } else { nx * ny } {
         let d = (wrap180(lon2d[k] - ll[0]) * coslat).powi(2) + (lat2d[k] - ll[1]).powi(2);
         if d < best.0 {
             best = (d, k);
@@ -439,6 +440,90 @@ pub(super) fn invert_bilinear_lonlat(
     let inside =
         fi >= -tol && fj >= -tol && fi <= (nx - 1) as f64 + tol && fj <= (ny - 1) as f64 + tol;
     (converged && inside).then_some([fi, fj])
+}
+
+/// Nodes of a 2-D lon/lat grid binned on a regular lon/lat raster, for a near node of any
+/// point in O(1) (the start of [`invert_bilinear_lonlat`] on large curvilinear grids).
+#[derive(Debug, Clone)]
+pub(super) struct NodeBins {
+    lon0: f64,
+    lat0: f64,
+    dlon: f64,
+    dlat: f64,
+    nb: [usize; 2],
+    bins: Vec<Vec<u32>>,
+}
+
+impl NodeBins {
+    /// Bins the nodes (lon, lat in deg, finite).
+    pub fn new(lon: &[f64], lat: &[f64]) -> Self {
+        let (mut a, mut b) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for (&x, &y) in lon.iter().zip(lat) {
+            a = [a[0].min(x), a[1].min(y)];
+            b = [b[0].max(x), b[1].max(y)];
+        }
+        let side = ((lon.len() as f64).sqrt().ceil() as usize).max(1);
+        let nb = [side, side];
+        let dlon = ((b[0] - a[0]) / side as f64).max(1e-9);
+        let dlat = ((b[1] - a[1]) / side as f64).max(1e-9);
+        let mut bins = vec![Vec::new(); side * side];
+        let mut me = NodeBins {
+            lon0: a[0],
+            lat0: a[1],
+            dlon,
+            dlat,
+            nb,
+            bins: vec![],
+        };
+        for (k, (&x, &y)) in lon.iter().zip(lat).enumerate() {
+            let [i, j] = me.bin(x, y);
+            bins[j * side + i].push(k as u32);
+        }
+        me.bins = bins;
+        me
+    }
+
+    fn bin(&self, lon: f64, lat: f64) -> [usize; 2] {
+        let f = |x: f64, x0: f64, d: f64, n: usize| {
+            (((x - x0) / d).floor().max(0.0) as usize).min(n - 1)
+        };
+        [
+            f(lon, self.lon0, self.dlon, self.nb[0]),
+            f(lat, self.lat0, self.dlat, self.nb[1]),
+        ]
+    }
+
+    /// A node near (lon, lat): the nearest among the nodes of the first non-empty ring of bins
+    /// around its bin and the ring after it.
+    pub fn near(&self, lon: &[f64], lat: &[f64], p: [f64; 2]) -> usize {
+        let [bi, bj] = self.bin(p[0], p[1]);
+        let coslat = p[1].to_radians().cos().max(1e-6);
+        let mut best = (f64::INFINITY, 0usize);
+        let mut found_at = None;
+        for r in 0..self.nb[0].max(self.nb[1]) {
+            if found_at.is_some_and(|f| r > f + 1) {
+                break;
+            }
+            let (j0, j1) = (bj.saturating_sub(r), (bj + r).min(self.nb[1] - 1));
+            let (i0, i1) = (bi.saturating_sub(r), (bi + r).min(self.nb[0] - 1));
+            for j in j0..=j1 {
+                for i in i0..=i1 {
+                    if j != j0 && j != j1 && i != i0 && i != i1 {
+                        continue;
+                    }
+                    for &k in &self.bins[j * self.nb[0] + i] {
+                        let k = k as usize;
+                        let d = (wrap180(lon[k] - p[0]) * coslat).powi(2) + (lat[k] - p[1]).powi(2);
+                        if d < best.0 {
+                            best = (d, k);
+                            found_at.get_or_insert(r);
+                        }
+                    }
+                }
+            }
+        }
+        best.1
+    }
 }
 
 #[cfg(test)]

@@ -1,15 +1,15 @@
-//! Linear interpolation of an [`OceanModel`] in time, depth and both horizontal coordinates
+//! Linear interpolation of an [`ZLevelModel`] in time, depth and both horizontal coordinates
 //! (the H(b3, t) of the paper's eq. (21)), generic over [`Scalar`] so that the float's
 //! Jacobians are exact, and the rest of the [`CurrentField`] contract (deepest valid depth,
 //! grid/lon-lat maps, distances, description).
 
 use super::grid::{axis_at, frac_index, invert_bilinear_lonlat, locate};
 use super::time::format_utc;
-use super::{haversine_m, CurrentField, GridKind, OceanModel};
+use super::{haversine_m, CurrentField, GridKind, ZLevelModel};
 use pwc_core::error::{Error, Result};
 use pwc_core::system::Scalar;
 
-impl CurrentField for OceanModel {
+impl CurrentField for ZLevelModel {
     fn grid_kind(&self) -> GridKind {
         self.kind
     }
@@ -174,7 +174,8 @@ impl CurrentField for OceanModel {
             }
             GridKind::Projected => {
                 let (nx, ny) = (self.x.len(), self.y.len());
-                let Some([fi, fj]) = invert_bilinear_lonlat(&self.lon2d, &self.lat2d, nx, ny, ll)
+                let Some([fi, fj]) =
+                    invert_bilinear_lonlat(&self.lon2d, &self.lat2d, nx, ny, ll, None)
                 else {
                     return Err(Error::Model(format!(
                         "lon {:.4} E, lat {:.4} N is outside the model grid ({})",

@@ -4,7 +4,8 @@
 
 use pwc_core::error::{Error, Result};
 
-use netcdf_reader::{NcFile, NcVariable};
+use super::packing::Packing;
+use netcdf_reader::{NcFile, NcSliceInfo, NcSliceInfoElem, NcVariable};
 
 /// An open NetCDF file with its variable list and the label that names it in messages.
 pub(super) struct Nc<'a> {
@@ -24,13 +25,34 @@ impl<'a> Nc<'a> {
     /// Opens the bytes of a NetCDF file; a classic file shorter than its header declares is
     /// refused as truncated, even if the variables read here happen to be intact (the last
     /// variable's padding, < 4 bytes, may be absent).
-    pub fn open(bytes: &[u8], label: &'a str) -> Result<Self> {
+    pub fn from_bytes(bytes: &[u8], label: &'a str) -> Result<Self> {
+        let nc = NcFile::from_bytes(bytes).map_err(|e| Error::Io {
+            path: label.to_string(),
+            message: format!("not a readable NetCDF file: {e}"),
+        })?;
+        Self::checked(nc, bytes.len() as u64, label)
+    }
+
+    /// Opens a NetCDF file on disk without reading it into memory (classic files are mapped,
+    /// NetCDF-4 files read by range): only the variables, records and chunks asked for are
+    /// read. Checked as [`Nc::from_bytes`].
+    pub fn from_path(path: &std::path::Path, label: &'a str) -> Result<Self> {
         let io = |m: String| Error::Io {
             path: label.to_string(),
             message: m,
         };
-        let nc = NcFile::from_bytes(bytes)
-            .map_err(|e| io(format!("not a readable NetCDF file: {e}")))?;
+        let len = std::fs::metadata(path)
+            .map_err(|e| io(format!("cannot read the currents file: {e}")))?
+            .len();
+        let nc = NcFile::open(path).map_err(|e| io(format!("not a readable NetCDF file: {e}")))?;
+        Self::checked(nc, len, label)
+    }
+
+    fn checked(nc: NcFile, file_len: u64, label: &'a str) -> Result<Self> {
+        let io = |m: String| Error::Io {
+            path: label.to_string(),
+            message: m,
+        };
         let vars: Vec<NcVariable> = nc
             .variables()
             .map_err(|e| io(format!("cannot list the variables: {e}")))?
@@ -42,10 +64,9 @@ impl<'a> Nc<'a> {
                 .map(|v| v.data_offset.saturating_add(v._data_size))
                 .max()
                 .unwrap_or(0);
-            if need > bytes.len() as u64 + 3 {
+            if need > file_len + 3 {
                 return Err(io(format!(
-                    "truncated NetCDF file: its header declares {need} bytes of data, the file has {} bytes",
-                    bytes.len()
+                    "truncated NetCDF file: its header declares {need} bytes of data, the file has {file_len} bytes"
                 )));
             }
         }
@@ -92,12 +113,40 @@ impl<'a> Nc<'a> {
         }
     }
 
-    /// All values of `var` as f64, unpacked and masked (NaN where missing).
+    /// All values of `var` as f64, unpacked and masked by the CF rules of [`Packing`] (NaN
+    /// where missing), row-major.
     pub fn read_f64(&self, var: &NcVariable) -> Result<Vec<f64>> {
         let a = self
             .nc
-            .read_variable_unpacked_masked(&var.name)
+            .read_variable_as_f64(&var.name)
             .map_err(|e| self.io(format!("cannot read variable '{}': {e}", var.name)))?;
-        Ok(a.iter().copied().collect())
+        let p = Packing::of(var);
+        Ok(a.iter().map(|&r| p.value(r)).collect())
+    }
+
+    /// The hyperslab `ranges` (start..end per dimension) of `var`, unpacked and masked as
+    /// [`Nc::read_f64`], row-major. Only the chunks (NetCDF-4) or records (NetCDF-3) it touches
+    /// are read.
+    pub fn read_slice_f64(
+        &self,
+        var: &NcVariable,
+        ranges: &[std::ops::Range<usize>],
+    ) -> Result<Vec<f64>> {
+        let sel = NcSliceInfo {
+            selections: ranges
+                .iter()
+                .map(|r| NcSliceInfoElem::Slice {
+                    start: r.start as u64,
+                    end: r.end as u64,
+                    step: 1,
+                })
+                .collect(),
+        };
+        let a = self
+            .nc
+            .read_variable_slice_as_f64(&var.name, &sel)
+            .map_err(|e| self.io(format!("cannot read variable '{}': {e}", var.name)))?;
+        let p = Packing::of(var);
+        Ok(a.iter().map(|&r| p.value(r)).collect())
     }
 }

@@ -1,6 +1,6 @@
 //! The CF z-level reader: a NetCDF file with velocities u, v on (time, depth, y, x), 1-D time
 //! and depth coordinates and either a regular lon/lat grid or a projected grid with 2-D
-//! longitude/latitude arrays (see the `currents` module doc), read into an [`OceanModel`].
+//! longitude/latitude arrays (see the `currents` module doc), read into an [`ZLevelModel`].
 //!
 //! [`read_netcdf`] runs the steps in order: find the velocities ([`find_velocities`]), the time
 //! axis ([`read_times`]), the depth axis ([`read_depths`]), the horizontal grid
@@ -10,10 +10,9 @@
 use super::grid::Horizontal;
 use super::ncfile::{attr_str, Nc};
 use super::time::parse_cf_time_units;
-use super::{GridKind, OceanModel, VariableNames};
+use super::{GridKind, VariableNames, ZLevelModel};
 use netcdf_reader::NcVariable;
 use pwc_core::error::{Error, Result};
-use std::path::Path;
 
 const U_STANDARD_NAMES: [&str; 5] = [
     "x_sea_water_velocity",
@@ -45,43 +44,16 @@ const M_PER_S: [&str; 11] = [
     "m s**-1",
 ];
 
-impl OceanModel {
-    /// Reads a CF NetCDF file (see the module doc); `names` overrides the variables found.
-    pub fn open(path: &Path, names: &VariableNames) -> Result<Self> {
-        let label = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|e| Error::Io {
-            path: label.clone(),
-            message: format!("cannot read the currents file: {e}"),
-        })?;
-        Self::from_bytes(&bytes, &label, names)
-    }
-
-    /// Reads a CF NetCDF file held in memory; `label` names it in messages.
-    pub fn from_bytes(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Self> {
-        // The reader returns errors for malformed files; the catch is a last line of defence so
-        // that user input can never abort the program.
-        match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-            read_netcdf(bytes, label, names)
-        })) {
-            Ok(r) => r,
-            Err(_) => Err(Error::Io {
-                path: label.to_string(),
-                message: "malformed NetCDF file (the reader failed on it)".into(),
-            }),
-        }
-    }
-}
-
 /// Reads a CF z-level file into a model (the steps are named in the module doc).
-fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<OceanModel> {
-    let nc = Nc::open(bytes, label)?;
-    let (u, v) = find_velocities(&nc, names)?;
+pub(super) fn read_netcdf(nc: &Nc, names: &VariableNames) -> Result<ZLevelModel> {
+    let label = nc.label;
+    let (u, v) = find_velocities(nc, names)?;
     let dims: Vec<String> = u.dimensions.iter().map(|d| d.name.clone()).collect();
     let eastward = attr_str(u, "standard_name").is_some_and(|s| s.contains("eastward"));
-    let tvar = coordinate(&nc, u, "time", &names.time, &dims[0], "T", &["time"])?;
-    let times = read_times(&nc, tvar)?;
+    let tvar = coordinate(nc, u, "time", &names.time, &dims[0], "T", &["time"])?;
+    let times = read_times(nc, tvar)?;
     let zvar = coordinate(
-        &nc,
+        nc,
         u,
         "depth",
         &names.depth,
@@ -89,15 +61,23 @@ fn read_netcdf(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Ocean
         "Z",
         &["depth", "depth_below_geoid"],
     )?;
-    let depths = read_depths(&nc, zvar)?;
-    let horizontal = read_horizontal(&nc, u, names, &dims)?;
+    let depths = read_depths(nc, zvar)?;
+    let horizontal = read_horizontal(nc, u, names, &dims)?;
     let uu = nc.read_f64(u)?;
     let vv = nc.read_f64(v)?;
-    let mut model = OceanModel::new(horizontal, depths, times, uu, vv, label)?;
+    let mut model = ZLevelModel::new(horizontal, depths, times, uu, vv, label)?;
     if eastward && model.kind == GridKind::Projected {
         model.rotate_east_north_to_grid();
     }
     Ok(model)
+}
+
+/// The time axis (UTC s) of a CF z-level file, found as [`read_netcdf`] finds it.
+pub(super) fn time_axis(nc: &Nc, names: &VariableNames) -> Result<Vec<f64>> {
+    let (u, _) = find_velocities(nc, names)?;
+    let dim = u.dimensions[0].name.clone();
+    let tvar = coordinate(nc, u, "time", &names.time, &dim, "T", &["time"])?;
+    read_times(nc, tvar)
 }
 
 /// One velocity variable: named by `model.<key>`, else the first 4-D variable with one of the
@@ -413,8 +393,7 @@ fn read_2d_yx(
 
 #[cfg(test)]
 mod tests {
-    use super::*;
-    use crate::currents::CurrentField;
+    use crate::currents::{CurrentField, GridKind, VariableNames};
 
     #[test]
     fn ocean_arctic20_reads() {
@@ -422,7 +401,9 @@ mod tests {
             env!("CARGO_MANIFEST_DIR"),
             "/../../assets/ocean/Arctic20_1to5Feb_2016.nc"
         ));
-        let m = OceanModel::from_bytes(bytes, "Arctic20", &VariableNames::default()).unwrap();
+        let m =
+            crate::currents::OceanModel::from_bytes(bytes, "Arctic20", &VariableNames::default())
+                .unwrap();
         assert_eq!(m.grid_kind(), GridKind::Projected);
         assert_eq!(m.depth_levels().len(), 17);
         assert_eq!(m.time_span().0, 1_454_328_000.0);
