@@ -598,6 +598,93 @@ fn trajectories_csv(
     trajectory_csv(grid, &names, &rows, &[], &vec![vec![]; grid.len()])
 }
 
+/// The float inside `model`, if it is one (trajectory.nc then holds lon, lat, depth, UTC).
+fn as_float<S: 'static>(model: &S) -> Option<&pwc::models::float::Float> {
+    let any = model as &dyn std::any::Any;
+    any.downcast_ref::<pwc::models::float::Float>().or(
+        match any.downcast_ref::<pwc::models::AnyModel>() {
+            Some(pwc::models::AnyModel::Float(f)) => Some(f),
+            _ => None,
+        },
+    )
+}
+
+/// trajectory.nc (CF discrete-sampling-geometry trajectories, see `pwc_ocean::trajectory_nc`):
+/// one trajectory per run sampled on `grid` (s), named `main` for the run without prefix and
+/// `reference` for `ref_`; a float's as lon, lat (deg), depth (m) and UTC, other models' as
+/// their states and controls.
+fn trajectories_nc<S: System + 'static>(
+    model: &S,
+    grid: &[f64],
+    runs: &[(&str, &Trajectory, &Signal)],
+    main: &str,
+) -> pwc::Result<Vec<u8>> {
+    use pwc_ocean::trajectory_nc::{Quantity, Track, Trajectories};
+    let float = as_float(model);
+    let quantities: Vec<Quantity> = match float {
+        Some(_) => [
+            ("lon", "degrees_east", "longitude"),
+            ("lat", "degrees_north", "latitude"),
+            ("depth", "m", "depth"),
+        ]
+        .iter()
+        .map(|(n, u, s)| Quantity {
+            name: n.to_string(),
+            units: u.to_string(),
+            standard_name: Some(s.to_string()),
+        })
+        .collect(),
+        None => model
+            .states()
+            .into_iter()
+            .chain(model.controls())
+            .map(|q| Quantity {
+                // The file's own variables keep their names.
+                name: if ["time", "trajectory", "obs"].contains(&q.name.as_str()) {
+                    format!("{}_", q.name)
+                } else {
+                    q.name
+                },
+                units: q.unit,
+                standard_name: None,
+            })
+            .collect(),
+    };
+    let mut tracks = Vec::new();
+    for (prefix, tr, u) in runs {
+        let mut values = vec![Vec::with_capacity(grid.len()); quantities.len()];
+        for &t in grid {
+            let (x, c) = (tr.sample(t), u.value_at(t));
+            let row: Vec<f64> = match float {
+                Some(f) => {
+                    let ll = f.lonlat_of_state(&x)?;
+                    vec![ll[0], ll[1], c[0]]
+                }
+                None => x.into_iter().chain(c.iter().copied()).collect(),
+            };
+            for (v, r) in values.iter_mut().zip(row) {
+                v.push(r);
+            }
+        }
+        tracks.push(Track {
+            name: if prefix.is_empty() {
+                main.to_string()
+            } else {
+                "reference".into()
+            },
+            times_s: grid.to_vec(),
+            values,
+        });
+    }
+    Trajectories {
+        epoch_unix_s: float.map(|f| f.epoch_unix_s),
+        quantities,
+        tracks,
+        title: format!("pwc {} trajectories", model.name()),
+    }
+    .to_bytes()
+}
+
 /// Names of a model (object-safe, for the CSV helper).
 trait SystemNames {
     fn state_names(&self) -> Vec<String>;
@@ -746,7 +833,7 @@ fn solution_text(names: &[String], sol: &Solution) -> String {
     s
 }
 
-fn write_solution_files<S: System>(
+fn write_solution_files<S: System + 'static>(
     model: &S,
     problem: &PwcProblem,
     sol: &Solution,
@@ -769,6 +856,14 @@ fn write_solution_files<S: System>(
         ],
     );
     write_atomic(&dir.join("trajectory.csv"), csv.as_bytes())?;
+    let runs = [
+        ("", &sol.trajectory, &up),
+        ("ref_", &sol.reference_trajectory, &ur),
+    ];
+    write_atomic(
+        &dir.join("trajectory.nc"),
+        &trajectories_nc(model, &grid, &runs, "pwc")?,
+    )?;
     draw_comparison(
         model,
         &ur,
@@ -872,6 +967,10 @@ fn run_reference(
             &dir.join("trajectory.csv"),
             trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]).as_bytes(),
         )?;
+        write_atomic(
+            &dir.join("trajectory.nc"),
+            &trajectories_nc(&p.model, &grid, &[("", &xr, &ur)], "reference")?,
+        )?;
         draw_comparison(&p.model, &ur, None, &xr, None, &grid, dir)?;
     }
     write_report(&report, out, json_out)?;
@@ -974,6 +1073,10 @@ fn run_simulate(
         write_atomic(
             &dir.join("trajectory.csv"),
             trajectories_csv(&p.model, &grid, &[("", &xp, &up)]).as_bytes(),
+        )?;
+        write_atomic(
+            &dir.join("trajectory.nc"),
+            &trajectories_nc(&p.model, &grid, &[("", &xp, &up)], "simulated")?,
         )?;
     }
     write_report(&value, out, json_out)?;

@@ -1,7 +1,9 @@
 //! `kind = "float"`: the profiling float of the paper's Section IV.B (eqs. 21-22) in ocean-model
-//! currents: `currents = "file.nc"` (CF NetCDF; default: the shipped MET Norway Arctic-20km
-//! file, 1-5 February 2016) and the variable names `u v time depth x y lon lat` where they are
-//! not the CF defaults. Its t = 0 is `problem.start_time`; its initial state may be given as
+//! currents: `currents = "file.nc"` (CF z-level NetCDF or ROMS/CROCO native output; default:
+//! the shipped MET Norway Arctic-20km file, 1-5 February 2016), or a list and/or glob of files
+//! of one time series (`currents = ["day1.nc", "day2.nc"]`, `currents = "nordic_*.nc"`), the
+//! ROMS grid file `grid = "grid.nc"` when the output lacks its grid, and the variable names
+//! `u v time depth x y lon lat` where they are not the defaults. Its t = 0 is `problem.start_time`; its initial state may be given as
 //! `problem.start = [lon, lat]`; its own reference is the planner (`[reference] kind =
 //! "planner"`); its report keys are positions in lon/lat degrees and miss distances in metres;
 //! its plot, the map of the tracks.
@@ -10,7 +12,9 @@ use super::{names, typed, BuildContext, ModelKind, Run};
 use crate::error::{Error, Result};
 use crate::integrate::Trajectory;
 use crate::models::AnyModel;
-use crate::ocean::{format_utc, parse_utc, CurrentField, OceanModel, VariableNames};
+use crate::ocean::{
+    expand_paths, format_utc, parse_utc, CurrentField, OceanModel, OpenOptions, VariableNames,
+};
 use crate::optimize::Solution;
 use crate::planner::{plan, FloatReference, FloatScenario};
 use crate::plot;
@@ -28,9 +32,18 @@ pub struct Float;
 struct Raw {
     #[allow(dead_code)]
     kind: String,
-    currents: Option<String>,
+    currents: Option<Files>,
+    grid: Option<String>,
     #[serde(flatten)]
     names: VariableNames,
+}
+
+/// `model.currents`: one file (or pattern) or a list of them.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Files {
+    One(String),
+    Many(Vec<String>),
 }
 
 impl ModelKind for Float {
@@ -39,21 +52,39 @@ impl ModelKind for Float {
     }
     fn keys(&self) -> Vec<String> {
         names(&[
-            "currents", "u", "v", "time", "depth", "x", "y", "lon", "lat",
+            "currents", "grid", "u", "v", "time", "depth", "x", "y", "lon", "lat",
         ])
     }
     fn build(&self, table: &toml::Table, ctx: &BuildContext) -> Result<AnyModel> {
         let raw: Raw = typed(table)?;
-        let currents = match &raw.currents {
+        let resolve = |c: &str| {
+            let path = Path::new(c);
+            if path.is_absolute() {
+                path.to_path_buf()
+            } else {
+                ctx.dir.join(path)
+            }
+        };
+        let specs = match raw.currents {
+            None if raw.grid.is_some() => {
+                return Err(Error::input(
+                    "model.grid",
+                    "a grid file needs its currents: set model.currents = \"<ROMS output>.nc\"",
+                ))
+            }
+            None => None,
+            Some(Files::One(c)) => Some(vec![c]),
+            Some(Files::Many(c)) => Some(c),
+        };
+        let currents = match specs {
             None => crate::assets::arctic20_named(&raw.names)?,
-            Some(c) => {
-                let path = Path::new(c);
-                let path = if path.is_absolute() {
-                    path.to_path_buf()
-                } else {
-                    ctx.dir.join(path)
+            Some(specs) => {
+                let options = OpenOptions {
+                    names: raw.names.clone(),
+                    grid: raw.grid.as_deref().map(resolve),
+                    window: Default::default(),
                 };
-                OceanModel::open(&path, &raw.names)?
+                OceanModel::open_files(&expand_paths(&specs, ctx.dir)?, &options)?
             }
         };
         let start_time = ctx.start_time.ok_or_else(|| {

@@ -2,11 +2,13 @@
 //!
 //! The paper's second application (Section IV.B): a float that can only choose its depth and
 //! drifts with the currents of that depth (eqs. 21-22).
-//! - [`currents`]: ocean-model currents from CF NetCDF (z-levels), interpolated in time, depth
-//!   and the horizontal, and analytic fields for tests;
+//! - [`currents`]: ocean-model currents from CF NetCDF (z-levels) and ROMS/CROCO native output
+//!   (C-grid, s-levels), one file or a time series of many, interpolated in time, depth and the
+//!   horizontal, and analytic fields for tests;
 //! - [`float`]: the float model x' = c(x, y, d, t) as a [`pwc_core::system::System`];
 //! - [`planner`]: the float's reference planner (the paper's ref. [22]): A* over cells and
-//!   depth choices.
+//!   depth choices;
+//! - [`trajectory_nc`]: trajectories as a CF discrete-sampling-geometry NetCDF-3 file.
 //!
 //! It embeds no data: `pwc` ships the Arctic-20km file and opens it with
 //! [`currents::OceanModel::from_bytes`].
@@ -23,3 +25,4 @@
 pub mod currents;
 pub mod float;
 pub mod planner;
+pub mod trajectory_nc;

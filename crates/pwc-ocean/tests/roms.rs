@@ -16,6 +16,9 @@
 use pwc_ocean::currents::{CurrentField, GridKind, OceanModel, OpenOptions, VariableNames};
 use std::path::{Path, PathBuf};
 
+mod common;
+use common::nc3::write_nc3;
+
 const NORDIC: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/../../assets/ocean/Nordic4km_crop_2to4Feb_2016.nc"
@@ -210,78 +213,6 @@ fn roms_constant_depth_drift_matches_the_independent_computations() {
     }
 }
 
-/// Writes the records `recs` of every variable of the NetCDF-4 crop into a NetCDF-3 file
-/// (ocean_time the record dimension), raw values and attributes with their types.
-fn write_nc3(src: &Path, recs: std::ops::Range<usize>, dst: &Path, time_shift_s: f64) {
-    use netcdf3::{DataSet, FileWriter, Version};
-    use netcdf_reader::types::{NcAttrValue, NcType};
-    let nc = netcdf_reader::NcFile::open(src).unwrap();
-    let vars = nc.variables().unwrap().to_vec();
-    let mut ds = DataSet::new();
-    for d in nc.dimensions().unwrap() {
-        if d.name == "ocean_time" {
-            ds.set_unlimited_dim(&d.name, recs.len()).unwrap();
-        } else {
-            ds.add_fixed_dim(&d.name, d.size as usize).unwrap();
-        }
-    }
-    let mut data = Vec::new();
-    for v in &vars {
-        let dims: Vec<String> = v.dimensions.iter().map(|d| d.name.clone()).collect();
-        let t = match v.dtype {
-            NcType::Short => netcdf3::DataType::I16,
-            NcType::Int => netcdf3::DataType::I32,
-            NcType::Float => netcdf3::DataType::F32,
-            NcType::Double => netcdf3::DataType::F64,
-            ref o => panic!("type {o:?} of {}", v.name),
-        };
-        ds.add_var(&v.name, &dims, t.clone()).unwrap();
-        for a in &v.attributes {
-            let n = a.name.as_str();
-            match &a.value {
-                NcAttrValue::Chars(s) => ds.add_var_attr_string(&v.name, n, s).unwrap(),
-                NcAttrValue::Shorts(x) => ds.add_var_attr_i16(&v.name, n, x.clone()).unwrap(),
-                NcAttrValue::Ints(x) => ds.add_var_attr_i32(&v.name, n, x.clone()).unwrap(),
-                NcAttrValue::Floats(x) => ds.add_var_attr_f32(&v.name, n, x.clone()).unwrap(),
-                NcAttrValue::Doubles(x) => ds.add_var_attr_f64(&v.name, n, x.clone()).unwrap(),
-                o => panic!("attribute {n} {o:?}"),
-            }
-        }
-        let mut all: Vec<f64> = nc
-            .read_variable_as_f64(&v.name)
-            .unwrap()
-            .iter()
-            .copied()
-            .collect();
-        if dims.first().map(String::as_str) == Some("ocean_time") {
-            let per = all.len() / v.dimensions[0].size as usize;
-            all = all[recs.start * per..recs.end * per].to_vec();
-            if v.name == "ocean_time" {
-                all.iter_mut().for_each(|t| *t += time_shift_s);
-            }
-        }
-        data.push((v.name.clone(), t, all));
-    }
-    let mut w = FileWriter::create_new(dst).unwrap();
-    w.set_def(&ds, Version::Offset64Bit, 0).unwrap();
-    for (n, t, a) in &data {
-        match t {
-            netcdf3::DataType::I16 => {
-                w.write_var_i16(n, &a.iter().map(|&x| x as i16).collect::<Vec<_>>())
-            }
-            netcdf3::DataType::I32 => {
-                w.write_var_i32(n, &a.iter().map(|&x| x as i32).collect::<Vec<_>>())
-            }
-            netcdf3::DataType::F32 => {
-                w.write_var_f32(n, &a.iter().map(|&x| x as f32).collect::<Vec<_>>())
-            }
-            _ => w.write_var_f64(n, a),
-        }
-        .unwrap();
-    }
-    w.close().unwrap();
-}
-
 fn tmp_dir(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("pwc-roms-{name}-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
@@ -352,7 +283,11 @@ fn roms_read_window_reads_less_and_gives_the_same_values() {
     let part = OceanModel::open_files(&[PathBuf::from(NORDIC)], &o).unwrap();
     let (a, b) = (whole.as_roms().unwrap(), part.as_roms().unwrap());
     assert_eq!(b.times(), &whole.times()[0..2]);
-    assert!(b.describe().contains("rho points"));
+    let desc = b.describe();
+    assert!(
+        desc.contains("ROMS C-grid") && desc.contains("georeferenced by lon_rho/lat_rho"),
+        "{desc}"
+    );
     let (na, nb) = (a.describe(), b.describe());
     assert_ne!(na, nb);
     for p in [[10.637, 68.746], [10.5, 68.7], [10.9, 68.85]] {

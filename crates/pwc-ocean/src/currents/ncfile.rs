@@ -64,6 +64,20 @@ impl<'a> Nc<'a> {
                 .map(|v| v.data_offset.saturating_add(v._data_size))
                 .max()
                 .unwrap_or(0);
+            // Record variables: interleaved, one slab each per record.
+            let recs: Vec<&NcVariable> = vars.iter().filter(|v| v.is_record_var).collect();
+            let stride: u64 = recs.iter().map(|v| v.record_size).sum();
+            let need_rec = recs
+                .iter()
+                .map(|v| {
+                    let n = v.dimensions.first().map_or(0, |d| d.size);
+                    v.data_offset
+                        .saturating_add(n.saturating_sub(1).saturating_mul(stride))
+                        .saturating_add(v.record_size)
+                })
+                .max()
+                .unwrap_or(0);
+            let need = need.max(need_rec);
             if need > file_len + 3 {
                 return Err(io(format!(
                     "truncated NetCDF file: its header declares {need} bytes of data, the file has {file_len} bytes"
