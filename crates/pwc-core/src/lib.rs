@@ -17,6 +17,8 @@
 //! - [`guess`]: the initial guess, eq. (19), and switching-time placements;
 //! - [`optimize`]: the NLP over switching times and values (multi-start), sweeps over sigma;
 //!   [`lsq`] and [`qp`] are its solvers;
+//! - [`ensemble`]: one PWC control for many members (models, currents, initial states): the mean,
+//!   worst-member (minimax) and CVaR objectives;
 //! - [`reference`]: time-optimal references (a direct method, bracketing on the horizon);
 //! - [`models`]: the built-in systems that need no data: linear, pendulum, ODIN (Section IV.A),
 //!   user expressions.
@@ -37,6 +39,7 @@
 //! ```
 
 pub mod bound;
+pub mod ensemble;
 pub mod error;
 pub mod guess;
 pub mod integrate;

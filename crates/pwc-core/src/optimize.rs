@@ -300,11 +300,12 @@ pub struct Solution {
     pub trajectory: Trajectory,
 }
 
-/// SplitMix64: a tiny deterministic generator for the seeded random starts (a dependency for
-/// ten lines was not worth it).
-struct SplitMix(u64);
+/// SplitMix64: a tiny deterministic generator for the seeded random starts and the ensembles'
+/// seeded samples (a dependency for ten lines was not worth it). `SplitMix(seed)`.
+pub struct SplitMix(pub u64);
 impl SplitMix {
-    fn next_f64(&mut self) -> f64 {
+    /// The next number, uniform in [0, 1).
+    pub fn next_f64(&mut self) -> f64 {
         self.0 = self.0.wrapping_add(0x9E3779B97F4A7C15);
         let mut z = self.0;
         z = (z ^ (z >> 30)).wrapping_mul(0xBF58476D1CE4E5B9);
@@ -334,8 +335,9 @@ pub fn unpack(p: &[f64], sigma: usize, m: usize, horizon: f64) -> Pwc {
     }
 }
 
-/// The NLP's feasible set: times ordered with the dwell, values in the box.
-fn nlp_bounds(problem: &PwcProblem, m: usize) -> Bounds {
+/// The NLP's feasible set: times ordered with the dwell, values in the box (parameters as
+/// [`pack`]); also the feasible set of the ensemble NLP ([`crate::ensemble`]).
+pub fn nlp_bounds(problem: &PwcProblem, m: usize) -> Bounds {
     let (s, t, d) = (
         problem.sigma,
         problem.horizon_s,

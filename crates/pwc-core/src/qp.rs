@@ -2,7 +2,9 @@
 //!
 //! Used for the box-constrained weighted least squares of the initial guess (eq. 19) and for the
 //! constrained Gauss-Newton/Levenberg-Marquardt steps of the NLP ([`crate::lsq`]).
-//! Problem: min 0.5 z' P z + q' z  s.t.  E z = e,  G z <= h,  lower <= z <= upper.
+//! Problem: min 0.5 z' P z + q' z  s.t.  E z = e,  G z <= h,  lower <= z <= upper, and
+//! second-order cones ||(a_k' z + c_k)_{k >= 1}||_2 <= a_0' z + c_0 (the epigraph steps of the
+//! robust ensemble objectives, [`crate::ensemble`]).
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -24,6 +26,9 @@ pub struct Qp {
     /// Box; infinite entries are no bound.
     pub lower: Vec<f64>,
     pub upper: Vec<f64>,
+    /// Second-order cones: each a list of affine rows (a_k, c_k) meaning s_k = a_k' z + c_k,
+    /// with s_0 >= ||(s_1, ..., s_K)||_2.
+    pub socs: Vec<Vec<(Row, f64)>>,
 }
 
 /// Solves the QP; fails if it is infeasible or the solver stalls.
@@ -66,13 +71,29 @@ pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
             row += 1;
         }
     }
+    let n_lin = row;
+    // Clarabel's rows are s = b - A z: a cone row s_k = a_k' z + c_k is A = -a_k, b = c_k.
+    for cone in &qp.socs {
+        for (r, c) in cone {
+            for &(j, v) in r {
+                ai.push(row);
+                aj.push(j);
+                av.push(-v);
+            }
+            b.push(*c);
+            row += 1;
+        }
+    }
     let a = CscMatrix::new_from_triplets(row, n, ai, aj, av);
     let mut cones = vec![];
     if n_eq > 0 {
         cones.push(SupportedConeT::ZeroConeT(n_eq));
     }
-    if row > n_eq {
-        cones.push(SupportedConeT::NonnegativeConeT(row - n_eq));
+    if n_lin > n_eq {
+        cones.push(SupportedConeT::NonnegativeConeT(n_lin - n_eq));
+    }
+    for cone in &qp.socs {
+        cones.push(SupportedConeT::SecondOrderConeT(cone.len()));
     }
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
