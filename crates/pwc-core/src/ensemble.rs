@@ -317,7 +317,8 @@ fn prepare<'a, S: System>(
     problem.objective.check()?;
     let method = settings.method_for(problem.base.horizon_s);
     method.check()?;
-    let per: Vec<Result<(Vec<f64>, DVector<f64>, Trajectory)>> = members
+    type MemberStart = (Vec<f64>, DVector<f64>, Trajectory);
+    let per: Vec<Result<MemberStart>> = members
         .par_iter()
         .enumerate()
         .map(|(i, mb)| {
@@ -482,10 +483,13 @@ where
     F: Fn(&[f64]) -> Result<Vec<(DVector<f64>, DMatrix<f64>)>>,
 {
     let np = p0.len();
+    let clamp = |p: &mut [f64]| {
+        for (j, v) in p.iter_mut().enumerate() {
+            *v = v.clamp(bounds.lower[j], bounds.upper[j]);
+        }
+    };
     let mut p = p0.to_vec();
-    for j in 0..np {
-        p[j] = p[j].clamp(bounds.lower[j], bounds.upper[j]);
-    }
+    clamp(&mut p);
     let norms = |rs: &[(DVector<f64>, DMatrix<f64>)]| -> Vec<f64> {
         rs.iter().map(|(r, _)| r.norm()).collect()
     };
@@ -517,9 +521,7 @@ where
         }
         iterations += 1;
         let mut trial: Vec<f64> = (0..np).map(|j| p[j] + range[j] * y[j]).collect();
-        for j in 0..np {
-            trial[j] = trial[j].clamp(bounds.lower[j], bounds.upper[j]);
-        }
+        clamp(&mut trial);
         let y_max = y.iter().fold(0.0f64, |a, v| a.max(v.abs()));
         match f(&trial) {
             Ok(rt) => {
