@@ -5,6 +5,8 @@
 //! - [`currents`]: ocean-model currents from CF NetCDF (z-levels), interpolated in time, depth
 //!   and the horizontal, and analytic fields for tests;
 //! - [`float`]: the float model x' = c(x, y, d, t) as a [`pwc_core::system::System`];
+//! - [`perturb`]: generated forecast errors (correlated random velocity perturbations) for
+//!   ensembles;
 //! - [`planner`]: the float's reference planner (the paper's ref. [22]): A* over cells and
 //!   depth choices.
 //!
@@ -22,4 +24,5 @@
 
 pub mod currents;
 pub mod float;
+pub mod perturb;
 pub mod planner;
