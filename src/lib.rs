@@ -14,6 +14,7 @@
 //! ```
 
 pub mod assets;
+pub mod ensemble;
 pub mod experiments;
 pub mod models;
 pub mod output;

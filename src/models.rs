@@ -65,4 +65,45 @@ any_model!(
     Expr(ExprModel),
     Odin(odin::Odin),
     Float(float::Float),
+    FloatPerturbed(float::Float<pwc_ocean::perturb::Perturbed<pwc_ocean::currents::OceanModel>>),
 );
+
+/// The float's geography, for either float variant (plain or with generated forecast errors).
+macro_rules! with_float {
+    ($self:ident, $f:ident => $e:expr) => {
+        match $self {
+            AnyModel::Float($f) => Some($e),
+            AnyModel::FloatPerturbed($f) => Some($e),
+            _ => None,
+        }
+    };
+}
+
+impl AnyModel {
+    /// Float only: (lon, lat) in degrees of a state; None for other models.
+    pub fn lonlat_of_state(&self, x: &[f64]) -> Option<Result<[f64; 2]>> {
+        with_float!(self, f => f.lonlat_of_state(x))
+    }
+    /// Float only: the state of a (lon, lat) position (deg).
+    pub fn state_of_lonlat(&self, lonlat: [f64; 2]) -> Option<Result<Vec<f64>>> {
+        with_float!(self, f => f.state_of_lonlat(lonlat))
+    }
+    /// Float only: distance (m) from a state to a (lon, lat) goal.
+    pub fn miss_m(&self, x: &[f64], goal_lonlat: [f64; 2]) -> Option<Result<f64>> {
+        with_float!(self, f => f.miss_m(x, goal_lonlat))
+    }
+    /// Float only: metres per state unit along each state axis near (lon, lat) (1 on projected
+    /// grids; the local metres per degree on lon/lat grids), so that errors of members on
+    /// different grids are comparable.
+    pub fn metres_per_state_unit(&self, lonlat: [f64; 2]) -> Option<[f64; 2]> {
+        use pwc_ocean::currents::{CurrentField, GridKind};
+        let kind = with_float!(self, f => f.currents.grid_kind())?;
+        Some(match kind {
+            GridKind::Projected => [1.0, 1.0],
+            GridKind::LonLat => {
+                let k = pwc_ocean::currents::EARTH_RADIUS_M * std::f64::consts::PI / 180.0;
+                [k * lonlat[1].to_radians().cos(), k]
+            }
+        })
+    }
+}

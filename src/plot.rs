@@ -55,6 +55,9 @@ pub struct Series {
     pub x: Vec<f64>,
     pub y: Vec<f64>,
     pub style: Style,
+    /// Index into the palette (default: the series' position); series with an empty label get
+    /// no legend entry (e.g. one entry for a group of ensemble members' tracks).
+    pub color: Option<usize>,
 }
 
 impl Series {
@@ -65,6 +68,7 @@ impl Series {
             x,
             y,
             style: Style::Line,
+            color: None,
         }
     }
     /// A zero-order-hold step curve: `values[k]` on [knots[k], knots[k+1]).
@@ -82,7 +86,13 @@ impl Series {
             x,
             y,
             style: Style::Line,
+            color: None,
         }
+    }
+    /// With a palette colour (index).
+    pub fn with_color(mut self, color: usize) -> Self {
+        self.color = Some(color);
+        self
     }
     /// With another style.
     pub fn with_style(mut self, style: Style) -> Self {
@@ -288,7 +298,7 @@ where
         }
         mesh.draw().map_err(e)?;
         for (si, s) in panel.series.iter().enumerate() {
-            let color = COLORS[si % COLORS.len()];
+            let color = COLORS[s.color.unwrap_or(si) % COLORS.len()];
             let pts: Vec<(f64, f64)> =
                 s.x.iter()
                     .zip(&s.y)
@@ -299,29 +309,33 @@ where
             let line = color.stroke_width(width);
             match s.style {
                 Style::Line | Style::LinePoints => {
-                    chart
+                    let a = chart
                         .draw_series(LineSeries::new(pts.clone(), line))
-                        .map_err(e)?
-                        .label(s.label.as_str())
-                        .legend(move |(x, y)| {
+                        .map_err(e)?;
+                    if !s.label.is_empty() {
+                        a.label(s.label.as_str()).legend(move |(x, y)| {
                             PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
                         });
+                    }
                 }
                 Style::Dashed => {
-                    chart
+                    let a = chart
                         .draw_series(DashedLineSeries::new(pts.clone(), 8, 5, line))
-                        .map_err(e)?
-                        .label(s.label.as_str())
-                        .legend(move |(x, y)| {
+                        .map_err(e)?;
+                    if !s.label.is_empty() {
+                        a.label(s.label.as_str()).legend(move |(x, y)| {
                             PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(3))
                         });
+                    }
                 }
                 Style::Points => {
-                    chart
+                    let a = chart
                         .draw_series(pts.iter().map(|p| Circle::new(*p, 4, color.filled())))
-                        .map_err(e)?
-                        .label(s.label.as_str())
-                        .legend(move |(x, y)| Circle::new((x + 12, y), 4, color.filled()));
+                        .map_err(e)?;
+                    if !s.label.is_empty() {
+                        a.label(s.label.as_str())
+                            .legend(move |(x, y)| Circle::new((x + 12, y), 4, color.filled()));
+                    }
                 }
             }
             if s.style == Style::LinePoints {

@@ -70,6 +70,29 @@ pub enum ReferenceSpec {
     },
 }
 
+/// The final state the NLP aims at (`[objective] target`).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum TargetSpec {
+    /// The reference's x*(T) (the paper; with an ensemble each member's own).
+    #[default]
+    Reference,
+    /// The float's goal (`problem.goal`), on each member's grid.
+    Goal,
+    /// A given final state (state units).
+    State(Vec<f64>),
+}
+
+impl TargetSpec {
+    /// "reference", "goal" or "state".
+    pub fn label(&self) -> &'static str {
+        match self {
+            TargetSpec::Reference => "reference",
+            TargetSpec::Goal => "goal",
+            TargetSpec::State(_) => "state",
+        }
+    }
+}
+
 /// A reference control with its horizon and what its construction reports.
 #[derive(Debug, Clone)]
 pub struct Reference {
@@ -162,6 +185,12 @@ pub struct Problem {
     pub norm: NormKind,
     /// Solver settings.
     pub solver: SolverSection,
+    /// What the NLP aims at (`objective.target`).
+    pub target: TargetSpec,
+    /// The ensemble objective (`objective.ensemble`, `objective.cvar_level`).
+    pub ensemble_objective: crate::ensemble::Objective,
+    /// The `[ensemble]` section, if any.
+    pub ensemble: Option<crate::ensemble::EnsembleSpec>,
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -209,6 +238,9 @@ struct RawReference {
 struct RawObjective {
     weights: Option<Vec<f64>>,
     norm: Option<String>,
+    target: Option<toml::Value>,
+    ensemble: Option<String>,
+    cvar_level: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -221,6 +253,8 @@ struct RawFile {
     reference: Option<RawReference>,
     objective: Option<RawObjective>,
     solver: Option<SolverSection>,
+    #[allow(dead_code)] // checked by crate::ensemble::EnsembleSpec::parse
+    ensemble: Option<toml::Value>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -292,7 +326,7 @@ pub fn did_you_mean<'a>(key: &str, known: &[&'a str]) -> Option<&'a str> {
         .map(|(_, k)| k)
 }
 
-fn check_keys(table: &toml::Table, section: &str, known: &[&str]) -> Result<()> {
+pub(crate) fn check_keys(table: &toml::Table, section: &str, known: &[&str]) -> Result<()> {
     for key in table.keys() {
         if !known.contains(&key.as_str()) {
             let field = if section.is_empty() {
@@ -328,6 +362,7 @@ const TOP_KEYS: &[&str] = &[
     "reference",
     "objective",
     "solver",
+    "ensemble",
 ];
 const PROBLEM_KEYS: &[&str] = &[
     "x0",
@@ -340,7 +375,7 @@ const PROBLEM_KEYS: &[&str] = &[
 ];
 const CONTROL_KEYS: &[&str] = &["lower", "upper", "min_dwell"];
 const REFERENCE_KEYS: &[&str] = &["csv", "kind", "target", "decision_interval_s", "cell_m"];
-const OBJECTIVE_KEYS: &[&str] = &["weights", "norm"];
+const OBJECTIVE_KEYS: &[&str] = &["weights", "norm", "target", "ensemble", "cvar_level"];
 const SOLVER_KEYS: &[&str] = &["step_s", "starts", "max_iter", "seed"];
 const LINEAR_KEYS: &[&str] = &["kind", "a", "b", "lower", "upper"];
 const EXPR_KEYS: &[&str] = &[
@@ -851,6 +886,101 @@ impl Problem {
             }
         };
 
+        let target = match &o.target {
+            None => TargetSpec::Reference,
+            Some(toml::Value::String(s)) if s == "reference" => TargetSpec::Reference,
+            Some(toml::Value::String(s)) if s == "goal" => {
+                if kind != "float" {
+                    return Err(Error::input(
+                        "objective.target",
+                        format!("\"goal\" is the float's goal, the model is \"{kind}\": give \"reference\" or a state vector [..] ({})", state_names.join(", ")),
+                    ));
+                }
+                if p.goal.is_none() {
+                    return Err(Error::input(
+                        "objective.target",
+                        "\"goal\" needs problem.goal = [lon, lat]",
+                    ));
+                }
+                TargetSpec::Goal
+            }
+            Some(toml::Value::Array(a)) => {
+                let v: Vec<f64> = a
+                    .iter()
+                    .map(|x| match x {
+                        toml::Value::Float(f) => Ok(*f),
+                        toml::Value::Integer(i) => Ok(*i as f64),
+                        _ => Err(Error::input(
+                            "objective.target",
+                            format!("must hold numbers, got {x}"),
+                        )),
+                    })
+                    .collect::<Result<_>>()?;
+                check_len(
+                    &v,
+                    n,
+                    "objective.target",
+                    &format!("one per state: {}", state_names.join(", ")),
+                )?;
+                check_finite(&v, "objective.target")?;
+                TargetSpec::State(v)
+            }
+            Some(v) => {
+                return Err(Error::input(
+                    "objective.target",
+                    format!(
+                        "must be \"reference\", \"goal\" (float) or a state vector [..], got {v}"
+                    ),
+                ))
+            }
+        };
+        let ensemble_objective = match o.ensemble.as_deref() {
+            None | Some("mean") => crate::ensemble::Objective::Mean,
+            Some("worst") => crate::ensemble::Objective::Worst,
+            Some("cvar") => crate::ensemble::Objective::Cvar {
+                level: o.cvar_level.unwrap_or(0.9),
+            },
+            Some(s) => {
+                let hint = did_you_mean(s, &["mean", "worst", "cvar"])
+                    .map(|k| format!("did you mean \"{k}\"? "))
+                    .unwrap_or_default();
+                return Err(Error::input(
+                    "objective.ensemble",
+                    format!("unknown ensemble objective '{s}'; {hint}use \"mean\", \"worst\" or \"cvar\""),
+                ));
+            }
+        };
+        if let Some(l) = o.cvar_level {
+            if !matches!(ensemble_objective, crate::ensemble::Objective::Cvar { .. }) {
+                return Err(Error::input(
+                    "objective.cvar_level",
+                    "only goes with ensemble = \"cvar\"",
+                ));
+            }
+            if !(l.is_finite() && (0.0..1.0).contains(&l)) {
+                return Err(Error::input(
+                    "objective.cvar_level",
+                    format!("must be in [0, 1) (0.9: the mean of the worst 10 % of the members), got {l}"),
+                ));
+            }
+        }
+        let ensemble = match table.get("ensemble") {
+            None => None,
+            Some(toml::Value::Table(t)) => Some(crate::ensemble::EnsembleSpec::parse(t)?),
+            Some(_) => {
+                return Err(Error::input(
+                    "ensemble",
+                    "must be a table: write it as an [ensemble] section",
+                ))
+            }
+        };
+        if o.ensemble.is_some() && ensemble.is_none() {
+            return Err(Error::input(
+                "objective.ensemble",
+                "needs an [ensemble] section (the members)",
+            ));
+        }
+
         // [solver]
         let solver = raw.solver.unwrap_or_default();
         if let Some(h) = solver.step_s {
@@ -885,6 +1015,9 @@ impl Problem {
             weights,
             norm,
             solver,
+            target,
+            ensemble_objective,
+            ensemble,
         })
     }
 

@@ -29,7 +29,8 @@
 //! reference, the segmentation, the naive and the opposite guesses, seeded random values, the
 //! warm start of the settings), plus the schedule solved on the nominal member alone (which the
 //! report also evaluates on every member, so the gain of the ensemble is visible). Screening as in
-//! [`crate::optimize`]: every start runs `screen_iter` iterations, the best `keep` go on. Members
+//! [`crate::optimize`], shorter (each iteration costs M sensitivities): every start runs
+//! [`ENSEMBLE_SCREEN_ITER`] iterations, the best [`ENSEMBLE_KEEP`] go on. Members
 //! are simulated in parallel (rayon), the starts too.
 
 use crate::error::{Error, Result};
@@ -39,7 +40,7 @@ use crate::optimize::{
     evaluate, nlp_bounds, pack, solve, starts, unpack, Progress, PwcProblem, Solution,
     SolveSettings, SplitMix, StartOutcome,
 };
-use crate::qp::{solve_qp, Qp, Row};
+use crate::qp::{solve_qp_duals, Qp, Row};
 use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::{DMatrix, DVector};
@@ -136,6 +137,10 @@ pub struct Member<S> {
     pub x0: Option<Vec<f64>>,
     /// Final state to aim at; None: the problem's target, or else this member's own x*(T).
     pub target: Option<Vec<f64>>,
+    /// Final-error weights W of this member; None: the problem's. Members whose states are in
+    /// different units (a float on a lon/lat grid beside one on a projected grid) are made
+    /// comparable by these (e.g. metres per degree).
+    pub weights: Option<Vec<f64>>,
 }
 
 impl<S> Member<S> {
@@ -146,6 +151,7 @@ impl<S> Member<S> {
             model,
             x0: None,
             target: None,
+            weights: None,
         }
     }
 }
@@ -218,6 +224,11 @@ pub struct Evaluation {
     pub reference_trajectories: Vec<Trajectory>,
 }
 
+/// Screening iterations of each ensemble start (at most; `SolveSettings::screen_iter` if fewer).
+pub const ENSEMBLE_SCREEN_ITER: usize = 5;
+/// Starts that go on after screening (at most; `SolveSettings::keep` if fewer).
+pub const ENSEMBLE_KEEP: usize = 2;
+
 /// The result of [`solve_ensemble`].
 #[derive(Debug, Clone)]
 pub struct EnsembleSolution {
@@ -248,7 +259,8 @@ struct Prepared<'a, S> {
     x0s: Vec<Vec<f64>>,
     aims: Vec<DVector<f64>>,
     refs: Vec<Trajectory>,
-    w: DVector<f64>,
+    /// Per member its weights W.
+    ws: Vec<DVector<f64>>,
     method: Method,
 }
 
@@ -273,6 +285,9 @@ fn member_problem<S>(problem: &EnsembleProblem, m: &Member<S>) -> PwcProblem {
     }
     if let Some(t) = &m.target {
         p.target = Some(t.clone());
+    }
+    if let Some(w) = &m.weights {
+        p.weights = w.clone();
     }
     p
 }
@@ -317,7 +332,7 @@ fn prepare<'a, S: System>(
     problem.objective.check()?;
     let method = settings.method_for(problem.base.horizon_s);
     method.check()?;
-    type MemberStart = (Vec<f64>, DVector<f64>, Trajectory);
+    type MemberStart = (Vec<f64>, DVector<f64>, Trajectory, DVector<f64>);
     let per: Vec<Result<MemberStart>> = members
         .par_iter()
         .enumerate()
@@ -328,15 +343,16 @@ fn prepare<'a, S: System>(
             let xr = simulate(&mb.model, &p.x0, &p.reference, p.horizon_s, method)
                 .map_err(|e| in_member(i, &mb.label, e))?;
             let aim = DVector::from_column_slice(p.target.as_deref().unwrap_or(xr.final_state()));
-            Ok((p.x0, aim, xr))
+            Ok((p.x0, aim, xr, DVector::from_column_slice(&p.weights)))
         })
         .collect();
-    let (mut x0s, mut aims, mut refs) = (vec![], vec![], vec![]);
+    let (mut x0s, mut aims, mut refs, mut ws) = (vec![], vec![], vec![], vec![]);
     for r in per {
-        let (x0, aim, xr) = r?;
+        let (x0, aim, xr, w) = r?;
         x0s.push(x0);
         aims.push(aim);
         refs.push(xr);
+        ws.push(w);
     }
     Ok(Prepared {
         members,
@@ -344,7 +360,7 @@ fn prepare<'a, S: System>(
         x0s,
         aims,
         refs,
-        w: DVector::from_column_slice(&problem.base.weights),
+        ws,
         method,
     })
 }
@@ -365,12 +381,13 @@ impl<S: System> Prepared<'_, S> {
                 let mb = &self.members[i];
                 let s = final_sensitivities(&mb.model, &self.x0s[i], &pwc, self.method)
                     .map_err(|e| in_member(i, &mb.label, e))?;
-                let r = (&s.x_final - &self.aims[i]).component_mul(&self.w);
+                let w = &self.ws[i];
+                let r = (&s.x_final - &self.aims[i]).component_mul(w);
                 let mut j = DMatrix::zeros(r.len(), p.len());
                 j.columns_mut(0, sigma).copy_from(&s.d_times);
                 j.columns_mut(sigma, (sigma + 1) * m).copy_from(&s.d_values);
                 for k in 0..r.len() {
-                    j.row_mut(k).scale_mut(self.w[k]);
+                    j.row_mut(k).scale_mut(w[k]);
                 }
                 Ok((r, j))
             })
@@ -407,7 +424,7 @@ impl<S: System> Prepared<'_, S> {
                     final_state.iter().zip(&aim).map(|(a, b)| a - b).collect();
                 let final_error_norm = final_error
                     .iter()
-                    .zip(self.w.iter())
+                    .zip(self.ws[i].iter())
                     .map(|(e, w)| (e * w).powi(2))
                     .sum::<f64>()
                     .sqrt();
@@ -472,6 +489,15 @@ impl<S: System> Prepared<'_, S> {
 /// Sequential convex programming for the Worst and Cvar objectives (see the module doc):
 /// `f(p)` gives every member's residual and Jacobian. Returns the parameters and the number of
 /// evaluations of `f` after the first.
+///
+/// The cone model ||r_i + J_i d|| has the Gauss-Newton curvature of each ||r_i||, not that of the
+/// residuals themselves (which decides the optimum when the errors stay nonzero): alone it
+/// crawls along the active members' manifold. So the subproblem adds 0.5 d' S d, S a
+/// structured quasi-Newton approximation of sum_i lambda_i (r_i / ||r_i||) . r_i'' (lambda: the
+/// cone duals, the members' weights in the optimality condition), updated with the structured
+/// secant y = sum_i lambda_i (J_i(p + d) - J_i(p))' r_i(p + d) / ||r_i(p + d)|| (Dennis, Gay and
+/// Welsch's choice for nonzero-residual least squares) by Powell-damped BFGS, which keeps S
+/// positive definite so the subproblem stays convex.
 pub fn scp<F>(
     f: F,
     objective: Objective,
@@ -506,17 +532,20 @@ where
             }
         })
         .collect();
+    // S in the scaled step y (d = range * y), in the residuals' unit.
+    let mut s_mat = DMatrix::<f64>::zeros(np, np);
     let mut delta = 0.25;
     let mut iterations = 0;
+    let mut small = 0;
     while iterations < max_iter && phi > 0.0 && delta > 1e-10 {
-        let step = scp_step(&rs, objective, &p, &range, bounds, delta, phi);
-        let Some((y, model)) = step else {
+        let step = scp_step(&rs, objective, &p, &range, bounds, delta, phi, &s_mat);
+        let Some((y, model, lambda)) = step else {
             delta *= 0.25;
             iterations += 1;
             continue;
         };
         let pred = phi - model;
-        if pred <= 1e-9 * phi {
+        if pred <= 1e-10 * phi {
             break;
         }
         iterations += 1;
@@ -527,6 +556,7 @@ where
             Ok(rt) => {
                 let phi_t = objective.value(&norms(&rt));
                 let rho = (phi - phi_t) / pred;
+                update_curvature(&mut s_mat, &rs, &rt, &lambda, &p, &trial, &range);
                 if rho > 0.1 {
                     let gain = (phi - phi_t) / phi;
                     p = trial;
@@ -535,7 +565,9 @@ where
                     if rho > 0.75 && y_max >= 0.9 * delta {
                         delta = (2.0 * delta).min(1.0);
                     }
-                    if gain < 1e-9 {
+                    // Converged: three accepted steps in a row that gain less than 1e-7.
+                    small = if gain < 1e-7 { small + 1 } else { 0 };
+                    if small >= 3 {
                         break;
                     }
                 } else {
@@ -548,9 +580,54 @@ where
     Ok((p, iterations))
 }
 
-/// One convex subproblem of [`scp`] at p in the scaled step y (d = range * y): returns y and the
-/// model's objective at it (the linearised residuals' objective, in the residuals' unit), or None
-/// if the cone program failed.
+/// The Powell-damped BFGS update of the residual curvature S of [`scp`] from the step p -> q.
+fn update_curvature(
+    s_mat: &mut DMatrix<f64>,
+    at_p: &[(DVector<f64>, DMatrix<f64>)],
+    at_q: &[(DVector<f64>, DMatrix<f64>)],
+    lambda: &[f64],
+    p: &[f64],
+    q: &[f64],
+    range: &[f64],
+) {
+    let np = p.len();
+    let sv = DVector::from_iterator(np, (0..np).map(|j| (q[j] - p[j]) / range[j]));
+    let mut yv = DVector::zeros(np);
+    for ((_, jp), ((rq, jq), &l)) in at_p.iter().zip(at_q.iter().zip(lambda)) {
+        let nq = rq.norm();
+        if l > 0.0 && nq > 0.0 {
+            yv += (jq - jp).transpose() * (rq * (l / nq));
+        }
+    }
+    for j in 0..np {
+        yv[j] *= range[j];
+    }
+    let sy = sv.dot(&yv);
+    let bs = &*s_mat * &sv;
+    let sbs = sv.dot(&bs);
+    if sbs <= 1e-300 {
+        // First update: S = y y' / s'y where the curvature is positive.
+        if sy > 0.0 {
+            *s_mat += &yv * yv.transpose() / sy;
+        }
+        return;
+    }
+    let theta = if sy >= 0.2 * sbs {
+        1.0
+    } else {
+        0.8 * sbs / (sbs - sy)
+    };
+    let rv = &yv * theta + &bs * (1.0 - theta);
+    let sr = sv.dot(&rv);
+    if sr > 0.0 {
+        *s_mat += &rv * rv.transpose() / sr - &bs * bs.transpose() / sbs;
+    }
+}
+
+/// One convex subproblem of [`scp`] at p in the scaled step y (d = range * y): returns y, the
+/// model's value at it (the linearised residuals' objective plus 0.5 y' S y, in the residuals'
+/// unit) and the members' multipliers (the cone duals), or None if the cone program failed.
+#[allow(clippy::too_many_arguments)]
 fn scp_step(
     rs: &[(DVector<f64>, DMatrix<f64>)],
     objective: Objective,
@@ -559,7 +636,8 @@ fn scp_step(
     bounds: &Bounds,
     delta: f64,
     phi: f64,
-) -> Option<(Vec<f64>, f64)> {
+    s_mat: &DMatrix<f64>,
+) -> Option<(Vec<f64>, f64, Vec<f64>)> {
     let (np, mm) = (p.len(), rs.len());
     // Residuals scaled by the current objective: the cone program sees numbers of order 1.
     let s = phi.max(1e-300);
@@ -580,6 +658,11 @@ fn scp_step(
         qp.upper[j] = ((bounds.upper[j] - p[j]) / range[j]).min(delta);
         // A tiny proximal term picks the shortest of equally good steps.
         qp.p.push((j, j, 1e-7));
+        for k in j..np {
+            if s_mat[(j, k)] != 0.0 {
+                qp.p.push((j, k, s_mat[(j, k)] / s));
+            }
+        }
     }
     for c in &bounds.constraints {
         let ap: f64 = c.coeffs.iter().map(|&(j, a)| a * p[j]).sum();
@@ -609,11 +692,17 @@ fn scp_step(
         }
         qp.socs.push(cone);
     }
-    let z = solve_qp(&qp).ok()?;
+    let (z, duals) = solve_qp_duals(&qp).ok()?;
     let y = z[..np].to_vec();
+    let yv = DVector::from_column_slice(&y);
     let dp = DVector::from_iterator(np, (0..np).map(|c| range[c] * y[c]));
     let model: Vec<f64> = rs.iter().map(|(r, j)| (r + j * &dp).norm()).collect();
-    Some((y, objective.value(&model)))
+    let lambda = duals.iter().map(|d| d[0].max(0.0)).collect();
+    Some((
+        y,
+        objective.value(&model) + 0.5 * yv.dot(&(s_mat * &yv)),
+        lambda,
+    ))
 }
 
 /// A seeded Latin hypercube: `count` points in [0, 1)^dims, each coordinate's `count` strata
@@ -704,7 +793,13 @@ pub fn solve_ensemble<S: System>(
         }
         o.seconds += t0.elapsed().as_secs_f64();
     };
-    let screen = settings.screen_iter.min(settings.max_iter);
+    // Every iteration costs M sensitivities: a shorter screening than a single solve's, and
+    // fewer survivors (the nominal member's solution is usually in the best basin already).
+    let screen = settings
+        .screen_iter
+        .min(ENSEMBLE_SCREEN_ITER)
+        .min(settings.max_iter);
+    let keep = settings.keep.min(ENSEMBLE_KEEP);
     let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
         let mut o = StartOutcome {
             label: label.clone(),
@@ -746,7 +841,7 @@ pub fn solve_ensemble<S: System>(
         .filter(|&i| outcomes[i].cost.is_finite())
         .collect();
     order.sort_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost));
-    order.truncate(settings.keep.max(1));
+    order.truncate(keep.max(1));
     let rest = settings.max_iter.saturating_sub(screen);
     if rest > 0 {
         let finish = |mut o: StartOutcome| -> StartOutcome {

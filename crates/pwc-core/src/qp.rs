@@ -33,6 +33,13 @@ pub struct Qp {
 
 /// Solves the QP; fails if it is infeasible or the solver stalls.
 pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
+    solve_qp_duals(qp).map(|(x, _)| x)
+}
+
+/// [`solve_qp`] with the dual variables of the second-order cones (one vector per cone, in the
+/// order of [`Qp::socs`]): P z + q = sum_k a_k y_k over each cone's rows, y in the (self-dual)
+/// cone.
+pub fn solve_qp_duals(qp: &Qp) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
     let n = qp.n;
     let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
     for &(i, j, v) in &qp.p {
@@ -122,7 +129,17 @@ pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
                     x[j] = x[j].min(u);
                 }
             }
-            Ok(x)
+            let mut at = n_lin;
+            let duals = qp
+                .socs
+                .iter()
+                .map(|c| {
+                    let d = solver.solution.z[at..at + c.len()].to_vec();
+                    at += c.len();
+                    d
+                })
+                .collect();
+            Ok((x, duals))
         }
         s => Err(Error::Solve(format!("QP not solved: {s:?}"))),
     }
