@@ -16,6 +16,7 @@
 pub mod assets;
 pub mod ensemble;
 pub mod experiments;
+pub mod kinds;
 pub mod models;
 pub mod output;
 pub mod plot;
