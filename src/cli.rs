@@ -108,6 +108,11 @@ pub enum Command {
         /// Also sweep these switching counts (e.g. 1..12) and plot the error against them.
         #[arg(long, value_name = "RANGE")]
         sweep: Option<String>,
+        /// One schedule for an ensemble instead (examples/odin_ensemble.toml: 16 vehicles with
+        /// mass, added mass and drag within +-10 %; examples/float_ensemble.toml: 16 oceans,
+        /// Arctic-20km with generated forecast errors), against the nominal member's schedule.
+        #[arg(long, conflicts_with = "sweep")]
+        ensemble: bool,
         #[command(flatten)]
         args: SolveArgs,
     },
@@ -206,7 +211,15 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn run_command(cli: Cli) -> Result<()> {
     match cli.command {
-        Command::Demo { which, sweep, args } => {
+        Command::Demo {
+            which,
+            ensemble,
+            args,
+            ..
+        } if ensemble => run_solve(&ensemble_demo_problem(which)?, &args),
+        Command::Demo {
+            which, sweep, args, ..
+        } => {
             let sweep = sweep
                 .as_deref()
                 .map(parse_range)
@@ -1035,6 +1048,22 @@ fn run_simulate(
 
 // ---------------------------------------------------------------------------------------------
 // ensembles
+
+/// The problems of `pwc demo odin|float --ensemble`: examples/odin_ensemble.toml and
+/// examples/float_ensemble.toml, embedded in the binary.
+fn ensemble_demo_problem(which: Demo) -> pwc::Result<Problem> {
+    let (text, name) = match which {
+        Demo::Odin => (
+            include_str!("../examples/odin_ensemble.toml"),
+            "demo odin --ensemble (examples/odin_ensemble.toml)",
+        ),
+        Demo::Float => (
+            include_str!("../examples/float_ensemble.toml"),
+            "demo float --ensemble (examples/float_ensemble.toml)",
+        ),
+    };
+    Problem::from_str(text, name, Path::new("."))
+}
 
 /// An ensemble and one or two schedules evaluated on it: the report block and what the plots need.
 struct EnsembleRun {

@@ -537,7 +537,9 @@ where
     let mut delta = 0.25;
     let mut iterations = 0;
     let mut small = 0;
-    while iterations < max_iter && phi > 0.0 && delta > 1e-10 {
+    // The trust region in units of each parameter's range: below 1e-6 of it (0.26 s of a 72-h
+    // horizon) nothing is left to gain that the piecewise-linear ocean data could resolve.
+    while iterations < max_iter && phi > 0.0 && delta > 1e-6 {
         let step = scp_step(&rs, objective, &p, &range, bounds, delta, phi, &s_mat);
         let Some((y, model, lambda)) = step else {
             delta *= 0.25;
@@ -565,8 +567,8 @@ where
                     if rho > 0.75 && y_max >= 0.9 * delta {
                         delta = (2.0 * delta).min(1.0);
                     }
-                    // Converged: three accepted steps in a row that gain less than 1e-7.
-                    small = if gain < 1e-7 { small + 1 } else { 0 };
+                    // Converged: three accepted steps in a row that gain less than 1e-6.
+                    small = if gain < 1e-6 { small + 1 } else { 0 };
                     if small >= 3 {
                         break;
                     }
