@@ -699,6 +699,10 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
 
 fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     p.sigma(args.switchings)?;
+    if let Some(spec) = &p.ensemble {
+        // Bad members are refused before the reference is computed.
+        pwc::ensemble::members(p, spec)?;
+    }
     let (p, reference) = reference_of(p, args.quiet)?;
     let p = &p;
     let sigma = p.sigma(args.switchings)?;

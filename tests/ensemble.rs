@@ -1,0 +1,305 @@
+//! End-to-end tests of ensembles (issue 12): a linear ensemble whose minimax optimum is known in
+//! closed form, solved and simulated from a problem file (the generic parameter override
+//! `"b[0][0]"`), the report's `ensemble` keys; the demos' robust schedule beats the nominal one
+//! on the worst member; bad ensembles exit with 2 and name the field.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_pwc"))
+        .args(args)
+        .output()
+        .expect("run pwc")
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pwc-ens-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn json(p: &Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// x' = b u, u in [0, 2], T = 1 s, members b = 1 (nominal), 0.5, 2, all aiming at x(T) = 1:
+/// the minimax optimum has worst error 0.6; the nominal member's own schedule (x(T) = 1 for
+/// b = 1) leaves b = 2 at error 1.
+fn integrator_file(dir: &Path, objective: &str, ensemble: &str) -> PathBuf {
+    std::fs::write(dir.join("ref.csv"), "t,u\n0,1\n1,1\n").unwrap();
+    let text = format!(
+        r#"
+[model]
+kind = "linear"
+a = [[0.0]]
+b = [[1.0]]
+lower = [0.0]
+upper = [2.0]
+[problem]
+x0 = [0.0]
+horizon = 1.0
+switchings = 1
+[reference]
+csv = "ref.csv"
+[objective]
+target = [1.0]
+{objective}
+[solver]
+step_s = 0.01
+[ensemble]
+{ensemble}
+"#
+    );
+    let f = dir.join("p.toml");
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+#[test]
+fn a_linear_ensemble_reaches_its_minimax_optimum_from_a_problem_file() {
+    let dir = scratch("minimax");
+    let f = integrator_file(
+        &dir,
+        "ensemble = \"worst\"",
+        "members = [ { \"b[0][0]\" = 0.5 }, { \"b[0][0]\" = 2.0 } ]",
+    );
+    let out = dir.join("out");
+    let o = run(&[
+        "solve",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&out.join("report.json"));
+    let e = &r["ensemble"];
+    assert_eq!(e["objective"], "worst");
+    assert_eq!(e["members"].as_array().unwrap().len(), 3);
+    assert_eq!(e["members"][1]["params"]["b[0][0]"], 0.5);
+    let worst = e["worst_error"].as_f64().unwrap();
+    assert!((worst - 0.6).abs() < 1e-6, "{worst}");
+    for k in ["mean_error", "p90_error", "worst_member"] {
+        assert!(e[k].is_number(), "{k}");
+    }
+    let n = &e["nominal"];
+    assert!(
+        (n["worst_error"].as_f64().unwrap() - 1.0).abs() < 1e-6,
+        "{n}"
+    );
+    assert!(n["switching_times_s"].is_array() && n["values"].is_array());
+    assert_eq!(n["members"].as_array().unwrap().len(), 3);
+    // The top-level schedule is the ensemble's; its final state is the nominal member's.
+    let u: f64 = {
+        let t = r["switching_times_s"][0].as_f64().unwrap();
+        let v = &r["values"];
+        v[0][0].as_f64().unwrap() * t + v[1][0].as_f64().unwrap() * (1.0 - t)
+    };
+    assert!((u - 0.8).abs() < 1e-6, "integral of u {u}");
+    assert!((r["final_state"][0].as_f64().unwrap() - 0.8).abs() < 1e-6);
+    assert!((e["members"][2]["final_state"][0].as_f64().unwrap() - 1.6).abs() < 1e-6);
+    assert!(out.join("ensemble_errors.svg").exists());
+
+    // The same schedule simulated on the ensemble gives the same figures.
+    let o = run(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--control",
+        out.join("pwc.csv").to_str().unwrap(),
+        "--json",
+        dir.join("sim.json").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = json(&dir.join("sim.json"));
+    assert!((s["ensemble"]["worst_error"].as_f64().unwrap() - worst).abs() < 1e-9);
+    assert!(s["ensemble"].get("nominal").is_none());
+}
+
+#[test]
+fn sampled_members_and_the_cvar_objective() {
+    let dir = scratch("cvar");
+    let f = integrator_file(
+        &dir,
+        "ensemble = \"cvar\"\ncvar_level = 0.5",
+        "perturb = { \"b[0][0]\" = 0.5 }\ncount = 7\nseed = 3",
+    );
+    let o = run(&["solve", f.to_str().unwrap(), "--json", "-", "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let e = &r["ensemble"];
+    let b: Vec<f64> = e["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .skip(1)
+        .map(|m| m["params"]["b[0][0]"].as_f64().unwrap())
+        .collect();
+    assert_eq!(b.len(), 7);
+    assert!(b.iter().all(|v| (0.5..1.5).contains(v)), "{b:?}");
+    // CVaR at 0.5 is between the mean and the worst error, and not above the nominal schedule's.
+    let c = e["objective_value"].as_f64().unwrap();
+    assert!(c >= e["mean_error"].as_f64().unwrap() - 1e-12);
+    assert!(c <= e["worst_error"].as_f64().unwrap() + 1e-12);
+    let errs: Vec<f64> = e["nominal"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["final_error_norm"].as_f64().unwrap())
+        .collect();
+    let mut s = errs.clone();
+    s.sort_by(|a, b| b.partial_cmp(a).unwrap());
+    // 8 members, level 0.5: the mean of the worst 4.
+    let nominal_cvar = (s[0] + s[1] + s[2] + s[3]) / 4.0;
+    assert!(c <= nominal_cvar + 1e-9, "{c} vs {nominal_cvar}");
+}
+
+fn refused(text_objective: &str, ensemble: &str, field: &str) {
+    let dir = scratch(&format!("bad-{}", field.replace(['.', ' '], "_")));
+    let f = integrator_file(&dir, text_objective, ensemble);
+    let out = dir.join("out");
+    let o = run(&[
+        "solve",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let msg = String::from_utf8_lossy(&o.stderr).to_string();
+    assert_eq!(o.status.code(), Some(2), "{field}: {msg}");
+    assert!(msg.contains(field), "{field}: {msg}");
+    assert!(!out.join("report.json").exists());
+}
+
+#[test]
+fn bad_ensembles_exit_2_naming_the_field() {
+    refused("", "", "ensemble: has no members");
+    refused("", "perturb = { c = 0.1 }", "ensemble.perturb.c");
+    refused(
+        "",
+        "perturb = { \"b[0][0]\" = -0.1 }",
+        "ensemble.perturb.b[0][0]",
+    );
+    refused(
+        "",
+        "members = [ { lower = [1.0] } ]",
+        "ensemble.members[0].lower",
+    );
+    refused("", "members = []", "ensemble.members");
+    refused(
+        "",
+        "members = [ { \"b[0][0]\" = 2.0 } ]\nnominal = 5",
+        "ensemble.nominal",
+    );
+    refused(
+        "",
+        "current_error = { std_m_s = 0.05, length_km = 20, time_h = 24 }",
+        "ensemble.current_error",
+    );
+    refused(
+        "ensemble = \"worts\"",
+        "members = [ { \"b[0][0]\" = 2.0 } ]",
+        "did you mean",
+    );
+    refused(
+        "cvar_level = 0.9",
+        "members = [ { \"b[0][0]\" = 2.0 } ]",
+        "objective.cvar_level",
+    );
+    refused(
+        "",
+        "members = [ { \"b[0][0]\" = 2.0 } ]\nsize = 3",
+        "ensemble.size",
+    );
+}
+
+fn float_file(dir: &Path, current_error: &str) -> PathBuf {
+    let text = include_str!("../examples/float_ensemble.toml").replace(
+        "current_error = { std_m_s = 0.05, length_km = 20, time_h = 24, depth_m = 300, count = 15, seed = 1 }",
+        current_error,
+    );
+    let f = dir.join("f.toml");
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+#[test]
+fn float_currents_errors_name_the_member_position_and_time() {
+    let dir = scratch("float-bad");
+    let f = float_file(
+        &dir,
+        "current_error = { std_m_s = -0.05, length_km = 20, time_h = 24 }",
+    );
+    let o = run(&["solve", f.to_str().unwrap(), "--quiet"]);
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    assert!(msg.contains("ensemble.current_error.std_m_s"), "{msg}");
+    // Forecast errors of 3 m/s carry some member off the data along the reference's track.
+    let f = float_file(
+        &dir,
+        "current_error = { std_m_s = 3.0, length_km = 20, time_h = 24, count = 4, seed = 1 }",
+    );
+    let o = run(&["solve", f.to_str().unwrap(), "--quiet"]);
+    let msg = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    assert!(
+        msg.contains("ensemble member") && msg.contains("lon") && msg.contains("2016-02-"),
+        "{msg}"
+    );
+}
+
+#[test]
+fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() {
+    let dir = scratch("demo-float");
+    let out = dir.join("out");
+    let o = run(&[
+        "demo",
+        "float",
+        "--ensemble",
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r = json(&out.join("report.json"));
+    let e = &r["ensemble"];
+    assert_eq!(e["members"].as_array().unwrap().len(), 16);
+    assert_eq!(e["target"], "goal");
+    let (robust, nominal) = (
+        e["worst_error"].as_f64().unwrap(),
+        e["nominal"]["worst_error"].as_f64().unwrap(),
+    );
+    assert!(robust < nominal, "{robust} vs {nominal}");
+    // Misses are metres to the goal, per member with the final position.
+    let m = &e["members"][3];
+    assert!(m["miss_m"].as_f64().unwrap() > 0.0 && m["final_lonlat"].is_array());
+    assert!(out.join("ensemble_tracks.png").exists());
+}
+
+#[test]
+fn the_odin_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() {
+    let o = run(&["demo", "odin", "--ensemble", "--json", "-", "--quiet"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let r: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let e = &r["ensemble"];
+    assert_eq!(e["members"].as_array().unwrap().len(), 16);
+    for m in e["members"].as_array().unwrap().iter().skip(1) {
+        for k in ["m", "ma", "dq"] {
+            let v = m["params"][k].as_f64().unwrap();
+            let nominal = match k {
+                "m" => 123.8,
+                "ma" => 70.0,
+                _ => 82.435,
+            };
+            assert!((v / nominal - 1.0).abs() <= 0.1 + 1e-12, "{k} = {v}");
+        }
+    }
+    let (robust, nominal) = (
+        e["worst_error"].as_f64().unwrap(),
+        e["nominal"]["worst_error"].as_f64().unwrap(),
+    );
+    assert!(robust < nominal, "{robust} vs {nominal}");
+}
