@@ -23,12 +23,15 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use pwc::error::Error;
 use pwc::integrate::{simulate as integrate, Trajectory};
-use pwc::optimize::{Progress, PwcProblem, Solution, SolveSettings};
+use pwc::kinds::Run;
+use pwc::models::AnyModel;
+use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
 use pwc::output::{csv_table, ensure_dir, time_grid, trajectory_csv, OutputBatch};
 use pwc::plot;
-use pwc::problem::{Problem, Reference};
-use pwc::report::Report;
-use pwc::signal::Signal;
+use pwc::problem::{Problem, Reference, TargetSpec};
+use pwc::report::{build_report, Report};
+use pwc::run::{pwc_problem, settings_of};
+use pwc::signal::{Pwc, Signal};
 use pwc::system::System;
 use serde_json::{json, Value};
 use std::io::IsTerminal;
@@ -105,6 +108,11 @@ pub enum Command {
         /// Also sweep these switching counts (e.g. 1..12) and plot the error against them.
         #[arg(long, value_name = "RANGE")]
         sweep: Option<String>,
+        /// One schedule for an ensemble instead (examples/odin_ensemble.toml: 16 vehicles with
+        /// mass, added mass and drag within +-10 %; examples/float_ensemble.toml: 16 oceans,
+        /// Arctic-20km with generated forecast errors), against the nominal member's schedule.
+        #[arg(long, conflicts_with = "sweep")]
+        ensemble: bool,
         #[command(flatten)]
         args: SolveArgs,
     },
@@ -227,7 +235,15 @@ pub fn run(cli: Cli) -> Result<()> {
 
 fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
     match cli.command {
-        Command::Demo { which, sweep, args } => {
+        Command::Demo {
+            which,
+            ensemble,
+            args,
+            ..
+        } if ensemble => run_solve(files, &ensemble_demo_problem(which)?, &args),
+        Command::Demo {
+            which, sweep, args, ..
+        } => {
             let sweep = sweep
                 .as_deref()
                 .map(|r| parse_range(r, "--sweep"))
@@ -393,6 +409,33 @@ fn run_batch(
 // ---------------------------------------------------------------------------------------------
 // The model-specific report keys and plots
 
+/// Model-specific report keys (interface.md) and plots, after every solve or simulation: the
+/// reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...), then the kind's
+/// ([`pwc::kinds::ModelKind::report_keys`]) and, with `out`, its plots.
+fn model_extras(
+    files: &mut OutputBatch,
+    problem: &Problem,
+    reference: &Reference,
+    pwc_problem: &PwcProblem,
+    sol: &Solution,
+    report: &mut Report,
+    out: Option<&Path>,
+) -> pwc::Result<()> {
+    report
+        .extra
+        .extend(pwc::run::extra_keys(problem, reference, pwc_problem, sol)?);
+    let run = Run {
+        problem,
+        reference,
+        pwc_problem,
+        solution: sol,
+    };
+    if let Some(dir) = out {
+        problem.kind.plots(files, &run, dir)?;
+    }
+    Ok(())
+}
+
 // ---------------------------------------------------------------------------------------------
 // demo
 
@@ -556,13 +599,23 @@ fn run_demo(
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
+/// A failed integration's error as the problem's kind words it ([`pwc::run::blame`]).
+fn blame_expr(p: &Problem, e: Error) -> Error {
+    pwc::run::blame(p, e)
+}
+
 /// The reference (with a spinner while it is computed) and the problem with the reference's
-/// horizon ([`pwc::run::reference_of`]).
+/// horizon (T* for a time-optimal reference).
 fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     let pb = progress_bar(quiet, "reference");
-    let r = pwc::run::reference_of(p, &|m: &str| pb.set_message(m.to_string()));
+    let r = p
+        .reference(&|m: &str| pb.set_message(m.to_string()))
+        .map_err(|e| blame_expr(p, e));
     pb.finish_and_clear();
-    Ok(r?)
+    let r = r?;
+    let mut q = p.clone();
+    q.horizon_s = r.horizon_s;
+    Ok((q, r))
 }
 
 fn with_unit(q: &pwc::system::Quantity) -> String {
@@ -693,6 +746,93 @@ fn trajectories_csv(
     trajectory_csv(grid, &names, &rows, &[], &vec![vec![]; grid.len()])
 }
 
+/// The float inside `model`, if it is one (trajectory.nc then holds lon, lat, depth, UTC).
+fn as_float<S: 'static>(model: &S) -> Option<&pwc::models::float::Float> {
+    let any = model as &dyn std::any::Any;
+    any.downcast_ref::<pwc::models::float::Float>().or(
+        match any.downcast_ref::<pwc::models::AnyModel>() {
+            Some(pwc::models::AnyModel::Float(f)) => Some(f),
+            _ => None,
+        },
+    )
+}
+
+/// trajectory.nc (CF discrete-sampling-geometry trajectories, see `pwc_ocean::trajectory_nc`):
+/// one trajectory per run sampled on `grid` (s), named `main` for the run without prefix and
+/// `reference` for `ref_`; a float's as lon, lat (deg), depth (m) and UTC, other models' as
+/// their states and controls.
+fn trajectories_nc<S: System + 'static>(
+    model: &S,
+    grid: &[f64],
+    runs: &[(&str, &Trajectory, &Signal)],
+    main: &str,
+) -> pwc::Result<Vec<u8>> {
+    use pwc_ocean::trajectory_nc::{Quantity, Track, Trajectories};
+    let float = as_float(model);
+    let quantities: Vec<Quantity> = match float {
+        Some(_) => [
+            ("lon", "degrees_east", "longitude"),
+            ("lat", "degrees_north", "latitude"),
+            ("depth", "m", "depth"),
+        ]
+        .iter()
+        .map(|(n, u, s)| Quantity {
+            name: n.to_string(),
+            units: u.to_string(),
+            standard_name: Some(s.to_string()),
+        })
+        .collect(),
+        None => model
+            .states()
+            .into_iter()
+            .chain(model.controls())
+            .map(|q| Quantity {
+                // The file's own variables keep their names.
+                name: if ["time", "trajectory", "obs"].contains(&q.name.as_str()) {
+                    format!("{}_", q.name)
+                } else {
+                    q.name
+                },
+                units: q.unit,
+                standard_name: None,
+            })
+            .collect(),
+    };
+    let mut tracks = Vec::new();
+    for (prefix, tr, u) in runs {
+        let mut values = vec![Vec::with_capacity(grid.len()); quantities.len()];
+        for &t in grid {
+            let (x, c) = (tr.sample(t), u.value_at(t));
+            let row: Vec<f64> = match float {
+                Some(f) => {
+                    let ll = f.lonlat_of_state(&x)?;
+                    vec![ll[0], ll[1], c[0]]
+                }
+                None => x.into_iter().chain(c.iter().copied()).collect(),
+            };
+            for (v, r) in values.iter_mut().zip(row) {
+                v.push(r);
+            }
+        }
+        tracks.push(Track {
+            name: if prefix.is_empty() {
+                main.to_string()
+            } else {
+                "reference".into()
+            },
+            times_s: grid.to_vec(),
+            values,
+        });
+    }
+    Trajectories {
+        epoch_unix_s: float.map(|f| f.epoch_unix_s),
+        quantities,
+        tracks,
+        title: format!("pwc {} trajectories", model.name()),
+    }
+    .to_bytes()
+}
+
 /// Names of a model (object-safe, for the CSV helper).
 trait SystemNames {
     fn state_names(&self) -> Vec<String>;
@@ -760,6 +900,15 @@ pub fn parse_range(s: &str, flag: &str) -> pwc::Result<Vec<usize>> {
 
 fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
     let sigma = p.sigma(args.switchings)?;
+    if let Some(spec) = &p.ensemble {
+        // Bad members are refused before the reference is computed.
+        pwc::ensemble::members(p, spec)?;
+        let (p, reference) = reference_of(p, args.quiet)?;
+        let sigma = p.sigma(args.switchings)?;
+        let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
+        problem.validate(&p.model)?;
+        return run_ensemble_solve(files, &p, spec, &reference, problem, args);
+    }
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
     let solved = pwc::run::solve_problem(
         p,
@@ -841,7 +990,7 @@ fn solution_text(names: &[String], sol: &Solution) -> String {
     s
 }
 
-fn write_solution_files<S: System>(
+fn write_solution_files<S: System + 'static>(
     files: &mut OutputBatch,
     model: &S,
     problem: &PwcProblem,
@@ -865,6 +1014,14 @@ fn write_solution_files<S: System>(
         ],
     );
     files.write(&dir.join("trajectory.csv"), &csv)?;
+    let runs = [
+        ("", &sol.trajectory, &up),
+        ("ref_", &sol.reference_trajectory, &ur),
+    ];
+    files.write(
+        &dir.join("trajectory.nc"),
+        &trajectories_nc(model, &grid, &runs, "pwc")?,
+    )?;
     draw_comparison(
         files,
         model,
@@ -945,10 +1102,9 @@ fn run_reference(
     let (p, reference) = reference_of(p, quiet)?;
     let p = &p;
     let ur = reference.signal.clone();
-    let settings = pwc::run::settings_of(p);
+    let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
-    let xr =
-        integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| pwc::run::blame(p, e))?;
+    let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
     let switchings = ur.switchings(&p.lower, &p.upper);
     let states = p.model.states();
     let controls = p.model.controls();
@@ -974,6 +1130,10 @@ fn run_reference(
         files.write(
             &dir.join("trajectory.csv"),
             &trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]),
+        )?;
+        files.write(
+            &dir.join("trajectory.nc"),
+            &trajectories_nc(&p.model, &grid, &[("", &xr, &ur)], "reference")?,
         )?;
         draw_comparison(files, &p.model, &ur, None, &xr, None, &grid, dir)?;
     }
@@ -1006,53 +1166,437 @@ fn run_simulate(
     json_out: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
-    let pb = progress_bar(quiet, "reference");
-    let sim = pwc::run::simulate_problem(
-        p,
-        &pwc::run::Control::Csv {
-            path: control,
-            field: "--control",
-        },
-        &|m: &str| pb.set_message(m.to_string()),
-    );
-    pb.finish_and_clear();
-    match sim? {
-        pwc::run::Simulation::Evaluated(mut solved) => {
-            solved
-                .report
+    let clock = Instant::now();
+    let (p, reference) = match &p.reference {
+        Some(_) => {
+            let (q, r) = reference_of(p, quiet)?;
+            (q, Some(r))
+        }
+        None => (p.clone(), None),
+    };
+    let p = &p;
+    let signal = p.read_control_csv(control, "--control")?;
+    let pwc = Pwc::from_signal(&signal).map_err(|e| match e {
+        Error::Input { field, message } => {
+            Error::input(format!("--control {}: {field}", control.display()), message)
+        }
+        e => e,
+    })?;
+    let settings = settings_of(p);
+    let method = settings.method_for(p.horizon_s);
+    let xp =
+        integrate(&p.model, &p.x0, &signal, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
+    let names = p.control_names();
+    let up = pwc.to_signal(&names);
+    let value = match &p.reference {
+        None if p.ensemble.is_some() => {
+            return Err(Error::input(
+                "reference",
+                "missing: simulating an [ensemble] compares every member with its aim, which needs the [reference] section",
+            )
+            .into())
+        }
+        None => {
+            // No reference: the final state only.
+            let states = p.model.states();
+            json!({
+                "model": p.model.name(),
+                "horizon_s": p.horizon_s,
+                "switchings": pwc.sigma(),
+                "switching_times_s": pwc.switching_times,
+                "values": pwc.values,
+                "control_names": names,
+                "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+                "x0": p.x0,
+                "final_state": xp.final_state(),
+            })
+        }
+        Some(_) => {
+            let reference = reference.expect("computed above");
+            let ur = reference.signal.clone();
+            let problem = pwc_problem(p, ur.clone(), pwc.sigma())?;
+            // The given control evaluated (trajectories, errors, bounds), not optimised.
+            let mut sol = optimize::evaluate(&p.model, &problem, &pwc, &settings)
+                .map_err(|e| blame_expr(p, e))?;
+            sol.best_start = "given control".into();
+            sol.solve_seconds = clock.elapsed().as_secs_f64();
+            let mut report = build_report(&p.model, &problem, &sol);
+            report
                 .extra
                 .insert("control_file".into(), json!(control.display().to_string()));
-            let (p, sol) = (&solved.problem, &solved.solution);
+            let ensemble = match &p.ensemble {
+                None => None,
+                Some(spec) => Some(ensemble_evaluation(p, spec, &problem, &pwc, &settings)?),
+            };
             if let Some(dir) = out {
                 ensure_dir(dir)?;
-                p.kind.plots(files, &solved.run(), dir)?;
-                write_solution_files(files, &p.model, &solved.pwc_problem, sol, dir)?;
             }
-            write_report(files, &solved.report_json(), out, json_out)?;
-            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), sol.pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
-            let details = solution_text(&p.control_names(), sol);
+            if let Some(e) = &ensemble {
+                report.extra.insert("ensemble".into(), e.block.clone());
+                if let Some(dir) = out {
+                    ensemble_plots(files, p, e, dir)?;
+                }
+            }
+            model_extras(files, p, &reference, &problem, &sol, &mut report, out)?;
+            if let Some(dir) = out {
+                write_solution_files(files, &p.model, &problem, &sol, dir)?;
+            }
+            let v = serde_json::to_value(&report).context("serialising the report")?;
+            write_report(files, &v, out, json_out)?;
+            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
+            let details = solution_text(&p.control_names(), &sol);
             finish(quiet, out, json_out, &details, &summary)?;
+            return Ok(());
         }
-        pwc::run::Simulation::Plain(sim) => {
-            let p = &sim.problem;
-            if let Some(dir) = out {
-                ensure_dir(dir)?;
-                let grid = time_grid(p.horizon_s, 500, &sim.signal.knots);
-                files.write(
-                    &dir.join("trajectory.csv"),
-                    &trajectories_csv(&p.model, &grid, &[("", &sim.trajectory, &sim.signal)]),
-                )?;
-            }
-            write_report(files, &sim.report, out, json_out)?;
-            let summary = format!(
-                "{}: given control with {} switchings, final state {}",
-                p.model.name(),
-                sim.pwc.sigma(),
-                fmt_vec(sim.trajectory.final_state())
-            );
-            finish(quiet, out, json_out, "", &summary)?;
-        }
+    };
+    if let Some(dir) = out {
+        ensure_dir(dir)?;
+        let grid = time_grid(p.horizon_s, 500, &up.knots);
+        files.write(
+            &dir.join("trajectory.csv"),
+            &trajectories_csv(&p.model, &grid, &[("", &xp, &up)]),
+        )?;
+        files.write(
+            &dir.join("trajectory.nc"),
+            &trajectories_nc(&p.model, &grid, &[("", &xp, &up)], "simulated")?,
+        )?;
     }
+    write_report(files, &value, out, json_out)?;
+    let summary = format!(
+        "{}: given control with {} switchings, final state {}",
+        p.model.name(),
+        pwc.sigma(),
+        fmt_vec(xp.final_state())
+    );
+    finish(quiet, out, json_out, "", &summary)?;
+    Ok(())
+}
+
+// ---------------------------------------------------------------------------------------------
+// ensembles
+
+/// The problems of `pwc demo odin|float --ensemble`: examples/odin_ensemble.toml and
+/// examples/float_ensemble.toml, embedded in the binary.
+fn ensemble_demo_problem(which: Demo) -> pwc::Result<Problem> {
+    let (text, name) = match which {
+        Demo::Odin => (
+            include_str!("../examples/odin_ensemble.toml"),
+            "demo odin --ensemble (examples/odin_ensemble.toml)",
+        ),
+        Demo::Float => (
+            include_str!("../examples/float_ensemble.toml"),
+            "demo float --ensemble (examples/float_ensemble.toml)",
+        ),
+    };
+    Problem::from_str(text, name, Path::new("."))
+}
+
+/// An ensemble and one or two schedules evaluated on it: the report block and what the plots need.
+struct EnsembleRun {
+    members: Vec<pwc::ensemble::Member<AnyModel>>,
+    block: Value,
+    robust: pwc::ensemble::Evaluation,
+    nominal: Option<pwc::ensemble::Evaluation>,
+    robust_errors: Vec<f64>,
+    nominal_errors: Option<Vec<f64>>,
+}
+
+/// The errors per member as the report counts them (miss in m for the float aimed at its goal).
+fn block_errors(block: &Value, key: Option<&str>) -> Vec<f64> {
+    let b = match key {
+        Some(k) => &block[k],
+        None => block,
+    };
+    let goal = block["target"] == "goal";
+    b["members"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .map(|m| {
+                    let v = if goal && m.get("miss_m").is_some() {
+                        &m["miss_m"]
+                    } else {
+                        &m["final_error_norm"]
+                    };
+                    v.as_f64().unwrap_or(f64::NAN)
+                })
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// The problem as the nominal member sees it (its x0, aim and weights) and a `Problem` whose
+/// model is that member (for the float's report keys and map).
+fn nominal_view(
+    p: &Problem,
+    problem: &PwcProblem,
+    mb: &pwc::ensemble::Member<AnyModel>,
+) -> (Problem, PwcProblem) {
+    let mut np = problem.clone();
+    if let Some(x0) = &mb.x0 {
+        np.x0 = x0.clone();
+    }
+    if let Some(t) = &mb.target {
+        np.target = Some(t.clone());
+    }
+    let mut q = p.clone();
+    q.model = mb.model.clone();
+    q.x0 = np.x0.clone();
+    (q, np)
+}
+
+/// `pwc simulate` with an [ensemble]: the given schedule on every member.
+fn ensemble_evaluation(
+    p: &Problem,
+    spec: &pwc::ensemble::EnsembleSpec,
+    problem: &PwcProblem,
+    pwc: &Pwc,
+    settings: &SolveSettings,
+) -> pwc::Result<EnsembleRun> {
+    let (members, infos, nominal) = pwc::ensemble::members(p, spec)?;
+    let ep = pwc::ensemble::EnsembleProblem {
+        base: problem.clone(),
+        objective: p.ensemble_objective,
+        nominal,
+    };
+    let (ev, _) = pwc::ensemble::evaluate_ensemble(&members, &ep, pwc, settings)
+        .map_err(|e| blame_expr(p, e))?;
+    let (block, _, _) =
+        pwc::ensemble::report_block(p, &members, &infos, p.ensemble_objective, &ev, None)?;
+    Ok(EnsembleRun {
+        robust_errors: block_errors(&block, None),
+        nominal_errors: None,
+        members,
+        block,
+        robust: ev,
+        nominal: None,
+    })
+}
+
+/// `pwc solve` with an [ensemble]: one schedule for every member (`objective.ensemble`), with
+/// the nominal member's own schedule evaluated on every member beside it.
+fn run_ensemble_solve(
+    files: &mut OutputBatch,
+    p: &Problem,
+    spec: &pwc::ensemble::EnsembleSpec,
+    reference: &Reference,
+    problem: PwcProblem,
+    args: &SolveArgs,
+) -> Result<()> {
+    let (members, infos, nominal) = pwc::ensemble::members(p, spec)?;
+    let ep = pwc::ensemble::EnsembleProblem {
+        base: problem.clone(),
+        objective: p.ensemble_objective,
+        nominal,
+    };
+    let settings = settings_of(p);
+    let pb = progress_bar(
+        args.quiet,
+        &format!(
+            "ensemble of {} ({}), sigma = {}",
+            members.len(),
+            p.ensemble_objective.label(),
+            problem.sigma
+        ),
+    );
+    let sol = pwc::ensemble::solve_ensemble(&members, &ep, &settings, &progress_fn(&pb))
+        .map_err(|e| blame_expr(p, e));
+    pb.finish_and_clear();
+    let sol = sol.with_context(|| {
+        format!(
+            "{}: solving the ensemble with {} switchings",
+            p.file.display(),
+            problem.sigma
+        )
+    })?;
+    let (q, np) = nominal_view(p, &problem, &members[nominal]);
+    let mut report = build_report(&members[nominal].model, &np, &sol.on_nominal);
+    report.starts = sol.starts.clone();
+    report.best_start = sol.best_start.clone();
+    report.iterations = sol.iterations;
+    report.solve_seconds = sol.solve_seconds;
+    report.phase_seconds = sol
+        .phase_seconds
+        .iter()
+        .map(|(k, v)| (k.clone(), json!(v)))
+        .collect();
+    let (block, rs, ns) = pwc::ensemble::report_block(
+        p,
+        &members,
+        &infos,
+        p.ensemble_objective,
+        &sol.robust,
+        Some((&sol.nominal, nominal)),
+    )?;
+    if let Some(dir) = &args.out {
+        ensure_dir(dir)?;
+    }
+    model_extras(
+        files,
+        &q,
+        reference,
+        &np,
+        &sol.on_nominal,
+        &mut report,
+        args.out.as_deref(),
+    )?;
+    report.extra.insert("ensemble".into(), block.clone());
+    let value = serde_json::to_value(&report).context("serialising the report")?;
+    let run = EnsembleRun {
+        robust_errors: block_errors(&block, None),
+        nominal_errors: Some(block_errors(&block, Some("nominal"))),
+        members,
+        block,
+        robust: sol.robust.clone(),
+        nominal: Some(sol.nominal.clone()),
+    };
+    if let Some(dir) = &args.out {
+        write_solution_files(
+            files,
+            &run.members[nominal].model,
+            &np,
+            &sol.on_nominal,
+            dir,
+        )?;
+        ensemble_plots(files, p, &run, dir)?;
+    }
+    write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
+    let unit = if p.target == TargetSpec::Goal {
+        " m"
+    } else {
+        ""
+    };
+    let ns = ns.expect("a nominal schedule was given");
+    let summary = format!(
+        "{} ensemble of {} members, objective {}: worst error {:.4e}{unit} (member '{}'), mean {:.4e}{unit}, p90 {:.4e}{unit}; the nominal schedule alone: worst {:.4e}{unit}, mean {:.4e}{unit}; sigma = {}, {:.2} s{}",
+        p.model.name(),
+        run.members.len(),
+        p.ensemble_objective.label(),
+        rs.worst_error,
+        run.members[rs.worst_member].label,
+        rs.mean_error,
+        rs.p90_error,
+        ns.worst_error,
+        ns.mean_error,
+        problem.sigma,
+        sol.solve_seconds,
+        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
+    );
+    finish(
+        args.quiet,
+        args.out.as_deref(),
+        args.json.as_deref(),
+        &solution_text(&p.control_names(), &sol.on_nominal),
+        &summary,
+    )?;
+    Ok(())
+}
+
+/// ensemble_errors.svg/png (every member's error under the ensemble schedule and the nominal
+/// one) and, for the float, ensemble_tracks.svg/png (every member's track under both, on the map).
+fn ensemble_plots(
+    files: &mut OutputBatch,
+    p: &Problem,
+    run: &EnsembleRun,
+    dir: &Path,
+) -> pwc::Result<()> {
+    let x: Vec<f64> = (0..run.members.len()).map(|i| i as f64).collect();
+    let objective = p.ensemble_objective.label();
+    let mut series = vec![plot::Series::line(
+        format!("ensemble schedule ({objective})"),
+        x.clone(),
+        run.robust_errors.clone(),
+    )
+    .with_style(plot::Style::Points)];
+    if let Some(ne) = &run.nominal_errors {
+        series.push(
+            plot::Series::line("nominal member's schedule", x.clone(), ne.clone())
+                .with_style(plot::Style::Points),
+        );
+    }
+    let y_label = if p.target == TargetSpec::Goal {
+        "miss to the goal [m]"
+    } else {
+        "final error ||W (x(T) - aim)||"
+    };
+    plot::save_figure(
+        files,
+        &plot::Figure::new(
+            format!("{}: error per ensemble member", p.model.name()),
+            "member",
+            vec![plot::Panel {
+                y_label: y_label.into(),
+                series,
+                log_y: false,
+            }],
+        ),
+        &dir.join("ensemble_errors"),
+    )?;
+    if run.members[0]
+        .model
+        .metres_per_state_unit([0.0, 0.0])
+        .is_none()
+    {
+        return Ok(());
+    }
+    let mut tracks = vec![];
+    let mut add = |ev: &pwc::ensemble::Evaluation, name: &str, color: usize| -> pwc::Result<()> {
+        for (i, (mb, o)) in run.members.iter().zip(&ev.members).enumerate() {
+            let (mut lon, mut lat) = (vec![], vec![]);
+            for xs in &o.trajectory.x {
+                if let Some(ll) = mb.model.lonlat_of_state(xs) {
+                    let ll = ll?;
+                    lon.push(ll[0]);
+                    lat.push(ll[1]);
+                }
+            }
+            let label = if i == 0 {
+                format!("{name} ({} members)", run.members.len())
+            } else {
+                String::new()
+            };
+            tracks.push(plot::Series::line(label, lon, lat).with_color(color));
+        }
+        Ok(())
+    };
+    if let Some(nev) = &run.nominal {
+        add(nev, "nominal member's schedule", 1)?;
+    }
+    add(&run.robust, &format!("ensemble schedule ({objective})"), 0)?;
+    let mut markers = vec![];
+    let mut ellipses = vec![];
+    if let Some(s) = &p.start {
+        markers.push(plot::Marker {
+            label: "start".into(),
+            x: s[0],
+            y: s[1],
+        });
+    }
+    if let Some(g) = &p.goal {
+        markers.push(plot::Marker {
+            label: "goal".into(),
+            x: g[0],
+            y: g[1],
+        });
+        let tol = p.tolerance_m.unwrap_or(400.0);
+        ellipses.push(plot::Ellipse {
+            label: format!("tolerance {tol:.0} m"),
+            cx: g[0],
+            cy: g[1],
+            rx: tol / (111_320.0 * g[1].to_radians().cos()),
+            ry: tol / 110_540.0,
+        });
+    }
+    plot::track_plot(
+        files,
+        &dir.join("ensemble_tracks"),
+        "float: every member's track",
+        "lon [deg E]",
+        "lat [deg N]",
+        tracks,
+        markers,
+        ellipses,
+    )?;
     Ok(())
 }
 
@@ -1067,17 +1611,25 @@ fn run_sweep(
     json_out: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
+    for &s in sigmas {
+        p.sigma(Some(s))?;
+    }
+    let (p, reference) = reference_of(p, quiet)?;
+    let p = &p;
+    for &s in sigmas {
+        p.sigma(Some(s))?;
+    }
+    let problem = pwc_problem(p, reference.signal.clone(), sigmas[0])?;
+    problem.validate(&p.model)?;
+    let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
     pb.set_length(sigmas.len() as u64);
-    let swept = pwc::run::sweep_problem(
-        p,
-        sigmas,
-        &|m: &str| pb.set_message(m.to_string()),
-        &progress_fn(&pb),
-    );
+    let results: Vec<(usize, pwc::Result<Solution>)> =
+        optimize::sweep(&p.model, &problem, sigmas, &settings, &progress_fn(&pb))
+            .into_iter()
+            .map(|(s, r)| (s, r.map_err(|e| blame_expr(p, e))))
+            .collect();
     pb.finish_and_clear();
-    let swept = swept?;
-    let (p, results) = (&swept.problem, &swept.results);
 
     let mut table = format!(
         "{:>6} {:>14} {:>14} {:>14} {:>10}\n",
@@ -1095,11 +1647,12 @@ fn run_sweep(
     .map(String::from)
     .to_vec();
     let mut csv_rows: Vec<Vec<String>> = vec![];
+    let mut reports = vec![];
     let (mut ok_s, mut err_v, mut b1, mut b16) = (vec![], vec![], vec![], vec![]);
     let mut failed = vec![];
-    for (s, r) in results {
+    for (s, r) in &results {
         match r {
-            Ok((sol, _)) => {
+            Ok(sol) => {
                 table.push_str(&format!(
                     "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
                     sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16, sol.solve_seconds
@@ -1113,6 +1666,13 @@ fn run_sweep(
                     sol.iterations.to_string(),
                     String::new(),
                 ]);
+                let pr = PwcProblem {
+                    sigma: *s,
+                    ..problem.clone()
+                };
+                let mut report = build_report(&p.model, &pr, sol);
+                model_extras(files, p, &reference, &pr, sol, &mut report, None)?;
+                reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);
                 b1.push(sol.bound_theorem1);
@@ -1128,7 +1688,13 @@ fn run_sweep(
             }
         }
     }
-    let value = swept.json();
+    let value = json!({
+        "model": p.model.name(),
+        "horizon_s": p.horizon_s,
+        "switchings": results.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
+        "results": reports,
+        "failed": failed.iter().map(|(s, e)| json!({"switchings": s, "error": e.to_string()})).collect::<Vec<_>>(),
+    });
     if let Some(dir) = out {
         ensure_dir(dir)?;
         files.write(&dir.join("sweep.csv"), &csv_table(&csv_header, &csv_rows))?;

@@ -15,6 +15,7 @@
 
 pub mod assets;
 pub mod batch;
+pub mod ensemble;
 pub mod experiments;
 pub mod kinds;
 pub mod models;

@@ -13,7 +13,7 @@ use crate::integrate::{simulate as integrate, Method, Trajectory};
 use crate::kinds::Run;
 use crate::lognorm::Norm;
 use crate::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
-use crate::problem::{NormKind, Problem, Reference};
+use crate::problem::{NormKind, Problem, Reference, TargetSpec};
 use crate::report::{build_report, Report};
 use crate::signal::{Pwc, Signal};
 use crate::system::System;
@@ -128,9 +128,10 @@ pub fn settings_of(p: &Problem) -> SolveSettings {
     s
 }
 
-/// The synthesis problem for `sigma` switchings against `reference`.
-pub fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> PwcProblem {
-    PwcProblem {
+/// The synthesis problem for `sigma` switchings against `reference`, aimed at
+/// `objective.target`.
+pub fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> Result<PwcProblem> {
+    Ok(PwcProblem {
         x0: p.x0.clone(),
         horizon_s: p.horizon_s,
         reference,
@@ -140,7 +141,43 @@ pub fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> PwcProblem {
         min_dwell_s: p.min_dwell_s,
         weights: p.weights.clone(),
         norm: norm_of(p),
-        target: None,
+        target: target_of(p)?,
+    })
+}
+
+/// The final state aimed at (`objective.target`): None for the reference's x*(T).
+pub fn target_of(p: &Problem) -> Result<Option<Vec<f64>>> {
+    Ok(match &p.target {
+        TargetSpec::Reference => None,
+        TargetSpec::State(v) => Some(v.clone()),
+        TargetSpec::Goal => {
+            let g = p.goal.as_ref().ok_or_else(|| {
+                Error::input(
+                    "objective.target",
+                    "\"goal\" needs problem.goal = [lon, lat]",
+                )
+            })?;
+            match p.model.state_of_lonlat([g[0], g[1]]) {
+                Some(x) => Some(x.map_err(|e| Error::input("problem.goal", e.to_string()))?),
+                None => {
+                    return Err(Error::input(
+                        "objective.target",
+                        "\"goal\" is for the float",
+                    ))
+                }
+            }
+        }
+    })
+}
+
+/// Problems with an `[ensemble]` are solved by `pwc solve`/`simulate` only (for now).
+fn no_ensemble(p: &Problem) -> Result<()> {
+    match &p.ensemble {
+        None => Ok(()),
+        Some(_) => Err(Error::input(
+            "ensemble",
+            "[ensemble] problems are solved by `pwc solve` and `pwc simulate` only, not yet by pwc batch or from Python: remove [ensemble] or use the command line",
+        )),
     }
 }
 
@@ -154,17 +191,28 @@ pub fn report_of(
     solution: &Solution,
 ) -> Result<Report> {
     let mut report = build_report(&problem.model, pwc_problem, solution);
-    for (k, v) in &reference.extra {
-        report.extra.insert(k.clone(), v.clone());
-    }
+    report
+        .extra
+        .extend(extra_keys(problem, reference, pwc_problem, solution)?);
+    Ok(report)
+}
+
+/// The report keys beyond [`build_report`]'s: the reference's, then the kind's.
+pub fn extra_keys(
+    problem: &Problem,
+    reference: &Reference,
+    pwc_problem: &PwcProblem,
+    solution: &Solution,
+) -> Result<serde_json::Map<String, Value>> {
+    let mut keys = reference.extra.clone();
     let run = Run {
         problem,
         reference,
         pwc_problem,
         solution,
     };
-    report.extra.extend(problem.kind.report_keys(&run)?);
-    Ok(report)
+    keys.extend(problem.kind.report_keys(&run)?);
+    Ok(keys)
 }
 
 /// `pwc solve`: the reference, then the PWC control with `switchings` (default: the problem's
@@ -176,9 +224,10 @@ pub fn solve_problem(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solved> {
     p.sigma(switchings)?;
+    no_ensemble(p)?;
     let (p, reference) = reference_of(p, log)?;
     let sigma = p.sigma(switchings)?;
-    let pwc_problem = pwc_problem(&p, reference.signal.clone(), sigma);
+    let pwc_problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
     pwc_problem.validate(&p.model)?;
     let settings = settings_of(&p);
     let solution =
@@ -197,6 +246,7 @@ pub fn solve_problem(
 /// optimised) when the problem has one, else simulated for its final state.
 pub fn simulate_problem(p: &Problem, control: &Control, log: &dyn Fn(&str)) -> Result<Simulation> {
     let clock = Instant::now();
+    no_ensemble(p)?;
     let (p, reference) = match &p.reference {
         Some(_) => {
             let (q, r) = reference_of(p, log)?;
@@ -264,7 +314,7 @@ pub fn simulate_problem(p: &Problem, control: &Control, log: &dyn Fn(&str)) -> R
             })))
         }
         Some(reference) => {
-            let pwc_problem = pwc_problem(&p, reference.signal.clone(), pwc.sigma());
+            let pwc_problem = pwc_problem(&p, reference.signal.clone(), pwc.sigma())?;
             let mut solution = optimize::evaluate(&p.model, &pwc_problem, &pwc, &settings)
                 .map_err(|e| blame(&p, e))?;
             solution.best_start = "given control".into();
@@ -342,7 +392,7 @@ pub fn sweep_problem(
     for &s in sigmas {
         p.sigma(Some(s))?;
     }
-    let problem = pwc_problem(&p, reference.signal.clone(), sigmas[0]);
+    let problem = pwc_problem(&p, reference.signal.clone(), sigmas[0])?;
     problem.validate(&p.model)?;
     let settings = settings_of(&p);
     let results = optimize::sweep(&p.model, &problem, sigmas, &settings, progress)

@@ -2,7 +2,9 @@
 //!
 //! Used for the box-constrained weighted least squares of the initial guess (eq. 19) and for the
 //! constrained Gauss-Newton/Levenberg-Marquardt steps of the NLP ([`crate::lsq`]).
-//! Problem: min 0.5 z' P z + q' z  s.t.  E z = e,  G z <= h,  lower <= z <= upper.
+//! Problem: min 0.5 z' P z + q' z  s.t.  E z = e,  G z <= h,  lower <= z <= upper, and
+//! second-order cones ||(a_k' z + c_k)_{k >= 1}||_2 <= a_0' z + c_0 (the epigraph steps of the
+//! robust ensemble objectives, [`crate::ensemble`]).
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -24,10 +26,20 @@ pub struct Qp {
     /// Box; infinite entries are no bound.
     pub lower: Vec<f64>,
     pub upper: Vec<f64>,
+    /// Second-order cones: each a list of affine rows (a_k, c_k) meaning s_k = a_k' z + c_k,
+    /// with s_0 >= ||(s_1, ..., s_K)||_2.
+    pub socs: Vec<Vec<(Row, f64)>>,
 }
 
 /// Solves the QP; fails if it is infeasible or the solver stalls.
 pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
+    solve_qp_duals(qp).map(|(x, _)| x)
+}
+
+/// [`solve_qp`] with the dual variables of the second-order cones (one vector per cone, in the
+/// order of [`Qp::socs`]): P z + q = sum_k a_k y_k over each cone's rows, y in the (self-dual)
+/// cone.
+pub fn solve_qp_duals(qp: &Qp) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
     let n = qp.n;
     let (mut pi, mut pj, mut pv) = (vec![], vec![], vec![]);
     for &(i, j, v) in &qp.p {
@@ -66,13 +78,29 @@ pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
             row += 1;
         }
     }
+    let n_lin = row;
+    // Clarabel's rows are s = b - A z: a cone row s_k = a_k' z + c_k is A = -a_k, b = c_k.
+    for cone in &qp.socs {
+        for (r, c) in cone {
+            for &(j, v) in r {
+                ai.push(row);
+                aj.push(j);
+                av.push(-v);
+            }
+            b.push(*c);
+            row += 1;
+        }
+    }
     let a = CscMatrix::new_from_triplets(row, n, ai, aj, av);
     let mut cones = vec![];
     if n_eq > 0 {
         cones.push(SupportedConeT::ZeroConeT(n_eq));
     }
-    if row > n_eq {
-        cones.push(SupportedConeT::NonnegativeConeT(row - n_eq));
+    if n_lin > n_eq {
+        cones.push(SupportedConeT::NonnegativeConeT(n_lin - n_eq));
+    }
+    for cone in &qp.socs {
+        cones.push(SupportedConeT::SecondOrderConeT(cone.len()));
     }
     let settings = DefaultSettingsBuilder::default()
         .verbose(false)
@@ -101,7 +129,17 @@ pub fn solve_qp(qp: &Qp) -> Result<Vec<f64>> {
                     x[j] = x[j].min(u);
                 }
             }
-            Ok(x)
+            let mut at = n_lin;
+            let duals = qp
+                .socs
+                .iter()
+                .map(|c| {
+                    let d = solver.solution.z[at..at + c.len()].to_vec();
+                    at += c.len();
+                    d
+                })
+                .collect();
+            Ok((x, duals))
         }
         s => Err(Error::Solve(format!("QP not solved: {s:?}"))),
     }
