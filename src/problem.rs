@@ -1219,4 +1219,35 @@ csv = "ref.csv"
         assert_eq!(parse_duration_s("17.39").unwrap(), 17.39);
         assert!(parse_duration_s("3 weeks").is_err());
     }
+
+    #[test]
+    fn inline_reference_equals_the_csv() {
+        let dir = std::env::temp_dir().join(format!("pwc-inline-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(dir.join("ref.csv"), "t,u\n0,1\n0.5,-1\n2,-1\n").unwrap();
+        let csv = Problem::from_str(&GOOD.replace("2min", "2"), "p.toml", &dir).unwrap();
+        let rows = GOOD
+            .replace("2min", "2")
+            .replace("csv = \"ref.csv\"", "t = [0, 0.5, 2]\nu = [1, -1]");
+        let inline = Problem::from_str(&rows, "p.toml", &dir).unwrap();
+        let a = csv.reference(&|_| {}).unwrap().signal;
+        let b = inline.reference(&|_| {}).unwrap().signal;
+        assert_eq!(a, b);
+        // One row per knot (the CSV's shape) is accepted too; wrong counts and values are named.
+        let per_knot = rows.replace("u = [1, -1]", "u = [[1], [-1], [-1]]");
+        let c = Problem::from_str(&per_knot, "p.toml", &dir).unwrap();
+        assert_eq!(c.reference(&|_| {}).unwrap().signal, a);
+        for (bad, field) in [
+            ("u = [1]", "reference.u"),
+            ("u = [1, -3]", "reference.u"),
+            ("t = [0, 0.5]\nu = [1]", "reference"),
+        ] {
+            let text = rows.replace("u = [1, -1]", bad).replace("t = [0, 0.5, 2]\nt", "t");
+            let e = Problem::from_str(&text, "p.toml", &dir)
+                .and_then(|p| p.reference(&|_| {}))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(field), "{bad}: {e}");
+        }
+    }
 }
