@@ -606,7 +606,7 @@ fn blame_expr(p: &Problem, e: Error) -> Error {
     match e {
         // A state that went to infinity grew without bound (a stiff or unstable model, or a
         // step too large for it); a NaN comes from the expressions' arithmetic.
-        Error::NonFinite { t_s, ref state, value } if p.model_kind == "expr" && value.is_infinite() => Error::input(
+        Error::NonFinite { t_s, ref state, previous, .. } if p.model_kind == "expr" && !(previous.abs() < 1e100) => Error::input(
             "model.rhs",
             format!("the state '{state}' grew without bound at t = {t_s} s: the model is unstable there or too stiff for the integration step; try a smaller solver.step_s (now {}) or check the expressions", match settings_of(p).method_for(p.horizon_s) {
                 Method::Rk4 { step_s } => format!("{step_s} s"),
@@ -615,7 +615,7 @@ fn blame_expr(p: &Problem, e: Error) -> Error {
         ),
         Error::NonFinite { .. } if p.model_kind == "expr" => Error::input(
             "model.rhs",
-            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there, or the state grew without bound: try a smaller solver.step_s"),
+            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
         ),
         e => e,
     }
@@ -624,6 +624,8 @@ fn blame_expr(p: &Problem, e: Error) -> Error {
 /// The reference (with a spinner while it is computed) and the problem with the reference's
 /// horizon (T* for a time-optimal reference).
 fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
+    // A step that cannot fit in memory is refused before any integration.
+    check_work(p, 0, None, true)?;
     let pb = progress_bar(quiet, "reference");
     let r = p
         .reference(&|m: &str| pb.set_message(m.to_string()))
@@ -633,6 +635,27 @@ fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     let mut q = p.clone();
     q.horizon_s = r.horizon_s;
     Ok((q, r))
+}
+
+/// Estimates the work of simulating `p` under `pieces` control pieces and (with
+/// `Some(sigma)`) of solving it with sigma switchings ([`pwc::limits::Work`]): refuses what
+/// cannot fit in memory, warns on stderr (unless `quiet`) with the figures of what will take long.
+fn check_work(p: &Problem, pieces: usize, sigma: Option<usize>, quiet: bool) -> pwc::Result<()> {
+    let settings = settings_of(p);
+    let work = pwc::limits::Work::estimate(
+        p.horizon_s,
+        settings.method_for(p.horizon_s),
+        p.model.n_states(),
+        p.model.n_controls(),
+        pieces,
+        sigma.map(|s| (s, settings.random_starts + 3, settings.max_iter)),
+    );
+    if let Some(warning) = work.check("solver.step_s")? {
+        if !quiet {
+            note(&format!("warning: {warning}\n"));
+        }
+    }
+    Ok(())
 }
 
 fn norm_of(p: &Problem) -> Norm {
@@ -875,6 +898,9 @@ fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<(
     let sigma = p.sigma(args.switchings)?;
     let problem = pwc_problem(p, reference.signal.clone(), sigma);
     problem.validate(&p.model)?;
+    // (Counts beyond what a solve accepts are refused by the solve itself, naming the fix.)
+    let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    check_work(p, reference.signal.values.len(), solvable, args.quiet)?;
     let settings = settings_of(p);
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
     let sol = optimize::solve(&p.model, &problem, &settings, &progress_fn(&pb))
@@ -1053,6 +1079,7 @@ fn run_reference(
     let (p, reference) = reference_of(p, quiet)?;
     let p = &p;
     let ur = reference.signal.clone();
+    check_work(p, ur.values.len(), None, quiet)?;
     let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
     let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
@@ -1129,6 +1156,12 @@ fn run_simulate(
         }
         e => e,
     })?;
+    let pieces = signal.values.len() + reference.as_ref().map_or(0, |r| r.signal.values.len());
+    let evaluated = reference
+        .as_ref()
+        .map(|_| pwc.sigma())
+        .filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    check_work(p, pieces, evaluated, quiet)?;
     let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
     let xp =
@@ -1219,6 +1252,9 @@ fn run_sweep(
     }
     let problem = pwc_problem(p, reference.signal.clone(), sigmas[0]);
     problem.validate(&p.model)?;
+    let largest = sigmas.iter().copied().max().unwrap_or(0);
+    let solvable = Some(largest).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    check_work(p, reference.signal.values.len(), solvable, quiet)?;
     let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
     pb.set_length(sigmas.len() as u64);
@@ -1358,6 +1394,7 @@ mod tests {
             t_s: 1.0,
             state: "v".into(),
             value: f64::NAN,
+            previous: 1.0,
         });
         assert_eq!(exit_code(&nan), 1);
     }

@@ -156,9 +156,16 @@ fn temporary_for(dest: &Path, target: &Path) -> Result<Temporary> {
     };
     let prefix = format!(".{name}{TMP_MARK}{}-", std::process::id());
     let mut files = live();
-    let f = tempfile::Builder::new()
-        .prefix(&prefix)
-        .suffix(&suffix)
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(&suffix);
+    // Outputs get the permissions of a file the user creates (0666 less the umask), not the
+    // private 0600 of a temporary.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let f = builder
         .tempfile_in(folder_of(dest))
         .map_err(|e| io_err(target, e))?;
     let p = f.into_temp_path();
@@ -354,16 +361,23 @@ impl OutputBatch {
         self.staged.push(s);
     }
 
-    /// Makes every staged file visible: under the folders' locks, stale temporaries of earlier
-    /// runs are removed, the temporaries renamed over their targets (`report.json` last, an
-    /// older one removed first, so a commit failing half-way leaves no report beside files of
-    /// another run), the folders synced; then the write-through targets are written.
+    /// Makes every staged file visible: first the write-through targets are written (they
+    /// cannot be rolled back, so a failing one, such as a full device, leaves no file of this
+    /// run); then, under the folders' locks, stale temporaries of earlier runs are removed, the
+    /// temporaries renamed over their targets (`report.json` last, an older one removed first,
+    /// so a commit failing half-way leaves no report beside files of another run) and the
+    /// folders synced.
     pub fn commit(mut self) -> Result<()> {
         let is_report = |p: &Path| p.file_name().is_some_and(|n| n == "report.json");
         let staged = std::mem::take(&mut self.staged);
         let (mut replace, through): (Vec<Staged>, Vec<Staged>) = staged
             .into_iter()
             .partition(|s| matches!(s.content, Content::Replace(_)));
+        for s in &through {
+            if let Content::Through(bytes) = &s.content {
+                write_through(&s.dest, &s.target, bytes)?;
+            }
+        }
         replace.sort_by_key(|s| is_report(&s.dest));
         let folders: BTreeSet<PathBuf> = replace.iter().map(|s| folder_of(&s.dest)).collect();
         // Sorted, so two runs never wait for each other's second folder (no deadlock).
@@ -396,11 +410,6 @@ impl OutputBatch {
         for d in &folders {
             if let Ok(f) = File::open(d) {
                 let _ = f.sync_all();
-            }
-        }
-        for s in through {
-            if let Content::Through(bytes) = &s.content {
-                write_through(&s.dest, &s.target, bytes)?;
             }
         }
         Ok(())

@@ -33,7 +33,14 @@ pub enum Error {
 
     /// A state became NaN or infinite while integrating.
     #[error("integration: state '{state}' became {value} at t = {t_s} s (check the model and the control there)")]
-    NonFinite { t_s: f64, state: String, value: f64 },
+    NonFinite {
+        t_s: f64,
+        state: String,
+        value: f64,
+        /// The state's value one step before (huge when the state grew without bound, moderate
+        /// when a division by zero or a domain error made it non-finite at once).
+        previous: f64,
+    },
 
     /// A solve ran but could not produce a result.
     #[error("solve failed: {0}")]

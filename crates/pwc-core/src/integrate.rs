@@ -132,12 +132,19 @@ pub fn segments(t_end: f64, knot_sets: &[&[f64]]) -> Vec<(f64, f64)> {
     ts.windows(2).map(|w| (w[0], w[1])).collect()
 }
 
-fn check_finite(y: &[f64], n: usize, t: f64, names: &dyn Fn(usize) -> String) -> Result<()> {
+fn check_finite(
+    y: &[f64],
+    n: usize,
+    t: f64,
+    names: &dyn Fn(usize) -> String,
+    previous: &[f64],
+) -> Result<()> {
     if let Some(i) = y[..n].iter().position(|v| !v.is_finite()) {
         return Err(Error::NonFinite {
             t_s: t,
             state: names(i),
             value: y[i],
+            previous: previous.get(i).copied().unwrap_or(f64::NAN),
         });
     }
     Ok(())
@@ -367,7 +374,7 @@ pub fn simulate<S: System + ?Sized>(
         ));
     }
     let names = state_namer(sys);
-    check_finite(x0, n, 0.0, &names)?;
+    check_finite(x0, n, 0.0, &names, x0)?;
     let mut tr = Trajectory::default();
     let mut x = x0.to_vec();
     for (a, b) in segments(t_end, &[&u.knots]) {
@@ -384,7 +391,7 @@ pub fn simulate<S: System + ?Sized>(
             *tr.f_start.last_mut().unwrap() = f0;
         }
         x = integrate_segment(&mut rhs, a, b, x, method, |t, y, f| {
-            check_finite(y, n, t, &names)?;
+            check_finite(y, n, t, &names, tr.x.last().map_or(&[][..], |v| v))?;
             tr.t.push(t);
             tr.x.push(y.to_vec());
             tr.f_start.push(f.to_vec());
@@ -463,8 +470,11 @@ pub fn final_sensitivities<S: System + ?Sized>(
             let (head, tail) = dy.split_at_mut(n);
             tangents(sys, &y[..n], ui, t, &y[n..], &du, head, tail)
         };
+        let mut previous = y0.clone();
         let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
-            check_finite(y, d, t, &names)
+            check_finite(y, d, t, &names, &previous)?;
+            previous.copy_from_slice(y);
+            Ok(())
         })?;
         x = DVector::from_column_slice(&y[..n]);
         phis.push(DMatrix::from_column_slice(n, n, &y[n..n + n * n]));

@@ -72,11 +72,16 @@ fn bytes_per_step(n: usize) -> f64 {
     8.0 + 3.0 * (24.0 + 16.0 + 8.0 * n as f64)
 }
 
-/// Microseconds of one RK4 step of the state with its sensitivities, per augmented component
-/// (measured on the double integrator and ODIN: about 0.02 us per component and step).
-const US_PER_STEP_COMPONENT: f64 = 0.02;
-/// Microseconds per cubed NLP unknown of one iteration (the dense least-squares and QP steps).
-const US_PER_UNKNOWN_CUBED: f64 = 0.002;
+/// Microseconds per unit of NLP work: one iteration's dense linear algebra over the unknowns
+/// (squared) times the integration steps of the augmented state (per component), summed over
+/// the starts and iterations of a typical solve. Fitted on the double integrator with
+/// step_s = 1e-3 s: sigma = 50 in 1.7 s, sigma = 100 in 5.2 s (1000 in about 10 min).
+const US_PER_NLP_UNIT: f64 = 0.031 / 8.0;
+/// Microseconds per reference piece of a solve (the reference trajectory, the Theorem-1 samples
+/// of eq. (3) on every piece, the report): a 2-million-piece reference takes about 30 s.
+const US_PER_PIECE_SOLVED: f64 = 15.0;
+/// Microseconds per piece and per state of a simulation only.
+const US_PER_PIECE_SIMULATED: f64 = 1.0;
 
 /// The work of a problem (see the module doc).
 #[derive(Debug, Clone, PartialEq)]
@@ -115,16 +120,21 @@ impl Work {
         let sample = 8.0 * (15.0 * (n * n) as f64 + 4.0 * n as f64) + 3.0 * 40.0;
         let signal = pieces as f64 * (8.0 + 40.0 + 8.0 * m as f64);
         let mut bytes = steps * bytes_per_step(n) + signal;
-        let (mut unknowns, mut seconds) = (0, 0.0);
+        let mut unknowns = 0;
+        let mut seconds = 1e-6 * US_PER_PIECE_SIMULATED * (steps * n as f64);
         if let Some((sigma, starts, max_iter)) = solve {
             bytes += 2.0 * steps * bytes_per_step(n) + (pieces + sigma) as f64 * sample;
             unknowns = sigma + (sigma + 1) * m;
             let components = (n + n * n + n * m) as f64;
-            let per_iter = US_PER_STEP_COMPONENT * (grid + sigma as f64) * components
-                + US_PER_UNKNOWN_CUBED * (unknowns as f64).powi(3);
-            // Iterations typically stop at a fraction of max_iter; a tenth is the estimate.
-            seconds = 1e-6 * per_iter * (starts.max(1) * max_iter.max(1)) as f64 * 0.1
-                + 1e-6 * US_PER_STEP_COMPONENT * steps * n as f64 * 4.0;
+            // The fit is for the default starts and iterations; scaled by the settings given.
+            let effort = (starts.max(1) * max_iter.max(1)) as f64 / (5.0 * 300.0);
+            seconds += 1e-6
+                * (US_PER_NLP_UNIT
+                    * (unknowns as f64).powi(2)
+                    * (grid + sigma as f64)
+                    * components
+                    * effort
+                    + US_PER_PIECE_SOLVED * pieces as f64);
         }
         Work {
             steps,

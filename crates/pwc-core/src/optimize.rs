@@ -146,6 +146,19 @@ impl PwcProblem {
                 "must be finite, >= 0 and not all zero",
             ));
         }
+        // The cost squares the weighted errors: a weight beyond 1e75 (or a nonzero one below
+        // 1e-75) overflows (or underflows) it, and every start fails with an infinite cost.
+        if let Some((i, w)) = self
+            .weights
+            .iter()
+            .enumerate()
+            .find(|(_, w)| **w != 0.0 && !(1e-75..=1e75).contains(*w))
+        {
+            return Err(Error::input(
+                format!("objective.weights[{i}]"),
+                format!("{w:e} is out of range: give weights between 1e-75 and 1e75 (or 0); only their ratios matter, so divide them all by a common factor"),
+            ));
+        }
         self.norm.check(n)?;
         if let Some(t) = &self.target {
             if t.len() != n || t.iter().any(|v| !v.is_finite()) {
@@ -608,7 +621,7 @@ fn run_starts<S: System + ?Sized>(
                 outcomes
                     .iter()
                     .find_map(|o| o.error.clone())
-                    .unwrap_or_default()
+                    .unwrap_or_else(|| "no start reached a finite cost (the weighted final error overflowed or became NaN): check objective.weights and the scale of the states".into())
             ))
         })?;
     Ok((outcomes, best))

@@ -141,14 +141,29 @@ impl Signal {
     }
 
     /// The switching instants as the interface defines them: the knots where some component
-    /// jumps by more than 1% of its range (upper - lower).
+    /// jumps by more than 1% of its range (upper - lower). Where the box is unbounded (or
+    /// its range overflows), the range is the span of the signal's own values in that component.
     pub fn switchings(&self, lower: &[f64], upper: &[f64]) -> Vec<f64> {
+        let range: Vec<f64> = (0..self.dim())
+            .map(|j| {
+                let r = (upper[j] - lower[j]).abs();
+                if r.is_finite() {
+                    r
+                } else {
+                    let (lo, hi) = self
+                        .values
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+                            (lo.min(v[j]), hi.max(v[j]))
+                        });
+                    hi - lo
+                }
+            })
+            .collect();
         (1..self.values.len())
             .filter(|&k| {
-                (0..self.dim()).any(|j| {
-                    let range = (upper[j] - lower[j]).abs();
-                    (self.values[k][j] - self.values[k - 1][j]).abs() > 0.01 * range
-                })
+                (0..self.dim())
+                    .any(|j| (self.values[k][j] - self.values[k - 1][j]).abs() > 0.01 * range[j])
             })
             .map(|k| self.knots[k])
             .collect()
