@@ -144,8 +144,9 @@ fn folder_of(path: &Path) -> PathBuf {
     }
 }
 
-/// A new temporary for `dest` in its folder (see the module doc for the name).
-fn temporary_for(dest: &Path, target: &Path) -> Result<Temporary> {
+/// A new temporary for `dest` in its folder (see the module doc for the name), entered in the
+/// registry `files` (held by the caller).
+fn temporary_for(files: &mut BTreeSet<PathBuf>, dest: &Path, target: &Path) -> Result<Temporary> {
     let name = dest
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
@@ -155,7 +156,6 @@ fn temporary_for(dest: &Path, target: &Path) -> Result<Temporary> {
         _ => String::new(),
     };
     let prefix = format!(".{name}{TMP_MARK}{}-", std::process::id());
-    let mut files = live();
     let mut builder = tempfile::Builder::new();
     builder.prefix(&prefix).suffix(&suffix);
     // Outputs get the permissions of a file the user creates (0666 less the umask), not the
@@ -171,6 +171,23 @@ fn temporary_for(dest: &Path, target: &Path) -> Result<Temporary> {
     let p = f.into_temp_path();
     files.insert(p.to_path_buf());
     Ok(Temporary(Some(p)))
+}
+
+/// A new temporary for `dest` filled by `fill`, which gets its path. The registry is held
+/// meanwhile, so a signal arriving during the write waits for it and then removes the file
+/// (without that, a writer opening the path again could re-create it after the removal).
+fn filled<T>(
+    dest: &Path,
+    target: &Path,
+    fill: impl FnOnce(&Path) -> std::io::Result<T>,
+) -> Result<(Temporary, T)> {
+    let mut files = live();
+    let tmp = temporary_for(&mut files, dest, target)?;
+    let r = fill(tmp.path());
+    // Released before `tmp` can be dropped (its Drop takes the registry).
+    drop(files);
+    let v = r.map_err(|e| io_err(target, e))?;
+    Ok((tmp, v))
 }
 
 /// True if `name` is a temporary of a pwc process that no longer runs (Linux: no `/proc/<pid>`;
@@ -313,13 +330,13 @@ impl OutputBatch {
             Ok(()) => Ok(()),
             Err(WriteError::Failed(e)) => Err(e),
             Err(WriteError::Through) => {
-                // Drawn into a private temporary beside the current folder, then copied.
-                let tmp = temporary_for(
-                    &std::env::temp_dir().join(target.file_name().unwrap_or_default()),
-                    target,
-                )?;
-                (draw.take().expect("called once"))(tmp.path()).map_err(|m| io_err(target, m))?;
-                let bytes = std::fs::read(tmp.path()).map_err(|e| io_err(target, e))?;
+                // Drawn into a private temporary in the system's temporary folder, then copied.
+                let dest = std::env::temp_dir().join(target.file_name().unwrap_or_default());
+                let bytes = filled(&dest, target, |tmp| {
+                    (draw.take().expect("called once"))(tmp).map_err(std::io::Error::other)?;
+                    std::fs::read(tmp)
+                })?
+                .1;
                 self.stage_through(target, bytes)
             }
         }
@@ -334,10 +351,10 @@ impl OutputBatch {
         if through {
             return Err(WriteError::Through);
         }
-        let tmp = temporary_for(&dest, target)?;
-        fill(tmp.path())
-            .and_then(|_| File::open(tmp.path())?.sync_all())
-            .map_err(|e| io_err(target, e))?;
+        let (tmp, ()) = filled(&dest, target, |tmp| {
+            fill(tmp)?;
+            File::open(tmp)?.sync_all()
+        })?;
         self.stage(Staged {
             target: target.to_path_buf(),
             dest,
