@@ -1,5 +1,7 @@
 //! Expression models against the built-in ones: rhs (f64) and Jacobian (dual numbers) evaluation.
-//! Target: expr within 3x of the built-in model.
+//! Target: expr within 3x of the built-in model. Parsing: a 200 000-term expression (100 000
+//! distinct terms) compiles in well under a second (target 0.2 s; it took 221 s when identical
+//! operations were searched linearly, see `parse/200000_terms`).
 //!
 //!     cargo bench --bench expr
 //!
@@ -9,7 +11,7 @@
 //! 108-121 ns (1.1x), pendulum 179-207 ns vs 106-112 ns (1.7-1.9x).
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
-use pwc::models::expr::ExprModel;
+use pwc::models::expr::{compile, ExprModel, Names};
 use pwc::models::{Linear, Pendulum};
 use pwc::system::{jacobians, System};
 use pwc_core as pwc;
@@ -73,6 +75,28 @@ fn bench(c: &mut Criterion) {
     });
     g.bench_function("pendulum/expr", |b| {
         b.iter(|| jacobians(black_box(&p_e), black_box(&x), black_box(&u), 0.3).unwrap())
+    });
+    g.finish();
+
+    let names = Names {
+        states: vec!["x".into(), "v".into()],
+        controls: vec!["u".into()],
+        params: vec![],
+    };
+    let terms: Vec<String> = (1..=200_000)
+        .map(|k| {
+            if k % 2 == 0 {
+                format!("{k}*x")
+            } else {
+                "sin(v)*u".into()
+            }
+        })
+        .collect();
+    let src = vec![terms.join(" + "), "v".to_string()];
+    let mut g = c.benchmark_group("parse");
+    g.sample_size(10);
+    g.bench_function("200000_terms", |b| {
+        b.iter(|| compile(black_box(&src), &names, "model.rhs").unwrap())
     });
     g.finish();
 }

@@ -84,7 +84,7 @@ fn errors_in_huge_expressions_echo_an_excerpt() {
     )
     .unwrap_err()
     .to_string();
-    assert!(e.contains("unknown name 'y'") && e.contains("... ("), "{e}");
+    assert!(e.contains("unknown name 'y'") && e.contains("characters in all"), "{e}");
     assert!(e.len() < 1000, "{} characters", e.len());
 }
 
