@@ -111,7 +111,11 @@ fn destination(target: &Path) -> Result<(PathBuf, bool)> {
     if target == Path::new("-") {
         return Ok((target.to_path_buf(), true));
     }
-    let fd_alias = target.starts_with("/dev") || target.starts_with("/proc");
+    // Nothing under /dev or /proc is ever replaced, whatever it looks like.
+    let system = |p: &Path| p.starts_with("/dev") || p.starts_with("/proc");
+    if system(target) {
+        return Ok((target.to_path_buf(), true));
+    }
     match std::fs::symlink_metadata(target) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok((target.to_path_buf(), false)),
         Err(e) => Err(io_err(target, e)),
@@ -125,10 +129,10 @@ fn destination(target: &Path) -> Result<(PathBuf, bool)> {
                 target.display().to_string(),
                 "is a link to a folder: give a file name",
             )),
-            Ok(t) if t.is_file() && !fd_alias => {
-                let real = std::fs::canonicalize(target).map_err(|e| io_err(target, e))?;
-                Ok((real, false))
-            }
+            Ok(t) if t.is_file() => match std::fs::canonicalize(target) {
+                Ok(real) if !system(&real) => Ok((real, false)),
+                _ => Ok((target.to_path_buf(), true)),
+            },
             // A FIFO, a device, a descriptor alias or a dangling link: written through.
             _ => Ok((target.to_path_buf(), true)),
         },
@@ -581,19 +585,23 @@ mod tests {
         std::os::unix::fs::symlink(&real, &link).unwrap();
         let mut b = OutputBatch::new();
         b.write(&link, b"new").unwrap();
-        b.write(Path::new("/dev/null"), b"into the void").unwrap();
+        // A link into /dev is written through (here /dev/null, whatever it is on this machine:
+        // the test must not depend on it, nor ever replace it).
+        let dev = dir.join("dev.json");
+        std::os::unix::fs::symlink("/dev/null", &dev).unwrap();
+        b.write(&dev, b"into the void").unwrap();
+        assert_eq!(destination(&dev).unwrap().1, true);
+        assert_eq!(destination(Path::new("/dev/stdout")).unwrap().1, true);
         b.commit().unwrap();
         assert!(std::fs::symlink_metadata(&link)
             .unwrap()
             .file_type()
             .is_symlink());
-        assert_eq!(std::fs::read_to_string(&real).unwrap(), "new");
-        use std::os::unix::fs::FileTypeExt;
-        assert!(Path::new("/dev/null")
-            .metadata()
+        assert!(std::fs::symlink_metadata(&dev)
             .unwrap()
             .file_type()
-            .is_char_device());
+            .is_symlink());
+        assert_eq!(std::fs::read_to_string(&real).unwrap(), "new");
         assert!(no_temporaries(&dir));
         std::fs::remove_dir_all(&dir).unwrap();
     }
