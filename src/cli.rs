@@ -869,6 +869,7 @@ fn write_solution_files<S: System>(
 }
 
 /// controls.svg/png (reference and PWC per channel) and states.svg/png.
+#[allow(clippy::too_many_arguments)] // the batch, the folder and six parts of the comparison
 fn draw_comparison<S: System>(
     files: &mut OutputBatch,
     model: &S,

@@ -590,8 +590,8 @@ mod tests {
         let dev = dir.join("dev.json");
         std::os::unix::fs::symlink("/dev/null", &dev).unwrap();
         b.write(&dev, b"into the void").unwrap();
-        assert_eq!(destination(&dev).unwrap().1, true);
-        assert_eq!(destination(Path::new("/dev/stdout")).unwrap().1, true);
+        assert!(destination(&dev).unwrap().1);
+        assert!(destination(Path::new("/dev/stdout")).unwrap().1);
         b.commit().unwrap();
         assert!(std::fs::symlink_metadata(&link)
             .unwrap()

@@ -665,6 +665,7 @@ pub fn bound_plot(
 
 /// An x-y track plot with markers and ellipses (e.g. a lon/lat map with start, goal and the
 /// tolerance circle).
+#[allow(clippy::too_many_arguments)] // the batch, the stem and six parts of a map
 pub fn track_plot(
     out: &mut OutputBatch,
     stem: &Path,

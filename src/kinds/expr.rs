@@ -64,7 +64,7 @@ impl ModelKind for Expr {
                 ref state,
                 previous,
                 ..
-            } if !(previous.abs() < 1e100) => Error::input(
+            } if previous.is_nan() || previous.abs() >= 1e100 => Error::input(
                 "model.rhs",
                 format!("the state '{state}' grew without bound at t = {t_s} s: the model is unstable there or too stiff for the integration step; try a smaller solver.step_s (now {step_s} s) or check the expressions"),
             ),

@@ -162,7 +162,7 @@ impl Work {
                 String::new()
             }
         );
-        if !(self.bytes <= MAX_MEMORY_BYTES) {
+        if self.bytes.is_nan() || self.bytes > MAX_MEMORY_BYTES {
             return Err(Error::input(
                 step_field,
                 format!(
