@@ -157,7 +157,7 @@ pub struct Problem {
 // ---------------------------------------------------------------------------------------------
 // Raw sections (serde)
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(untagged)]
 enum Horizon {
     Seconds(f64),
@@ -357,7 +357,13 @@ pub fn build_model(
     start_time: Option<&str>,
 ) -> Result<AnyModel> {
     let kind = Registry::builtin().lookup(kind)?;
-    build_with(kind.as_ref(), table, &BuildContext { dir, start_time })
+    let ctx = BuildContext {
+        dir,
+        start_time,
+        horizon_s: None,
+        positions: &[],
+    };
+    build_with(kind.as_ref(), table, &ctx)
 }
 
 /// Checks a `[model]` table's keys against the kind's and builds its model.
@@ -699,11 +705,20 @@ impl Problem {
             Some(toml::Value::String(s)) => Some(s.as_str()),
             _ => None,
         };
-        let model = build_with(
-            kind.as_ref(),
-            &model_table,
-            &BuildContext { dir, start_time },
-        )?;
+        // Where and when the scenario goes, so that a model reads only that part of its data.
+        let positions: Vec<[f64; 2]> = [&raw.problem.start, &raw.problem.goal]
+            .into_iter()
+            .flatten()
+            .filter(|p| p.len() == 2)
+            .map(|p| [p[0], p[1]])
+            .collect();
+        let ctx = BuildContext {
+            dir,
+            start_time,
+            horizon_s: horizon(raw.problem.horizon.clone()).ok(),
+            positions: &positions,
+        };
+        let model = build_with(kind.as_ref(), &model_table, &ctx)?;
         let names = Names::of(&model);
 
         let p = raw.problem;

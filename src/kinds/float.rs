@@ -13,7 +13,8 @@ use crate::error::{Error, Result};
 use crate::integrate::Trajectory;
 use crate::models::AnyModel;
 use crate::ocean::{
-    expand_paths, format_utc, parse_utc, CurrentField, OceanModel, OpenOptions, VariableNames,
+    expand_paths, format_utc, parse_utc, CurrentField, OceanModel, OpenOptions, ReadWindow,
+    VariableNames,
 };
 use crate::optimize::Solution;
 use crate::planner::{plan, FloatReference, FloatScenario};
@@ -44,6 +45,35 @@ struct Raw {
 enum Files {
     One(String),
     Many(Vec<String>),
+}
+
+/// The fastest current (m/s) the read region allows for: the region is the box of start and goal
+/// widened by this speed times the horizon (ocean currents rarely exceed 1.5 m/s).
+const MAX_DRIFT_SPEED_M_S: f64 = 1.5;
+
+/// The part of the currents files the scenario can reach: [start_time, start_time + horizon] and
+/// the start/goal box widened by [`MAX_DRIFT_SPEED_M_S`] x horizon (all of it when any is unknown).
+fn read_window(ctx: &BuildContext) -> ReadWindow {
+    let t0 = ctx.start_time.and_then(|s| parse_utc(s).ok());
+    let (Some(t0), Some(h)) = (t0, ctx.horizon_s) else {
+        return ReadWindow::default();
+    };
+    let mut w = ReadWindow {
+        time_s: Some([t0, t0 + h]),
+        ..ReadWindow::default()
+    };
+    if !ctx.positions.is_empty() {
+        let r = MAX_DRIFT_SPEED_M_S * h / 111_195.0; // deg of latitude
+        let (mut b0, mut b1) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for p in ctx.positions {
+            b0 = [b0[0].min(p[0]), b0[1].min(p[1])];
+            b1 = [b1[0].max(p[0]), b1[1].max(p[1])];
+        }
+        let lat_max = (b1[1].abs().max(b0[1].abs()) + r).min(89.0);
+        let rl = r / lat_max.to_radians().cos();
+        w.lonlat_box = Some([b0[0] - rl, b1[0] + rl, b0[1] - r, b1[1] + r]);
+    }
+    w
 }
 
 impl ModelKind for Float {
@@ -82,7 +112,7 @@ impl ModelKind for Float {
                 let options = OpenOptions {
                     names: raw.names.clone(),
                     grid: raw.grid.as_deref().map(resolve),
-                    window: Default::default(),
+                    window: read_window(ctx),
                 };
                 OceanModel::open_files(&expand_paths(&specs, ctx.dir)?, &options)?
             }

@@ -35,6 +35,11 @@ pub struct BuildContext<'a> {
     pub dir: &'a Path,
     /// `problem.start_time` as written (ISO 8601 UTC), if given.
     pub start_time: Option<&'a str>,
+    /// `problem.horizon` (s), if given and valid (the problem checks it later).
+    pub horizon_s: Option<f64>,
+    /// `problem.start` and `problem.goal` ([lon, lat], deg) where given: with the horizon, the
+    /// region and time a model needs to read from its data files.
+    pub positions: &'a [[f64; 2]],
 }
 
 /// A finished solve or evaluation, as the kind's report keys and plots see it.

@@ -203,7 +203,9 @@ impl CurrentField for ZLevelModel {
             "{}: {} grid {nx} x {ny}, {nz} depths {}..{} m, {nt} times {} .. {}",
             self.source,
             match self.kind {
-                GridKind::Projected => "projected",
+                GridKind::Projected => {
+                    "projected (georeferenced by the 2-D longitude/latitude arrays, not by projection attributes)"
+                }
                 GridKind::LonLat => "lon/lat",
             },
             self.depths[0],
