@@ -17,6 +17,7 @@ use crate::ocean::{
     VariableNames,
 };
 use crate::optimize::Solution;
+use crate::output::OutputBatch;
 use crate::planner::{plan, FloatReference, FloatScenario};
 use crate::plot;
 use crate::problem::{Problem, Reference, ReferenceSpec};
@@ -171,12 +172,13 @@ impl ModelKind for Float {
             run.solution,
         )
     }
-    fn plots(&self, run: &Run, dir: &Path) -> Result<()> {
+    fn plots(&self, files: &mut OutputBatch, run: &Run, dir: &Path) -> Result<()> {
         let AnyModel::Float(f) = &run.problem.model else {
             return Ok(());
         };
         let p = run.problem;
         float_map(
+            files,
             f,
             lonlat(&p.start),
             lonlat(&p.goal),
@@ -338,6 +340,7 @@ pub fn float_report_keys(
 /// The float map `track.svg/png` in `dir`: the reference and PWC tracks in lon/lat, start, goal
 /// and the tolerance circle (m).
 pub fn float_map(
+    files: &mut OutputBatch,
     f: &FloatModel<OceanModel>,
     start: Option<[f64; 2]>,
     goal: Option<[f64; 2]>,
@@ -381,6 +384,7 @@ pub fn float_map(
         });
     }
     plot::track_plot(
+        files,
         &dir.join("track"),
         &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
         "lon [deg E]",

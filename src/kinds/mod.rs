@@ -23,6 +23,7 @@ pub use odin::{forces_plot, odin_report_keys};
 use crate::error::{Error, Result};
 use crate::models::AnyModel;
 use crate::optimize::{PwcProblem, Solution};
+use crate::output::OutputBatch;
 use crate::problem::{Problem, Reference, ReferenceSpec};
 use serde_json::{Map, Value};
 use std::path::Path;
@@ -83,13 +84,15 @@ pub trait ModelKind: std::fmt::Debug + Send + Sync {
     fn report_keys(&self, _run: &Run) -> Result<Map<String, Value>> {
         Ok(Map::new())
     }
-    /// Plots of its own into `dir` (the float's map, ODIN's generalized forces).
-    fn plots(&self, _run: &Run, _dir: &Path) -> Result<()> {
+    /// Plots of its own into `dir`, written through the command's batch of output files (the
+    /// float's map, ODIN's generalized forces).
+    fn plots(&self, _files: &mut OutputBatch, _run: &Run, _dir: &Path) -> Result<()> {
         Ok(())
     }
     /// Rewrites a failed integration's error for this kind (expr: a non-finite state is the
-    /// expressions' doing, reported as bad input naming `model.rhs`).
-    fn blame(&self, e: Error) -> Error {
+    /// expressions' doing, reported as bad input naming `model.rhs`); `step_s` is the RK4 step
+    /// that was used (s; NaN for an adaptive method), for the message.
+    fn blame(&self, e: Error, _step_s: f64) -> Error {
         e
     }
 }
