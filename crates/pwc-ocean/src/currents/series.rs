@@ -151,7 +151,7 @@ fn append(a: &mut OceanModel, b: OceanModel, label: &str) -> Result<()> {
         Error::input(
             KEY,
             format!(
-                "{label} is on a different grid than the files before it ({what} differ): one series must come from one model grid"
+                "{label} is on a different grid than the files before it ({what} differ): one series must come from one model grid (files of different models are ensemble members, not one series)"
             ),
         )
     };
