@@ -6,6 +6,8 @@
 //!   (C-grid, s-levels), one file or a time series of many, interpolated in time, depth and the
 //!   horizontal, and analytic fields for tests;
 //! - [`float`]: the float model x' = c(x, y, d, t) as a [`pwc_core::system::System`];
+//! - [`perturb`]: generated forecast errors (correlated random velocity perturbations) for
+//!   ensembles;
 //! - [`planner`]: the float's reference planner (the paper's ref. [22]): A* over cells and
 //!   depth choices;
 //! - [`trajectory_nc`]: trajectories as a CF discrete-sampling-geometry NetCDF-3 file.
@@ -24,5 +26,6 @@
 
 pub mod currents;
 pub mod float;
+pub mod perturb;
 pub mod planner;
 pub mod trajectory_nc;
