@@ -51,13 +51,22 @@ impl ModelKind for Expr {
         .into())
     }
     /// A state that became NaN or infinite under a user's expression model comes from the
-    /// expressions (a division by zero, `log`/`sqrt` of a negative number): reported as bad
-    /// input naming `model.rhs`, with the time and the state.
-    fn blame(&self, e: Error) -> Error {
+    /// expressions: one that went to infinity grew without bound (a stiff or unstable model, or a
+    /// step too large for it); a NaN comes from the expressions' arithmetic (a division by zero,
+    /// `log`/`sqrt` of a negative number). Both are reported as bad input naming `model.rhs`.
+    fn blame(&self, e: Error, step_s: f64) -> Error {
         match e {
+            Error::NonFinite {
+                t_s,
+                ref state,
+                value,
+            } if value.is_infinite() => Error::input(
+                "model.rhs",
+                format!("the state '{state}' grew without bound at t = {t_s} s: the model is unstable there or too stiff for the integration step; try a smaller solver.step_s (now {step_s} s) or check the expressions"),
+            ),
             Error::NonFinite { .. } => Error::input(
                 "model.rhs",
-                format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
+                format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there, or the state grew without bound: try a smaller solver.step_s"),
             ),
             e => e,
         }
