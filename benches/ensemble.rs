@@ -6,9 +6,7 @@
 //! loop. Targets (issue 12): float < 3 s, ODIN < 5 s on 2 cores; cost linear in M or better.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use pwc::ensemble::{
-    latin_hypercube, members, solve_ensemble, EnsembleProblem, Member, Objective,
-};
+use pwc::ensemble::{latin_hypercube, members, solve_ensemble, EnsembleProblem, Member, Objective};
 use pwc::models::Pendulum;
 use pwc::optimize::{PwcProblem, SolveSettings};
 use pwc::problem::Problem;
@@ -17,7 +15,13 @@ use pwc::system::System;
 use std::path::Path;
 
 /// The ensemble problem of an example file, its settings as `pwc solve` makes them.
-fn from_file(text: &str) -> (Vec<Member<pwc::models::AnyModel>>, EnsembleProblem, SolveSettings) {
+fn from_file(
+    text: &str,
+) -> (
+    Vec<Member<pwc::models::AnyModel>>,
+    EnsembleProblem,
+    SolveSettings,
+) {
     let p = Problem::from_str(text, "bench", Path::new(".")).unwrap();
     let r = p.reference(&|_| ()).unwrap();
     let (ms, _, nominal) = members(&p, p.ensemble.as_ref().unwrap()).unwrap();

@@ -176,6 +176,15 @@ impl<C: CurrentField> CurrentField for Perturbed<C> {
     fn distance_m(&self, a: [f64; 2], b: [f64; 2]) -> f64 {
         self.base.distance_m(a, b)
     }
+    fn distance_kind(&self) -> &'static str {
+        self.base.distance_kind()
+    }
+    fn sea_floor_depth_m(&self, p: [f64; 2]) -> Result<f64> {
+        self.base.sea_floor_depth_m(p)
+    }
+    fn is_land(&self, p: [f64; 2]) -> Result<bool> {
+        self.base.is_land(p)
+    }
     fn describe(&self) -> String {
         format!(
             "{} + generated error (std {} m/s, L {} km, Lz {} m, tau {} h, seed {})",
