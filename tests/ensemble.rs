@@ -303,3 +303,31 @@ fn the_odin_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() {
     );
     assert!(robust < nominal, "{robust} vs {nominal}");
 }
+
+#[test]
+fn two_ocean_models_share_one_schedule_that_lowers_the_worst_miss() {
+    let dir = scratch("two-models");
+    let f = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples/float_two_models.toml");
+    let o = run(&[
+        "solve",
+        f.to_str().unwrap(),
+        "--json",
+        dir.join("r.json").to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let e = &json(&dir.join("r.json"))["ensemble"];
+    let m = e["members"].as_array().unwrap();
+    assert_eq!(m.len(), 2);
+    assert_eq!(m[1]["currents"], "Nordic4km_crop_2to4Feb_2016.nc");
+    let (robust, nominal) = (
+        e["worst_error"].as_f64().unwrap(),
+        e["nominal"]["worst_error"].as_f64().unwrap(),
+    );
+    assert!(robust < nominal, "{robust} vs {nominal}");
+    // The models disagree by more than 30 km: neither schedule meets the tolerance in both, and
+    // the minimax schedule balances the two misses.
+    let miss: Vec<f64> = m.iter().map(|x| x["miss_m"].as_f64().unwrap()).collect();
+    assert!(miss.iter().all(|v| *v > 400.0));
+    assert!((miss[0] - miss[1]).abs() < 0.05 * robust, "{miss:?}");
+}
