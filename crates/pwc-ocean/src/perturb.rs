@@ -10,8 +10,11 @@
 //!
 //! with horizontal correlation length L (`length_m`), vertical Lz (`depth_m`) and correlation
 //! time tau (`time_s`). It is sampled by random Fourier features (Rahimi and Recht; the spectral
-//! representation of Bochner's theorem): u'(x, z, t) = std sqrt(2 / K) sum_k cos(k_k . x + m_k z
-//! + w_k t + phi_k) with wave vectors k_k ~ N(0, I / L^2) (1/m), m_k ~ N(0, 1 / Lz^2), frequencies
+//! representation of Bochner's theorem):
+//!
+//!   u'(x, z, t) = std sqrt(2 / K) sum_k cos(k_k . x + m_k z + w_k t + phi_k)
+//!
+//! with wave vectors k_k ~ N(0, I / L^2) (1/m), m_k ~ N(0, 1 / Lz^2), frequencies
 //! w_k ~ N(0, 1 / tau^2) (rad/s) and phases phi_k ~ U(0, 2 pi), K modes per component (the
 //! covariance is exact as K grows; 64 by default). All draws come from the seed (SplitMix64,
 //! Box-Muller): the same seed gives the same member. The perturbation is smooth, so the float's
