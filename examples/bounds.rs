@@ -118,6 +118,29 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
     .unwrap();
     let t_b = c.elapsed().as_secs_f64();
     println!("  bounds() total {t_b:.3} s");
+    for (pieces, second, tail) in [
+        (0, false, 0.0),
+        (8, false, 0.03),
+        (16, false, 0.03),
+        (3, true, 0.03),
+        (4, true, 0.03),
+        (6, true, 0.03),
+    ] {
+        let c = Instant::now();
+        let a =
+            pwc::aposteriori::aposteriori_with(sys, &Norm::Two, &xr, r, &xp, pieces, second, tail)
+                .unwrap();
+        println!(
+            "  a-posteriori ({pieces} pieces, second {second}, tail {tail}): {:.4e} (first order {:.4e}, radius {:.4e}, rigorous {}, {} steps) in {:.3} s, ratio {:.1}",
+            a.bound,
+            a.first_order,
+            a.radius,
+            a.rigorous,
+            a.steps,
+            c.elapsed().as_secs_f64(),
+            a.bound / err
+        );
+    }
     {
         let units: Vec<String> = sys.states().into_iter().map(|q| q.unit).collect();
         let c = Instant::now();

@@ -569,8 +569,8 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",
         sol.pwc.sigma(),
         sol.final_error_norm,
-        sol.bound_theorem1,
-        sol.bound_eq16,
+        sol.bounds.bound_theorem1,
+        sol.bounds.bound_eq16,
         fmt_duration(problem.horizon_s),
         sol.solve_seconds,
         args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
@@ -843,8 +843,8 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
         p.model.name(),
         sol.final_error_norm,
-        sol.bound_theorem1,
-        sol.bound_eq16,
+        sol.bounds.bound_theorem1,
+        sol.bounds.bound_eq16,
         sol.iterations,
         sol.solve_seconds,
         args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
@@ -1110,7 +1110,7 @@ fn run_simulate(
             }
             let v = serde_json::to_value(&report).context("serialising the report")?;
             write_report(&v, out, json_out)?;
-            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
+            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bounds.bound_theorem1, sol.bounds.bound_eq16);
             let details = solution_text(&p.control_names(), &sol);
             finish(quiet, out, json_out, &details, &summary);
             return Ok(());
@@ -1180,13 +1180,16 @@ fn run_sweep(
             Ok(sol) => {
                 table.push_str(&format!(
                     "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
-                    sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16, sol.solve_seconds
+                    sol.final_error_norm,
+                    sol.bounds.bound_theorem1,
+                    sol.bounds.bound_eq16,
+                    sol.solve_seconds
                 ));
                 csv.push_str(&format!(
                     "{s},{:?},{:?},{:?},{:?},{},\n",
                     sol.final_error_norm,
-                    sol.bound_theorem1,
-                    sol.bound_eq16,
+                    sol.bounds.bound_theorem1,
+                    sol.bounds.bound_eq16,
                     sol.solve_seconds,
                     sol.iterations
                 ));
@@ -1199,8 +1202,8 @@ fn run_sweep(
                 reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);
-                b1.push(sol.bound_theorem1);
-                b16.push(sol.bound_eq16);
+                b1.push(sol.bounds.bound_theorem1);
+                b16.push(sol.bounds.bound_eq16);
             }
             Err(e) => {
                 table.push_str(&format!("{s:>6}  failed: {e}\n"));

@@ -22,7 +22,8 @@ pub mod problem;
 pub mod report;
 
 pub use pwc_core::{
-    bound, error, guess, integrate, lognorm, lsq, optimize, qp, reference, signal, system,
+    aposteriori, bound, error, guess, integrate, interval, lognorm, lsq, optimize, qp, reference,
+    signal, system,
 };
 pub use pwc_core::{Error, Result};
 pub use pwc_ocean::currents as ocean;

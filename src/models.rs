@@ -49,6 +49,9 @@ macro_rules! any_model {
             fn is_control_affine(&self) -> bool {
                 match self { $(AnyModel::$variant(m) => m.is_control_affine(),)* }
             }
+            fn interval_exact(&self) -> bool {
+                match self { $(AnyModel::$variant(m) => m.interval_exact(),)* }
+            }
             fn n_states(&self) -> usize {
                 match self { $(AnyModel::$variant(m) => m.n_states(),)* }
             }

@@ -3,6 +3,7 @@
 //! Model-specific keys (the float's lon/lat and miss distances, ODIN's generalized forces) go in
 //! `extra`, flattened into the same JSON object.
 
+use crate::bound::BoundFigures;
 use crate::optimize::{PwcProblem, Solution, StartOutcome};
 use crate::system::System;
 use serde::Serialize;
@@ -33,31 +34,10 @@ pub struct Report {
     /// ||W (final_state - aim)||_2 with aim = target_state or reference_final_state: what the NLP
     /// minimised.
     pub objective_norm: f64,
-    /// The norm of the bounds ("1", "2", "inf", "weighted 2").
-    pub bound_norm: String,
-    /// final_error in the bound norm.
-    pub final_error_in_bound_norm: f64,
-    /// Eq. (3) at t = horizon for the returned control, a bound on the error in the bound norm;
-    /// for "2" the Euclidean bound with the optimal diagonal scaling `bound_theorem1_weights`.
-    pub bound_theorem1: f64,
-    /// Eq. (16) for the returned switching times (the error of the midrange PWC control with
-    /// those times), scaled like `bound_theorem1` with `bound_eq16_weights`.
-    pub bound_eq16: f64,
-    /// Both bounds in the bound norm without any scaling (for "2": the plain 2-norm).
-    pub bound_theorem1_unscaled: f64,
-    pub bound_eq16_unscaled: f64,
-    /// Eq. (16) without the relaxations (13)-(14): Theorem 1 along the reference for the same
-    /// midrange control, time-varying l and delta (never above bound_eq16).
-    pub bound_eq16_direct: f64,
-    /// The diagonal state weights D (min 1) of the scaled bounds: ||e||_2 <= ||D e||_2 <= bound;
-    /// null when the bound norm is not "2" (no scaling searched).
-    pub bound_theorem1_weights: Option<Vec<f64>>,
-    pub bound_eq16_weights: Option<Vec<f64>>,
-    /// Time to compute both bounds with the scaling searches (s).
-    pub bound_seconds: f64,
-    /// bound / actual error (both in the bound norm): how tight each bound is.
-    pub bound_theorem1_ratio: f64,
-    pub bound_eq16_ratio: f64,
+    /// Every bound figure (bound_norm, bound_theorem1, bound_eq16, bound_aposteriori, bound_best,
+    /// bound_best_kind, bound_rigorous, their ratios, ...): the solution's, keys flattened.
+    #[serde(flatten)]
+    pub bounds: BoundFigures,
     /// Instants (s) where some reference component jumps by more than 1% of its range.
     pub reference_switchings: Vec<f64>,
     pub reference_switching_count: usize,
@@ -83,14 +63,6 @@ pub struct Report {
 pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Solution) -> Report {
     let states = sys.states();
     let controls = sys.controls();
-    let in_norm = problem.norm.vector(&sol.final_error);
-    let ratio = |b: f64| {
-        if in_norm > 0.0 {
-            b / in_norm
-        } else {
-            f64::INFINITY
-        }
-    };
     let sw = problem
         .reference
         .truncate(problem.horizon_s)
@@ -112,18 +84,7 @@ pub fn build_report<S: System + ?Sized>(sys: &S, problem: &PwcProblem, sol: &Sol
         final_error_norm: sol.final_error_norm,
         weighted_final_error_norm: sol.weighted_error_norm,
         objective_norm: sol.objective_norm,
-        bound_norm: problem.norm.label(),
-        final_error_in_bound_norm: in_norm,
-        bound_theorem1: sol.bound_theorem1,
-        bound_eq16: sol.bound_eq16,
-        bound_theorem1_unscaled: sol.bound_theorem1_unscaled,
-        bound_eq16_unscaled: sol.bound_eq16_unscaled,
-        bound_eq16_direct: sol.bound_eq16_direct,
-        bound_theorem1_weights: sol.bound_theorem1_weights.clone(),
-        bound_eq16_weights: sol.bound_eq16_weights.clone(),
-        bound_seconds: sol.bound_seconds,
-        bound_theorem1_ratio: ratio(sol.bound_theorem1),
-        bound_eq16_ratio: ratio(sol.bound_eq16),
+        bounds: sol.bounds.clone(),
         reference_switching_count: sw.len(),
         reference_switchings: sw,
         solve_seconds: sol.solve_seconds,

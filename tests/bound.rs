@@ -321,12 +321,12 @@ fn solve_reports_scaled_and_unscaled_bounds() {
     };
     let problem = PwcProblem::new(&sys, vec![0.3, 0.0], t_end, reference.clone(), 2);
     let sol = solve(&sys, &problem, &settings, &|_| {}).unwrap();
-    assert!(sol.bound_theorem1 >= sol.final_error_norm);
-    assert!(sol.bound_theorem1 <= sol.bound_theorem1_unscaled * (1.0 + 1e-12));
-    assert!(sol.bound_eq16 <= sol.bound_eq16_unscaled * (1.0 + 1e-12));
-    assert!(sol.bound_eq16_direct <= sol.bound_eq16);
-    assert_eq!(sol.bound_theorem1_weights.as_ref().unwrap().len(), 2);
-    assert_eq!(sol.bound_eq16_weights.as_ref().unwrap().len(), 2);
+    assert!(sol.bounds.bound_theorem1 >= sol.final_error_norm);
+    assert!(sol.bounds.bound_theorem1 <= sol.bounds.bound_theorem1_unscaled * (1.0 + 1e-12));
+    assert!(sol.bounds.bound_eq16 <= sol.bounds.bound_eq16_unscaled * (1.0 + 1e-12));
+    assert!(sol.bounds.bound_eq16_direct <= sol.bounds.bound_eq16);
+    assert_eq!(sol.bounds.bound_theorem1_weights.as_ref().unwrap().len(), 2);
+    assert_eq!(sol.bounds.bound_eq16_weights.as_ref().unwrap().len(), 2);
     let report = pwc::report::build_report(&sys, &problem, &sol);
     let json: serde_json::Value = serde_json::from_str(&report.to_json()).unwrap();
     for key in [
@@ -347,10 +347,15 @@ fn solve_reports_scaled_and_unscaled_bounds() {
         ..problem
     };
     let sol1 = solve(&sys, &p1, &settings, &|_| {}).unwrap();
-    assert!(sol1.bound_theorem1_weights.is_none() && sol1.bound_eq16_weights.is_none());
-    assert_eq!(sol1.bound_theorem1, sol1.bound_theorem1_unscaled);
-    assert_eq!(sol1.bound_eq16, sol1.bound_eq16_unscaled);
-    assert!(sol1.bound_theorem1 >= Norm::Inf.vector(&sol1.final_error));
+    assert!(
+        sol1.bounds.bound_theorem1_weights.is_none() && sol1.bounds.bound_eq16_weights.is_none()
+    );
+    assert_eq!(
+        sol1.bounds.bound_theorem1,
+        sol1.bounds.bound_theorem1_unscaled
+    );
+    assert_eq!(sol1.bounds.bound_eq16, sol1.bounds.bound_eq16_unscaled);
+    assert!(sol1.bounds.bound_theorem1 >= Norm::Inf.vector(&sol1.final_error));
     // And bounds() directly: the 2-norm bound is the scaled one.
     let m = Method::Rk4 { step_s: 0.01 };
     let xr = simulate(&sys, &[0.3, 0.0], &reference, t_end, m).unwrap();

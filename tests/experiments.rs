@@ -90,7 +90,7 @@ fn odin_two_switchings_come_close_to_the_time_optimal_final_state() {
         "final error {}",
         sol.final_error_norm
     );
-    assert!(sol.bound_theorem1 >= sol.final_error_norm && sol.bound_eq16.is_finite());
+    assert!(sol.bounds.bound_theorem1 >= sol.final_error_norm && sol.bounds.bound_eq16.is_finite());
     // Report extras: generalized forces per piece and the error in the paper's units.
     assert_eq!(
         report.extra["generalized_forces"].as_array().unwrap().len(),

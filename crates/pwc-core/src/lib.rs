@@ -13,7 +13,9 @@
 //! - [`signal`]: the reference u* and the PWC control u~ (zero-order-hold signals, CSV/JSON);
 //! - [`integrate`]: trajectories and exact final-state sensitivities;
 //! - [`lognorm`]: logarithmic norms, eq. (2);
-//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16);
+//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16); [`aposteriori`]: the
+//!   a-posteriori bound (first order through the transition matrix, enclosed remainder) with
+//!   the interval scalar of [`interval`];
 //! - [`guess`]: the initial guess, eq. (19), and switching-time placements;
 //! - [`optimize`]: the NLP over switching times and values (multi-start), sweeps over sigma;
 //!   [`lsq`] and [`qp`] are its solvers;
@@ -36,10 +38,12 @@
 //! assert!(sol.final_error_norm < 1e-8);
 //! ```
 
+pub mod aposteriori;
 pub mod bound;
 pub mod error;
 pub mod guess;
 pub mod integrate;
+pub mod interval;
 pub mod lognorm;
 pub mod lsq;
 pub mod models;

@@ -12,7 +12,7 @@
 //! guess); the paper's "opposite" guesses (zero and full actuation); seeded random values; and an
 //! optional warm start. The best is kept, all are reported.
 
-use crate::bound::{bounds, Eq16, ScalingSettings, Theorem1};
+use crate::bound::{bounds, BoundFigures, Eq16, ScalingSettings, Theorem1};
 use crate::error::{Error, Result};
 use crate::guess::{
     enforce_dwell, even_times, largest_jump_times, sampled_reference, segmentation_times,
@@ -266,25 +266,9 @@ pub struct Solution {
     /// ||W (final_state - aim)||_2, aim = problem.target or the reference's final state: the
     /// NLP's objective.
     pub objective_norm: f64,
-    /// Eq. (3) at the horizon for the returned control: for the 2-norm the Euclidean bound with
-    /// the optimal diagonal scaling (never above `bound_theorem1_unscaled`), else in the norm.
-    pub bound_theorem1: f64,
-    /// Eq. (16) for the returned switching times (about the midrange PWC control with those
-    /// times, see [`crate::bound`]); scaled like `bound_theorem1`.
-    pub bound_eq16: f64,
-    /// The same bounds in the problem's norm without scaling (the plain 2-norm for "2").
-    pub bound_theorem1_unscaled: f64,
-    pub bound_eq16_unscaled: f64,
-    /// Eq. (16) without the relaxations (13)-(14): Theorem 1 along the reference for the same
-    /// midrange control with time-varying l and delta, at the scaling of `bound_eq16` (never
-    /// above it).
-    pub bound_eq16_direct: f64,
-    /// The diagonal scalings D (min 1) of `bound_theorem1` and `bound_eq16`; `None` when the
-    /// bounds are in a norm that is not searched (1, inf, weighted).
-    pub bound_theorem1_weights: Option<Vec<f64>>,
-    pub bound_eq16_weights: Option<Vec<f64>>,
-    /// Wall-clock time of both bounds, including the scaling searches (s).
-    pub bound_seconds: f64,
+    /// Every bound figure of the returned control (Theorem 1, eq. 16, the a-posteriori bound,
+    /// the best of them, ratios and timing), exactly as the report prints them.
+    pub bounds: BoundFigures,
     /// Theorem 1 over time (Euclidean with the scaling for the 2-norm).
     pub theorem1: Theorem1,
     /// Eq. (16) piece by piece (same norm as `bound_eq16`).
@@ -871,15 +855,8 @@ fn finish<S: System + ?Sized>(
         final_error_norm: Norm::Two.vector(&final_error),
         final_state,
         reference_final_state,
+        bounds: BoundFigures::new(&b, &problem.norm, &final_error),
         final_error,
-        bound_theorem1: b.theorem1.final_bound(),
-        bound_eq16: b.eq16.bound,
-        bound_theorem1_unscaled: b.theorem1_unscaled,
-        bound_eq16_unscaled: b.eq16_unscaled.bound,
-        bound_eq16_direct: b.eq16.bound_direct,
-        bound_theorem1_weights: b.theorem1.weights.clone(),
-        bound_eq16_weights: b.eq16.weights.clone(),
-        bound_seconds: b.seconds,
         theorem1: b.theorem1,
         eq16: b.eq16,
         best_start,

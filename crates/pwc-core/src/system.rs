@@ -50,6 +50,12 @@ pub trait System: Sync {
     fn is_control_affine(&self) -> bool {
         false
     }
+    /// True if `rhs` evaluated with the interval scalar of [`crate::interval`] encloses F over
+    /// a box: it uses only arithmetic and the elementary functions on its arguments (no lookups
+    /// through `re()`, no data). Only then can a bound built on interval enclosures be rigorous.
+    fn interval_exact(&self) -> bool {
+        false
+    }
 
     /// Number of states n.
     fn n_states(&self) -> usize {

@@ -202,12 +202,13 @@ fn more_switchings_never_increase_the_best_error() {
     for (s, r) in &res {
         let sol = r.as_ref().unwrap();
         assert!(
-            sol.bound_theorem1.is_finite() && sol.bound_theorem1 >= sol.final_error_norm,
+            sol.bounds.bound_theorem1.is_finite()
+                && sol.bounds.bound_theorem1 >= sol.final_error_norm,
             "sigma {s}: {} < {}",
-            sol.bound_theorem1,
+            sol.bounds.bound_theorem1,
             sol.final_error_norm
         );
-        assert!(sol.bound_eq16.is_finite() && sol.bound_eq16 > 0.0);
+        assert!(sol.bounds.bound_eq16.is_finite() && sol.bounds.bound_eq16 > 0.0);
     }
 }
 

@@ -107,6 +107,9 @@ impl System for Linear {
     fn is_control_affine(&self) -> bool {
         true
     }
+    fn interval_exact(&self) -> bool {
+        true
+    }
 }
 
 /// A damped pendulum driven by a torque: theta'' = -(g/l) sin(theta) - c theta' + u.
@@ -153,6 +156,9 @@ impl System for Pendulum {
         Ok(())
     }
     fn is_control_affine(&self) -> bool {
+        true
+    }
+    fn interval_exact(&self) -> bool {
         true
     }
 }

@@ -353,6 +353,10 @@ impl System for Odin {
     fn is_control_affine(&self) -> bool {
         true
     }
+    /// Arithmetic and sin/cos only; the pitch check reads `re()` but only to refuse a state.
+    fn interval_exact(&self) -> bool {
+        true
+    }
 
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
         if x.len() != 12 || u.len() != 8 || dx.len() != 12 {

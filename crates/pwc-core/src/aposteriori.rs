@@ -1,0 +1,458 @@
+//! The a-posteriori bound on the final error of a PWC control: the first-order term through the
+//! state-transition matrix, which keeps the cancellation inside the integral that Theorem 1
+//! (eq. 3) and eq. (16) lose by taking norms first, plus a second-order remainder enclosed by
+//! interval arithmetic over the tube between the two trajectories ([`crate::interval`]).
+//!
+//! # The identity
+//! Let t_0 = 0 < t_1 < ... < t_K = T be the steps of the reference trajectory x* as integrated
+//! (the reference control u* is constant on each), Psi_k the RK4 step t_k -> t_{k+1} under u*
+//! (the integration step of [`crate::integrate`], written generically here so that it runs on
+//! intervals), y_k = x~(t_k) the PWC trajectory and e_k = y_k - x*_k. For *any* matrices J_k,
+//!   e_{k+1} = J_k e_k + c_k + (M_k - J_k) e_k,
+//!   c_k = (y_{k+1} - Psi_k(y_k)) + (Psi_k(x*_k) - x*_{k+1}),
+//!   M_k = int_0^1 DPsi_k(x*_k + s e_k) ds,
+//! because Psi_k(y_k) - Psi_k(x*_k) = M_k e_k (mean value theorem). The first bracket of c_k is
+//! what the PWC control does differently over the step (the control difference delta of
+//! Theorem 1, integrated over the step); the second is the reference's own rounding against the
+//! step map (zero in exact arithmetic). Unrolled,
+//!   e_K = Phi(K, 0) e_0 + sum_k Phi(K, k+1) (c_k + q_k),  Phi(K, j) = J_{K-1} ... J_j,
+//!   q_k = (M_k - J_k) e_k.
+//! z = Phi(K, 0) e_0 + sum_k Phi(K, k+1) c_k is the first-order term: the variational equation
+//! along the tube, and exactly e_K for a linear system (M_k = J_k). q_k is second order: M_k
+//! lies in the interval Jacobian [DPsi_k(B_k)] over the box B_k = hull(y_k, x*_k) (it contains
+//! the segment), so with J_k = mid [DPsi_k(B_k)], |M_k - J_k| <= rad [DPsi_k(B_k)] =
+//! O(|e_k| h), and |q_k| = O(|e_k|^2 h).
+//!
+//! # The bound
+//! Everything above is evaluated in interval arithmetic with outward rounding: the steps
+//! Psi_k(y_k), Psi_k(x*_k) at points, the Jacobian over B_k (through the models' generic `rhs`
+//! with [`crate::interval::Enclosure`] lanes), the products Phi (interval matrices, backward),
+//! and the sums. The result is an interval vector containing e_K; the bound is the norm of its
+//! magnitudes, in any of the problem's norms (componentwise enclosures need no logarithmic norm).
+//! For a linear system the enclosure is e_K's rounding; in general the excess over the actual
+//! error is the propagated radius of the q_k, second order in the error along the way.
+//!
+//! # What it proves (`rigorous`)
+//! The enclosure holds for the two trajectories *as integrated*: x~ (the PWC trajectory, at the
+//! reference's steps through its cubic-Hermite dense output) and x* (the reference's RK4 steps),
+//! so it bounds the reported final error. It is true when the model declares its `rhs` exact in
+//! interval arithmetic (`System::interval_exact`: no data looked up through `re()`), no branch on
+//! an interval was undecided ([`crate::interval::take_undecided`]) and the result is finite. The
+//! RK4 discretisation error against the exact ODE solutions is not part of it (the error of
+//! the model as integrated is bounded, not that of the continuous model; for the 400-step
+//! default grid on ODIN that error is ~1e-6 of the final error). Not sampled anywhere: no
+//! maximum can hide between samples, which is what Theorem 1's sampled l(t) can miss.
+
+use crate::error::Result;
+use crate::integrate::Trajectory;
+use crate::interval::{take_undecided, Enclosure, Enclosure2, Interval};
+use crate::lognorm::Norm;
+use crate::signal::Signal;
+use crate::system::{Scalar, System};
+use rayon::prelude::*;
+
+/// Derivative lanes per evaluation of the interval Jacobian (ODIN's 12 states in one pass).
+const LANES: usize = 12;
+
+/// The a-posteriori bound of a PWC control against the reference.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Aposteriori {
+    /// An upper bound on ||x~(T) - x*(T)|| in the norm it was computed in.
+    pub bound: f64,
+    /// ||z(T)||: the first-order term (the midpoint of its enclosure).
+    pub first_order: f64,
+    /// Norm of the enclosure's radius at T: what the remainder and the rounding add at most.
+    pub radius: f64,
+    /// True where the bound provably holds for the trajectories as integrated (module doc).
+    pub rigorous: bool,
+    /// Steps of the reference trajectory used.
+    pub steps: usize,
+}
+
+/// One classical RK4 step of x' = F(x, u, t) from (t, x) with step h, in any scalar (the same
+/// stages and float constants as [`crate::integrate`]'s step).
+pub fn rk4_step<S: System + ?Sized, D: Scalar>(
+    sys: &S,
+    x: &[D],
+    u: &[D],
+    t: f64,
+    h: f64,
+) -> Result<Vec<D>> {
+    let n = x.len();
+    let zero = D::from(0.0);
+    let (mut k1, mut k2, mut k3, mut k4) =
+        (vec![zero; n], vec![zero; n], vec![zero; n], vec![zero; n]);
+    sys.rhs(x, u, t, &mut k1)?;
+    let half = 0.5 * h;
+    let mut tmp: Vec<D> = (0..n).map(|i| x[i] + k1[i] * half).collect();
+    sys.rhs(&tmp, u, t + half, &mut k2)?;
+    for i in 0..n {
+        tmp[i] = x[i] + k2[i] * half;
+    }
+    sys.rhs(&tmp, u, t + half, &mut k3)?;
+    for i in 0..n {
+        tmp[i] = x[i] + k3[i] * h;
+    }
+    sys.rhs(&tmp, u, t + h, &mut k4)?;
+    let sixth = h / 6.0;
+    Ok((0..n)
+        .map(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * sixth)
+        .collect())
+}
+
+/// An enclosure of the RK4 step map at the point `x` (exact arithmetic, float constants).
+pub fn step_enclosure<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+    h: f64,
+) -> Result<Vec<Interval>> {
+    let xe: Vec<Enclosure<0>> = x.iter().map(|&v| Enclosure::from(v)).collect();
+    let ue: Vec<Enclosure<0>> = u.iter().map(|&v| Enclosure::from(v)).collect();
+    Ok(rk4_step(sys, &xe, &ue, t, h)?
+        .into_iter()
+        .map(|e| e.v)
+        .collect())
+}
+
+/// An enclosure of the Jacobian of the RK4 step map over the box `b` (row-major n x n): every
+/// entry contains dPsi_i/dx_j at every point of the box.
+pub fn step_jacobian_enclosure<S: System + ?Sized>(
+    sys: &S,
+    b: &[Interval],
+    u: &[f64],
+    t: f64,
+    h: f64,
+) -> Result<Vec<Interval>> {
+    let n = b.len();
+    let ue: Vec<Enclosure<LANES>> = u.iter().map(|&v| Enclosure::from(v)).collect();
+    let mut jac = vec![Interval::ZERO; n * n];
+    for c in 0..n.div_ceil(LANES) {
+        let xe: Vec<Enclosure<LANES>> = (0..n)
+            .map(|j| {
+                if j / LANES == c {
+                    Enclosure::variable(b[j], j % LANES, Interval::ZERO)
+                } else {
+                    Enclosure::constant(b[j])
+                }
+            })
+            .collect();
+        let out = rk4_step(sys, &xe, &ue, t, h)?;
+        for i in 0..n {
+            for l in 0..LANES {
+                let j = c * LANES + l;
+                if j < n {
+                    jac[i * n + j] = out[i].d[l];
+                }
+            }
+        }
+    }
+    Ok(jac)
+}
+
+/// Over the box `b` and along the direction `dir` (the segment x(s) = x* + s e, dir = e):
+/// enclosures of the step's Jacobian [DPsi(b)] and of its derivative along the segment,
+/// [G] = [d/ds DPsi(x(s))] = [D^2 Psi(b)[e, .]] (both row-major n x n).
+pub fn step_second_order<S: System + ?Sized>(
+    sys: &S,
+    b: &[Interval],
+    dir: &[Interval],
+    u: &[f64],
+    t: f64,
+    h: f64,
+) -> Result<(Vec<Interval>, Vec<Interval>)> {
+    let n = b.len();
+    let ue: Vec<Enclosure2<LANES>> = u.iter().map(|&v| Enclosure2::from(v)).collect();
+    let mut jac = vec![Interval::ZERO; n * n];
+    let mut g = vec![Interval::ZERO; n * n];
+    for c in 0..n.div_ceil(LANES) {
+        let xe: Vec<Enclosure2<LANES>> = (0..n)
+            .map(|j| {
+                if j / LANES == c {
+                    Enclosure2::variable(b[j], j % LANES, dir[j])
+                } else {
+                    Enclosure2::along(b[j], dir[j])
+                }
+            })
+            .collect();
+        let out = rk4_step(sys, &xe, &ue, t, h)?;
+        for i in 0..n {
+            for l in 0..LANES {
+                let j = c * LANES + l;
+                if j < n {
+                    jac[i * n + j] = out[i].d[l];
+                    g[i * n + j] = out[i].ds[0][l];
+                }
+            }
+        }
+    }
+    Ok((jac, g))
+}
+
+/// a - b for floats, enclosed.
+fn diff(a: f64, b: f64) -> Interval {
+    Interval::point(a).sub(Interval::point(b))
+}
+
+/// An upper bound on the norm of a vector of magnitudes (outward-rounded).
+pub fn norm_upper(norm: &Norm, mag: &[f64]) -> f64 {
+    let p = |v: f64| Interval::point(v);
+    let sum = |it: &mut dyn Iterator<Item = Interval>| it.fold(Interval::ZERO, |a, b| a.add(b));
+    let v = match norm {
+        Norm::One => sum(&mut mag.iter().map(|&m| p(m))),
+        Norm::Inf => p(mag.iter().cloned().fold(0.0, f64::max)),
+        Norm::Two => sum(&mut mag.iter().map(|&m| p(m).sqr())).sqrt(),
+        Norm::Weighted2(d) => {
+            sum(&mut mag.iter().zip(d).map(|(&m, &w)| p(m).scale(w).sqr())).sqrt()
+        }
+    };
+    if mag.iter().any(|m| !m.is_finite()) {
+        f64::INFINITY
+    } else {
+        v.hi
+    }
+}
+
+/// What one step contributes: g_k = c_k + q_k, the c_k alone, and J_k (row-major, floats).
+struct StepTerms {
+    g: Vec<Interval>,
+    c: Vec<Interval>,
+    j: Vec<f64>,
+    undecided: bool,
+}
+
+#[allow(clippy::too_many_arguments)]
+fn step_terms<S: System + ?Sized>(
+    sys: &S,
+    t: (f64, f64),
+    u: &[f64],
+    y: (&[f64], &[f64]),
+    r: (&[f64], &[f64]),
+    pieces: usize,
+    second: bool,
+) -> Result<StepTerms> {
+    let n = y.0.len();
+    let h = t.1 - t.0;
+    take_undecided();
+    let py = step_enclosure(sys, y.0, u, t.0, h)?;
+    let pr = step_enclosure(sys, r.0, u, t.0, h)?;
+    // M_k = int_0^1 DPsi(x(s)) ds over the segment x(s) = x* + s e, as the mean over p equal
+    // pieces. On a piece [s0, s1] of length L with midpoint x_m: DPsi(x(s)) = DPsi(x_m) +
+    // int_{s_m}^{s} G, G = d/ds DPsi in [G] over the piece's box; the centre of [G] integrates
+    // to 0 over the piece, so the piece's mean lies in DPsi(x_m) + [-1, 1] L rad[G] / 4
+    // (third order in |e|). The first-order enclosure [DPsi(box)] holds too: intersected.
+    let dir: Vec<Interval> = (0..n).map(|i| diff(y.0[i], r.0[i])).collect();
+    let at = |i: usize, s: Interval| Interval::point(r.0[i]).add(dir[i].mul(s));
+    let mut m = vec![Interval::ZERO; n * n];
+    if !second {
+        // The first-order form: M_k in the mean of the Jacobians over the boxes of `pieces`
+        // (at least 1) equal pieces of the segment (the radius falls like 1 / pieces).
+        let p = pieces.max(1);
+        for piece in 0..p {
+            let (p0, p1) = (
+                Interval::point(piece as f64 / p as f64),
+                Interval::point((piece + 1) as f64 / p as f64),
+            );
+            let b: Vec<Interval> = (0..n).map(|i| at(i, p0).hull(at(i, p1))).collect();
+            let jb = step_jacobian_enclosure(sys, &b, u, t.0, h)?;
+            let len = p1.sub(p0);
+            for k in 0..n * n {
+                m[k] = m[k].add(jb[k].mul(len));
+            }
+        }
+    }
+    let pieces = if second { pieces } else { 0 };
+    for piece in 0..pieces {
+        // Float ends shared by neighbouring pieces, 0 and 1 exact; lengths and midpoints enclosed.
+        let (s0, s1) = (
+            piece as f64 / pieces as f64,
+            (piece + 1) as f64 / pieces as f64,
+        );
+        let (p0, p1) = (Interval::point(s0), Interval::point(s1));
+        let len = p1.sub(p0);
+        let b: Vec<Interval> = (0..n).map(|i| at(i, p0).hull(at(i, p1))).collect();
+        let sm = p0.add(p1).mul(Interval::point(0.5));
+        let xm: Vec<Interval> = (0..n).map(|i| at(i, sm)).collect();
+        let jm = step_jacobian_enclosure(sys, &xm, u, t.0, h)?;
+        let (jb, g) = step_second_order(sys, &b, &dir, u, t.0, h)?;
+        for k in 0..n * n {
+            let w = Interval::point(g[k].rad()).mul(len).scale(0.25).hi;
+            let second = jm[k].add(Interval::new(-w, w));
+            m[k] = m[k].add(second.intersect(jb[k]).mul(len));
+        }
+    }
+    let undecided = take_undecided();
+    let j: Vec<f64> = m.iter().map(|v| v.mid()).collect();
+    let e: Vec<Interval> = (0..n).map(|i| diff(y.0[i], r.0[i])).collect();
+    let c: Vec<Interval> = (0..n)
+        .map(|i| {
+            Interval::point(y.1[i])
+                .sub(py[i])
+                .add(pr[i].sub(Interval::point(r.1[i])))
+        })
+        .collect();
+    let g = (0..n)
+        .map(|i| {
+            let mut q = Interval::ZERO;
+            for k in 0..n {
+                q = q.add(m[i * n + k].sub(Interval::point(j[i * n + k])).mul(e[k]));
+            }
+            c[i].add(q)
+        })
+        .collect();
+    Ok(StepTerms { g, c, j, undecided })
+}
+
+/// acc += P v for the interval matrix P (row-major n x n).
+fn add_product(acc: &mut [Interval], p: &[Interval], v: &[Interval]) {
+    let n = acc.len();
+    for i in 0..n {
+        let mut s = acc[i];
+        for k in 0..n {
+            s = s.add(p[i * n + k].mul(v[k]));
+        }
+        acc[i] = s;
+    }
+}
+
+/// P J for the interval matrix P and the float matrix J (both row-major n x n).
+fn times(p: &[Interval], j: &[f64], n: usize) -> Vec<Interval> {
+    let mut out = vec![Interval::ZERO; n * n];
+    for i in 0..n {
+        for k in 0..n {
+            let pik = p[i * n + k];
+            if pik == Interval::ZERO {
+                continue;
+            }
+            for c in 0..n {
+                let jkc = j[k * n + c];
+                if jkc != 0.0 {
+                    out[i * n + c] = out[i * n + c].add(pik.scale(jkc));
+                }
+            }
+        }
+    }
+    out
+}
+
+/// Pieces of a refined step.
+pub const PIECES: usize = 12;
+/// Refine with the second-order form (radius ~ 1 / pieces^2 from 2 pieces on) rather than the
+/// first-order one (radius ~ 1 / pieces, a quarter of the cost per piece).
+pub const SECOND: bool = false;
+/// Steps are refined, largest contribution first, until those left hold at most this fraction
+/// of the first pass's radius.
+pub const TAIL: f64 = 0.02;
+
+/// The a-posteriori bound in `norm` for the PWC trajectory `xp` against the reference
+/// trajectory `xr` under `ur` (module doc), with [`PIECES`] and [`TAIL`]. Both must start at
+/// t = 0 and end at the horizon.
+pub fn aposteriori<S: System + ?Sized>(
+    sys: &S,
+    norm: &Norm,
+    xr: &Trajectory,
+    ur: &Signal,
+    xp: &Trajectory,
+) -> Result<Aposteriori> {
+    aposteriori_with(sys, norm, xr, ur, xp, PIECES, SECOND, TAIL)
+}
+
+/// The backward pass: the enclosure of e_K, of the first-order term z_K, and each step's
+/// contribution to the radius of e_K's enclosure (sum over i of (|Phi(K, k+1)| rad g_k)_i).
+fn propagate(steps: &[StepTerms], e0: &[Interval]) -> (Vec<Interval>, Vec<Interval>, Vec<f64>) {
+    let n = e0.len();
+    let mut p = vec![Interval::ZERO; n * n];
+    for i in 0..n {
+        p[i * n + i] = Interval::point(1.0);
+    }
+    let mut acc = vec![Interval::ZERO; n];
+    let mut first = vec![Interval::ZERO; n];
+    let mut contribution = vec![0.0; steps.len()];
+    for (k, s) in steps.iter().enumerate().rev() {
+        let rad: Vec<f64> = s.g.iter().map(|v| v.rad()).collect();
+        contribution[k] = (0..n)
+            .map(|i| (0..n).map(|j| p[i * n + j].mag() * rad[j]).sum::<f64>())
+            .sum();
+        add_product(&mut acc, &p, &s.g);
+        add_product(&mut first, &p, &s.c);
+        p = times(&p, &s.j, n);
+    }
+    add_product(&mut acc, &p, e0);
+    add_product(&mut first, &p, e0);
+    (acc, first, contribution)
+}
+
+/// [`aposteriori`] with `pieces` second-order pieces per refined step (0: first order only) and
+/// the refinement stopped when the steps left hold at most `tail` of the first pass's radius.
+/// A first pass with the first-order form measures what each step's remainder adds to the final
+/// radius (the contributions are concentrated where the two trajectories are far apart); the
+/// steps that hold the most are redone with the second-order form on `pieces` pieces.
+pub fn aposteriori_with<S: System + ?Sized>(
+    sys: &S,
+    norm: &Norm,
+    xr: &Trajectory,
+    ur: &Signal,
+    xp: &Trajectory,
+    pieces: usize,
+    second: bool,
+    tail: f64,
+) -> Result<Aposteriori> {
+    let n = xr.x[0].len();
+    let ts = &xr.t;
+    let ys: Vec<Vec<f64>> = ts.iter().map(|&t| xp.sample(t)).collect();
+    let terms = |k: usize, p: usize, second: bool| {
+        let (a, b) = (ts[k], ts[k + 1]);
+        let u = ur.value_at(0.5 * (a + b));
+        step_terms(
+            sys,
+            (a, b),
+            u,
+            (&ys[k], &ys[k + 1]),
+            (&xr.x[k], &xr.x[k + 1]),
+            p,
+            second,
+        )
+    };
+    let k_steps = ts.len() - 1;
+    let mut steps: Vec<StepTerms> = (0..k_steps)
+        .into_par_iter()
+        .map(|k| terms(k, 1, false))
+        .collect::<Result<_>>()?;
+    let e0: Vec<Interval> = (0..n).map(|i| diff(ys[0][i], xr.x[0][i])).collect();
+    let (mut acc, mut first, contribution) = propagate(&steps, &e0);
+    let total: f64 = contribution.iter().sum();
+    if pieces > 0 && total > 0.0 && total.is_finite() {
+        let mut order: Vec<usize> = (0..k_steps).collect();
+        order.sort_by(|&a, &b| contribution[b].total_cmp(&contribution[a]));
+        let mut left = total;
+        let redo: Vec<usize> = order
+            .into_iter()
+            .take_while(|&k| {
+                let go = left > tail * total;
+                left -= contribution[k];
+                go
+            })
+            .collect();
+        let fresh: Vec<StepTerms> = redo
+            .par_iter()
+            .map(|&k| terms(k, pieces, second))
+            .collect::<Result<_>>()?;
+        for (k, s) in redo.into_iter().zip(fresh) {
+            steps[k] = s;
+        }
+        (acc, first, _) = propagate(&steps, &e0);
+    }
+    let mag: Vec<f64> = acc.iter().map(|v| v.mag()).collect();
+    let bound = norm_upper(norm, &mag);
+    let rad: Vec<f64> = acc.iter().map(|v| v.rad()).collect();
+    let mid: Vec<f64> = first.iter().map(|v| v.mid()).collect();
+    let undecided = steps.iter().any(|s| s.undecided);
+    Ok(Aposteriori {
+        bound,
+        first_order: norm.vector(&mid),
+        radius: norm_upper(norm, &rad),
+        rigorous: sys.interval_exact() && !undecided && bound.is_finite(),
+        steps: steps.len(),
+    })
+}
