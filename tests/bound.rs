@@ -338,9 +338,30 @@ fn solve_reports_scaled_and_unscaled_bounds() {
         "bound_theorem1_weights",
         "bound_eq16_weights",
         "bound_seconds",
+        "bound_norm",
+        "final_error_in_bound_norm",
+        "bound_theorem1_ratio",
+        "bound_eq16_ratio",
+        "bound_aposteriori",
+        "bound_aposteriori_first_order",
+        "bound_aposteriori_rigorous",
+        "bound_aposteriori_ratio",
+        "bound_best",
+        "bound_best_kind",
+        "bound_rigorous",
+        "bound_best_ratio",
     ] {
         assert!(json.get(key).is_some(), "report lacks {key}");
     }
+    // The best bound: the smallest bound on the returned control's error, rigorous for the
+    // pendulum (interval-exact) when it is the a-posteriori one.
+    let b = &sol.bounds;
+    assert!(b.bound_best >= sol.final_error_norm);
+    assert!(b.bound_best <= b.bound_aposteriori && b.bound_best <= b.bound_theorem1);
+    assert!(b.bound_aposteriori >= sol.final_error_norm && b.bound_aposteriori_rigorous);
+    assert_eq!(b.bound_rigorous, b.bound_best_kind == "aposteriori");
+    assert_eq!(json["bound_best"].as_f64(), Some(b.bound_best));
+    assert_eq!(json["bound_rigorous"].as_bool(), Some(b.bound_rigorous));
     // Other norms: no search, the bound is the unscaled one in that norm.
     let p1 = PwcProblem {
         norm: Norm::Inf,

@@ -331,6 +331,9 @@ fn check_report(r: &Value, sigma: usize, horizon: f64, lower: f64, upper: f64) {
         "final_error_norm",
         "bound_theorem1",
         "bound_eq16",
+        "bound_best",
+        "bound_best_kind",
+        "bound_rigorous",
         "reference_switchings",
         "solve_seconds",
         "iterations",
@@ -389,6 +392,14 @@ fn solve_double_integrator_example_writes_everything() {
         r["final_error_norm"]
     );
     assert!(r["bound_theorem1"].as_f64().unwrap() >= r["final_error_norm"].as_f64().unwrap());
+    // A linear model: the a-posteriori bound is the error itself (to rounding) and proven.
+    let (best, err) = (
+        r["bound_best"].as_f64().unwrap(),
+        r["final_error_norm"].as_f64().unwrap(),
+    );
+    assert!(best >= err && best <= err + 1e-9, "{best} vs {err}");
+    assert_eq!(r["bound_best_kind"].as_str(), Some("aposteriori"));
+    assert_eq!(r["bound_rigorous"].as_bool(), Some(true));
     assert_eq!(
         nums(&r["reference_switchings"]),
         vec![0.5, 0.8, 1.5, 2.5, 3.0]

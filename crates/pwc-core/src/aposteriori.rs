@@ -32,6 +32,22 @@
 //! For a linear system the enclosure is e_K's rounding; in general the excess over the actual
 //! error is the propagated radius of the q_k, second order in the error along the way.
 //!
+//! # Tightening: pieces of the segment
+//! The radius of [DPsi_k(B_k)] is first order in |e_k|, and interval arithmetic over a box that
+//! holds a whole segment overestimates it (on ODIN ~18x per step, and |Phi| another ~4x).
+//! Splitting the segment into p pieces, M_k = sum_p L_p mean_p, each mean in the Jacobian over
+//! its own (p times smaller) box, divides the radius by ~p (first-order form); the second-order
+//! form encloses a piece's mean as DPsi(x_m) + [-1, 1] L rad[G] / 4 with G = D^2 Psi [e, .]
+//! ([`crate::interval::Enclosure2`]: the first-order variation integrates to zero over the
+//! piece) and falls like 1 / p^2, third order in |e|, at ~4 times the cost per piece. A first
+//! pass with one first-order piece per step gives each step's contribution to the final radius;
+//! the steps holding all but [`TAIL`] of it are redone with [`PIECES`] pieces. Measured on ODIN
+//! with 2 switchings (actual error 0.215, max 2.2 over time, 240 steps): 1 piece 139 (650x),
+//! first-order 8 pieces 19 (89x) and 16 pieces 11 (52x); second-order 4 pieces 20 (93x) and 6
+//! pieces 11 (51x) at about twice the time of first-order 16: where the error is this large,
+//! first-order pieces are the cheaper way; the second-order form wins as the error shrinks
+//! (`tests/aposteriori.rs`: halving the error divides its excess by ~8 instead of ~4).
+//!
 //! # What it proves (`rigorous`)
 //! The enclosure holds for the two trajectories *as integrated*: x~ (the PWC trajectory, at the
 //! reference's steps through its cubic-Hermite dense output) and x* (the reference's RK4 steps),

@@ -1,6 +1,10 @@
 //! The error bounds of the paper: Theorem 1 (eq. 3) along a pair of trajectories, and the
 //! a-priori bound (16) for given switching times, each in the problem's norm and, for the
 //! 2-norm, in the best diagonally scaled 2-norm (the paper's "future work: the most suitable norm").
+//! [`bounds`] also computes the a-posteriori bound of [`crate::aposteriori`] (rigorous, and within
+//! ~70x of the error on ODIN where these two are 1e4-1e5x above it), and [`BoundFigures`] is
+//! what a solve reports of all of them: `bound_best` is the smallest bound on the returned
+//! control's error and `bound_rigorous` says whether it is proven.
 //!
 //! # Theorem 1, eq. (3)
 //! With (x*, u*) the reference and (x~, u~) the PWC pair,

@@ -236,7 +236,8 @@ fn a_model_that_is_not_interval_exact_is_not_called_rigorous() {
     let spec = ExprModel::new(
         vec!["p".into(), "v".into()],
         vec!["u1".into()],
-        vec!["v".into(), "u1 - 0.1 * v".into()],
+        // max() picks a branch by the midpoint of an interval: not an enclosure.
+        vec!["v".into(), "u1 - 0.1 * max(v, 0.2)".into()],
         BTreeMap::new(),
         BTreeMap::new(),
         None,

@@ -1022,6 +1022,14 @@ impl System for ExprModel {
     fn is_control_affine(&self) -> bool {
         self.affine
     }
+    /// min and max choose by the midpoint (`re()`); everything else encloses.
+    fn interval_exact(&self) -> bool {
+        !self
+            .tape
+            .ops()
+            .iter()
+            .any(|op| matches!(op, Op::Min(..) | Op::Max(..)))
+    }
     fn n_states(&self) -> usize {
         self.states.len()
     }
