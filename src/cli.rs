@@ -1,4 +1,4 @@
-//! The `pwc` command line (the contract is `specs/interface.md`): a module of the binary, over
+//! The `pwc` command line (the contract is `docs/problem-file.md` and `docs/report.md`): a module of the binary, over
 //! the library's API (ripgrep's thin-binary layout), so `anyhow` stays out of the library.
 //!
 //! ```text
@@ -23,10 +23,10 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use pwc::error::Error;
 use pwc::integrate::{simulate as integrate, Method, Trajectory};
+use pwc::kinds::Run;
 use pwc::lognorm::Norm;
-use pwc::models::AnyModel;
 use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
-use pwc::output::{ensure_dir, time_grid, trajectory_csv, write_atomic, write_json};
+use pwc::output::{csv_table, ensure_dir, time_grid, trajectory_csv, OutputBatch};
 use pwc::plot;
 use pwc::problem::{NormKind, Problem, Reference};
 use pwc::report::{build_report, Report};
@@ -193,29 +193,24 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 /// Runs a parsed command line.
 pub fn run(cli: Cli) -> Result<()> {
     // Every output file of the command appears together at the end, or none does.
-    pwc::output::begin_batch();
-    match run_command(cli) {
-        Ok(()) => Ok(pwc::output::commit_batch()?),
-        Err(e) => {
-            pwc::output::abort_batch();
-            Err(e)
-        }
-    }
+    let mut files = OutputBatch::new();
+    run_command(cli, &mut files)?;
+    Ok(files.commit()?)
 }
 
-fn run_command(cli: Cli) -> Result<()> {
+fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
     match cli.command {
         Command::Demo { which, sweep, args } => {
             let sweep = sweep
                 .as_deref()
-                .map(parse_range)
+                .map(|r| parse_range(r, "--sweep"))
                 .transpose()?
                 .unwrap_or_default();
-            run_demo(which, &sweep, &args)
+            run_demo(files, which, &sweep, &args)
         }
         Command::Solve { problem, args } => {
             let p = Problem::load(&problem)?;
-            run_solve(&p, &args)
+            run_solve(files, &p, &args)
         }
         Command::Reference {
             problem,
@@ -223,6 +218,7 @@ fn run_command(cli: Cli) -> Result<()> {
             json,
             quiet,
         } => run_reference(
+            files,
             &Problem::load(&problem)?,
             out.as_deref(),
             json.as_deref(),
@@ -235,6 +231,7 @@ fn run_command(cli: Cli) -> Result<()> {
             out,
             quiet,
         } => run_simulate(
+            files,
             &Problem::load(&problem)?,
             &control,
             out.as_deref(),
@@ -249,8 +246,8 @@ fn run_command(cli: Cli) -> Result<()> {
             quiet,
         } => {
             let p = Problem::load(&problem)?;
-            let sigmas = parse_range(&switchings)?;
-            run_sweep(&p, &sigmas, out.as_deref(), json.as_deref(), quiet)
+            let sigmas = parse_range(&switchings, "--switchings")?;
+            run_sweep(files, &p, &sigmas, out.as_deref(), json.as_deref(), quiet)
         }
     }
 }
@@ -258,15 +255,14 @@ fn run_command(cli: Cli) -> Result<()> {
 // ---------------------------------------------------------------------------------------------
 // The model-specific report keys and plots
 
-/// Model-specific report keys (interface.md) and plots, after every solve or simulation:
-/// the reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...); for ODIN
-/// [`pwc::experiments::odin_extras`] (`generalized_forces` [sigma+1][6] = B T per piece, ...);
-/// for the float [`pwc::experiments::float_extras`] (`start_lonlat`, `goal_lonlat`,
-/// `final_lonlat`, `miss_m`, `reference_miss_m`, `reference_final_lonlat`, `depths_m`) and, with
-/// `out`, the map `track.svg/png` (tracks, start, goal, tolerance circle).
+/// Model-specific report keys (interface.md) and plots, after every solve or simulation: the
+/// reference's own keys (`reference_time_optimal_s`, `reference_miss_m`, ...), then the kind's
+/// ([`pwc::kinds::ModelKind::report_keys`]) and, with `out`, its plots.
 fn model_extras(
+    files: &mut OutputBatch,
     problem: &Problem,
     reference: &Reference,
+    pwc_problem: &PwcProblem,
     sol: &Solution,
     report: &mut Report,
     out: Option<&Path>,
@@ -274,162 +270,16 @@ fn model_extras(
     for (k, v) in &reference.extra {
         report.extra.insert(k.clone(), v.clone());
     }
-    match &problem.model {
-        AnyModel::Odin(odin) => match &reference.time_optimal {
-            Some(to) => report
-                .extra
-                .extend(pwc::experiments::odin_extras(odin, to, sol)),
-            None => {
-                let forces: Vec<[f64; 6]> = sol
-                    .pwc
-                    .values
-                    .iter()
-                    .map(|v| odin.generalized_forces(v))
-                    .collect();
-                report
-                    .extra
-                    .insert("generalized_forces".into(), json!(forces));
-            }
-        },
-        AnyModel::Float(f) => {
-            let (start, goal) = (problem.start.clone(), problem.goal.clone());
-            match &reference.planner {
-                Some((sc, fr)) => report
-                    .extra
-                    .extend(pwc::experiments::float_extras(f, sc, fr, sol)?),
-                None => {
-                    report.extra.insert(
-                        "final_lonlat".into(),
-                        json!(f.lonlat_of_state(&sol.final_state)?),
-                    );
-                    report.extra.insert(
-                        "reference_final_lonlat".into(),
-                        json!(f.lonlat_of_state(&sol.reference_final_state)?),
-                    );
-                    report.extra.insert(
-                        "depths_m".into(),
-                        json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
-                    );
-                    if let Some(s) = &start {
-                        report.extra.insert("start_lonlat".into(), json!(s));
-                    }
-                    if let Some(g) = &goal {
-                        let gg = [g[0], g[1]];
-                        report.extra.insert("goal_lonlat".into(), json!(g));
-                        report
-                            .extra
-                            .insert("miss_m".into(), json!(f.miss_m(&sol.final_state, gg)?));
-                        report.extra.insert(
-                            "reference_miss_m".into(),
-                            json!(f.miss_m(&sol.reference_final_state, gg)?),
-                        );
-                    }
-                }
-            }
-            if let Some(dir) = out {
-                let ll = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
-                float_map(
-                    f,
-                    ll(&start),
-                    ll(&goal),
-                    problem.tolerance_m.unwrap_or(400.0),
-                    sol,
-                    dir,
-                )?;
-            }
-        }
-        _ => {}
-    }
-    Ok(())
-}
-
-/// ODIN's generalized forces u = B T of the reference and of the PWC control (the paper's
-/// Figs. 1-2), as forces.svg/png.
-fn forces_plot(
-    odin: &pwc::models::odin::Odin,
-    problem: &PwcProblem,
-    sol: &Solution,
-    dir: &Path,
-) -> pwc::Result<()> {
-    let ur = problem.reference.truncate(problem.horizon_s);
-    let forces = |v: &[Vec<f64>]| {
-        v.iter()
-            .map(|t| odin.generalized_forces(t).to_vec())
-            .collect::<Vec<_>>()
+    let run = Run {
+        problem,
+        reference,
+        pwc_problem,
+        solution: sol,
     };
-    let up = sol.pwc.to_signal(&ur.names);
-    let channels: Vec<String> = ["X [N]", "Y [N]", "Z [N]", "K [N m]", "M [N m]", "N [N m]"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
-    plot::controls_plot(
-        &dir.join("forces"),
-        "odin: generalized forces u = B T (paper, Figs. 1-2)",
-        &channels,
-        (&ur.knots, &forces(&ur.values)),
-        Some((&up.knots, &forces(&up.values))),
-        &format!("PWC, sigma = {}", sol.pwc.sigma()),
-    )?;
-    Ok(())
-}
-
-/// The float map `track.svg/png`: the reference and PWC tracks in lon/lat, start, goal and the
-/// tolerance circle (m).
-fn float_map(
-    f: &pwc::models::float::Float,
-    start: Option<[f64; 2]>,
-    goal: Option<[f64; 2]>,
-    tolerance_m: f64,
-    sol: &Solution,
-    dir: &Path,
-) -> pwc::Result<()> {
-    let track = |tr: &Trajectory| -> pwc::Result<(Vec<f64>, Vec<f64>)> {
-        let mut lon = Vec::with_capacity(tr.x.len());
-        let mut lat = Vec::with_capacity(tr.x.len());
-        for x in &tr.x {
-            let ll = f.lonlat_of_state(x)?;
-            lon.push(ll[0]);
-            lat.push(ll[1]);
-        }
-        Ok((lon, lat))
-    };
-    let (rx, ry) = track(&sol.reference_trajectory)?;
-    let (px, py) = track(&sol.trajectory)?;
-    let mut markers = vec![];
-    let mut ellipses = vec![];
-    if let Some(s) = start {
-        markers.push(plot::Marker {
-            label: "start".into(),
-            x: s[0],
-            y: s[1],
-        });
+    report.extra.extend(problem.kind.report_keys(&run)?);
+    if let Some(dir) = out {
+        problem.kind.plots(files, &run, dir)?;
     }
-    if let Some(g) = goal {
-        markers.push(plot::Marker {
-            label: "goal".into(),
-            x: g[0],
-            y: g[1],
-        });
-        ellipses.push(plot::Ellipse {
-            label: format!("tolerance {tolerance_m:.0} m"),
-            cx: g[0],
-            cy: g[1],
-            rx: tolerance_m / (111_320.0 * g[1].to_radians().cos()),
-            ry: tolerance_m / 110_540.0,
-        });
-    }
-    plot::track_plot(
-        &dir.join("track"),
-        &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
-        "lon [deg E]",
-        "lat [deg N]",
-        vec![
-            plot::Series::line("reference (planner)", rx, ry),
-            plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
-        ],
-        markers,
-        ellipses,
-    )?;
     Ok(())
 }
 
@@ -437,7 +287,7 @@ fn float_map(
 // demo
 
 /// Writes a demo's output files into a folder.
-type FileWriter = Box<dyn Fn(&Path) -> pwc::Result<()>>;
+type FileWriter = Box<dyn Fn(&mut OutputBatch, &Path) -> pwc::Result<()>>;
 
 /// `pwc demo odin|float`: the paper's experiments of [`pwc::experiments`] on embedded
 /// defaults (ODIN's spec parameters and its time-optimal reference; the float's default scenario
@@ -447,7 +297,12 @@ type FileWriter = Box<dyn Fn(&Path) -> pwc::Result<()>>;
 /// requested sigma (default 8, the paper's), the initial-guess experiment (10 switchings) and an
 /// optional sweep (aimed at the reference's final state and at the goal). The headline solve is
 /// report.json; everything else is its `experiment` key and experiment.json.
-fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()> {
+fn run_demo(
+    files: &mut OutputBatch,
+    which: Demo,
+    sweep_sigmas: &[usize],
+    args: &SolveArgs,
+) -> Result<()> {
     let pb = progress_bar(
         args.quiet,
         &format!(
@@ -496,9 +351,9 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             (problem, sol, report) = (p, s, r);
             let odin = e.odin;
             let (pp, ss) = (problem.clone(), sol.clone());
-            extra_files = Box::new(move |dir: &Path| {
-                write_solution_files(&odin, &pp, &ss, dir)?;
-                forces_plot(&odin, &pp, &ss, dir)
+            extra_files = Box::new(move |files: &mut OutputBatch, dir: &Path| {
+                write_solution_files(files, &odin, &pp, &ss, dir)?;
+                pwc::kinds::forces_plot(files, &odin, &pp, &ss, dir)
             });
         }
         Demo::Float => {
@@ -521,9 +376,10 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
             (problem, sol, report) = (e.problem, e.solution, e.report);
             let (float, sc) = (e.float, e.scenario);
             let (pp, ss) = (problem.clone(), sol.clone());
-            extra_files = Box::new(move |dir: &Path| {
-                write_solution_files(&float, &pp, &ss, dir)?;
-                float_map(
+            extra_files = Box::new(move |files: &mut OutputBatch, dir: &Path| {
+                write_solution_files(files, &float, &pp, &ss, dir)?;
+                pwc::kinds::float_map(
+                    files,
                     &float,
                     Some(sc.start_lonlat),
                     Some(sc.goal_lonlat),
@@ -538,8 +394,8 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
-        extra_files(dir)?;
-        write_json(&dir.join("experiment.json"), &experiment)?;
+        extra_files(files, dir)?;
+        files.write_json(&dir.join("experiment.json"), &experiment)?;
         if !sweep_rows.is_empty() {
             let sigmas: Vec<usize> = sweep_rows.iter().map(|r| r.switchings).collect();
             let err: Vec<f64> = sweep_rows
@@ -553,6 +409,7 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
                 "final error"
             };
             plot::sweep_plot(
+                files,
                 &dir.join("sweep"),
                 &format!("{name}: final error against the number of switchings"),
                 label,
@@ -562,9 +419,9 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         }
     }
     if !args.quiet {
-        eprint!("{}", pwc::experiments::summary_text(&experiment));
+        note(&pwc::experiments::summary_text(&experiment));
     }
-    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
     let summary = format!(
         "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",
         sol.pwc.sigma(),
@@ -582,24 +439,21 @@ fn run_demo(which: Demo, sweep_sigmas: &[usize], args: &SolveArgs) -> Result<()>
         args.json.as_deref(),
         &solution_text(&names, &sol),
         &summary,
-    );
+    )?;
     Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
-/// A state that became NaN or infinite under a user's expression model comes from the
-/// expressions (a division by zero, `log`/`sqrt` of a negative number): reported as bad input
-/// naming `model.rhs`, with the time and the state. For built-in models it stays a failed solve.
+/// A failed integration's error as the problem's kind words it (see
+/// [`pwc::kinds::ModelKind::blame`]).
 fn blame_expr(p: &Problem, e: Error) -> Error {
-    match e {
-        Error::NonFinite { .. } if p.model_kind == "expr" => Error::input(
-            "model.rhs",
-            format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
-        ),
-        e => e,
-    }
+    let step_s = match settings_of(p).method_for(p.horizon_s) {
+        Method::Rk4 { step_s } => step_s,
+        _ => f64::NAN,
+    };
+    p.kind.blame(e, step_s)
 }
 
 /// The reference (with a spinner while it is computed) and the problem with the reference's
@@ -698,18 +552,49 @@ fn to_stdout(json: Option<&Path>) -> bool {
 /// stdout carries JSON).
 /// Ends a command on the terminal: the `details` (the full result as text) only when the
 /// result goes to no file, then the one-line summary (on stderr when stdout carries JSON).
-fn finish(quiet: bool, out: Option<&Path>, json: Option<&Path>, details: &str, summary: &str) {
+fn finish(
+    quiet: bool,
+    out: Option<&Path>,
+    json: Option<&Path>,
+    details: &str,
+    summary: &str,
+) -> pwc::Result<()> {
     if quiet {
-        return;
+        return Ok(());
     }
     if to_stdout(json) {
-        eprintln!("{summary}");
+        note(&format!("{summary}\n"));
+        Ok(())
     } else {
+        let mut text = String::new();
         if !details.is_empty() && out.is_none() && json.is_none() {
-            println!("{details}");
+            text = format!("{details}\n");
         }
-        println!("{summary}");
+        text.push_str(summary);
+        text.push('\n');
+        print_stdout(&text)
     }
+}
+
+/// Prints `text` on stdout. A reader that went away (`| head`) is not an error: nobody is left
+/// to read the rest. A stdout that cannot be written (`> /dev/full`) is, with the reason.
+fn print_stdout(text: &str) -> pwc::Result<()> {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|_| out.flush()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
+        Err(e) => Err(Error::Io {
+            path: "<stdout>".into(),
+            message: format!("cannot print the result: {e}"),
+        }),
+        Ok(()) => Ok(()),
+    }
+}
+
+/// Prints `text` on stderr, ignoring a stderr that cannot be written (nothing else could say so).
+pub fn note(text: &str) {
+    use std::io::Write;
+    let _ = std::io::stderr().lock().write_all(text.as_bytes());
 }
 
 /// A duration in s, in hours beyond 3 h.
@@ -732,7 +617,7 @@ fn trajectories_csv(
     sys: &dyn SystemNames,
     grid: &[f64],
     runs: &[(&str, &Trajectory, &Signal)],
-) -> String {
+) -> Vec<u8> {
     let (sn, cn) = (sys.state_names(), sys.control_names());
     let mut names = vec![];
     for (prefix, _, _) in runs {
@@ -753,6 +638,93 @@ fn trajectories_csv(
     trajectory_csv(grid, &names, &rows, &[], &vec![vec![]; grid.len()])
 }
 
+/// The float inside `model`, if it is one (trajectory.nc then holds lon, lat, depth, UTC).
+fn as_float<S: 'static>(model: &S) -> Option<&pwc::models::float::Float> {
+    let any = model as &dyn std::any::Any;
+    any.downcast_ref::<pwc::models::float::Float>().or(
+        match any.downcast_ref::<pwc::models::AnyModel>() {
+            Some(pwc::models::AnyModel::Float(f)) => Some(f),
+            _ => None,
+        },
+    )
+}
+
+/// trajectory.nc (CF discrete-sampling-geometry trajectories, see `pwc_ocean::trajectory_nc`):
+/// one trajectory per run sampled on `grid` (s), named `main` for the run without prefix and
+/// `reference` for `ref_`; a float's as lon, lat (deg), depth (m) and UTC, other models' as
+/// their states and controls.
+fn trajectories_nc<S: System + 'static>(
+    model: &S,
+    grid: &[f64],
+    runs: &[(&str, &Trajectory, &Signal)],
+    main: &str,
+) -> pwc::Result<Vec<u8>> {
+    use pwc_ocean::trajectory_nc::{Quantity, Track, Trajectories};
+    let float = as_float(model);
+    let quantities: Vec<Quantity> = match float {
+        Some(_) => [
+            ("lon", "degrees_east", "longitude"),
+            ("lat", "degrees_north", "latitude"),
+            ("depth", "m", "depth"),
+        ]
+        .iter()
+        .map(|(n, u, s)| Quantity {
+            name: n.to_string(),
+            units: u.to_string(),
+            standard_name: Some(s.to_string()),
+        })
+        .collect(),
+        None => model
+            .states()
+            .into_iter()
+            .chain(model.controls())
+            .map(|q| Quantity {
+                // The file's own variables keep their names.
+                name: if ["time", "trajectory", "obs"].contains(&q.name.as_str()) {
+                    format!("{}_", q.name)
+                } else {
+                    q.name
+                },
+                units: q.unit,
+                standard_name: None,
+            })
+            .collect(),
+    };
+    let mut tracks = Vec::new();
+    for (prefix, tr, u) in runs {
+        let mut values = vec![Vec::with_capacity(grid.len()); quantities.len()];
+        for &t in grid {
+            let (x, c) = (tr.sample(t), u.value_at(t));
+            let row: Vec<f64> = match float {
+                Some(f) => {
+                    let ll = f.lonlat_of_state(&x)?;
+                    vec![ll[0], ll[1], c[0]]
+                }
+                None => x.into_iter().chain(c.iter().copied()).collect(),
+            };
+            for (v, r) in values.iter_mut().zip(row) {
+                v.push(r);
+            }
+        }
+        tracks.push(Track {
+            name: if prefix.is_empty() {
+                main.to_string()
+            } else {
+                "reference".into()
+            },
+            times_s: grid.to_vec(),
+            values,
+        });
+    }
+    Trajectories {
+        epoch_unix_s: float.map(|f| f.epoch_unix_s),
+        quantities,
+        tracks,
+        title: format!("pwc {} trajectories", model.name()),
+    }
+    .to_bytes()
+}
+
 /// Names of a model (object-safe, for the CSV helper).
 trait SystemNames {
     fn state_names(&self) -> Vec<String>;
@@ -767,20 +739,25 @@ impl<S: System> SystemNames for S {
     }
 }
 
-fn write_report(report: &Value, out: Option<&Path>, json: Option<&Path>) -> pwc::Result<()> {
+fn write_report(
+    files: &mut OutputBatch,
+    report: &Value,
+    out: Option<&Path>,
+    json: Option<&Path>,
+) -> pwc::Result<()> {
     if let Some(dir) = out {
-        write_json(&dir.join("report.json"), report)?;
+        files.write_json(&dir.join("report.json"), report)?;
     }
     if let Some(j) = json {
-        write_json(j, report)?;
+        files.write_json(j, report)?;
     }
     Ok(())
 }
 
-/// Parses `1..12` (inclusive), `1..=12`, `5` or `1,2,4`.
-pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
+/// Parses `1..12` (inclusive), `1..=12`, `5` or `1,2,4`; errors name `flag` (the option it came from).
+pub fn parse_range(s: &str, flag: &str) -> pwc::Result<Vec<usize>> {
     let bad = || {
-        Error::input("--switchings", format!("'{s}' is not a range of switching counts: use 1..12 (both ends included), 1..=12 or 1,2,4"))
+        Error::input(flag, format!("'{}' is not a range of switching counts: use 1..12 (both ends included), 1..=12 or 1,2,4", pwc::error::excerpt(s)))
     };
     let s = s.trim();
     let v: Vec<usize> = if let Some((a, b)) = s.split_once("..") {
@@ -791,7 +768,7 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
         );
         if a > b {
             return Err(Error::input(
-                "--switchings",
+                flag,
                 format!("range {s} is empty: the first count must not exceed the last"),
             ));
         }
@@ -803,7 +780,7 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
     };
     if v.is_empty() || v.len() > 200 {
         return Err(Error::input(
-            "--switchings",
+            flag,
             format!("give between 1 and 200 switching counts, got {}", v.len()),
         ));
     }
@@ -813,7 +790,7 @@ pub fn parse_range(s: &str) -> pwc::Result<Vec<usize>> {
 // ---------------------------------------------------------------------------------------------
 // solve (and demo)
 
-fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
+fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
     p.sigma(args.switchings)?;
     let (p, reference) = reference_of(p, args.quiet)?;
     let p = &p;
@@ -832,12 +809,20 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
     }
-    model_extras(p, &reference, &sol, &mut report, args.out.as_deref())?;
+    model_extras(
+        files,
+        p,
+        &reference,
+        &problem,
+        &sol,
+        &mut report,
+        args.out.as_deref(),
+    )?;
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
-        write_solution_files(&p.model, &problem, &sol, dir)?;
+        write_solution_files(files, &p.model, &problem, &sol, dir)?;
     }
-    write_report(&value, args.out.as_deref(), args.json.as_deref())?;
+    write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
     let details = solution_text(&p.control_names(), &sol);
     let summary = format!(
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
@@ -855,7 +840,7 @@ fn run_solve(p: &Problem, args: &SolveArgs) -> Result<()> {
         args.json.as_deref(),
         &details,
         &summary,
-    );
+    )?;
     Ok(())
 }
 
@@ -894,7 +879,8 @@ fn solution_text(names: &[String], sol: &Solution) -> String {
     s
 }
 
-fn write_solution_files<S: System>(
+fn write_solution_files<S: System + 'static>(
+    files: &mut OutputBatch,
     model: &S,
     problem: &PwcProblem,
     sol: &Solution,
@@ -903,8 +889,8 @@ fn write_solution_files<S: System>(
     let names = model.control_names();
     let up = sol.pwc.to_signal(&names);
     let ur = problem.reference.truncate(problem.horizon_s);
-    write_atomic(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
-    write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+    files.write(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
+    files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
     let mut knots = up.knots.clone();
     knots.extend_from_slice(&ur.knots);
     let grid = time_grid(problem.horizon_s, 500, &knots);
@@ -916,8 +902,17 @@ fn write_solution_files<S: System>(
             ("ref_", &sol.reference_trajectory, &ur),
         ],
     );
-    write_atomic(&dir.join("trajectory.csv"), csv.as_bytes())?;
+    files.write(&dir.join("trajectory.csv"), &csv)?;
+    let runs = [
+        ("", &sol.trajectory, &up),
+        ("ref_", &sol.reference_trajectory, &ur),
+    ];
+    files.write(
+        &dir.join("trajectory.nc"),
+        &trajectories_nc(model, &grid, &runs, "pwc")?,
+    )?;
     draw_comparison(
+        files,
         model,
         &ur,
         Some((&up, &format!("PWC, sigma = {}", sol.pwc.sigma()))),
@@ -927,6 +922,7 @@ fn write_solution_files<S: System>(
         dir,
     )?;
     plot::bound_plot(
+        files,
         &dir.join("bound"),
         &format!(
             "{}: Theorem-1 bound and actual error, sigma = {}",
@@ -943,6 +939,7 @@ fn write_solution_files<S: System>(
 
 /// controls.svg/png (reference and PWC per channel) and states.svg/png.
 fn draw_comparison<S: System>(
+    files: &mut OutputBatch,
     model: &S,
     ur: &Signal,
     up: Option<(&Signal, &str)>,
@@ -955,6 +952,7 @@ fn draw_comparison<S: System>(
     let states: Vec<String> = model.states().iter().map(with_unit).collect();
     let name = model.name();
     plot::controls_plot(
+        files,
         &dir.join("controls"),
         &format!("{name}: controls"),
         &channels,
@@ -969,6 +967,7 @@ fn draw_comparison<S: System>(
         runs.push((l, g));
     }
     plot::states_plot(
+        files,
         &dir.join("states"),
         &format!("{name}: states"),
         &states,
@@ -982,6 +981,7 @@ fn draw_comparison<S: System>(
 // reference
 
 fn run_reference(
+    files: &mut OutputBatch,
     p: &Problem,
     out: Option<&Path>,
     json_out: Option<&Path>,
@@ -1014,15 +1014,19 @@ fn run_reference(
     });
     if let Some(dir) = out {
         ensure_dir(dir)?;
-        write_atomic(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+        files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
         let grid = time_grid(p.horizon_s, 500, &ur.knots);
-        write_atomic(
+        files.write(
             &dir.join("trajectory.csv"),
-            trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]).as_bytes(),
+            &trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]),
         )?;
-        draw_comparison(&p.model, &ur, None, &xr, None, &grid, dir)?;
+        files.write(
+            &dir.join("trajectory.nc"),
+            &trajectories_nc(&p.model, &grid, &[("", &xr, &ur)], "reference")?,
+        )?;
+        draw_comparison(files, &p.model, &ur, None, &xr, None, &grid, dir)?;
     }
-    write_report(&report, out, json_out)?;
+    write_report(files, &report, out, json_out)?;
     let details = format!(
         "reference final state: {}\nreference switchings ({}): {}",
         fmt_vec(xr.final_state()),
@@ -1036,7 +1040,7 @@ fn run_reference(
         switchings.len(),
         fmt_vec(xr.final_state())
     );
-    finish(quiet, out, json_out, &details, &summary);
+    finish(quiet, out, json_out, &details, &summary)?;
     Ok(())
 }
 
@@ -1044,6 +1048,7 @@ fn run_reference(
 // simulate
 
 fn run_simulate(
+    files: &mut OutputBatch,
     p: &Problem,
     control: &Path,
     out: Option<&Path>,
@@ -1104,34 +1109,38 @@ fn run_simulate(
             if let Some(dir) = out {
                 ensure_dir(dir)?;
             }
-            model_extras(p, &reference, &sol, &mut report, out)?;
+            model_extras(files, p, &reference, &problem, &sol, &mut report, out)?;
             if let Some(dir) = out {
-                write_solution_files(&p.model, &problem, &sol, dir)?;
+                write_solution_files(files, &p.model, &problem, &sol, dir)?;
             }
             let v = serde_json::to_value(&report).context("serialising the report")?;
-            write_report(&v, out, json_out)?;
+            write_report(files, &v, out, json_out)?;
             let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bounds.bound_theorem1, sol.bounds.bound_eq16);
             let details = solution_text(&p.control_names(), &sol);
-            finish(quiet, out, json_out, &details, &summary);
+            finish(quiet, out, json_out, &details, &summary)?;
             return Ok(());
         }
     };
     if let Some(dir) = out {
         ensure_dir(dir)?;
         let grid = time_grid(p.horizon_s, 500, &up.knots);
-        write_atomic(
+        files.write(
             &dir.join("trajectory.csv"),
-            trajectories_csv(&p.model, &grid, &[("", &xp, &up)]).as_bytes(),
+            &trajectories_csv(&p.model, &grid, &[("", &xp, &up)]),
+        )?;
+        files.write(
+            &dir.join("trajectory.nc"),
+            &trajectories_nc(&p.model, &grid, &[("", &xp, &up)], "simulated")?,
         )?;
     }
-    write_report(&value, out, json_out)?;
+    write_report(files, &value, out, json_out)?;
     let summary = format!(
         "{}: given control with {} switchings, final state {}",
         p.model.name(),
         pwc.sigma(),
         fmt_vec(xp.final_state())
     );
-    finish(quiet, out, json_out, "", &summary);
+    finish(quiet, out, json_out, "", &summary)?;
     Ok(())
 }
 
@@ -1139,6 +1148,7 @@ fn run_simulate(
 // sweep
 
 fn run_sweep(
+    files: &mut OutputBatch,
     p: &Problem,
     sigmas: &[usize],
     out: Option<&Path>,
@@ -1169,9 +1179,18 @@ fn run_sweep(
         "{:>6} {:>14} {:>14} {:>14} {:>10}\n",
         "sigma", "final error", "bound (3)", "bound (16)", "seconds"
     );
-    let mut csv = String::from(
-        "sigma,final_error_norm,bound_theorem1,bound_eq16,solve_seconds,iterations,error\n",
-    );
+    let csv_header: Vec<String> = [
+        "sigma",
+        "final_error_norm",
+        "bound_theorem1",
+        "bound_eq16",
+        "solve_seconds",
+        "iterations",
+        "error",
+    ]
+    .map(String::from)
+    .to_vec();
+    let mut csv_rows: Vec<Vec<String>> = vec![];
     let mut reports = vec![];
     let (mut ok_s, mut err_v, mut b1, mut b16) = (vec![], vec![], vec![], vec![]);
     let mut failed = vec![];
@@ -1185,20 +1204,21 @@ fn run_sweep(
                     sol.bounds.bound_eq16,
                     sol.solve_seconds
                 ));
-                csv.push_str(&format!(
-                    "{s},{:?},{:?},{:?},{:?},{},\n",
-                    sol.final_error_norm,
-                    sol.bounds.bound_theorem1,
-                    sol.bounds.bound_eq16,
-                    sol.solve_seconds,
-                    sol.iterations
-                ));
+                csv_rows.push(vec![
+                    s.to_string(),
+                    format!("{:?}", sol.final_error_norm),
+                    format!("{:?}", sol.bounds.bound_theorem1),
+                    format!("{:?}", sol.bounds.bound_eq16),
+                    format!("{:?}", sol.solve_seconds),
+                    sol.iterations.to_string(),
+                    String::new(),
+                ]);
                 let pr = PwcProblem {
                     sigma: *s,
                     ..problem.clone()
                 };
                 let mut report = build_report(&p.model, &pr, sol);
-                model_extras(p, &reference, sol, &mut report, None)?;
+                model_extras(files, p, &reference, &pr, sol, &mut report, None)?;
                 reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);
@@ -1207,10 +1227,10 @@ fn run_sweep(
             }
             Err(e) => {
                 table.push_str(&format!("{s:>6}  failed: {e}\n"));
-                csv.push_str(&format!(
-                    "{s},,,,,,\"{}\"\n",
-                    e.to_string().replace('"', "'")
-                ));
+                let mut row = vec![String::new(); 7];
+                row[0] = s.to_string();
+                row[6] = e.to_string();
+                csv_rows.push(row);
                 failed.push((*s, e.clone()));
             }
         }
@@ -1224,10 +1244,11 @@ fn run_sweep(
     });
     if let Some(dir) = out {
         ensure_dir(dir)?;
-        write_atomic(&dir.join("sweep.csv"), csv.as_bytes())?;
-        write_json(&dir.join("sweep.json"), &value)?;
+        files.write(&dir.join("sweep.csv"), &csv_table(&csv_header, &csv_rows))?;
+        files.write_json(&dir.join("sweep.json"), &value)?;
         if !ok_s.is_empty() {
             plot::sweep_plot(
+                files,
                 &dir.join("sweep"),
                 &format!(
                     "{}: final error against the number of switchings",
@@ -1244,7 +1265,7 @@ fn run_sweep(
         }
     }
     if let Some(j) = json_out {
-        write_json(j, &value)?;
+        files.write_json(j, &value)?;
     }
     let best = ok_s
         .iter()
@@ -1261,9 +1282,9 @@ fn run_sweep(
             .unwrap_or_default()
     );
     if !quiet && !to_stdout(json_out) {
-        print!("{table}");
+        print_stdout(&table)?;
     }
-    finish(quiet, out, json_out, "", &summary);
+    finish(quiet, out, json_out, "", &summary)?;
     if let Some((s, e)) = failed.into_iter().next() {
         return Err(
             anyhow::Error::new(e).context(format!("sweep: the solve with {s} switchings failed"))
@@ -1292,13 +1313,17 @@ mod tests {
 
     #[test]
     fn ranges() {
-        assert_eq!(parse_range("1..4").unwrap(), vec![1, 2, 3, 4]);
-        assert_eq!(parse_range("1..=3").unwrap(), vec![1, 2, 3]);
-        assert_eq!(parse_range("2, 5,8").unwrap(), vec![2, 5, 8]);
-        assert_eq!(parse_range("7").unwrap(), vec![7]);
+        let r = |s: &str| parse_range(s, "--switchings");
+        assert_eq!(r("1..4").unwrap(), vec![1, 2, 3, 4]);
+        assert_eq!(r("1..=3").unwrap(), vec![1, 2, 3]);
+        assert_eq!(r("2, 5,8").unwrap(), vec![2, 5, 8]);
+        assert_eq!(r("7").unwrap(), vec![7]);
         for bad in ["", "a..b", "5..2", "1..1000", "1,,2", "-1..3"] {
-            assert!(parse_range(bad).is_err(), "{bad}");
+            assert!(r(bad).is_err(), "{bad}");
         }
+        // The error names the option the range came from.
+        let e = parse_range("5..1", "--sweep").unwrap_err().to_string();
+        assert!(e.starts_with("--sweep:") && e.contains("empty"), "{e}");
     }
 
     #[test]

@@ -15,6 +15,7 @@
 
 pub mod assets;
 pub mod experiments;
+pub mod kinds;
 pub mod models;
 pub mod output;
 pub mod plot;
@@ -22,8 +23,8 @@ pub mod problem;
 pub mod report;
 
 pub use pwc_core::{
-    aposteriori, bound, error, guess, integrate, interval, lognorm, lsq, optimize, qp, reference,
-    signal, system,
+    aposteriori, bound, error, guess, integrate, interval, limits, lognorm, lsq, optimize, qp,
+    reference, signal, system,
 };
 pub use pwc_core::{Error, Result};
 pub use pwc_ocean::currents as ocean;
