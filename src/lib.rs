@@ -26,7 +26,8 @@ pub mod report;
 pub mod run;
 
 pub use pwc_core::{
-    bound, error, guess, integrate, limits, lognorm, lsq, optimize, qp, reference, signal, system,
+    aposteriori, bound, error, guess, integrate, interval, limits, lognorm, lsq, optimize, qp,
+    reference, signal, system,
 };
 pub use pwc_core::{Error, Result};
 pub use pwc_ocean::currents as ocean;

@@ -111,7 +111,11 @@ fn destination(target: &Path) -> Result<(PathBuf, bool)> {
     if target == Path::new("-") {
         return Ok((target.to_path_buf(), true));
     }
-    let fd_alias = target.starts_with("/dev") || target.starts_with("/proc");
+    // Nothing under /dev or /proc is ever replaced, whatever it looks like.
+    let system = |p: &Path| p.starts_with("/dev") || p.starts_with("/proc");
+    if system(target) {
+        return Ok((target.to_path_buf(), true));
+    }
     match std::fs::symlink_metadata(target) {
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok((target.to_path_buf(), false)),
         Err(e) => Err(io_err(target, e)),
@@ -125,10 +129,10 @@ fn destination(target: &Path) -> Result<(PathBuf, bool)> {
                 target.display().to_string(),
                 "is a link to a folder: give a file name",
             )),
-            Ok(t) if t.is_file() && !fd_alias => {
-                let real = std::fs::canonicalize(target).map_err(|e| io_err(target, e))?;
-                Ok((real, false))
-            }
+            Ok(t) if t.is_file() => match std::fs::canonicalize(target) {
+                Ok(real) if !system(&real) => Ok((real, false)),
+                _ => Ok((target.to_path_buf(), true)),
+            },
             // A FIFO, a device, a descriptor alias or a dangling link: written through.
             _ => Ok((target.to_path_buf(), true)),
         },
@@ -144,8 +148,9 @@ fn folder_of(path: &Path) -> PathBuf {
     }
 }
 
-/// A new temporary for `dest` in its folder (see the module doc for the name).
-fn temporary_for(dest: &Path, target: &Path) -> Result<Temporary> {
+/// A new temporary for `dest` in its folder (see the module doc for the name), entered in the
+/// registry `files` (held by the caller).
+fn temporary_for(files: &mut BTreeSet<PathBuf>, dest: &Path, target: &Path) -> Result<Temporary> {
     let name = dest
         .file_name()
         .map(|n| n.to_string_lossy().to_string())
@@ -155,15 +160,38 @@ fn temporary_for(dest: &Path, target: &Path) -> Result<Temporary> {
         _ => String::new(),
     };
     let prefix = format!(".{name}{TMP_MARK}{}-", std::process::id());
-    let mut files = live();
-    let f = tempfile::Builder::new()
-        .prefix(&prefix)
-        .suffix(&suffix)
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(&suffix);
+    // Outputs get the permissions of a file the user creates (0666 less the umask), not the
+    // private 0600 of a temporary.
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    let f = builder
         .tempfile_in(folder_of(dest))
         .map_err(|e| io_err(target, e))?;
     let p = f.into_temp_path();
     files.insert(p.to_path_buf());
     Ok(Temporary(Some(p)))
+}
+
+/// A new temporary for `dest` filled by `fill`, which gets its path. The registry is held
+/// meanwhile, so a signal arriving during the write waits for it and then removes the file
+/// (without that, a writer opening the path again could re-create it after the removal).
+fn filled<T>(
+    dest: &Path,
+    target: &Path,
+    fill: impl FnOnce(&Path) -> std::io::Result<T>,
+) -> Result<(Temporary, T)> {
+    let mut files = live();
+    let tmp = temporary_for(&mut files, dest, target)?;
+    let r = fill(tmp.path());
+    // Released before `tmp` can be dropped (its Drop takes the registry).
+    drop(files);
+    let v = r.map_err(|e| io_err(target, e))?;
+    Ok((tmp, v))
 }
 
 /// True if `name` is a temporary of a pwc process that no longer runs (Linux: no `/proc/<pid>`;
@@ -306,13 +334,13 @@ impl OutputBatch {
             Ok(()) => Ok(()),
             Err(WriteError::Failed(e)) => Err(e),
             Err(WriteError::Through) => {
-                // Drawn into a private temporary beside the current folder, then copied.
-                let tmp = temporary_for(
-                    &std::env::temp_dir().join(target.file_name().unwrap_or_default()),
-                    target,
-                )?;
-                (draw.take().expect("called once"))(tmp.path()).map_err(|m| io_err(target, m))?;
-                let bytes = std::fs::read(tmp.path()).map_err(|e| io_err(target, e))?;
+                // Drawn into a private temporary in the system's temporary folder, then copied.
+                let dest = std::env::temp_dir().join(target.file_name().unwrap_or_default());
+                let bytes = filled(&dest, target, |tmp| {
+                    (draw.take().expect("called once"))(tmp).map_err(std::io::Error::other)?;
+                    std::fs::read(tmp)
+                })?
+                .1;
                 self.stage_through(target, bytes)
             }
         }
@@ -327,10 +355,10 @@ impl OutputBatch {
         if through {
             return Err(WriteError::Through);
         }
-        let tmp = temporary_for(&dest, target)?;
-        fill(tmp.path())
-            .and_then(|_| File::open(tmp.path())?.sync_all())
-            .map_err(|e| io_err(target, e))?;
+        let (tmp, ()) = filled(&dest, target, |tmp| {
+            fill(tmp)?;
+            File::open(tmp)?.sync_all()
+        })?;
         self.stage(Staged {
             target: target.to_path_buf(),
             dest,
@@ -354,16 +382,23 @@ impl OutputBatch {
         self.staged.push(s);
     }
 
-    /// Makes every staged file visible: under the folders' locks, stale temporaries of earlier
-    /// runs are removed, the temporaries renamed over their targets (`report.json` last, an
-    /// older one removed first, so a commit failing half-way leaves no report beside files of
-    /// another run), the folders synced; then the write-through targets are written.
+    /// Makes every staged file visible: first the write-through targets are written (they
+    /// cannot be rolled back, so a failing one, such as a full device, leaves no file of this
+    /// run); then, under the folders' locks, stale temporaries of earlier runs are removed, the
+    /// temporaries renamed over their targets (`report.json` last, an older one removed first,
+    /// so a commit failing half-way leaves no report beside files of another run) and the
+    /// folders synced.
     pub fn commit(mut self) -> Result<()> {
         let is_report = |p: &Path| p.file_name().is_some_and(|n| n == "report.json");
         let staged = std::mem::take(&mut self.staged);
         let (mut replace, through): (Vec<Staged>, Vec<Staged>) = staged
             .into_iter()
             .partition(|s| matches!(s.content, Content::Replace(_)));
+        for s in &through {
+            if let Content::Through(bytes) = &s.content {
+                write_through(&s.dest, &s.target, bytes)?;
+            }
+        }
         replace.sort_by_key(|s| is_report(&s.dest));
         let folders: BTreeSet<PathBuf> = replace.iter().map(|s| folder_of(&s.dest)).collect();
         // Sorted, so two runs never wait for each other's second folder (no deadlock).
@@ -396,11 +431,6 @@ impl OutputBatch {
         for d in &folders {
             if let Ok(f) = File::open(d) {
                 let _ = f.sync_all();
-            }
-        }
-        for s in through {
-            if let Content::Through(bytes) = &s.content {
-                write_through(&s.dest, &s.target, bytes)?;
             }
         }
         Ok(())
@@ -556,19 +586,23 @@ mod tests {
         std::os::unix::fs::symlink(&real, &link).unwrap();
         let mut b = OutputBatch::new();
         b.write(&link, b"new").unwrap();
-        b.write(Path::new("/dev/null"), b"into the void").unwrap();
+        // A link into /dev is written through (here /dev/null, whatever it is on this machine:
+        // the test must not depend on it, nor ever replace it).
+        let dev = dir.join("dev.json");
+        std::os::unix::fs::symlink("/dev/null", &dev).unwrap();
+        b.write(&dev, b"into the void").unwrap();
+        assert!(destination(&dev).unwrap().1);
+        assert!(destination(Path::new("/dev/stdout")).unwrap().1);
         b.commit().unwrap();
         assert!(std::fs::symlink_metadata(&link)
             .unwrap()
             .file_type()
             .is_symlink());
-        assert_eq!(std::fs::read_to_string(&real).unwrap(), "new");
-        use std::os::unix::fs::FileTypeExt;
-        assert!(Path::new("/dev/null")
-            .metadata()
+        assert!(std::fs::symlink_metadata(&dev)
             .unwrap()
             .file_type()
-            .is_char_device());
+            .is_symlink());
+        assert_eq!(std::fs::read_to_string(&real).unwrap(), "new");
         assert!(no_temporaries(&dir));
         std::fs::remove_dir_all(&dir).unwrap();
     }

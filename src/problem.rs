@@ -190,7 +190,7 @@ pub struct Problem {
 // ---------------------------------------------------------------------------------------------
 // Raw sections (serde)
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Clone, Deserialize)]
 #[serde(untagged)]
 enum Horizon {
     Seconds(f64),
@@ -398,7 +398,13 @@ pub fn build_model(
     start_time: Option<&str>,
 ) -> Result<AnyModel> {
     let kind = Registry::builtin().lookup(kind)?;
-    build_with(kind.as_ref(), table, &BuildContext { dir, start_time })
+    let ctx = BuildContext {
+        dir,
+        start_time,
+        horizon_s: None,
+        positions: &[],
+    };
+    build_with(kind.as_ref(), table, &ctx)
 }
 
 /// Checks a `[model]` table's keys against the kind's and builds its model.
@@ -902,11 +908,20 @@ impl Problem {
             Some(toml::Value::String(s)) => Some(s.as_str()),
             _ => None,
         };
-        let model = build_with(
-            kind.as_ref(),
-            &model_table,
-            &BuildContext { dir, start_time },
-        )?;
+        // Where and when the scenario goes, so that a model reads only that part of its data.
+        let positions: Vec<[f64; 2]> = [&raw.problem.start, &raw.problem.goal]
+            .into_iter()
+            .flatten()
+            .filter(|p| p.len() == 2)
+            .map(|p| [p[0], p[1]])
+            .collect();
+        let ctx = BuildContext {
+            dir,
+            start_time,
+            horizon_s: horizon(raw.problem.horizon.clone()).ok(),
+            positions: &positions,
+        };
+        let model = build_with(kind.as_ref(), &model_table, &ctx)?;
         let names = Names::of(&model);
 
         let p = raw.problem;
@@ -1242,7 +1257,9 @@ csv = "ref.csv"
             ("u = [1, -3]", "reference.u"),
             ("t = [0, 0.5]\nu = [1]", "reference"),
         ] {
-            let text = rows.replace("u = [1, -1]", bad).replace("t = [0, 0.5, 2]\nt", "t");
+            let text = rows
+                .replace("u = [1, -1]", bad)
+                .replace("t = [0, 0.5, 2]\nt", "t");
             let e = Problem::from_str(&text, "p.toml", &dir)
                 .and_then(|p| p.reference(&|_| {}))
                 .unwrap_err()

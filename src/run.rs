@@ -215,20 +215,38 @@ pub fn extra_keys(
     Ok(keys)
 }
 
-/// `pwc solve`: the reference, then the PWC control with `switchings` (default: the problem's
-/// `switchings`), and its report.
-pub fn solve_problem(
-    p: &Problem,
-    switchings: Option<usize>,
-    log: &dyn Fn(&str),
-    progress: &(dyn Fn(Progress) + Sync),
-) -> Result<Solved> {
+/// A problem ready to solve: the reference computed, the synthesis problem checked.
+#[derive(Debug, Clone)]
+pub struct Prepared {
+    /// The problem with the reference's horizon.
+    pub problem: Problem,
+    pub reference: Reference,
+    pub pwc_problem: PwcProblem,
+}
+
+/// The first half of `pwc solve`: the reference and the synthesis problem with `switchings`
+/// (default: the problem's `switchings`), checked.
+pub fn prepare(p: &Problem, switchings: Option<usize>, log: &dyn Fn(&str)) -> Result<Prepared> {
     p.sigma(switchings)?;
     no_ensemble(p)?;
     let (p, reference) = reference_of(p, log)?;
     let sigma = p.sigma(switchings)?;
     let pwc_problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
     pwc_problem.validate(&p.model)?;
+    Ok(Prepared {
+        problem: p,
+        reference,
+        pwc_problem,
+    })
+}
+
+/// The second half of `pwc solve`: the PWC control and its report.
+pub fn solve_prepared(pr: Prepared, progress: &(dyn Fn(Progress) + Sync)) -> Result<Solved> {
+    let Prepared {
+        problem: p,
+        reference,
+        pwc_problem,
+    } = pr;
     let settings = settings_of(&p);
     let solution =
         optimize::solve(&p.model, &pwc_problem, &settings, progress).map_err(|e| blame(&p, e))?;
@@ -240,6 +258,16 @@ pub fn solve_problem(
         solution,
         report,
     })
+}
+
+/// `pwc solve`: [`prepare`], then [`solve_prepared`].
+pub fn solve_problem(
+    p: &Problem,
+    switchings: Option<usize>,
+    log: &dyn Fn(&str),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Solved> {
+    solve_prepared(prepare(p, switchings, log)?, progress)
 }
 
 /// `pwc simulate`: a given control, evaluated against the reference (errors, bounds; not

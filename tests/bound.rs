@@ -321,12 +321,12 @@ fn solve_reports_scaled_and_unscaled_bounds() {
     };
     let problem = PwcProblem::new(&sys, vec![0.3, 0.0], t_end, reference.clone(), 2);
     let sol = solve(&sys, &problem, &settings, &|_| {}).unwrap();
-    assert!(sol.bound_theorem1 >= sol.final_error_norm);
-    assert!(sol.bound_theorem1 <= sol.bound_theorem1_unscaled * (1.0 + 1e-12));
-    assert!(sol.bound_eq16 <= sol.bound_eq16_unscaled * (1.0 + 1e-12));
-    assert!(sol.bound_eq16_direct <= sol.bound_eq16);
-    assert_eq!(sol.bound_theorem1_weights.as_ref().unwrap().len(), 2);
-    assert_eq!(sol.bound_eq16_weights.as_ref().unwrap().len(), 2);
+    assert!(sol.bounds.bound_theorem1 >= sol.final_error_norm);
+    assert!(sol.bounds.bound_theorem1 <= sol.bounds.bound_theorem1_unscaled * (1.0 + 1e-12));
+    assert!(sol.bounds.bound_eq16 <= sol.bounds.bound_eq16_unscaled * (1.0 + 1e-12));
+    assert!(sol.bounds.bound_eq16_direct <= sol.bounds.bound_eq16);
+    assert_eq!(sol.bounds.bound_theorem1_weights.as_ref().unwrap().len(), 2);
+    assert_eq!(sol.bounds.bound_eq16_weights.as_ref().unwrap().len(), 2);
     let report = pwc::report::build_report(&sys, &problem, &sol);
     let json: serde_json::Value = serde_json::from_str(&report.to_json()).unwrap();
     for key in [
@@ -338,19 +338,45 @@ fn solve_reports_scaled_and_unscaled_bounds() {
         "bound_theorem1_weights",
         "bound_eq16_weights",
         "bound_seconds",
+        "bound_norm",
+        "final_error_in_bound_norm",
+        "bound_theorem1_ratio",
+        "bound_eq16_ratio",
+        "bound_aposteriori",
+        "bound_aposteriori_first_order",
+        "bound_aposteriori_rigorous",
+        "bound_aposteriori_ratio",
+        "bound_best",
+        "bound_best_kind",
+        "bound_rigorous",
+        "bound_best_ratio",
     ] {
         assert!(json.get(key).is_some(), "report lacks {key}");
     }
+    // The best bound: the smallest bound on the returned control's error, rigorous for the
+    // pendulum (interval-exact) when it is the a-posteriori one.
+    let b = &sol.bounds;
+    assert!(b.bound_best >= sol.final_error_norm);
+    assert!(b.bound_best <= b.bound_aposteriori && b.bound_best <= b.bound_theorem1);
+    assert!(b.bound_aposteriori >= sol.final_error_norm && b.bound_aposteriori_rigorous);
+    assert_eq!(b.bound_rigorous, b.bound_best_kind == "aposteriori");
+    assert_eq!(json["bound_best"].as_f64(), Some(b.bound_best));
+    assert_eq!(json["bound_rigorous"].as_bool(), Some(b.bound_rigorous));
     // Other norms: no search, the bound is the unscaled one in that norm.
     let p1 = PwcProblem {
         norm: Norm::Inf,
         ..problem
     };
     let sol1 = solve(&sys, &p1, &settings, &|_| {}).unwrap();
-    assert!(sol1.bound_theorem1_weights.is_none() && sol1.bound_eq16_weights.is_none());
-    assert_eq!(sol1.bound_theorem1, sol1.bound_theorem1_unscaled);
-    assert_eq!(sol1.bound_eq16, sol1.bound_eq16_unscaled);
-    assert!(sol1.bound_theorem1 >= Norm::Inf.vector(&sol1.final_error));
+    assert!(
+        sol1.bounds.bound_theorem1_weights.is_none() && sol1.bounds.bound_eq16_weights.is_none()
+    );
+    assert_eq!(
+        sol1.bounds.bound_theorem1,
+        sol1.bounds.bound_theorem1_unscaled
+    );
+    assert_eq!(sol1.bounds.bound_eq16, sol1.bounds.bound_eq16_unscaled);
+    assert!(sol1.bounds.bound_theorem1 >= Norm::Inf.vector(&sol1.final_error));
     // And bounds() directly: the 2-norm bound is the scaled one.
     let m = Method::Rk4 { step_s: 0.01 };
     let xr = simulate(&sys, &[0.3, 0.0], &reference, t_end, m).unwrap();

@@ -56,17 +56,21 @@ impl ModelKind for Expr {
     /// `log`/`sqrt` of a negative number). Both are reported as bad input naming `model.rhs`.
     fn blame(&self, e: Error, step_s: f64) -> Error {
         match e {
+            // A state whose value one step before was already huge grew without bound (a
+            // stiff or unstable model, or a step too large for it); one that became infinite or
+            // NaN from a moderate value met a division by zero or a domain error.
             Error::NonFinite {
                 t_s,
                 ref state,
-                value,
-            } if value.is_infinite() => Error::input(
+                previous,
+                ..
+            } if previous.is_nan() || previous.abs() >= 1e100 => Error::input(
                 "model.rhs",
                 format!("the state '{state}' grew without bound at t = {t_s} s: the model is unstable there or too stiff for the integration step; try a smaller solver.step_s (now {step_s} s) or check the expressions"),
             ),
             Error::NonFinite { .. } => Error::input(
                 "model.rhs",
-                format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there, or the state grew without bound: try a smaller solver.step_s"),
+                format!("{e}: an expression divides by zero or leaves its domain (log, sqrt of a negative number) there"),
             ),
             e => e,
         }

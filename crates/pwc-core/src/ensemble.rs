@@ -270,7 +270,9 @@ fn in_member(i: usize, label: &str, e: Error) -> Error {
     match e {
         Error::Input { field, message } => Error::input(field, format!("{who}: {message}")),
         Error::Model(m) => Error::Model(format!("{who}: {m}")),
-        Error::NonFinite { t_s, state, value } => Error::Model(format!(
+        Error::NonFinite {
+            t_s, state, value, ..
+        } => Error::Model(format!(
             "{who}: state '{state}' became {value} at t = {t_s} s"
         )),
         e => e,

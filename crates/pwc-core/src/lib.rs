@@ -14,7 +14,9 @@
 //! - [`integrate`]: trajectories and exact final-state sensitivities;
 //! - [`limits`]: caps on the files read and estimates of the work a problem asks for;
 //! - [`lognorm`]: logarithmic norms, eq. (2);
-//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16);
+//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16); [`aposteriori`]: the
+//!   a-posteriori bound (first order through the transition matrix, enclosed remainder) with
+//!   the interval scalar of [`interval`];
 //! - [`guess`]: the initial guess, eq. (19), and switching-time placements;
 //! - [`optimize`]: the NLP over switching times and values (multi-start), sweeps over sigma;
 //!   [`lsq`] and [`qp`] are its solvers;
@@ -39,11 +41,13 @@
 //! assert!(sol.final_error_norm < 1e-8);
 //! ```
 
+pub mod aposteriori;
 pub mod bound;
 pub mod ensemble;
 pub mod error;
 pub mod guess;
 pub mod integrate;
+pub mod interval;
 pub mod limits;
 pub mod lognorm;
 pub mod lsq;
