@@ -41,6 +41,11 @@ def test_examples_equal_cli_report(path, tmp_path):
         pytest.skip("no pwc binary: cargo build --release")
     if os.path.basename(path) == "odin.toml" and os.environ.get("PWC_FAST"):
         pytest.skip("PWC_FAST")
+    if "[ensemble]" in open(path).read():
+        # Ensembles are solved by the command line only (for now): a clear ValueError here.
+        with pytest.raises(ValueError, match="ensemble"):
+            pwc.solve(pwc.Problem.from_toml(path))
+        return
     r = pwc.solve(pwc.Problem.from_toml(path))
     assert numbers(r.report) == numbers(cli_report(path, tmp_path))
     np.testing.assert_array_equal(r.switching_times, r.report["switching_times_s"])
@@ -151,7 +156,7 @@ def float_problem(currents=None, start=(10.637, 68.746), horizon="6h", switching
 
 def test_xarray_dataset_equals_file():
     xr = pytest.importorskip("xarray")
-    path = glob.glob(os.path.join(OCEAN, "*.nc"))[0]
+    path = os.path.join(OCEAN, "Arctic20_1to5Feb_2016.nc")  # NetCDF-3, read by scipy
     ds = xr.open_dataset(path, decode_times=False, mask_and_scale=False)
     a = pwc.solve(float_problem(currents=path)).report
     b = pwc.solve(float_problem(currents=ds)).report
