@@ -22,15 +22,15 @@ use anyhow::{Context, Result};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 use pwc::error::Error;
-use pwc::integrate::{simulate as integrate, Method, Trajectory};
+use pwc::integrate::{simulate as integrate, Trajectory};
 use pwc::kinds::Run;
-use pwc::lognorm::Norm;
 use pwc::models::AnyModel;
 use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
 use pwc::output::{csv_table, ensure_dir, time_grid, trajectory_csv, OutputBatch};
 use pwc::plot;
-use pwc::problem::{NormKind, Problem, Reference, TargetSpec};
+use pwc::problem::{Problem, Reference, TargetSpec};
 use pwc::report::{build_report, Report};
+use pwc::run::{pwc_problem, settings_of};
 use pwc::signal::{Pwc, Signal};
 use pwc::system::System;
 use serde_json::{json, Value};
@@ -185,6 +185,35 @@ pub enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Solve every job of a manifest (one JSON line each; a Slurm array or a Kubernetes indexed
+    /// job runs a shard), or merge the shards' results in job order.
+    #[command(
+        after_help = "Examples:\n  pwc batch manifest.toml --out runs/\n  pwc batch manifest.toml --out runs/ --shard 0/4      # or from SLURM_ARRAY_TASK_ID/COUNT\n  pwc batch --merge runs/ --out merged/\n\nManifest: problems = [\"a.toml\", ...] and/or [grid] problem = \"x.toml\" with lists of [problem] values\n(each combination is one job). A failed job is a line with its error; the others go on."
+    )]
+    Batch {
+        /// The manifest (TOML).
+        #[arg(required_unless_present = "merge", conflicts_with = "merge")]
+        manifest: Option<PathBuf>,
+        /// Merge these folders' results.jsonl (or their shard-*/results.jsonl) in job order.
+        #[arg(long, value_name = "DIR", num_args = 1..)]
+        merge: Vec<PathBuf>,
+        /// Folder for results.jsonl (a shard: DIR/shard-INDEX-of-COUNT/results.jsonl).
+        #[arg(long, value_name = "DIR")]
+        out: Option<PathBuf>,
+        /// Run shard INDEX of COUNT (jobs i with i % COUNT == INDEX); default from
+        /// SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT or JOB_COMPLETION_INDEX.
+        #[arg(long, value_name = "INDEX/COUNT")]
+        shard: Option<String>,
+        /// The number of shards beside JOB_COMPLETION_INDEX (a Kubernetes indexed job's completions).
+        #[arg(long, value_name = "COUNT")]
+        shard_count: Option<usize>,
+        /// Also write the JSON lines to FILE ("-" for stdout).
+        #[arg(long, value_name = "FILE")]
+        jsonl: Option<PathBuf>,
+        /// No summary.
+        #[arg(long)]
+        quiet: bool,
+    },
 }
 
 /// The exit code for an error: 2 for bad input, 1 for a solve that failed.
@@ -263,7 +292,118 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             let sigmas = parse_range(&switchings, "--switchings")?;
             run_sweep(files, &p, &sigmas, out.as_deref(), json.as_deref(), quiet)
         }
+        Command::Batch {
+            manifest,
+            merge,
+            out,
+            shard,
+            shard_count,
+            jsonl,
+            quiet,
+        } => run_batch(
+            files,
+            manifest.as_deref(),
+            &merge,
+            out.as_deref(),
+            (shard.as_deref(), shard_count),
+            jsonl.as_deref(),
+            quiet,
+        ),
     }
+}
+
+// ---------------------------------------------------------------------------------------------
+// batch
+
+/// `pwc batch`: the jobs of this shard ([`pwc::batch`]) or the merge of shards' results; the
+/// lines go to DIR/results.jsonl (a shard's to DIR/shard-INDEX-of-COUNT/), to `--jsonl FILE`,
+/// or (a merge without either) to stdout. Exit 0 when every job has its line, failed or not.
+fn run_batch(
+    files: &mut OutputBatch,
+    manifest: Option<&Path>,
+    merge: &[PathBuf],
+    out: Option<&Path>,
+    (shard, shard_count): (Option<&str>, Option<usize>),
+    jsonl: Option<&Path>,
+    quiet: bool,
+) -> Result<()> {
+    use pwc::batch::{Manifest, Shard};
+    if out.is_none() && jsonl.is_none() && manifest.is_some() {
+        return Err(Error::input(
+            "--out",
+            "give --out DIR (and/or --jsonl FILE) for the results",
+        )
+        .into());
+    }
+    let (lines, what, folder) = match manifest {
+        None => {
+            let mut found = vec![];
+            for d in merge {
+                found.extend(pwc::batch::results_files(d)?);
+            }
+            let lines = pwc::batch::merge(&found)?;
+            let what = format!("merged {} results from {} files", lines.len(), found.len());
+            (lines, what, None)
+        }
+        Some(m) => {
+            let manifest = Manifest::load(m)?;
+            let total = manifest.jobs.len();
+            let shard = Shard::resolve(shard, shard_count, &|k| std::env::var(k).ok())?;
+            let jobs = match shard {
+                Some(s) => s.select(&manifest.jobs),
+                None => manifest.jobs.iter().collect(),
+            };
+            let lines = pwc::batch::run_jobs(&jobs, total);
+            let failed = lines.iter().filter(|l| l.get("error").is_some()).count();
+            let what = format!(
+                "{}{} jobs of {total}, {failed} failed",
+                shard
+                    .map(|s| format!("shard {}/{}: ", s.index, s.count))
+                    .unwrap_or_default(),
+                lines.len()
+            );
+            (lines, what, shard.map(|s| s.folder()))
+        }
+    };
+    let text = pwc::batch::to_jsonl(&lines);
+    let stdout = to_stdout(jsonl) || (jsonl.is_none() && out.is_none());
+    let mut written = vec![];
+    if let Some(dir) = out {
+        let dir = match &folder {
+            Some(f) => dir.join(f),
+            None => dir.to_path_buf(),
+        };
+        ensure_dir(&dir)?;
+        let file = dir.join("results.jsonl");
+        files.write(&file, text.as_bytes())?;
+        written.push(file.display().to_string());
+    }
+    match jsonl {
+        Some(j) if !to_stdout(Some(j)) => {
+            files.write(j, text.as_bytes())?;
+            written.push(j.display().to_string());
+        }
+        _ => {}
+    }
+    if stdout {
+        print_stdout(&text)?;
+    }
+    if !quiet {
+        let summary = format!(
+            "batch: {what}{}\n",
+            if written.is_empty() {
+                String::new()
+            } else {
+                format!(", in {}", written.join(", "))
+            }
+        );
+        if stdout {
+            note(&summary);
+        } else {
+            print_stdout(&summary)?;
+        }
+    }
+    Ok(())
 }
 
 // ---------------------------------------------------------------------------------------------
@@ -281,16 +421,15 @@ fn model_extras(
     report: &mut Report,
     out: Option<&Path>,
 ) -> pwc::Result<()> {
-    for (k, v) in &reference.extra {
-        report.extra.insert(k.clone(), v.clone());
-    }
+    report
+        .extra
+        .extend(pwc::run::extra_keys(problem, reference, pwc_problem, sol)?);
     let run = Run {
         problem,
         reference,
         pwc_problem,
         solution: sol,
     };
-    report.extra.extend(problem.kind.report_keys(&run)?);
     if let Some(dir) = out {
         problem.kind.plots(files, &run, dir)?;
     }
@@ -460,14 +599,9 @@ fn run_demo(
 // ---------------------------------------------------------------------------------------------
 // Helpers
 
-/// A failed integration's error as the problem's kind words it (see
-/// [`pwc::kinds::ModelKind::blame`]).
+/// A failed integration's error as the problem's kind words it ([`pwc::run::blame`]).
 fn blame_expr(p: &Problem, e: Error) -> Error {
-    let step_s = match settings_of(p).method_for(p.horizon_s) {
-        Method::Rk4 { step_s } => step_s,
-        _ => f64::NAN,
-    };
-    p.kind.blame(e, step_s)
+    pwc::run::blame(p, e)
 }
 
 /// The reference (with a spinner while it is computed) and the problem with the reference's
@@ -486,90 +620,15 @@ fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     Ok((q, r))
 }
 
-/// Estimates the work of simulating `p` under `pieces` control pieces and (with
-/// `Some(sigma)`) of solving it with sigma switchings ([`pwc::limits::Work`]): refuses what
-/// cannot fit in memory, warns on stderr (unless `quiet`) with the figures of what will take long.
+/// Refuses what cannot fit in memory ([`pwc::run::work_warning`]) and warns on stderr (unless
+/// `quiet`) with the figures of what will take long.
 fn check_work(p: &Problem, pieces: usize, sigma: Option<usize>, quiet: bool) -> pwc::Result<()> {
-    let settings = settings_of(p);
-    let work = pwc::limits::Work::estimate(
-        p.horizon_s,
-        settings.method_for(p.horizon_s),
-        p.model.n_states(),
-        p.model.n_controls(),
-        pieces,
-        sigma.map(|s| (s, settings.random_starts + 3, settings.max_iter)),
-    );
-    if let Some(warning) = work.check("solver.step_s")? {
+    if let Some(warning) = pwc::run::work_warning(p, pieces, sigma)? {
         if !quiet {
             note(&format!("warning: {warning}\n"));
         }
     }
     Ok(())
-}
-
-fn norm_of(p: &Problem) -> Norm {
-    match p.norm {
-        NormKind::One => Norm::One,
-        NormKind::Two => Norm::Two,
-        NormKind::Inf => Norm::Inf,
-    }
-}
-
-fn settings_of(p: &Problem) -> SolveSettings {
-    let mut s = SolveSettings::default();
-    if let Some(h) = p.solver.step_s {
-        s.method = Method::Rk4 { step_s: h };
-    }
-    if let Some(n) = p.solver.max_iter {
-        s.max_iter = n;
-    }
-    if let Some(n) = p.solver.starts {
-        s.random_starts = n;
-    }
-    if let Some(n) = p.solver.seed {
-        s.seed = n;
-    }
-    s
-}
-
-fn pwc_problem(p: &Problem, reference: Signal, sigma: usize) -> pwc::Result<PwcProblem> {
-    Ok(PwcProblem {
-        x0: p.x0.clone(),
-        horizon_s: p.horizon_s,
-        reference,
-        sigma,
-        lower: p.lower.clone(),
-        upper: p.upper.clone(),
-        min_dwell_s: p.min_dwell_s,
-        weights: p.weights.clone(),
-        norm: norm_of(p),
-        target: target_of(p)?,
-    })
-}
-
-/// The final state aimed at (`objective.target`): None for the reference's x*(T).
-fn target_of(p: &Problem) -> pwc::Result<Option<Vec<f64>>> {
-    Ok(match &p.target {
-        TargetSpec::Reference => None,
-        TargetSpec::State(v) => Some(v.clone()),
-        TargetSpec::Goal => {
-            let g = p.goal.as_ref().ok_or_else(|| {
-                Error::input(
-                    "objective.target",
-                    "\"goal\" needs problem.goal = [lon, lat]",
-                )
-            })?;
-            match p.model.state_of_lonlat([g[0], g[1]]) {
-                Some(x) => Some(x.map_err(|e| Error::input("problem.goal", e.to_string()))?),
-                None => {
-                    return Err(Error::input(
-                        "objective.target",
-                        "\"goal\" is for the float",
-                    ))
-                }
-            }
-        }
-    })
 }
 
 fn with_unit(q: &pwc::system::Quantity) -> String {
@@ -853,48 +912,43 @@ pub fn parse_range(s: &str, flag: &str) -> pwc::Result<Vec<usize>> {
 // solve (and demo)
 
 fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
-    p.sigma(args.switchings)?;
+    let sigma = p.sigma(args.switchings)?;
     if let Some(spec) = &p.ensemble {
         // Bad members are refused before the reference is computed.
         pwc::ensemble::members(p, spec)?;
+        let (p, reference) = reference_of(p, args.quiet)?;
+        let sigma = p.sigma(args.switchings)?;
+        let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
+        problem.validate(&p.model)?;
+        let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+        check_work(&p, reference.signal.values.len(), solvable, args.quiet)?;
+        return run_ensemble_solve(files, &p, spec, &reference, problem, args);
     }
-    let (p, reference) = reference_of(p, args.quiet)?;
-    let p = &p;
-    let sigma = p.sigma(args.switchings)?;
-    let problem = pwc_problem(p, reference.signal.clone(), sigma)?;
-    problem.validate(&p.model)?;
-    // (Counts beyond what a solve accepts are refused by the solve itself, naming the fix.)
-    let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
-    check_work(p, reference.signal.values.len(), solvable, args.quiet)?;
-    if let Some(spec) = &p.ensemble {
-        return run_ensemble_solve(files, p, spec, &reference, problem, args);
-    }
-    let settings = settings_of(p);
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
-    let sol = optimize::solve(&p.model, &problem, &settings, &progress_fn(&pb))
-        .map_err(|e| blame_expr(p, e));
+    let solved = pwc::run::solve_problem(
+        p,
+        args.switchings,
+        &|m: &str| pb.set_message(m.to_string()),
+        &progress_fn(&pb),
+    );
     pb.finish_and_clear();
-    let sol =
-        sol.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
-    let mut report = build_report(&p.model, &problem, &sol);
+    let solved =
+        solved.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
+    let value = solved.report_json();
     // Everything is computed: only now are files written.
     if let Some(dir) = &args.out {
         ensure_dir(dir)?;
-    }
-    model_extras(
-        files,
-        p,
-        &reference,
-        &problem,
-        &sol,
-        &mut report,
-        args.out.as_deref(),
-    )?;
-    let value = serde_json::to_value(&report).context("serialising the report")?;
-    if let Some(dir) = &args.out {
-        write_solution_files(files, &p.model, &problem, &sol, dir)?;
+        p.kind.plots(files, &solved.run(), dir)?;
+        write_solution_files(
+            files,
+            &solved.problem.model,
+            &solved.pwc_problem,
+            &solved.solution,
+            dir,
+        )?;
     }
     write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
+    let (p, sol) = (&solved.problem, &solved.solution);
     let details = solution_text(&p.control_names(), &sol);
     let summary = format!(
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",

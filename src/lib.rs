@@ -14,6 +14,7 @@
 //! ```
 
 pub mod assets;
+pub mod batch;
 pub mod ensemble;
 pub mod experiments;
 pub mod kinds;
@@ -22,6 +23,7 @@ pub mod output;
 pub mod plot;
 pub mod problem;
 pub mod report;
+pub mod run;
 
 pub use pwc_core::{
     aposteriori, bound, error, guess, integrate, interval, limits, lognorm, lsq, optimize, qp,
