@@ -8,7 +8,7 @@
 //! - [`float`]: the float model x' = c(x, y, d, t) as a [`pwc_core::system::System`];
 //! - [`perturb`]: generated forecast errors (correlated random velocity perturbations) for
 //!   ensembles;
-//! - [`planner`]: the float's reference planner (the paper's ref. [22]): A* over cells and
+//! - [`planner`]: the float's reference planner (the paper's ref. \[22\]): A* over cells and
 //!   depth choices;
 //! - [`trajectory_nc`]: trajectories as a CF discrete-sampling-geometry NetCDF-3 file.
 //!
