@@ -440,8 +440,8 @@ fn run_demo(
         "demo {name}: sigma = {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), horizon {}, {:.2} s{}",
         sol.pwc.sigma(),
         sol.final_error_norm,
-        sol.bound_theorem1,
-        sol.bound_eq16,
+        sol.bounds.bound_theorem1,
+        sol.bounds.bound_eq16,
         fmt_duration(problem.horizon_s),
         sol.solve_seconds,
         args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
@@ -473,6 +473,8 @@ fn blame_expr(p: &Problem, e: Error) -> Error {
 /// The reference (with a spinner while it is computed) and the problem with the reference's
 /// horizon (T* for a time-optimal reference).
 fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
+    // A step that cannot fit in memory is refused before any integration.
+    check_work(p, 0, None, true)?;
     let pb = progress_bar(quiet, "reference");
     let r = p
         .reference(&|m: &str| pb.set_message(m.to_string()))
@@ -482,6 +484,27 @@ fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     let mut q = p.clone();
     q.horizon_s = r.horizon_s;
     Ok((q, r))
+}
+
+/// Estimates the work of simulating `p` under `pieces` control pieces and (with
+/// `Some(sigma)`) of solving it with sigma switchings ([`pwc::limits::Work`]): refuses what
+/// cannot fit in memory, warns on stderr (unless `quiet`) with the figures of what will take long.
+fn check_work(p: &Problem, pieces: usize, sigma: Option<usize>, quiet: bool) -> pwc::Result<()> {
+    let settings = settings_of(p);
+    let work = pwc::limits::Work::estimate(
+        p.horizon_s,
+        settings.method_for(p.horizon_s),
+        p.model.n_states(),
+        p.model.n_controls(),
+        pieces,
+        sigma.map(|s| (s, settings.random_starts + 3, settings.max_iter)),
+    );
+    if let Some(warning) = work.check("solver.step_s")? {
+        if !quiet {
+            note(&format!("warning: {warning}\n"));
+        }
+    }
+    Ok(())
 }
 
 fn norm_of(p: &Problem) -> Norm {
@@ -840,6 +863,9 @@ fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<(
     let sigma = p.sigma(args.switchings)?;
     let problem = pwc_problem(p, reference.signal.clone(), sigma)?;
     problem.validate(&p.model)?;
+    // (Counts beyond what a solve accepts are refused by the solve itself, naming the fix.)
+    let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    check_work(p, reference.signal.values.len(), solvable, args.quiet)?;
     if let Some(spec) = &p.ensemble {
         return run_ensemble_solve(files, p, spec, &reference, problem, args);
     }
@@ -874,8 +900,8 @@ fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<(
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
         p.model.name(),
         sol.final_error_norm,
-        sol.bound_theorem1,
-        sol.bound_eq16,
+        sol.bounds.bound_theorem1,
+        sol.bounds.bound_eq16,
         sol.iterations,
         sol.solve_seconds,
         args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
@@ -984,6 +1010,7 @@ fn write_solution_files<S: System + 'static>(
 }
 
 /// controls.svg/png (reference and PWC per channel) and states.svg/png.
+#[allow(clippy::too_many_arguments)] // the batch, the folder and six parts of the comparison
 fn draw_comparison<S: System>(
     files: &mut OutputBatch,
     model: &S,
@@ -1037,6 +1064,7 @@ fn run_reference(
     let (p, reference) = reference_of(p, quiet)?;
     let p = &p;
     let ur = reference.signal.clone();
+    check_work(p, ur.values.len(), None, quiet)?;
     let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
     let xr = integrate(&p.model, &p.x0, &ur, p.horizon_s, method).map_err(|e| blame_expr(p, e))?;
@@ -1117,6 +1145,12 @@ fn run_simulate(
         }
         e => e,
     })?;
+    let pieces = signal.values.len() + reference.as_ref().map_or(0, |r| r.signal.values.len());
+    let evaluated = reference
+        .as_ref()
+        .map(|_| pwc.sigma())
+        .filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    check_work(p, pieces, evaluated, quiet)?;
     let settings = settings_of(p);
     let method = settings.method_for(p.horizon_s);
     let xp =
@@ -1178,7 +1212,7 @@ fn run_simulate(
             }
             let v = serde_json::to_value(&report).context("serialising the report")?;
             write_report(files, &v, out, json_out)?;
-            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16);
+            let summary = format!("{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})", p.model.name(), pwc.sigma(), sol.final_error_norm, sol.bounds.bound_theorem1, sol.bounds.bound_eq16);
             let details = solution_text(&p.control_names(), &sol);
             finish(quiet, out, json_out, &details, &summary)?;
             return Ok(());
@@ -1556,6 +1590,9 @@ fn run_sweep(
     }
     let problem = pwc_problem(p, reference.signal.clone(), sigmas[0])?;
     problem.validate(&p.model)?;
+    let largest = sigmas.iter().copied().max().unwrap_or(0);
+    let solvable = Some(largest).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    check_work(p, reference.signal.values.len(), solvable, quiet)?;
     let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
     pb.set_length(sigmas.len() as u64);
@@ -1590,13 +1627,16 @@ fn run_sweep(
             Ok(sol) => {
                 table.push_str(&format!(
                     "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
-                    sol.final_error_norm, sol.bound_theorem1, sol.bound_eq16, sol.solve_seconds
+                    sol.final_error_norm,
+                    sol.bounds.bound_theorem1,
+                    sol.bounds.bound_eq16,
+                    sol.solve_seconds
                 ));
                 csv_rows.push(vec![
                     s.to_string(),
                     format!("{:?}", sol.final_error_norm),
-                    format!("{:?}", sol.bound_theorem1),
-                    format!("{:?}", sol.bound_eq16),
+                    format!("{:?}", sol.bounds.bound_theorem1),
+                    format!("{:?}", sol.bounds.bound_eq16),
                     format!("{:?}", sol.solve_seconds),
                     sol.iterations.to_string(),
                     String::new(),
@@ -1610,8 +1650,8 @@ fn run_sweep(
                 reports.push(serde_json::to_value(&report).context("serialising a report")?);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);
-                b1.push(sol.bound_theorem1);
-                b16.push(sol.bound_eq16);
+                b1.push(sol.bounds.bound_theorem1);
+                b16.push(sol.bounds.bound_eq16);
             }
             Err(e) => {
                 table.push_str(&format!("{s:>6}  failed: {e}\n"));
@@ -1695,6 +1735,7 @@ mod tests {
             t_s: 1.0,
             state: "v".into(),
             value: f64::NAN,
+            previous: 1.0,
         });
         assert_eq!(exit_code(&nan), 1);
     }
