@@ -620,20 +620,10 @@ fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     Ok((q, r))
 }
 
-/// Estimates the work of simulating `p` under `pieces` control pieces and (with
-/// `Some(sigma)`) of solving it with sigma switchings ([`pwc::limits::Work`]): refuses what
-/// cannot fit in memory, warns on stderr (unless `quiet`) with the figures of what will take long.
+/// Refuses what cannot fit in memory ([`pwc::run::work_warning`]) and warns on stderr (unless
+/// `quiet`) with the figures of what will take long.
 fn check_work(p: &Problem, pieces: usize, sigma: Option<usize>, quiet: bool) -> pwc::Result<()> {
-    let settings = settings_of(p);
-    let work = pwc::limits::Work::estimate(
-        p.horizon_s,
-        settings.method_for(p.horizon_s),
-        p.model.n_states(),
-        p.model.n_controls(),
-        pieces,
-        sigma.map(|s| (s, settings.random_starts + 3, settings.max_iter)),
-    );
-    if let Some(warning) = work.check("solver.step_s")? {
+    if let Some(warning) = pwc::run::work_warning(p, pieces, sigma)? {
         if !quiet {
             note(&format!("warning: {warning}\n"));
         }
@@ -930,22 +920,17 @@ fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<(
         let sigma = p.sigma(args.switchings)?;
         let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
         problem.validate(&p.model)?;
+        let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+        check_work(&p, reference.signal.values.len(), solvable, args.quiet)?;
         return run_ensemble_solve(files, &p, spec, &reference, problem, args);
     }
-    let pb = progress_bar(args.quiet, "reference");
-    let prepared = pwc::run::prepare(p, args.switchings, &|m: &str| pb.set_message(m.to_string()));
-    pb.finish_and_clear();
-    let prepared = prepared?;
-    // (Counts beyond what a solve accepts are refused by the solve itself, naming the fix.)
-    let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
-    check_work(
-        &prepared.problem,
-        prepared.reference.signal.values.len(),
-        solvable,
-        args.quiet,
-    )?;
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
-    let solved = pwc::run::solve_prepared(prepared, &progress_fn(&pb));
+    let solved = pwc::run::solve_problem(
+        p,
+        args.switchings,
+        &|m: &str| pb.set_message(m.to_string()),
+        &progress_fn(&pb),
+    );
     pb.finish_and_clear();
     let solved =
         solved.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;

@@ -215,38 +215,41 @@ pub fn extra_keys(
     Ok(keys)
 }
 
-/// A problem ready to solve: the reference computed, the synthesis problem checked.
-#[derive(Debug, Clone)]
-pub struct Prepared {
-    /// The problem with the reference's horizon.
-    pub problem: Problem,
-    pub reference: Reference,
-    pub pwc_problem: PwcProblem,
+/// The work of simulating `p` under `pieces` control pieces and (with `Some(sigma)`) of solving
+/// it with sigma switchings ([`crate::limits::Work`]): an error for what cannot fit in memory, a
+/// warning with the figures for what will take long.
+pub fn work_warning(p: &Problem, pieces: usize, sigma: Option<usize>) -> Result<Option<String>> {
+    let settings = settings_of(p);
+    crate::limits::Work::estimate(
+        p.horizon_s,
+        settings.method_for(p.horizon_s),
+        p.model.n_states(),
+        p.model.n_controls(),
+        pieces,
+        sigma.map(|s| (s, settings.random_starts + 3, settings.max_iter)),
+    )
+    .check("solver.step_s")
 }
 
-/// The first half of `pwc solve`: the reference and the synthesis problem with `switchings`
-/// (default: the problem's `switchings`), checked.
-pub fn prepare(p: &Problem, switchings: Option<usize>, log: &dyn Fn(&str)) -> Result<Prepared> {
+/// `pwc solve`: the reference, then the PWC control with `switchings` (default: the problem's
+/// `switchings`), and its report.
+pub fn solve_problem(
+    p: &Problem,
+    switchings: Option<usize>,
+    log: &dyn Fn(&str),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Solved> {
     p.sigma(switchings)?;
     no_ensemble(p)?;
     let (p, reference) = reference_of(p, log)?;
     let sigma = p.sigma(switchings)?;
     let pwc_problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
     pwc_problem.validate(&p.model)?;
-    Ok(Prepared {
-        problem: p,
-        reference,
-        pwc_problem,
-    })
-}
-
-/// The second half of `pwc solve`: the PWC control and its report.
-pub fn solve_prepared(pr: Prepared, progress: &(dyn Fn(Progress) + Sync)) -> Result<Solved> {
-    let Prepared {
-        problem: p,
-        reference,
-        pwc_problem,
-    } = pr;
+    // (Counts beyond what a solve accepts are refused by the solve itself, naming the fix.)
+    let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    if let Some(warning) = work_warning(&p, reference.signal.values.len(), solvable)? {
+        log(&format!("warning: {warning}"));
+    }
     let settings = settings_of(&p);
     let solution =
         optimize::solve(&p.model, &pwc_problem, &settings, progress).map_err(|e| blame(&p, e))?;
@@ -258,16 +261,6 @@ pub fn solve_prepared(pr: Prepared, progress: &(dyn Fn(Progress) + Sync)) -> Res
         solution,
         report,
     })
-}
-
-/// `pwc solve`: [`prepare`], then [`solve_prepared`].
-pub fn solve_problem(
-    p: &Problem,
-    switchings: Option<usize>,
-    log: &dyn Fn(&str),
-    progress: &(dyn Fn(Progress) + Sync),
-) -> Result<Solved> {
-    solve_prepared(prepare(p, switchings, log)?, progress)
 }
 
 /// `pwc simulate`: a given control, evaluated against the reference (errors, bounds; not
