@@ -46,7 +46,7 @@ fn tiny_horizons_simulate_solve_and_evaluate() {
         assert!(sol.final_error_norm <= 1e-15);
         let pwc = Pwc::new(vec![], vec![vec![1.0]], t_end).unwrap();
         let ev = evaluate(&model, &problem, &pwc, &SolveSettings::default()).unwrap();
-        assert!(ev.final_error_norm <= 1e-15 && ev.bound_theorem1.is_finite());
+        assert!(ev.final_error_norm <= 1e-15 && ev.bounds.bound_theorem1.is_finite());
     }
 }
 
