@@ -106,7 +106,7 @@ pub fn odin_settings() -> SolveSettings {
 }
 
 /// Runs the ODIN experiment: the reference, one solve per `sigmas`, the sweep over
-/// `sweep_sigmas` (empty: none) and, if `opposite`, the opposite-guesses check at sigmas[0].
+/// `sweep_sigmas` (empty: none) and, if `opposite`, the opposite-guesses check at `sigmas[0]`.
 pub fn odin(
     odin: Odin,
     sigmas: &[usize],

@@ -217,7 +217,7 @@ fn is_stale(name: &str, modified: Option<std::time::SystemTime>) -> bool {
         .is_some_and(|age| age > std::time::Duration::from_secs(24 * 3600))
 }
 
-/// Removes the stale temporaries of earlier pwc runs in `dir` (see [`is_stale`]).
+/// Removes the stale temporaries of earlier pwc runs in `dir` (see `is_stale`).
 pub fn remove_stale_temporaries(dir: &Path) {
     let Ok(entries) = std::fs::read_dir(dir) else {
         return;

@@ -74,7 +74,7 @@ impl Series {
             color: None,
         }
     }
-    /// A zero-order-hold step curve: `values[k]` on [knots[k], knots[k+1]).
+    /// A zero-order-hold step curve: `values[k]` on `[knots[k], knots[k+1])`.
     pub fn step(label: impl Into<String>, knots: &[f64], values: &[f64]) -> Self {
         let mut x = Vec::with_capacity(2 * values.len());
         let mut y = Vec::with_capacity(2 * values.len());
@@ -137,7 +137,7 @@ pub struct Ellipse {
 #[derive(Debug, Clone)]
 pub struct Figure {
     pub title: String,
-    /// x-axis label with unit, e.g. "t [s]".
+    /// x-axis label with unit, e.g. `"t [s]"`.
     pub x_label: String,
     pub panels: Vec<Panel>,
     /// Drawn on the first panel.
@@ -548,7 +548,7 @@ fn save_time_figure(out: &mut OutputBatch, mut fig: Figure, stem: &Path) -> Resu
 }
 
 /// Reference vs PWC control, one step plot per channel. `channels` are labels with units
-/// ("u [m/s^2]"); a signal is (knots [s], values[piece][channel]).
+/// ("u [m/s^2]"); a signal is (knots in s, `values[piece][channel]`).
 pub fn controls_plot(
     out: &mut OutputBatch,
     stem: &Path,
@@ -584,7 +584,7 @@ pub fn controls_plot(
     save_time_figure(out, Figure::new(title, "t [s]", panels), stem)
 }
 
-/// States against time: one panel per state (labels with units), `runs` = (label, states[time][state]).
+/// States against time: one panel per state (labels with units), `runs` = (label, `states[time][state]`).
 pub fn states_plot(
     out: &mut OutputBatch,
     stem: &Path,

@@ -140,7 +140,7 @@ pub struct SolverSection {
 /// A checked, resolved problem file.
 #[derive(Debug, Clone)]
 pub struct Problem {
-    /// The file it was read from (or "<text>").
+    /// The file it was read from (or `"<text>"`).
     pub file: PathBuf,
     /// The folder relative paths are resolved against.
     pub dir: PathBuf,

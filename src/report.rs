@@ -16,7 +16,7 @@ pub struct Report {
     pub switchings: usize,
     /// Strictly increasing, inside (0, horizon) (s).
     pub switching_times_s: Vec<f64>,
-    /// [sigma + 1][m]: the constant control on each piece, inside the box.
+    /// `[sigma + 1][m]`: the constant control on each piece, inside the box.
     pub values: Vec<Vec<f64>>,
     pub control_names: Vec<String>,
     pub control_units: Vec<String>,

@@ -71,7 +71,7 @@ pub enum Simulation {
 /// Where a given control comes from.
 #[derive(Debug, Clone)]
 pub enum Control<'a> {
-    /// A CSV file (header t,<controls>), checked against the problem (`field` names it in errors).
+    /// A CSV file (header `t,<controls>`), checked against the problem (`field` names it in errors).
     Csv {
         path: &'a std::path::Path,
         field: &'a str,

@@ -37,7 +37,7 @@
 //! holds a whole segment overestimates it (on ODIN ~18x per step, and |Phi| another ~4x).
 //! Splitting the segment into p pieces, M_k = sum_p L_p mean_p, each mean in the Jacobian over
 //! its own (p times smaller) box, divides the radius by ~p (first-order form); the second-order
-//! form encloses a piece's mean as DPsi(x_m) + [-1, 1] L rad[G] / 4 with G = D^2 Psi [e, .]
+//! form encloses a piece's mean as DPsi(x_m) + [-1, 1] L rad\[G\] / 4 with G = D^2 Psi \[e, .\]
 //! ([`crate::interval::Enclosure2`]: the first-order variation integrates to zero over the
 //! piece) and falls like 1 / p^2, third order in |e|, at ~4 times the cost per piece. A first
 //! pass with one first-order piece per step gives each step's contribution to the final radius;
@@ -169,7 +169,7 @@ pub fn step_jacobian_enclosure<S: System + ?Sized>(
 
 /// Over the box `b` and along the direction `dir` (the segment x(s) = x* + s e, dir = e):
 /// enclosures of the step's Jacobian [DPsi(b)] and of its derivative along the segment,
-/// [G] = [d/ds DPsi(x(s))] = [D^2 Psi(b)[e, .]] (both row-major n x n).
+/// `[G] = [d/ds DPsi(x(s))] = [D^2 Psi(b)[e, .]]` (both row-major n x n).
 pub fn step_second_order<S: System + ?Sized>(
     sys: &S,
     b: &[Interval],

@@ -63,7 +63,7 @@ impl Error {
     }
 }
 
-/// Result with the library's [`Error`].
+/// Result with the library's [`enum@Error`].
 pub type Result<T> = std::result::Result<T, Error>;
 
 /// The longest text (in characters) a message echoes from the user's input.

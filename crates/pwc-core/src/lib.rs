@@ -22,7 +22,7 @@
 //!   [`lsq`] and [`qp`] are its solvers;
 //! - [`ensemble`]: one PWC control for many members (models, currents, initial states): the mean,
 //!   worst-member (minimax) and CVaR objectives;
-//! - [`reference`]: time-optimal references (a direct method, bracketing on the horizon);
+//! - [`reference`](mod@reference): time-optimal references (a direct method, bracketing on the horizon);
 //! - [`models`]: the built-in systems that need no data: linear, pendulum, ODIN (Section IV.A),
 //!   user expressions.
 //!

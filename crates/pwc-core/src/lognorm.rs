@@ -1,6 +1,6 @@
 //! Vector norms, induced matrix norms and logarithmic norms mu(A) (paper, Definition 1, eq. 2).
 //!
-//! mu(A) = lim_{h -> 0+} (||I + h A|| - 1) / h, in closed form (Söderlind, ref. [12]):
+//! mu(A) = lim_{h -> 0+} (||I + h A|| - 1) / h, in closed form (Söderlind, ref. \[12\]):
 //! - 1-norm: max_j (a_jj + sum_{i != j} |a_ij|)  (column sums),
 //! - 2-norm: the largest eigenvalue of (A + A') / 2,
 //! - inf-norm: max_i (a_ii + sum_{j != i} |a_ij|)  (row sums),

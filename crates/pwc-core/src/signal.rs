@@ -12,14 +12,14 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// A zero-order-hold signal on [knots[0], knots[K]].
+/// A zero-order-hold signal on `[knots[0], knots[K]]`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Signal {
     /// Control names, one per component.
     pub names: Vec<String>,
     /// Knot times (s), strictly increasing; `knots.len() == values.len() + 1`.
     pub knots: Vec<f64>,
-    /// `values[k]` holds on [knots[k], knots[k+1]).
+    /// `values[k]` holds on `[knots[k], knots[k+1])`.
     pub values: Vec<Vec<f64>>,
 }
 

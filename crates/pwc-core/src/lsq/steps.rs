@@ -111,8 +111,8 @@ fn lifted_qp_step(
     Ok(DVector::from_iterator(np, z[..np].iter().map(|v| v * s)))
 }
 
-/// The box-constrained damped step by the interior-point QP (Clarabel), as [`lm_step`] uses it for
-/// linear constraints: the reference for [`box_step`].
+/// The box-constrained damped step by the interior-point QP (Clarabel), as `lm_step` uses it for
+/// linear constraints: the reference for [`super::box_step`].
 pub fn box_step_qp(
     j: &DMatrix<f64>,
     r: &DVector<f64>,

@@ -812,7 +812,7 @@ impl Parser<'_> {
 }
 
 /// Compiles expressions into one tape. Errors are `Error::Input` with field `{field}[i]`,
-/// e.g. "model.rhs[1]: column 7: unknown name 'vv' (states: x, v; ...)".
+/// e.g. `"model.rhs[1]: column 7: unknown name 'vv' (states: x, v; ...)"`.
 pub fn compile(exprs: &[String], names: &Names, field: &str) -> Result<Tape> {
     let mut b = Builder {
         ops: vec![],
