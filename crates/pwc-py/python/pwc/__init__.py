@@ -185,7 +185,10 @@ class Problem:
             raise ValueError(
                 f"solver.{unknown[0]}: unknown setting; known: {', '.join(_SOLVER_KEYS)}"
             )
-        import tomllib  # Python >= 3.11; settings are rare on older Pythons
+        try:
+            import tomllib  # Python >= 3.11
+        except ImportError:  # Python 3.9 and 3.10: the same parser from PyPI
+            import tomli as tomllib
 
         table = tomllib.loads(self._text)
         table.setdefault("solver", {}).update({k: v for k, v in settings.items() if v is not None})
