@@ -759,6 +759,26 @@ fn trajectories_csv(
     trajectory_csv(grid, &names, &rows, &[], &vec![vec![]; grid.len()])
 }
 
+/// trajectory.csv and trajectory.nc of `runs` on `grid` (s) into `dir`; `main` names the run
+/// without prefix in trajectory.nc.
+fn write_trajectories<S: System + 'static>(
+    files: &mut OutputBatch,
+    model: &S,
+    grid: &[f64],
+    runs: &[(&str, &Trajectory, &Signal)],
+    main: &str,
+    dir: &Path,
+) -> pwc::Result<()> {
+    files.write(
+        &dir.join("trajectory.csv"),
+        &trajectories_csv(model, grid, runs),
+    )?;
+    files.write(
+        &dir.join("trajectory.nc"),
+        &trajectories_nc(model, grid, runs, main)?,
+    )
+}
+
 /// The float inside `model`, if it is one (trajectory.nc then holds lon, lat, depth, UTC).
 fn as_float<S: 'static>(model: &S) -> Option<&pwc::models::float::Float> {
     let any = model as &dyn std::any::Any;
@@ -1020,23 +1040,11 @@ fn write_solution_files<S: System + 'static>(
     let mut knots = up.knots.clone();
     knots.extend_from_slice(&ur.knots);
     let grid = time_grid(problem.horizon_s, 500, &knots);
-    let csv = trajectories_csv(
-        model,
-        &grid,
-        &[
-            ("", &sol.trajectory, &up),
-            ("ref_", &sol.reference_trajectory, &ur),
-        ],
-    );
-    files.write(&dir.join("trajectory.csv"), &csv)?;
     let runs = [
         ("", &sol.trajectory, &up),
         ("ref_", &sol.reference_trajectory, &ur),
     ];
-    files.write(
-        &dir.join("trajectory.nc"),
-        &trajectories_nc(model, &grid, &runs, "pwc")?,
-    )?;
+    write_trajectories(files, model, &grid, &runs, "pwc", dir)?;
     draw_comparison(
         files,
         model,
@@ -1144,14 +1152,7 @@ fn run_reference(
         ensure_dir(dir)?;
         files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
         let grid = time_grid(p.horizon_s, 500, &ur.knots);
-        files.write(
-            &dir.join("trajectory.csv"),
-            &trajectories_csv(&p.model, &grid, &[("", &xr, &ur)]),
-        )?;
-        files.write(
-            &dir.join("trajectory.nc"),
-            &trajectories_nc(&p.model, &grid, &[("", &xr, &ur)], "reference")?,
-        )?;
+        write_trajectories(files, &p.model, &grid, &[("", &xr, &ur)], "reference", dir)?;
         draw_comparison(files, &p.model, &ur, None, &xr, None, &grid, dir)?;
     }
     write_report(files, &report, out, json_out)?;
@@ -1275,14 +1276,7 @@ fn run_simulate(
     if let Some(dir) = out {
         ensure_dir(dir)?;
         let grid = time_grid(p.horizon_s, 500, &up.knots);
-        files.write(
-            &dir.join("trajectory.csv"),
-            &trajectories_csv(&p.model, &grid, &[("", &xp, &up)]),
-        )?;
-        files.write(
-            &dir.join("trajectory.nc"),
-            &trajectories_nc(&p.model, &grid, &[("", &xp, &up)], "simulated")?,
-        )?;
+        write_trajectories(files, &p.model, &grid, &[("", &xp, &up)], "simulated", dir)?;
     }
     write_report(files, &value, out, json_out)?;
     let summary = format!(
