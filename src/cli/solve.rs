@@ -1,0 +1,184 @@
+//! `pwc solve`: one PWC control for a problem file, its report and output files.
+
+use super::*;
+
+pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
+    let sigma = p.sigma(args.switchings)?;
+    if let Some(spec) = &p.ensemble {
+        // Bad members are refused before the reference is computed.
+        pwc::ensemble::members(p, spec)?;
+        let (p, reference) = reference_of(p, args.quiet)?;
+        let sigma = p.sigma(args.switchings)?;
+        let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
+        problem.validate(&p.model)?;
+        let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+        check_work(&p, reference.signal.values.len(), solvable, args.quiet)?;
+        return run_ensemble_solve(files, &p, spec, &reference, problem, args);
+    }
+    let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
+    let solved = pwc::run::solve_problem(
+        p,
+        args.switchings,
+        &|m: &str| pb.set_message(m.to_string()),
+        &progress_fn(&pb),
+    );
+    pb.finish_and_clear();
+    let solved =
+        solved.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
+    let value = solved.report_json();
+    // Everything is computed: only now are files written.
+    if let Some(dir) = &args.out {
+        ensure_dir(dir)?;
+        p.kind.plots(files, &solved.run(), dir)?;
+        write_solution_files(
+            files,
+            &solved.problem.model,
+            &solved.pwc_problem,
+            &solved.solution,
+            dir,
+        )?;
+    }
+    write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
+    let (p, sol) = (&solved.problem, &solved.solution);
+    let details = solution_text(&p.control_names(), &sol);
+    let summary = format!(
+        "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
+        p.model.name(),
+        sol.final_error_norm,
+        sol.bounds.bound_theorem1,
+        sol.bounds.bound_eq16,
+        sol.iterations,
+        sol.solve_seconds,
+        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
+    );
+    finish(
+        args.quiet,
+        args.out.as_deref(),
+        args.json.as_deref(),
+        &details,
+        &summary,
+    )?;
+    Ok(())
+}
+
+pub(super) fn solution_text(names: &[String], sol: &Solution) -> String {
+    let mut s = format!(
+        "switching times [s]: {}\n",
+        fmt_vec(&sol.pwc.switching_times)
+    );
+    let knots = sol.pwc.knots();
+    s.push_str(&format!(
+        "{:>12} {:>12}  {}\n",
+        "from [s]",
+        "to [s]",
+        names.join(", ")
+    ));
+    for (i, v) in sol.pwc.values.iter().enumerate() {
+        s.push_str(&format!(
+            "{:>12.6} {:>12.6}  {}\n",
+            knots[i],
+            knots[i + 1],
+            fmt_vec(v)
+        ));
+    }
+    s.push_str(&format!(
+        "final state:           {}\n",
+        fmt_vec(&sol.final_state)
+    ));
+    s.push_str(&format!(
+        "reference final state: {}\n",
+        fmt_vec(&sol.reference_final_state)
+    ));
+    s.push_str(&format!(
+        "final error:           {}",
+        fmt_vec(&sol.final_error)
+    ));
+    s
+}
+
+pub(super) fn write_solution_files<S: System + 'static>(
+    files: &mut OutputBatch,
+    model: &S,
+    problem: &PwcProblem,
+    sol: &Solution,
+    dir: &Path,
+) -> pwc::Result<()> {
+    let names = model.control_names();
+    let up = sol.pwc.to_signal(&names);
+    let ur = problem.reference.truncate(problem.horizon_s);
+    files.write(&dir.join("pwc.csv"), up.to_csv().as_bytes())?;
+    files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
+    let mut knots = up.knots.clone();
+    knots.extend_from_slice(&ur.knots);
+    let grid = time_grid(problem.horizon_s, 500, &knots);
+    let runs = [
+        ("", &sol.trajectory, &up),
+        ("ref_", &sol.reference_trajectory, &ur),
+    ];
+    write_trajectories(files, model, &grid, &runs, "pwc", dir)?;
+    draw_comparison(
+        files,
+        model,
+        &ur,
+        Some((&up, &format!("PWC, sigma = {}", sol.pwc.sigma()))),
+        &sol.reference_trajectory,
+        Some(&sol.trajectory),
+        &grid,
+        dir,
+    )?;
+    plot::bound_plot(
+        files,
+        &dir.join("bound"),
+        &format!(
+            "{}: Theorem-1 bound and actual error, sigma = {}",
+            model.name(),
+            sol.pwc.sigma()
+        ),
+        &format!("|x~(t) - x*(t)|, {}-norm", problem.norm.label()),
+        &sol.theorem1.t,
+        &sol.theorem1.bound,
+        &sol.theorem1.actual,
+    )?;
+    Ok(())
+}
+
+/// controls.svg/png (reference and PWC per channel) and states.svg/png.
+#[allow(clippy::too_many_arguments)] // the batch, the folder and six parts of the comparison
+pub(super) fn draw_comparison<S: System>(
+    files: &mut OutputBatch,
+    model: &S,
+    ur: &Signal,
+    up: Option<(&Signal, &str)>,
+    xr: &Trajectory,
+    xp: Option<&Trajectory>,
+    grid: &[f64],
+    dir: &Path,
+) -> pwc::Result<()> {
+    let channels: Vec<String> = model.controls().iter().map(with_unit).collect();
+    let states: Vec<String> = model.states().iter().map(with_unit).collect();
+    let name = model.name();
+    plot::controls_plot(
+        files,
+        &dir.join("controls"),
+        &format!("{name}: controls"),
+        &channels,
+        (&ur.knots, &ur.values),
+        up.map(|(s, _)| (s.knots.as_slice(), s.values.as_slice())),
+        up.map(|(_, l)| l).unwrap_or("PWC"),
+    )?;
+    let xr_g = xr.sample_grid(grid);
+    let xp_g = xp.map(|x| x.sample_grid(grid));
+    let mut runs: Vec<(&str, &[Vec<f64>])> = vec![("reference u*", &xr_g)];
+    if let (Some(g), Some((_, l))) = (&xp_g, up) {
+        runs.push((l, g));
+    }
+    plot::states_plot(
+        files,
+        &dir.join("states"),
+        &format!("{name}: states"),
+        &states,
+        grid,
+        &runs,
+    )?;
+    Ok(())
+}
