@@ -37,7 +37,7 @@ use crate::error::{Error, Result};
 use crate::integrate::{final_sensitivities, simulate, Method, Trajectory};
 use crate::lsq::{solve_lsq, Bounds, LsqSettings};
 use crate::optimize::{
-    evaluate, nlp_bounds, pack, solve, starts, unpack, Progress, PwcProblem, Solution,
+    evaluate, nlp_bounds, pack, solve, starts, unpack, Progress, PwcProblem, Race, Solution,
     SolveSettings, SplitMix, StartOutcome,
 };
 use crate::qp::{solve_qp_duals, Qp, Row};
@@ -782,11 +782,9 @@ pub fn solve_ensemble<S: System>(
             .map(|e| problem.objective.value(&e))
             .unwrap_or(f64::INFINITY)
     };
-    let total = list.len();
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let run = |o: &mut StartOutcome, from: &[f64], iters: usize| {
+    let run = |o: &mut StartOutcome, from: &Pwc, iters: usize| {
         let t0 = Instant::now();
-        match prep.optimise(&bounds, from, iters) {
+        match prep.optimise(&bounds, &pack(from), iters) {
             Ok((p, it)) => {
                 o.cost = value_of(&p);
                 o.final_error_norm = o.cost;
@@ -799,82 +797,21 @@ pub fn solve_ensemble<S: System>(
     };
     // Every iteration costs M sensitivities: a shorter screening than a single solve's, and
     // fewer survivors (the nominal member's solution is usually in the best basin already).
-    let screen = settings
-        .screen_iter
-        .min(ENSEMBLE_SCREEN_ITER)
-        .min(settings.max_iter);
-    let keep = settings.keep.min(ENSEMBLE_KEEP);
-    let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
-        let mut o = StartOutcome {
-            label: label.clone(),
-            initial_error_norm: f64::NAN,
-            final_error_norm: f64::NAN,
-            iterations: 0,
-            seconds: 0.0,
-            error: None,
-            pwc: None,
-            cost: f64::INFINITY,
-            continued: false,
-        };
-        match start {
-            Ok(st) => {
-                let p0 = pack(st);
-                o.initial_error_norm = value_of(&p0);
-                run(&mut o, &p0, screen);
-            }
-            Err(e) => o.error = Some(e.to_string()),
-        }
-        let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
-        progress(Progress {
-            done: k,
-            total,
-            message: format!(
-                "screened start {label}: {} error {:.4e}",
-                problem.objective.label(),
-                o.final_error_norm
-            ),
-        });
-        o
+    let race = Race {
+        screen: settings
+            .screen_iter
+            .min(ENSEMBLE_SCREEN_ITER)
+            .min(settings.max_iter),
+        keep: settings.keep.min(ENSEMBLE_KEEP),
+        max_iter: settings.max_iter,
+        parallel: settings.parallel,
+        what: format!("{} error", problem.objective.label()),
     };
-    let mut outcomes: Vec<StartOutcome> = if settings.parallel {
-        list.par_iter().map(screened).collect()
-    } else {
-        list.iter().map(screened).collect()
-    };
-    let mut order: Vec<usize> = (0..outcomes.len())
-        .filter(|&i| outcomes[i].cost.is_finite())
-        .collect();
-    order.sort_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost));
-    order.truncate(keep.max(1));
-    let rest = settings.max_iter.saturating_sub(screen);
-    if rest > 0 {
-        let finish = |mut o: StartOutcome| -> StartOutcome {
-            let from = pack(o.pwc.as_ref().unwrap());
-            o.continued = true;
-            run(&mut o, &from, rest);
-            o
-        };
-        let chosen: Vec<StartOutcome> = order.iter().map(|&i| outcomes[i].clone()).collect();
-        let finished: Vec<StartOutcome> = if settings.parallel {
-            chosen.into_par_iter().map(finish).collect()
-        } else {
-            chosen.into_iter().map(finish).collect()
-        };
-        for (&i, o) in order.iter().zip(finished) {
-            outcomes[i] = o;
-        }
-    }
-    let best = (0..outcomes.len())
-        .filter(|&i| outcomes[i].pwc.is_some() && outcomes[i].cost.is_finite())
-        .min_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost))
-        .ok_or_else(|| {
-            Error::Solve(format!(
-                "every ensemble start failed; first error: {}",
-                outcomes
-                    .iter()
-                    .find_map(|o| o.error.clone())
-                    .unwrap_or_default()
-            ))
+    let (outcomes, best) = race
+        .run(&list, &|st: &Pwc| value_of(&pack(st)), &run, progress)
+        .map_err(|e| match e {
+            Error::Solve(m) => Error::Solve(m.replacen("every start", "every ensemble start", 1)),
+            e => e,
         })?;
     phases.push(("nlp".into(), clock.elapsed().as_secs_f64() - phases[0].1));
     let t_eval = clock.elapsed().as_secs_f64();

@@ -514,8 +514,6 @@ fn run_starts<S: System + ?Sized>(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Vec<StartOutcome>, usize)> {
     let x_ref_t = x_ref_t.clone();
-    let total = list.len();
-    let done = std::sync::atomic::AtomicUsize::new(0);
     // One phase of one start: optimise from `from` for `iters` iterations.
     let run = |o: &mut StartOutcome, from: &Pwc, iters: usize| {
         let t0 = Instant::now();
@@ -532,85 +530,120 @@ fn run_starts<S: System + ?Sized>(
         }
         o.seconds += t0.elapsed().as_secs_f64();
     };
-    let screen = settings.screen_iter.min(settings.max_iter);
-    let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
-        let mut o = StartOutcome {
-            label: label.clone(),
-            initial_error_norm: f64::NAN,
-            final_error_norm: f64::NAN,
-            iterations: 0,
-            seconds: 0.0,
-            error: None,
-            pwc: None,
-            cost: f64::INFINITY,
-            continued: false,
-        };
-        match start {
-            Ok(st) => {
-                o.initial_error_norm =
-                    error_norm(sys, problem, &x_ref_t, st, method).unwrap_or(f64::NAN);
-                run(&mut o, st, screen);
+    let initial = |st: &Pwc| error_norm(sys, problem, &x_ref_t, st, method).unwrap_or(f64::NAN);
+    let race = Race {
+        screen: settings.screen_iter.min(settings.max_iter),
+        keep: settings.keep,
+        max_iter: settings.max_iter,
+        parallel: settings.parallel,
+        what: "error".into(),
+    };
+    race.run(list, &initial, &run, progress)
+}
+
+/// Racing over labelled starts (the single solve's and the ensemble's): every start runs
+/// `screen` iterations, the `keep` best by cost go on to `max_iter`; returns every outcome and
+/// the index of the best.
+pub(crate) struct Race {
+    pub screen: usize,
+    pub keep: usize,
+    pub max_iter: usize,
+    pub parallel: bool,
+    /// What the progress messages call the start's error ("error", "worst error", ...).
+    pub what: String,
+}
+
+impl Race {
+    /// `initial(start)` is the start's error before optimisation; `phase(outcome, from, iters)`
+    /// optimises from `from` for `iters` iterations and records the result in `outcome`.
+    pub fn run(
+        &self,
+        list: &[(String, Result<Pwc>)],
+        initial: &(dyn Fn(&Pwc) -> f64 + Sync),
+        phase: &(dyn Fn(&mut StartOutcome, &Pwc, usize) + Sync),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<(Vec<StartOutcome>, usize)> {
+        let total = list.len();
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let what = &self.what;
+        let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
+            let mut o = StartOutcome {
+                label: label.clone(),
+                initial_error_norm: f64::NAN,
+                final_error_norm: f64::NAN,
+                iterations: 0,
+                seconds: 0.0,
+                error: None,
+                pwc: None,
+                cost: f64::INFINITY,
+                continued: false,
+            };
+            match start {
+                Ok(st) => {
+                    o.initial_error_norm = initial(st);
+                    phase(&mut o, st, self.screen);
+                }
+                Err(e) => o.error = Some(e.to_string()),
             }
-            Err(e) => o.error = Some(e.to_string()),
-        }
-        let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
-        progress(Progress {
-            done: k,
-            total,
-            message: format!("screened start {label}: error {:.4e}", o.final_error_norm),
-        });
-        o
-    };
-    let mut outcomes: Vec<StartOutcome> = if settings.parallel {
-        list.par_iter().map(screened).collect()
-    } else {
-        list.iter().map(screened).collect()
-    };
-    // The best `keep` go on.
-    let mut order: Vec<usize> = (0..outcomes.len())
-        .filter(|&i| outcomes[i].cost.is_finite())
-        .collect();
-    order.sort_by(|&a, &b| outcomes[a].cost.partial_cmp(&outcomes[b].cost).unwrap());
-    order.truncate(settings.keep.max(1));
-    let rest = settings.max_iter.saturating_sub(screen);
-    if rest > 0 {
-        let finish = |mut o: StartOutcome| -> StartOutcome {
-            let from = o.pwc.clone().unwrap();
-            o.continued = true;
-            run(&mut o, &from, rest);
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             progress(Progress {
-                done: total,
+                done: k,
                 total,
-                message: format!(
-                    "start {}: final error {:.4e} ({} iterations)",
-                    o.label, o.final_error_norm, o.iterations
-                ),
+                message: format!("screened start {label}: {what} {:.4e}", o.final_error_norm),
             });
             o
         };
-        let chosen: Vec<StartOutcome> = order.iter().map(|&i| outcomes[i].clone()).collect();
-        let finished: Vec<StartOutcome> = if settings.parallel {
-            chosen.into_par_iter().map(finish).collect()
+        let mut outcomes: Vec<StartOutcome> = if self.parallel {
+            list.par_iter().map(screened).collect()
         } else {
-            chosen.into_iter().map(finish).collect()
+            list.iter().map(screened).collect()
         };
-        for (&i, o) in order.iter().zip(finished) {
-            outcomes[i] = o;
+        // The best `keep` go on.
+        let mut order: Vec<usize> = (0..outcomes.len())
+            .filter(|&i| outcomes[i].cost.is_finite())
+            .collect();
+        order.sort_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost));
+        order.truncate(self.keep.max(1));
+        let rest = self.max_iter.saturating_sub(self.screen);
+        if rest > 0 {
+            let finish = |mut o: StartOutcome| -> StartOutcome {
+                let from = o.pwc.clone().unwrap();
+                o.continued = true;
+                phase(&mut o, &from, rest);
+                progress(Progress {
+                    done: total,
+                    total,
+                    message: format!(
+                        "start {}: final {what} {:.4e} ({} iterations)",
+                        o.label, o.final_error_norm, o.iterations
+                    ),
+                });
+                o
+            };
+            let chosen: Vec<StartOutcome> = order.iter().map(|&i| outcomes[i].clone()).collect();
+            let finished: Vec<StartOutcome> = if self.parallel {
+                chosen.into_par_iter().map(finish).collect()
+            } else {
+                chosen.into_iter().map(finish).collect()
+            };
+            for (&i, o) in order.iter().zip(finished) {
+                outcomes[i] = o;
+            }
         }
+        let best = (0..outcomes.len())
+            .filter(|&i| outcomes[i].pwc.is_some() && outcomes[i].cost.is_finite())
+            .min_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost))
+            .ok_or_else(|| {
+                Error::Solve(format!(
+                    "every start failed; first error: {}",
+                    outcomes
+                        .iter()
+                        .find_map(|o| o.error.clone())
+                        .unwrap_or_else(|| "no start reached a finite cost (the weighted final error overflowed or became NaN): check objective.weights and the scale of the states".into())
+                ))
+            })?;
+        Ok((outcomes, best))
     }
-    let best = (0..outcomes.len())
-        .filter(|&i| outcomes[i].pwc.is_some() && outcomes[i].cost.is_finite())
-        .min_by(|&a, &b| outcomes[a].cost.partial_cmp(&outcomes[b].cost).unwrap())
-        .ok_or_else(|| {
-            Error::Solve(format!(
-                "every start failed; first error: {}",
-                outcomes
-                    .iter()
-                    .find_map(|o| o.error.clone())
-                    .unwrap_or_else(|| "no start reached a finite cost (the weighted final error overflowed or became NaN): check objective.weights and the scale of the states".into())
-            ))
-        })?;
-    Ok((outcomes, best))
 }
 
 /// Every way of removing one switching from `p`: pieces i and i + 1 merged, with the
