@@ -404,6 +404,7 @@ fn propagate(steps: &[StepTerms], e0: &[Interval]) -> (Vec<Interval>, Vec<Interv
 /// A first pass with the first-order form measures what each step's remainder adds to the final
 /// radius (the contributions are concentrated where the two trajectories are far apart); the
 /// steps that hold the most are redone with the second-order form on `pieces` pieces.
+#[allow(clippy::too_many_arguments)]
 pub fn aposteriori_with<S: System + ?Sized>(
     sys: &S,
     norm: &Norm,

@@ -91,6 +91,9 @@ pub struct Interval {
     pub hi: f64,
 }
 
+// By-value arithmetic named like the operator traits on purpose: the traits are implemented
+// on the scalar `Enclosure`, these are its building blocks.
+#[allow(clippy::should_implement_trait)]
 impl Interval {
     /// The whole real line.
     pub const ENTIRE: Interval = Interval {
