@@ -1,0 +1,34 @@
+//! Helpers shared by the command-line test files: the binary, the examples folder, scratch
+//! folders, running pwc and reading its stderr.
+#![allow(dead_code)] // each test file uses its own subset
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The pwc binary of this build.
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_pwc"))
+}
+
+/// The repository's examples/ folder.
+pub fn examples() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")
+}
+
+/// A fresh scratch folder per test: `<tmp>/pwc-<suite>-<pid>-<name>`.
+pub fn scratch_in(suite: &str, name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("pwc-{suite}-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// Runs pwc with `args` and waits for it.
+pub fn run(args: &[&str]) -> Output {
+    bin().args(args).output().expect("run pwc")
+}
+
+/// Its stderr as text.
+pub fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).to_string()
+}
