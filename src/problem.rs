@@ -158,6 +158,9 @@ pub struct Problem {
     pub horizon_s: f64,
     /// Number of switchings sigma, if the file gives it (`--switchings` overrides).
     pub switchings: Option<usize>,
+    /// `switchings = "auto"`: the fewest switchings that meet the tolerance
+    /// ([`crate::run::solve_problem`]); `switchings` is then None.
+    pub switchings_auto: bool,
     /// Float only: start (lon, lat) in degrees.
     pub start: Option<Vec<f64>>,
     /// Float only: start time (ISO 8601, UTC).
@@ -181,6 +184,9 @@ pub struct Problem {
     pub solver: SolverSection,
     /// What the NLP aims at (`objective.target`).
     pub target: TargetSpec,
+    /// `objective.tolerance`: the final-error norm (state units) `switchings = "auto"` must meet
+    /// (models other than the float, whose tolerance is `problem.tolerance_m`).
+    pub tolerance: Option<f64>,
     /// The ensemble objective (`objective.ensemble`, `objective.cvar_level`).
     pub ensemble_objective: crate::ensemble::Objective,
     /// The `[ensemble]` section, if any.
@@ -202,11 +208,19 @@ enum Horizon {
 struct RawProblem {
     x0: Option<Vec<f64>>,
     horizon: Option<Horizon>,
-    switchings: Option<i64>,
+    switchings: Option<RawSwitchings>,
     start: Option<Vec<f64>>,
     start_time: Option<String>,
     goal: Option<Vec<f64>>,
     tolerance_m: Option<f64>,
+}
+
+/// `problem.switchings`: a count or `"auto"`.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum RawSwitchings {
+    Count(i64),
+    Word(String),
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -245,6 +259,7 @@ struct RawObjective {
     target: Option<toml::Value>,
     ensemble: Option<String>,
     cvar_level: Option<f64>,
+    tolerance: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]
@@ -333,7 +348,14 @@ const REFERENCE_KEYS: &[&str] = &[
     "decision_interval_s",
     "cell_m",
 ];
-const OBJECTIVE_KEYS: &[&str] = &["weights", "norm", "target", "ensemble", "cvar_level"];
+const OBJECTIVE_KEYS: &[&str] = &[
+    "weights",
+    "norm",
+    "target",
+    "ensemble",
+    "cvar_level",
+    "tolerance",
+];
 const SOLVER_KEYS: &[&str] = &["step_s", "starts", "max_iter", "seed"];
 
 /// Parses a duration: a number of seconds, or a string with a unit `s`, `min`, `h`, `d`
@@ -710,6 +732,42 @@ fn inline_reference(r: RawReference) -> Result<ReferenceSpec> {
     Ok(ReferenceSpec::Inline { t, u })
 }
 
+/// `problem.switchings`: a count (0 or more) or `"auto"` (then the count is None and the flag true).
+fn switchings(s: Option<RawSwitchings>) -> Result<(Option<usize>, bool)> {
+    match s {
+        None => Ok((None, false)),
+        Some(RawSwitchings::Count(s)) if s < 0 => Err(Error::input(
+            "problem.switchings",
+            format!("must be 0 or more, got {s}"),
+        )),
+        Some(RawSwitchings::Count(s)) => Ok((Some(s as usize), false)),
+        Some(RawSwitchings::Word(w)) if w == "auto" => Ok((None, true)),
+        Some(RawSwitchings::Word(w)) => Err(Error::input(
+            "problem.switchings",
+            format!(
+                "must be a count (0 or more) or \"auto\", got \"{}\"",
+                pwc_core::error::excerpt(&w)
+            ),
+        )),
+    }
+}
+
+/// `objective.tolerance`: a positive final-error norm, not for the float (its tolerance is
+/// `problem.tolerance_m`, in metres).
+fn objective_tolerance(t: Option<f64>, kind: &str) -> Result<Option<f64>> {
+    match t {
+        Some(_) if kind == "float" => Err(Error::input(
+            "objective.tolerance",
+            "the float's tolerance is problem.tolerance_m (metres around the goal): set that instead",
+        )),
+        Some(t) if !(t.is_finite() && t > 0.0) => Err(Error::input(
+            "objective.tolerance",
+            format!("must be a positive final-error norm (state units), got {t}"),
+        )),
+        t => Ok(t),
+    }
+}
+
 /// `[objective]`: the final-state weights (default all ones) and the norm of the bounds.
 fn objective(o: RawObjective, names: &Names) -> Result<(Vec<f64>, NormKind)> {
     let n = names.states.len();
@@ -927,16 +985,7 @@ impl Problem {
         let p = raw.problem;
         let x0 = initial_state(kind.as_ref(), &model, p.x0, p.start.as_deref(), &names)?;
         let horizon_s = horizon(p.horizon)?;
-        let switchings = match p.switchings {
-            None => None,
-            Some(s) if s < 0 => {
-                return Err(Error::input(
-                    "problem.switchings",
-                    format!("must be 0 or more, got {s}"),
-                ))
-            }
-            Some(s) => Some(s as usize),
-        };
+        let (switchings, switchings_auto) = switchings(p.switchings)?;
         for (field, v) in [("problem.start", &p.start), ("problem.goal", &p.goal)] {
             if let Some(v) = v {
                 check_len(v, 2, field, "lon, lat in degrees")?;
@@ -960,6 +1009,7 @@ impl Problem {
         let o = raw.objective.unwrap_or_default();
         let (target, ensemble_objective, ensemble) =
             aims(&o, kind.name(), p.goal.is_some(), &names, &table)?;
+        let tolerance = objective_tolerance(o.tolerance, kind.name())?;
         let (weights, norm) = objective(o, &names)?;
         let solver = solver_section(raw.solver.unwrap_or_default())?;
 
@@ -973,6 +1023,7 @@ impl Problem {
             x0,
             horizon_s,
             switchings,
+            switchings_auto,
             start: p.start,
             start_time: p.start_time,
             goal: p.goal,
@@ -985,6 +1036,7 @@ impl Problem {
             norm,
             solver,
             target,
+            tolerance,
             ensemble_objective,
             ensemble,
         })
@@ -995,10 +1047,16 @@ impl Problem {
     pub fn sigma(&self, override_: Option<usize>) -> Result<usize> {
         let s = match override_.or(self.switchings) {
             Some(s) => s,
+            None if self.switchings_auto => {
+                return Err(Error::input(
+                    "problem.switchings",
+                    "\"auto\" is solved by `pwc solve` (and `pwc batch`); here give a count: --switchings N",
+                ))
+            }
             None => {
                 return Err(Error::input(
                     "problem.switchings",
-                    "missing: give switchings = N in [problem] or --switchings N",
+                    "missing: give switchings = N (or \"auto\") in [problem] or --switchings N",
                 ))
             }
         };

@@ -20,6 +20,9 @@ use crate::system::System;
 use serde_json::{json, Value};
 use std::time::Instant;
 
+mod auto;
+pub use auto::{auto_cap, auto_criterion, solve_auto, AutoCriterion, AUTO_MAX_SWITCHINGS};
+
 /// A solve or an evaluation with everything its outputs need.
 #[derive(Debug, Clone)]
 pub struct Solved {
@@ -232,13 +235,18 @@ pub fn work_warning(p: &Problem, pieces: usize, sigma: Option<usize>) -> Result<
 }
 
 /// `pwc solve`: the reference, then the PWC control with `switchings` (default: the problem's
-/// `switchings`), and its report.
+/// `switchings`; with neither and `switchings = "auto"` the fewest that meet the tolerance,
+/// [`solve_auto`]), and its report.
 pub fn solve_problem(
     p: &Problem,
     switchings: Option<usize>,
     log: &dyn Fn(&str),
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solved> {
+    if switchings.is_none() && p.switchings_auto {
+        no_ensemble(p)?;
+        return solve_auto(p, log, progress);
+    }
     p.sigma(switchings)?;
     no_ensemble(p)?;
     let (p, reference) = reference_of(p, log)?;

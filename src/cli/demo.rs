@@ -19,6 +19,13 @@ pub(super) fn run_demo(
     sweep_sigmas: &[usize],
     args: &SolveArgs,
 ) -> Result<()> {
+    if args.switchings == Some(Switchings::Auto) {
+        return Err(Error::input(
+            "--switchings",
+            "\"auto\" is for `pwc solve`: e.g. pwc solve examples/float.toml --switchings auto (the demo's problem file); the demo takes a count",
+        )
+        .into());
+    }
     let pb = progress_bar(
         args.quiet,
         &format!(
@@ -42,7 +49,7 @@ pub(super) fn run_demo(
     );
     match which {
         Demo::Odin => {
-            let sigma = args.switchings.unwrap_or(2);
+            let sigma = args.count().unwrap_or(2);
             let sigmas: Vec<usize> = if sigma == 10 {
                 vec![10]
             } else {
@@ -73,7 +80,7 @@ pub(super) fn run_demo(
             });
         }
         Demo::Float => {
-            let sigma = args.switchings.unwrap_or(8);
+            let sigma = args.count().unwrap_or(8);
             let e = pwc::experiments::float(
                 pwc::planner::FloatScenario::default(),
                 pwc::assets::arctic20()?,

@@ -100,9 +100,11 @@ pub enum Demo {
 /// Options shared by the solving commands.
 #[derive(Debug, Clone, Args)]
 pub struct SolveArgs {
-    /// Number of switchings (interior switching instants); overrides problem.switchings.
-    #[arg(long, value_name = "N")]
-    pub switchings: Option<usize>,
+    /// Number of switchings (interior switching instants), or `auto`: the fewest that meet the
+    /// tolerance (float: problem.tolerance_m; others: [objective] tolerance); overrides
+    /// problem.switchings.
+    #[arg(long, value_name = "N|auto", value_parser = parse_switchings)]
+    pub switchings: Option<Switchings>,
     /// Folder for report.json, pwc.csv, reference.csv, trajectory.csv and the plots (SVG, PNG).
     #[arg(long, value_name = "DIR")]
     pub out: Option<PathBuf>,
@@ -112,6 +114,43 @@ pub struct SolveArgs {
     /// No progress bars and no summary.
     #[arg(long)]
     pub quiet: bool,
+}
+
+/// `--switchings`: a count or `auto`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Switchings {
+    Count(usize),
+    Auto,
+}
+
+fn parse_switchings(s: &str) -> std::result::Result<Switchings, String> {
+    match s.trim() {
+        "auto" => Ok(Switchings::Auto),
+        n => n
+            .parse()
+            .map(Switchings::Count)
+            .map_err(|_| format!("'{s}' is not a number of switchings (0 or more) or \"auto\"")),
+    }
+}
+
+impl SolveArgs {
+    /// The count given on the command line, if any (`auto` is none).
+    pub fn count(&self) -> Option<usize> {
+        match self.switchings {
+            Some(Switchings::Count(n)) => Some(n),
+            _ => None,
+        }
+    }
+
+    /// The problem with `--switchings` applied: `auto` replaces the file's count.
+    pub fn apply(&self, p: &Problem) -> Problem {
+        let mut q = p.clone();
+        if self.switchings == Some(Switchings::Auto) {
+            q.switchings = None;
+            q.switchings_auto = true;
+        }
+        q
+    }
 }
 
 /// The commands.

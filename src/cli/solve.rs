@@ -3,28 +3,55 @@
 use super::*;
 
 pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
-    let sigma = p.sigma(args.switchings)?;
+    let p = &args.apply(p);
+    let auto = args.count().is_none() && p.switchings_auto;
+    if auto {
+        if p.ensemble.is_some() {
+            return Err(Error::input(
+                "problem.switchings",
+                "\"auto\" is not available with [ensemble] yet: give a count, switchings = N",
+            )
+            .into());
+        }
+        // A missing tolerance is refused before the reference is computed.
+        pwc::run::auto_criterion(p)?;
+    }
+    let sigma = if auto { 0 } else { p.sigma(args.count())? };
     if let Some(spec) = &p.ensemble {
         // Bad members are refused before the reference is computed.
         pwc::ensemble::members(p, spec)?;
         let (p, reference) = reference_of(p, args.quiet)?;
-        let sigma = p.sigma(args.switchings)?;
+        let sigma = p.sigma(args.count())?;
         let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
         problem.validate(&p.model)?;
         let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
         check_work(&p, reference.signal.values.len(), solvable, args.quiet)?;
         return run_ensemble_solve(files, &p, spec, &reference, problem, args);
     }
-    let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
+    let what = if auto {
+        "solve sigma = auto".to_string()
+    } else {
+        format!("solve sigma = {sigma}")
+    };
+    let pb = progress_bar(args.quiet, &what);
     let solved = pwc::run::solve_problem(
         p,
-        args.switchings,
+        args.count(),
         &|m: &str| pb.set_message(m.to_string()),
         &progress_fn(&pb),
     );
     pb.finish_and_clear();
-    let solved =
-        solved.with_context(|| format!("{}: solving with {sigma} switchings", p.file.display()))?;
+    let solved = solved.with_context(|| match auto {
+        true => format!("{}: solving with switchings = auto", p.file.display()),
+        false => format!("{}: solving with {sigma} switchings", p.file.display()),
+    })?;
+    let sigma = solved.solution.pwc.sigma();
+    if let (Some(Value::String(n)), false) =
+        (solved.report.extra.get("switchings_auto_note"), args.quiet)
+    {
+        // What the sweep found: the count that meets the tolerance, or how close the best came.
+        note(&format!("{n}\n"));
+    }
     let value = solved.report_json();
     // Everything is computed: only now are files written.
     if let Some(dir) = &args.out {

@@ -176,6 +176,25 @@ impl ModelKind for Float {
             _ => None,
         }
     }
+    fn auto_tolerance_m(&self, p: &Problem) -> Option<Result<f64>> {
+        Some(match (p.tolerance_m, &p.goal) {
+            (_, None) => Err(Error::input(
+                "problem.goal",
+                "switchings = \"auto\" measures the miss to the goal: give goal = [lon, lat]",
+            )),
+            (None, _) => Err(Error::input(
+                "problem.tolerance_m",
+                "switchings = \"auto\" needs the tolerance the miss to the goal must meet, e.g. tolerance_m = 400",
+            )),
+            (Some(t), Some(_)) => Ok(t),
+        })
+    }
+    fn goal_miss_m(&self, p: &Problem, sol: &Solution) -> Option<Result<f64>> {
+        match (&p.model, lonlat(&p.goal)) {
+            (AnyModel::Float(f), Some(g)) => Some(f.miss_m(&sol.final_state, g)),
+            _ => None,
+        }
+    }
     fn report_keys(&self, run: &Run) -> Result<Map<String, Value>> {
         let AnyModel::Float(f) = &run.problem.model else {
             return Err(Error::Model("kind float without a float model".into()));

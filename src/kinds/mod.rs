@@ -89,6 +89,17 @@ pub trait ModelKind: std::fmt::Debug + Send + Sync {
     fn plots(&self, _files: &mut OutputBatch, _run: &Run, _dir: &Path) -> Result<()> {
         Ok(())
     }
+    /// The tolerance `switchings = "auto"` must meet when this kind measures its results itself
+    /// (the float: `problem.tolerance_m` on the miss to the goal, [`ModelKind::goal_miss_m`]);
+    /// None: the final-error norm against `[objective] tolerance`. An error names what is missing.
+    fn auto_tolerance_m(&self, _problem: &Problem) -> Option<Result<f64>> {
+        None
+    }
+    /// The distance (m) from a solution's final state to the problem's goal, for kinds with a
+    /// goal (the float); None otherwise.
+    fn goal_miss_m(&self, _problem: &Problem, _solution: &Solution) -> Option<Result<f64>> {
+        None
+    }
     /// Rewrites a failed integration's error for this kind (expr: a non-finite state is the
     /// expressions' doing, reported as bad input naming `model.rhs`); `step_s` is the RK4 step
     /// that was used (s; NaN for an adaptive method), for the message.
