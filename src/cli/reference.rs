@@ -20,7 +20,7 @@ pub(super) fn run_reference(
     let switchings = ur.switchings(&p.lower, &p.upper);
     let states = p.model.states();
     let controls = p.model.controls();
-    let report = json!({
+    let mut report = json!({
         "model": p.model.name(),
         "horizon_s": p.horizon_s,
         "control_names": controls.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
@@ -35,6 +35,12 @@ pub(super) fn run_reference(
         "reference_values": ur.values,
         "seconds": clock.elapsed().as_secs_f64(),
     });
+    // What the reference's construction reports (the planner's predicted miss, ...).
+    if let Value::Object(m) = &mut report {
+        for (k, v) in &reference.extra {
+            m.entry(k.clone()).or_insert_with(|| v.clone());
+        }
+    }
     if let Some(dir) = out {
         ensure_dir(dir)?;
         files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;

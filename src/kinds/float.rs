@@ -18,7 +18,10 @@ use crate::ocean::{
 };
 use crate::optimize::Solution;
 use crate::output::OutputBatch;
-use crate::planner::{plan, FloatReference, FloatScenario};
+use crate::planner::{
+    derived_settings, fastest_current_m_s, plan, FloatReference, FloatScenario,
+};
+use crate::signal::Signal;
 use crate::plot;
 use crate::problem::{Problem, Reference, ReferenceSpec};
 use pwc_ocean::float::Float as FloatModel;
@@ -262,17 +265,29 @@ fn planner_reference(
         }
     };
     let d = FloatScenario::default();
+    let tolerance_m = p.tolerance_m.unwrap_or(d.tolerance_m);
+    let s = f
+        .currents
+        .lonlat_to_grid(start)
+        .map_err(|e| Error::input("problem.start", e.to_string()))?;
+    let derived = derived_settings(
+        tolerance_m,
+        p.horizon_s,
+        f.currents.grid_spacing_m(),
+        fastest_current_m_s(f, s, &f.currents.depth_levels()),
+    );
     let sc = FloatScenario {
         start_lonlat: start,
         goal_lonlat: goal,
         start_time: p.start_time.clone().unwrap_or(d.start_time),
         horizon_s: p.horizon_s,
-        tolerance_m: p.tolerance_m.unwrap_or(d.tolerance_m),
+        tolerance_m,
         depth_min_m: p.lower[0],
         depth_max_m: p.upper[0],
-        decision_interval_s: decision_interval_s.unwrap_or(d.decision_interval_s),
-        cell_m: cell_m.unwrap_or(d.cell_m),
+        decision_interval_s: decision_interval_s.unwrap_or(derived.0),
+        cell_m: cell_m.unwrap_or(derived.1),
         step_s: p.solver.step_s.unwrap_or(d.step_s),
+        floor_clearance_m: floor_clearance_m(p)?,
     };
     let (t0, t1) = f.currents.time_span();
     if f.epoch_unix_s < t0 || f.epoch_unix_s + p.horizon_s > t1 {
@@ -287,10 +302,6 @@ fn planner_reference(
             ),
         ));
     }
-    let s = f
-        .currents
-        .lonlat_to_grid(start)
-        .map_err(|e| Error::input("problem.start", e.to_string()))?;
     let g = f
         .currents
         .lonlat_to_grid(goal)
@@ -313,6 +324,20 @@ fn planner_reference(
         time_optimal: None,
         planner: Some((sc, r)),
     })
+}
+
+/// `model.floor_clearance_m` (m, default 0): the planner keeps this far above the sea floor.
+fn floor_clearance_m(p: &Problem) -> Result<f64> {
+    match p.model_table.get("floor_clearance_m") {
+        None => Ok(0.0),
+        Some(v) => match v.as_float().or(v.as_integer().map(|i| i as f64)) {
+            Some(c) if c.is_finite() && c >= 0.0 => Ok(c),
+            _ => Err(Error::input(
+                "model.floor_clearance_m",
+                format!("must be a distance >= 0 m above the sea floor, got {v}"),
+            )),
+        },
+    }
 }
 
 /// The float keys of the report (interface.md): `start_lonlat`, `goal_lonlat`, `final_lonlat`,
@@ -371,7 +396,36 @@ pub fn float_report_keys(
         json!(float.currents.distance_kind()),
     );
     m.insert("currents".into(), json!(float.currents.describe()));
+    m.insert(
+        "start_time".into(),
+        json!(format_utc(float.epoch_unix_s)),
+    );
+    let u = sol.pwc.to_signal(&["depth".to_string()]);
+    m.insert(
+        "min_clearance_m".into(),
+        json!(min_clearance_m(float, &u, &sol.trajectory)?),
+    );
+    let track: Vec<[f64; 2]> = sol.trajectory.x.iter().map(|x| [x[0], x[1]]).collect();
+    m.insert(
+        "min_distance_to_land_m".into(),
+        json!(float.currents.min_distance_to_land_m(&track)),
+    );
     Ok(m)
+}
+
+/// The least clearance (m) above the sea floor along the track `tr` flown at the depths `u`:
+/// min over the track's points of the sea-floor depth minus the float's depth (at a switching
+/// instant the deeper of the two depths).
+fn min_clearance_m(float: &FloatModel<OceanModel>, u: &Signal, tr: &Trajectory) -> Result<f64> {
+    tr.t.iter().zip(&tr.x).try_fold(f64::INFINITY, |acc, (&t, x)| {
+        let k = u.piece_at(t);
+        let before = match k > 0 && u.knots[k] == t {
+            true => u.values[k - 1][0],
+            false => f64::MIN,
+        };
+        let depth = u.values[k][0].max(before);
+        Ok(acc.min(float.currents.sea_floor_depth_m([x[0], x[1]])? - depth))
+    })
 }
 
 /// The float map `track.svg/png` in `dir`: the reference and PWC tracks in lon/lat, start, goal

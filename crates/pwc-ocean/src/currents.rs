@@ -39,6 +39,7 @@
 //!   directions;
 //! - `interp`: the linear interpolation behind [`CurrentField`] for [`OceanModel`];
 //! - `ncfile`: one NetCDF file: opening, truncation, variable look-up, reading;
+//! - `nodes`: the grid's nodes (land, sea-floor depth) for maps and the distance to land;
 //! - `packing`: CF packing and masking by attribute type;
 //! - `read_cf`: the CF z-level NetCDF reader;
 //! - `roms`, `read_roms`: ROMS/CROCO native currents and their reader;
@@ -61,6 +62,7 @@ mod analytic;
 mod grid;
 mod interp;
 mod ncfile;
+mod nodes;
 mod packing;
 mod read_cf;
 mod read_roms;
@@ -70,6 +72,7 @@ mod time;
 
 pub use analytic::ShearedCurrent;
 pub use grid::{Horizontal, ZLevelModel};
+pub use nodes::GridNode;
 pub use roms::{RomsModel, SLevels};
 pub use series::expand_paths;
 pub use time::{format_utc, parse_cf_time_units, parse_duration_s, parse_utc};

@@ -59,6 +59,9 @@ pub struct FloatScenario {
     pub cell_m: f64,
     /// RK4 step (s) for the planner's predictions and the simulated track.
     pub step_s: f64,
+    /// Least distance (m) kept above the sea floor: no candidate depth deeper than the local
+    /// sea floor minus this, anywhere along a drift.
+    pub floor_clearance_m: f64,
 }
 
 impl Default for FloatScenario {
@@ -77,6 +80,7 @@ impl Default for FloatScenario {
             decision_interval_s: 3600.0,
             cell_m: 1000.0,
             step_s: 600.0,
+            floor_clearance_m: 0.0,
         }
     }
 }
@@ -99,6 +103,15 @@ impl FloatScenario {
         pos(self.decision_interval_s, "reference.decision_interval_s")?;
         pos(self.cell_m, "reference.cell_m")?;
         pos(self.step_s, "integrator.step_s")?;
+        if !(self.floor_clearance_m.is_finite() && self.floor_clearance_m >= 0.0) {
+            return Err(Error::input(
+                "model.floor_clearance_m",
+                format!(
+                    "must be a distance >= 0 m above the sea floor, got {}",
+                    self.floor_clearance_m
+                ),
+            ));
+        }
         parse_utc(&self.start_time)?;
         Ok(())
     }
@@ -107,6 +120,50 @@ impl FloatScenario {
     pub fn start_unix_s(&self) -> Result<f64> {
         parse_utc(&self.start_time)
     }
+}
+
+/// The cell size (m) and decision interval (s) a problem without `[reference] cell_m` and
+/// `decision_interval_s` gets, derived from its goal tolerance (m), horizon (s), the currents'
+/// grid spacing (m; NaN if unknown) and the fastest current at the start (m/s, all depths):
+///
+/// - cell size: 2.5 tolerances (the search keeps one exact position per cell and halves the
+///   cells once if it misses the tolerance), at most a quarter of the grid spacing (inside a
+///   grid cell the current is linear, so positions merged in a quarter cell see nearly the same
+///   current) and at most 1 km;
+/// - decision interval: the time the fastest current takes to carry the float 4 tolerances (one
+///   decision then moves it a few tolerances, fine enough for the depth choice to aim inside the
+///   goal circle), within [10 min, 1 h] and at most a sixth of the horizon, shortened so that the
+///   intervals divide the horizon.
+///
+/// The default scenario (400 m, 72 h, 20 km grid) gets 1 km and 1 h, as before; a NorKyst-800m
+/// case with a 30 m tolerance over 2 h, 75 m and 20 min.
+pub fn derived_settings(
+    tolerance_m: f64,
+    horizon_s: f64,
+    grid_spacing_m: f64,
+    fastest_m_s: f64,
+) -> (f64, f64) {
+    let mut cell_m = (2.5 * tolerance_m).min(1000.0);
+    if grid_spacing_m.is_finite() && grid_spacing_m > 0.0 {
+        cell_m = cell_m.min(0.25 * grid_spacing_m);
+    }
+    let crossing_s = match fastest_m_s > 0.0 && fastest_m_s.is_finite() {
+        true => 4.0 * tolerance_m / fastest_m_s,
+        false => 3600.0,
+    };
+    let dt = crossing_s.clamp(600.0, 3600.0).min(horizon_s / 6.0);
+    let n = (horizon_s / dt - 1e-9).ceil().max(1.0);
+    (horizon_s / n, cell_m)
+}
+
+/// The fastest current (m/s) at grid position `p` at the float's t = 0 over `depths` (m) that
+/// have data there; 0 if none.
+pub fn fastest_current_m_s<C: CurrentField>(float: &Float<C>, p: [f64; 2], depths: &[f64]) -> f64 {
+    depths
+        .iter()
+        .filter_map(|&z| float.currents.velocity(p, z, float.epoch_unix_s).ok())
+        .map(|w| w[0].hypot(w[1]))
+        .fold(0.0, f64::max)
 }
 
 /// The planner's result.
@@ -137,14 +194,23 @@ pub struct FloatReference {
     pub reached: bool,
 }
 
-/// RK4 drift from `p` at depth `z` (m) over [t, t + dt] (s from the epoch), steps <= `step` (s).
+/// The deepest depth (m) the planner may choose above grid position `p`: the sea floor minus
+/// `clearance_m` (m), and no deeper than the current data; an error on land or outside the grid.
+pub fn depth_ceiling_m<C: CurrentField>(currents: &C, p: [f64; 2], clearance_m: f64) -> Result<f64> {
+    let valid = currents.deepest_valid_depth(p)?;
+    Ok(valid.min(currents.sea_floor_depth_m(p)? - clearance_m))
+}
+
+/// RK4 drift from `p` at depth `z` (m) over [t, t + dt] (s from the epoch), steps <= `step` (s);
+/// an error if a step ends where `z` is below the ceiling of [`depth_ceiling_m`] with
+/// `clearance_m` (m) or on land.
 fn drift<C: CurrentField>(
     float: &Float<C>,
     p: [f64; 2],
     z: f64,
-    t: f64,
-    dt: f64,
+    (t, dt): (f64, f64),
     step: f64,
+    clearance_m: f64,
 ) -> Result<[f64; 2]> {
     let n = ((dt / step) - 1e-9).ceil().max(1.0) as usize;
     let h = dt / n as f64;
@@ -165,6 +231,11 @@ fn drift<C: CurrentField>(
         let k4 = float.drift(&[y[0] + h * k3[0], y[1] + h * k3[1]], z, ts + h)?;
         for i in 0..2 {
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        }
+        if z > depth_ceiling_m(&float.currents, y, clearance_m)? {
+            return Err(Error::Model(format!(
+                "planner: {z} m would be below the sea floor minus {clearance_m} m"
+            )));
         }
     }
     Ok(y)
@@ -258,12 +329,13 @@ fn search<C: CurrentField>(
             std::collections::HashMap::new();
         let mut next: Vec<Node> = vec![];
         for (idx, node) in layers[k].iter().enumerate() {
-            let Ok(floor) = cur.deepest_valid_depth(node.p) else {
+            let Ok(floor) = depth_ceiling_m(cur, node.p, sc.floor_clearance_m) else {
                 continue;
             };
             expanded += 1;
             for &z in depths.iter().filter(|&&z| z <= floor) {
-                let Ok(q) = drift(float, node.p, z, t, dt, sc.step_s) else {
+                let Ok(q) = drift(float, node.p, z, (t, dt), sc.step_s, sc.floor_clearance_m)
+                else {
                     continue;
                 };
                 let step = cur.distance_m(node.p, q);
@@ -417,10 +489,10 @@ pub fn plan<C: CurrentField>(
         let t = d as f64 * sc.decision_interval_s;
         let dt = (sc.horizon_s - t).min(sc.decision_interval_s);
         let target = if d + 1 == n_dec { goal } else { w };
-        let floor_here = cur.deepest_valid_depth(p)?;
+        let floor_here = depth_ceiling_m(cur, p, sc.floor_clearance_m)?;
         let mut best: Option<(f64, f64, [f64; 2])> = None;
         for &z in depths.iter().filter(|&&z| z <= floor_here) {
-            if let Ok(q) = drift(float, p, z, t, dt, sc.step_s) {
+            if let Ok(q) = drift(float, p, z, (t, dt), sc.step_s, sc.floor_clearance_m) {
                 let s = dist(q, target);
                 if best.is_none_or(|b| s < b.1) {
                     best = Some((z, s, q));
