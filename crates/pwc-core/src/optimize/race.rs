@@ -1,0 +1,259 @@
+//! One start optimised by the NLP method (the parameter packing p = (times, values) and the
+//! feasible set), and the racing loop over labelled starts that the single solve and the ensemble
+//! solve share: every start screened for a few iterations, the best few continued.
+
+use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
+use crate::error::{Error, Result};
+use crate::integrate::{final_sensitivities, simulate, Method};
+use crate::lsq::{Bounds, LinearConstraint, LsqSolver};
+use crate::signal::Pwc;
+use crate::system::System;
+use nalgebra::{DMatrix, DVector};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// Packs a PWC control as NLP parameters p = (t_1..t_sigma, u_0, ..., u_sigma).
+pub fn pack(pwc: &Pwc) -> Vec<f64> {
+    let mut p = pwc.switching_times.clone();
+    for v in &pwc.values {
+        p.extend_from_slice(v);
+    }
+    p
+}
+
+/// The inverse of [`pack`].
+pub fn unpack(p: &[f64], sigma: usize, m: usize, horizon: f64) -> Pwc {
+    let values = (0..=sigma)
+        .map(|i| p[sigma + i * m..sigma + (i + 1) * m].to_vec())
+        .collect();
+    Pwc {
+        switching_times: p[..sigma].to_vec(),
+        values,
+        horizon,
+    }
+}
+
+/// The NLP's feasible set: times ordered with the dwell, values in the box (parameters as
+/// [`pack`]); also the feasible set of the ensemble NLP ([`crate::ensemble`]).
+pub fn nlp_bounds(problem: &PwcProblem, m: usize) -> Bounds {
+    let (s, t, d) = (
+        problem.sigma,
+        problem.horizon_s,
+        problem.min_dwell_s.max(1e-9 * problem.horizon_s),
+    );
+    let mut lower = vec![d; s];
+    let mut upper = vec![t - d; s];
+    for _ in 0..=s {
+        lower.extend_from_slice(&problem.lower);
+        upper.extend_from_slice(&problem.upper);
+    }
+    debug_assert_eq!(lower.len(), s + (s + 1) * m);
+    let constraints = (1..s)
+        .map(|i| LinearConstraint {
+            coeffs: vec![(i - 1, 1.0), (i, -1.0)],
+            rhs: -d,
+        })
+        .collect();
+    Bounds {
+        lower,
+        upper,
+        constraints,
+    }
+}
+
+/// Optimises one start. Returns the optimised control, its weighted cost and iterations.
+fn optimise_start<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    x_ref_t: &DVector<f64>,
+    start: &Pwc,
+    method: Method,
+    nlp: &dyn LsqSolver,
+    max_iter: usize,
+) -> Result<(Pwc, f64, usize)> {
+    let (sigma, m) = (problem.sigma, problem.lower.len());
+    let w = DVector::from_column_slice(&problem.weights);
+    let bounds = nlp_bounds(problem, m);
+    let f = |p: &[f64]| -> Result<(DVector<f64>, DMatrix<f64>)> {
+        let pwc = unpack(p, sigma, m, problem.horizon_s);
+        let s = final_sensitivities(sys, &problem.x0, &pwc, method)?;
+        let r = (&s.x_final - x_ref_t).component_mul(&w);
+        let mut j = DMatrix::zeros(r.len(), p.len());
+        j.columns_mut(0, sigma).copy_from(&s.d_times);
+        j.columns_mut(sigma, (sigma + 1) * m).copy_from(&s.d_values);
+        for i in 0..r.len() {
+            j.row_mut(i).scale_mut(w[i]);
+        }
+        Ok((r, j))
+    };
+    let mut f = f;
+    let out = nlp.minimize(&mut f, &pack(start), &bounds, max_iter)?;
+    Ok((
+        unpack(&out.p, sigma, m, problem.horizon_s),
+        out.cost,
+        out.iterations,
+    ))
+}
+
+/// Euclidean norm of x(T; pwc) - x*(T).
+pub(super) fn error_norm<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    x_ref_t: &DVector<f64>,
+    pwc: &Pwc,
+    method: Method,
+) -> Result<f64> {
+    let names = problem.reference.names.clone();
+    let tr = simulate(
+        sys,
+        &problem.x0,
+        &pwc.to_signal(&names),
+        problem.horizon_s,
+        method,
+    )?;
+    Ok((DVector::from_column_slice(tr.final_state()) - x_ref_t).norm())
+}
+
+/// Runs the labelled starts (screening, then the best `keep` to the end) and returns every
+/// outcome with the index of the best.
+pub(super) fn run_starts<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    x_ref_t: &DVector<f64>,
+    method: Method,
+    list: &[(String, Result<Pwc>)],
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<(Vec<StartOutcome>, usize)> {
+    let x_ref_t = x_ref_t.clone();
+    // One phase of one start: optimise from `from` for `iters` iterations.
+    let run = |o: &mut StartOutcome, from: &Pwc, iters: usize| {
+        let t0 = Instant::now();
+        match optimise_start(sys, problem, &x_ref_t, from, method, &settings.nlp, iters) {
+            Ok((pwc, cost, it)) => {
+                o.final_error_norm =
+                    error_norm(sys, problem, &x_ref_t, &pwc, method).unwrap_or(f64::NAN);
+                o.cost = cost;
+                o.iterations += it;
+                o.pwc = Some(pwc);
+            }
+            // A failed continuation keeps what screening found (and its cost).
+            Err(e) => o.error = Some(e.to_string()),
+        }
+        o.seconds += t0.elapsed().as_secs_f64();
+    };
+    let initial = |st: &Pwc| error_norm(sys, problem, &x_ref_t, st, method).unwrap_or(f64::NAN);
+    let race = Race {
+        screen: settings.screen_iter.min(settings.max_iter),
+        keep: settings.keep,
+        max_iter: settings.max_iter,
+        parallel: settings.parallel,
+        what: "error".into(),
+    };
+    race.run(list, &initial, &run, progress)
+}
+
+/// Racing over labelled starts (the single solve's and the ensemble's): every start runs
+/// `screen` iterations, the `keep` best by cost go on to `max_iter`; returns every outcome and
+/// the index of the best.
+pub(crate) struct Race {
+    pub screen: usize,
+    pub keep: usize,
+    pub max_iter: usize,
+    pub parallel: bool,
+    /// What the progress messages call the start's error ("error", "worst error", ...).
+    pub what: String,
+}
+
+impl Race {
+    /// `initial(start)` is the start's error before optimisation; `phase(outcome, from, iters)`
+    /// optimises from `from` for `iters` iterations and records the result in `outcome`.
+    pub fn run(
+        &self,
+        list: &[(String, Result<Pwc>)],
+        initial: &(dyn Fn(&Pwc) -> f64 + Sync),
+        phase: &(dyn Fn(&mut StartOutcome, &Pwc, usize) + Sync),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<(Vec<StartOutcome>, usize)> {
+        let total = list.len();
+        let done = std::sync::atomic::AtomicUsize::new(0);
+        let what = &self.what;
+        let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
+            let mut o = StartOutcome {
+                label: label.clone(),
+                initial_error_norm: f64::NAN,
+                final_error_norm: f64::NAN,
+                iterations: 0,
+                seconds: 0.0,
+                error: None,
+                pwc: None,
+                cost: f64::INFINITY,
+                continued: false,
+            };
+            match start {
+                Ok(st) => {
+                    o.initial_error_norm = initial(st);
+                    phase(&mut o, st, self.screen);
+                }
+                Err(e) => o.error = Some(e.to_string()),
+            }
+            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            progress(Progress {
+                done: k,
+                total,
+                message: format!("screened start {label}: {what} {:.4e}", o.final_error_norm),
+            });
+            o
+        };
+        let mut outcomes: Vec<StartOutcome> = if self.parallel {
+            list.par_iter().map(screened).collect()
+        } else {
+            list.iter().map(screened).collect()
+        };
+        // The best `keep` go on.
+        let mut order: Vec<usize> = (0..outcomes.len())
+            .filter(|&i| outcomes[i].cost.is_finite())
+            .collect();
+        order.sort_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost));
+        order.truncate(self.keep.max(1));
+        let rest = self.max_iter.saturating_sub(self.screen);
+        if rest > 0 {
+            let finish = |mut o: StartOutcome| -> StartOutcome {
+                let from = o.pwc.clone().unwrap();
+                o.continued = true;
+                phase(&mut o, &from, rest);
+                progress(Progress {
+                    done: total,
+                    total,
+                    message: format!(
+                        "start {}: final {what} {:.4e} ({} iterations)",
+                        o.label, o.final_error_norm, o.iterations
+                    ),
+                });
+                o
+            };
+            let chosen: Vec<StartOutcome> = order.iter().map(|&i| outcomes[i].clone()).collect();
+            let finished: Vec<StartOutcome> = if self.parallel {
+                chosen.into_par_iter().map(finish).collect()
+            } else {
+                chosen.into_iter().map(finish).collect()
+            };
+            for (&i, o) in order.iter().zip(finished) {
+                outcomes[i] = o;
+            }
+        }
+        let best = (0..outcomes.len())
+            .filter(|&i| outcomes[i].pwc.is_some() && outcomes[i].cost.is_finite())
+            .min_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost))
+            .ok_or_else(|| {
+                Error::Solve(format!(
+                    "every start failed; first error: {}",
+                    outcomes
+                        .iter()
+                        .find_map(|o| o.error.clone())
+                        .unwrap_or_else(|| "no start reached a finite cost (the weighted final error overflowed or became NaN): check objective.weights and the scale of the states".into())
+                ))
+            })?;
+        Ok((outcomes, best))
+    }
+}

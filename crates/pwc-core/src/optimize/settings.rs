@@ -1,0 +1,107 @@
+//! The solver's settings (kept apart from the problem data) and what a solve reports per start.
+
+use crate::integrate::Method;
+use crate::lsq::{LevenbergMarquardt, LsqSettings};
+use crate::signal::Pwc;
+
+/// Solver settings (kept apart from the problem data).
+#[derive(Debug, Clone)]
+pub struct SolveSettings {
+    /// Integration method for every trajectory and sensitivity.
+    pub method: Method,
+    /// Maximum Levenberg-Marquardt iterations per start.
+    pub max_iter: usize,
+    /// Racing: every start first runs this many iterations, then only the `keep` best go on
+    /// to `max_iter` (most starts end in poor local minima; screening saves their cost).
+    pub screen_iter: usize,
+    /// How many starts go on after screening.
+    pub keep: usize,
+    /// Also start from every coarsening of the best control with sigma + 1 switchings, found
+    /// the same way with one level less (0: off). One level costs about one more solve.
+    pub coarsen_levels: usize,
+    /// Number of seeded random starts (in addition to the deterministic ones).
+    pub random_starts: usize,
+    /// Seed of the random starts.
+    pub seed: u64,
+    /// An extra start (e.g. the solution for sigma - 1, refined).
+    pub warm_start: Option<Pwc>,
+    /// Samples per piece for eq. (19).
+    pub guess_samples: usize,
+    /// Uniform grid steps for the Theorem-1 bound (plus every knot).
+    pub bound_grid: usize,
+    /// Run the starts in parallel.
+    pub parallel: bool,
+    /// Only the starts with these labels (empty: all), e.g. `["sampled-reference"]` for the
+    /// paper's naive-guess experiment.
+    pub only_starts: Vec<String>,
+    /// The NLP method and its settings (its `max_iter` is set per phase from `screen_iter` and
+    /// `max_iter` above).
+    pub nlp: LevenbergMarquardt,
+}
+
+impl Default for SolveSettings {
+    fn default() -> Self {
+        SolveSettings {
+            method: Method::Rk4 { step_s: 0.0 },
+            max_iter: 300,
+            screen_iter: 15,
+            keep: 3,
+            coarsen_levels: 1,
+            random_starts: 2,
+            seed: 1,
+            warm_start: None,
+            guess_samples: 40,
+            bound_grid: 400,
+            parallel: true,
+            only_starts: vec![],
+            nlp: LevenbergMarquardt(LsqSettings {
+                hybrid: true,
+                // Stop when a step gains less than 1e-7 of the cost: the error norm has then
+                // converged to about 4 digits (1e-12 took 2x the time for the same ODIN result).
+                ftol: 1e-7,
+                ..Default::default()
+            }),
+        }
+    }
+}
+
+impl SolveSettings {
+    /// The method with an RK4 step of 0 replaced by horizon / 200.
+    pub fn method_for(&self, horizon: f64) -> Method {
+        match self.method {
+            Method::Rk4 { step_s } if step_s <= 0.0 => Method::Rk4 {
+                step_s: horizon / 200.0,
+            },
+            m => m,
+        }
+    }
+}
+
+/// Progress of a solve: `done` of `total` starts finished.
+#[derive(Debug, Clone)]
+pub struct Progress {
+    pub done: usize,
+    pub total: usize,
+    pub message: String,
+}
+
+/// What one start gave.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct StartOutcome {
+    pub label: String,
+    /// Euclidean final-state error of the start before optimisation.
+    pub initial_error_norm: f64,
+    /// ... and after.
+    pub final_error_norm: f64,
+    pub iterations: usize,
+    pub seconds: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+    #[serde(skip)]
+    pub pwc: Option<Pwc>,
+    /// Weighted objective 0.5 ||W e||^2 after optimisation.
+    #[serde(skip)]
+    pub cost: f64,
+    /// True if the start survived screening and was optimised to the end.
+    pub continued: bool,
+}
