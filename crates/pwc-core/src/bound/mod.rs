@@ -1,0 +1,200 @@
+//! The error bounds of the paper: Theorem 1 (eq. 3) along a pair of trajectories, and the
+//! a-priori bound (16) for given switching times, each in the problem's norm and, for the
+//! 2-norm, in the best diagonally scaled 2-norm (the paper's "future work: the most suitable norm").
+//! [`bounds`] also computes the a-posteriori bound of [`crate::aposteriori`] (rigorous, and within
+//! ~70x of the error on ODIN where these two are 1e4-1e5x above it), and [`BoundFigures`] is
+//! what a solve reports of all of them: `bound_best` is the smallest bound on the returned
+//! control's error and `bound_rigorous` says whether it is proven.
+//!
+//! One file per concept: [`mod@theorem1`] (eq. 3 along the two trajectories), [`mod@eq16`] (the a-priori
+//! bound for given switching times), [`scaling`] (the diagonal weighting searched for the 2-norm
+//! bounds), [`metric`] (mu, delta and k_g in one norm), and here what a solve computes and
+//! reports of them all ([`bounds`], [`BoundFigures`]).
+
+pub mod eq16;
+pub mod metric;
+pub mod scaling;
+pub mod theorem1;
+
+pub use eq16::{eq16, Eq16, Eq16Piece, Eq16Samples, ScaledEq16};
+pub use scaling::ScalingSettings;
+pub use theorem1::{theorem1, ScaledTheorem1, Theorem1, Theorem1Samples};
+
+use crate::aposteriori::{aposteriori, Aposteriori};
+use crate::error::Result;
+use crate::integrate::Trajectory;
+use crate::lognorm::Norm;
+use crate::signal::Signal;
+use crate::system::System;
+
+/// (e^{l d} - 1) / l, continuous at l = 0 (= d).
+pub fn e_bar(d: f64, l: f64) -> f64 {
+    if (l * d).abs() < 1e-8 {
+        d * (1.0 + 0.5 * l * d)
+    } else {
+        (l * d).exp_m1() / l
+    }
+}
+
+/// Both bounds of a solve.
+#[derive(Debug, Clone)]
+pub struct Bounds {
+    /// Theorem 1: in the problem's norm, or (2-norm) Euclidean with the optimal scaling.
+    pub theorem1: Theorem1,
+    /// Theorem 1 at the horizon in the problem's norm, unscaled.
+    pub theorem1_unscaled: f64,
+    /// Eq. (16): in the problem's norm, or (2-norm) Euclidean with the optimal scaling.
+    pub eq16: Eq16,
+    /// Eq. (16) in the problem's norm, unscaled.
+    pub eq16_unscaled: Eq16,
+    /// The a-posteriori bound of [`crate::aposteriori`] in the problem's norm.
+    pub aposteriori: Aposteriori,
+    /// Wall-clock time of all three (s).
+    pub seconds: f64,
+}
+
+/// Both bounds for a solve: unscaled in `norm`, and for the 2-norm also with the optimal
+/// diagonal scaling (the ones to report). `n_uniform`: Theorem-1 grid steps; `n_samples`:
+/// eq. (16) samples per piece.
+#[allow(clippy::too_many_arguments)]
+pub fn bounds<S: System + ?Sized>(
+    sys: &S,
+    norm: &Norm,
+    xr: &Trajectory,
+    ur: &Signal,
+    xp: &Trajectory,
+    up: &Signal,
+    switching_times: &[f64],
+    horizon: f64,
+    n_uniform: usize,
+    n_samples: usize,
+    scaling: &ScalingSettings,
+) -> Result<Bounds> {
+    let clock = std::time::Instant::now();
+    let units: Vec<String> = sys.states().into_iter().map(|q| q.unit).collect();
+    let sampled = || -> Result<_> {
+        let th = Theorem1Samples::new(sys, xr, ur, xp, up, horizon, n_uniform)?;
+        let e16 = Eq16Samples::new(sys, xr, ur, switching_times, horizon, n_samples)?;
+        Ok(if *norm == Norm::Two {
+            let (a, b) = rayon::join(
+                || th.optimal(&units, scaling),
+                || e16.optimal(&units, scaling),
+            );
+            (a.theorem1, a.unscaled_bound, b.eq16, b.unscaled)
+        } else {
+            let t = th.evaluate(norm);
+            let u = t.final_bound();
+            let e = e16.evaluate(norm);
+            (t, u, e.clone(), e)
+        })
+    };
+    let (s, a) = rayon::join(sampled, || aposteriori(sys, norm, xr, ur, xp));
+    let (theorem1, theorem1_unscaled, eq16, eq16_unscaled) = s?;
+    Ok(Bounds {
+        theorem1,
+        theorem1_unscaled,
+        eq16,
+        eq16_unscaled,
+        aposteriori: a?,
+        seconds: clock.elapsed().as_secs_f64(),
+    })
+}
+
+/// The bound figures of a solve as the report prints them: one type for
+/// `optimize::Solution` and the report (flattened into its JSON, so the keys are these names).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct BoundFigures {
+    /// The norm of the bounds ("1", "2", "inf", "weighted 2").
+    pub bound_norm: String,
+    /// The final error (PWC minus reference) in the bound norm.
+    pub final_error_in_bound_norm: f64,
+    /// Eq. (3) at t = horizon for the returned control, a bound on the error in the bound norm;
+    /// for "2" the Euclidean bound with the optimal diagonal scaling `bound_theorem1_weights`
+    /// (never above `bound_theorem1_unscaled`). Sampled: an estimate, not a proof.
+    pub bound_theorem1: f64,
+    /// Eq. (16) for the returned switching times (the error of the midrange PWC control with
+    /// those times, not of the returned values), scaled like `bound_theorem1` with
+    /// `bound_eq16_weights`.
+    pub bound_eq16: f64,
+    /// Both bounds in the bound norm without any scaling (for "2": the plain 2-norm).
+    pub bound_theorem1_unscaled: f64,
+    pub bound_eq16_unscaled: f64,
+    /// Eq. (16) without the relaxations (13)-(14): Theorem 1 along the reference for the same
+    /// midrange control, time-varying l and delta (never above bound_eq16).
+    pub bound_eq16_direct: f64,
+    /// The diagonal state weights D (min 1) of the scaled bounds: ||e||_2 <= ||D e||_2 <= bound;
+    /// null when the bound norm is not "2" (no scaling searched).
+    pub bound_theorem1_weights: Option<Vec<f64>>,
+    pub bound_eq16_weights: Option<Vec<f64>>,
+    /// The a-posteriori bound ([`crate::aposteriori`]) in the bound norm, its first-order term
+    /// ||z(T)|| and whether it provably holds for the trajectories as integrated.
+    pub bound_aposteriori: f64,
+    pub bound_aposteriori_first_order: f64,
+    pub bound_aposteriori_rigorous: bool,
+    /// The smallest of the bounds on the returned control's error (a-posteriori, Theorem 1
+    /// scaled and unscaled; eq. 16 is about the midrange control, so it is not a candidate).
+    pub bound_best: f64,
+    /// Which: "aposteriori", "theorem1" or "theorem1_unscaled".
+    pub bound_best_kind: String,
+    /// True only if `bound_best` provably holds for the model as integrated.
+    pub bound_rigorous: bool,
+    /// Time to compute all bounds with the scaling searches (s).
+    pub bound_seconds: f64,
+    /// bound / actual error (both in the bound norm): how tight each bound is.
+    pub bound_theorem1_ratio: f64,
+    pub bound_eq16_ratio: f64,
+    pub bound_aposteriori_ratio: f64,
+    pub bound_best_ratio: f64,
+}
+
+impl BoundFigures {
+    /// The figures of `b` for the final error `final_error` (PWC minus reference) in `norm`.
+    pub fn new(b: &Bounds, norm: &Norm, final_error: &[f64]) -> BoundFigures {
+        let actual = norm.vector(final_error);
+        let ratio = |v: f64| {
+            if actual > 0.0 {
+                v / actual
+            } else {
+                f64::INFINITY
+            }
+        };
+        let a = &b.aposteriori;
+        let candidates = [
+            ("aposteriori", a.bound, a.rigorous),
+            ("theorem1", b.theorem1.final_bound(), false),
+            ("theorem1_unscaled", b.theorem1_unscaled, false),
+        ];
+        // The smallest; on a tie the rigorous one (it comes first).
+        let best = candidates
+            .iter()
+            .filter(|c| !c.1.is_nan())
+            .fold(None, |m: Option<&(&str, f64, bool)>, c| match m {
+                Some(m) if m.1 <= c.1 => Some(m),
+                _ => Some(c),
+            })
+            .copied()
+            .unwrap_or(("aposteriori", f64::INFINITY, false));
+        BoundFigures {
+            bound_norm: norm.label(),
+            final_error_in_bound_norm: actual,
+            bound_theorem1: b.theorem1.final_bound(),
+            bound_eq16: b.eq16.bound,
+            bound_theorem1_unscaled: b.theorem1_unscaled,
+            bound_eq16_unscaled: b.eq16_unscaled.bound,
+            bound_eq16_direct: b.eq16.bound_direct,
+            bound_theorem1_weights: b.theorem1.weights.clone(),
+            bound_eq16_weights: b.eq16.weights.clone(),
+            bound_aposteriori: a.bound,
+            bound_aposteriori_first_order: a.first_order,
+            bound_aposteriori_rigorous: a.rigorous,
+            bound_best: best.1,
+            bound_best_kind: best.0.into(),
+            bound_rigorous: best.2,
+            bound_seconds: b.seconds,
+            bound_theorem1_ratio: ratio(b.theorem1.final_bound()),
+            bound_eq16_ratio: ratio(b.eq16.bound),
+            bound_aposteriori_ratio: ratio(a.bound),
+            bound_best_ratio: ratio(best.1),
+        }
+    }
+}

@@ -1,0 +1,241 @@
+//! The closed interval [lo, hi] with outward-rounded arithmetic (module doc of [`super`]).
+
+use super::{down, down_n, up, up_n, LIBM_ULPS};
+
+/// A closed interval [lo, hi] of reals (lo <= hi; infinite ends allowed).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Interval {
+    pub lo: f64,
+    pub hi: f64,
+}
+
+// By-value arithmetic named like the operator traits on purpose: the traits are implemented
+// on the scalar `Enclosure`, these are its building blocks.
+#[allow(clippy::should_implement_trait)]
+impl Interval {
+    /// The whole real line.
+    pub const ENTIRE: Interval = Interval {
+        lo: f64::NEG_INFINITY,
+        hi: f64::INFINITY,
+    };
+    pub const ZERO: Interval = Interval { lo: 0.0, hi: 0.0 };
+
+    /// [lo, hi]; the whole line if either end is NaN or lo > hi.
+    pub fn new(lo: f64, hi: f64) -> Interval {
+        if lo <= hi {
+            Interval { lo, hi }
+        } else {
+            Interval::ENTIRE
+        }
+    }
+
+    /// The point interval [x, x].
+    pub fn point(x: f64) -> Interval {
+        Interval::new(x, x)
+    }
+
+    /// The smallest interval holding both.
+    pub fn hull(self, o: Interval) -> Interval {
+        Interval::new(self.lo.min(o.lo), self.hi.max(o.hi))
+    }
+
+    /// The midpoint (a float near it).
+    pub fn mid(self) -> f64 {
+        if self.lo.is_finite() && self.hi.is_finite() {
+            0.5 * self.lo + 0.5 * self.hi
+        } else if self.lo == self.hi {
+            self.lo
+        } else if self.lo.is_finite() {
+            f64::INFINITY
+        } else if self.hi.is_finite() {
+            f64::NEG_INFINITY
+        } else {
+            0.0
+        }
+    }
+
+    /// An upper bound on max |x| over the interval.
+    pub fn mag(self) -> f64 {
+        self.lo.abs().max(self.hi.abs())
+    }
+
+    /// An upper bound on half the width.
+    pub fn rad(self) -> f64 {
+        up(0.5 * up(self.hi - self.lo))
+    }
+
+    /// Widened by one ulp on each side.
+    pub fn widen(self) -> Interval {
+        Interval::new(down(self.lo), up(self.hi))
+    }
+
+    /// The intersection (both must contain a common point; the whole line if they do not).
+    pub fn intersect(self, o: Interval) -> Interval {
+        Interval::new(self.lo.max(o.lo), self.hi.min(o.hi))
+    }
+
+    pub fn contains(self, x: f64) -> bool {
+        self.lo <= x && x <= self.hi
+    }
+
+    pub fn is_finite(self) -> bool {
+        self.lo.is_finite() && self.hi.is_finite()
+    }
+
+    pub(super) fn from_rounded(lo: f64, hi: f64) -> Interval {
+        Interval::new(down(lo), up(hi))
+    }
+
+    /// An increasing libm function applied to both ends, widened by [`LIBM_ULPS`].
+    pub(super) fn increasing(self, f: fn(f64) -> f64) -> Interval {
+        Interval::new(down_n(f(self.lo), LIBM_ULPS), up_n(f(self.hi), LIBM_ULPS))
+    }
+
+    pub(super) fn clamp_to(self, lo: f64, hi: f64) -> Interval {
+        Interval::new(self.lo.max(lo), self.hi.min(hi))
+    }
+
+    // Adding an exact 0 is exact: derivative lanes that are 0 stay 0 (and cheap).
+    pub fn add(self, o: Interval) -> Interval {
+        if o == Interval::ZERO {
+            return self;
+        }
+        if self == Interval::ZERO {
+            return o;
+        }
+        Interval::from_rounded(self.lo + o.lo, self.hi + o.hi)
+    }
+
+    pub fn sub(self, o: Interval) -> Interval {
+        if o == Interval::ZERO {
+            return self;
+        }
+        if self == Interval::ZERO {
+            return o.neg();
+        }
+        Interval::from_rounded(self.lo - o.hi, self.hi - o.lo)
+    }
+
+    pub fn neg(self) -> Interval {
+        Interval::new(-self.hi, -self.lo)
+    }
+
+    pub fn mul(self, o: Interval) -> Interval {
+        if self == Interval::ZERO || o == Interval::ZERO {
+            return Interval::ZERO;
+        }
+        if self.lo == self.hi && self.lo == 1.0 {
+            return o;
+        }
+        if o.lo == o.hi && o.lo == 1.0 {
+            return self;
+        }
+        // Sign cases for the common non-negative operands, else the four products.
+        if self.lo >= 0.0 && o.lo >= 0.0 && self.hi < f64::INFINITY && o.hi < f64::INFINITY {
+            return Interval::from_rounded(self.lo * o.lo, self.hi * o.hi);
+        }
+        let p = [
+            self.lo * o.lo,
+            self.lo * o.hi,
+            self.hi * o.lo,
+            self.hi * o.hi,
+        ];
+        if p[0].is_nan() || p[1].is_nan() || p[2].is_nan() || p[3].is_nan() {
+            return Interval::ENTIRE;
+        }
+        let lo = p[0].min(p[1]).min(p[2].min(p[3]));
+        let hi = p[0].max(p[1]).max(p[2].max(p[3]));
+        Interval::from_rounded(lo, hi)
+    }
+
+    /// x * c for a float c.
+    pub fn scale(self, c: f64) -> Interval {
+        self.mul(Interval::point(c))
+    }
+
+    pub fn div(self, o: Interval) -> Interval {
+        if o.contains(0.0) {
+            return Interval::ENTIRE;
+        }
+        if self == Interval::ZERO {
+            return Interval::ZERO;
+        }
+        let p = [
+            self.lo / o.lo,
+            self.lo / o.hi,
+            self.hi / o.lo,
+            self.hi / o.hi,
+        ];
+        if p.iter().any(|v| v.is_nan()) {
+            return Interval::ENTIRE;
+        }
+        let lo = p.iter().cloned().fold(f64::INFINITY, f64::min);
+        let hi = p.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+        Interval::from_rounded(lo, hi)
+    }
+
+    pub fn recip(self) -> Interval {
+        Interval::point(1.0).div(self)
+    }
+
+    /// x^2 (not x * x: the two factors are the same number).
+    pub fn sqr(self) -> Interval {
+        let (a, b) = (self.lo.abs(), self.hi.abs());
+        let hi = up(a.max(b) * a.max(b));
+        if self.contains(0.0) {
+            Interval::new(0.0, hi)
+        } else {
+            Interval::new(down(a.min(b) * a.min(b)).max(0.0), hi)
+        }
+    }
+
+    pub fn abs(self) -> Interval {
+        if self.lo >= 0.0 {
+            self
+        } else if self.hi <= 0.0 {
+            self.neg()
+        } else {
+            Interval::new(0.0, self.mag())
+        }
+    }
+
+    pub fn powi(self, n: i32) -> Interval {
+        if n == 0 {
+            return Interval::point(1.0);
+        }
+        if n < 0 {
+            return self.powi(-n).recip();
+        }
+        // Binary powering: squarings are exact in the dependency sense (sqr), the products of
+        // partial powers over-estimate but enclose.
+        let mut base = self;
+        let mut acc: Option<Interval> = None;
+        let mut k = n as u32;
+        while k > 0 {
+            if k & 1 == 1 {
+                acc = Some(match acc {
+                    None => base,
+                    Some(a) => a.mul(base),
+                });
+            }
+            k >>= 1;
+            if k > 0 {
+                base = base.sqr();
+            }
+        }
+        let r = acc.unwrap();
+        if n % 2 == 0 {
+            r.clamp_to(0.0, f64::INFINITY)
+        } else {
+            r
+        }
+    }
+
+    pub fn sqrt(self) -> Interval {
+        if self.hi < 0.0 {
+            return Interval::ENTIRE;
+        }
+        let lo = self.lo.max(0.0);
+        Interval::new(down(lo.sqrt()).max(0.0), up(self.hi.sqrt()))
+    }
+}
