@@ -14,7 +14,10 @@ use serde_json::Value;
 use std::path::{Path, PathBuf};
 
 /// Start (lon, lat) of the small-scale case: in deep water, south-west of the land block.
-const START: [f64; 2] = [zlevel::LON0 + 3.2 * zlevel::DLON, zlevel::LAT0 + 2.5 * zlevel::DLAT];
+const START: [f64; 2] = [
+    zlevel::LON0 + 3.2 * zlevel::DLON,
+    zlevel::LAT0 + 2.5 * zlevel::DLAT,
+];
 
 /// A folder with the currents file `norkyst_like.nc`.
 fn case(name: &str) -> PathBuf {
@@ -35,11 +38,13 @@ fn reachable_goal(dir: &Path) -> ([f64; 2], f64) {
     )
     .unwrap();
     let tr = simulate(&f, &START, &u, 7200.0, Method::Rk4 { step_s: 60.0 }).unwrap();
-    let path: f64 = tr
-        .x
-        .windows(2)
-        .map(|w| f.currents.distance_m([w[0][0], w[0][1]], [w[1][0], w[1][1]]))
-        .sum();
+    let path: f64 =
+        tr.x.windows(2)
+            .map(|w| {
+                f.currents
+                    .distance_m([w[0][0], w[0][1]], [w[1][0], w[1][1]])
+            })
+            .sum();
     let x = tr.final_state();
     (f.lonlat_of_state(&x).unwrap(), path)
 }
@@ -68,9 +73,18 @@ fn json_of(out: &std::process::Output) -> Value {
 fn derived_planner_defaults_meet_a_30_m_tolerance_on_a_small_scale_case() {
     let dir = case("defaults");
     let (goal, path) = reachable_goal(&dir);
-    assert!((400.0..800.0).contains(&path), "a drift of ~600 m: {path} m");
+    assert!(
+        (400.0..800.0).contains(&path),
+        "a drift of ~600 m: {path} m"
+    );
     let p = problem(&dir, goal, "", "");
-    let r = json_of(&common::run(&["reference", p.to_str().unwrap(), "--json", "-", "--quiet"]));
+    let r = json_of(&common::run(&[
+        "reference",
+        p.to_str().unwrap(),
+        "--json",
+        "-",
+        "--quiet",
+    ]));
     let miss = r["reference_miss_m"].as_f64().unwrap();
     assert!(miss <= 30.0, "reference miss {miss} m");
     eprintln!("{}", serde_json::to_string_pretty(&r).unwrap());

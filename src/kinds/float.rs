@@ -18,12 +18,10 @@ use crate::ocean::{
 };
 use crate::optimize::Solution;
 use crate::output::OutputBatch;
-use crate::planner::{
-    derived_settings, fastest_current_m_s, plan, FloatReference, FloatScenario,
-};
-use crate::signal::Signal;
+use crate::planner::{derived_settings, fastest_current_m_s, plan, FloatReference, FloatScenario};
 use crate::plot;
 use crate::problem::{Problem, Reference, ReferenceSpec};
+use crate::signal::Signal;
 use pwc_ocean::float::Float as FloatModel;
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
@@ -396,10 +394,7 @@ pub fn float_report_keys(
         json!(float.currents.distance_kind()),
     );
     m.insert("currents".into(), json!(float.currents.describe()));
-    m.insert(
-        "start_time".into(),
-        json!(format_utc(float.epoch_unix_s)),
-    );
+    m.insert("start_time".into(), json!(format_utc(float.epoch_unix_s)));
     let u = sol.pwc.to_signal(&["depth".to_string()]);
     m.insert(
         "min_clearance_m".into(),
@@ -417,15 +412,17 @@ pub fn float_report_keys(
 /// min over the track's points of the sea-floor depth minus the float's depth (at a switching
 /// instant the deeper of the two depths).
 fn min_clearance_m(float: &FloatModel<OceanModel>, u: &Signal, tr: &Trajectory) -> Result<f64> {
-    tr.t.iter().zip(&tr.x).try_fold(f64::INFINITY, |acc, (&t, x)| {
-        let k = u.piece_at(t);
-        let before = match k > 0 && u.knots[k] == t {
-            true => u.values[k - 1][0],
-            false => f64::MIN,
-        };
-        let depth = u.values[k][0].max(before);
-        Ok(acc.min(float.currents.sea_floor_depth_m([x[0], x[1]])? - depth))
-    })
+    tr.t.iter()
+        .zip(&tr.x)
+        .try_fold(f64::INFINITY, |acc, (&t, x)| {
+            let k = u.piece_at(t);
+            let before = match k > 0 && u.knots[k] == t {
+                true => u.values[k - 1][0],
+                false => f64::MIN,
+            };
+            let depth = u.values[k][0].max(before);
+            Ok(acc.min(float.currents.sea_floor_depth_m([x[0], x[1]])? - depth))
+        })
 }
 
 /// The float map `track.svg/png` in `dir`: the reference and PWC tracks in lon/lat, start, goal

@@ -45,7 +45,8 @@ pub fn floor_m(i: usize, j: usize) -> f64 {
 pub fn current(lon: f64, lat: f64, z: f64, t: f64) -> [f64; 2] {
     let tide = 0.35 * (2.0 * std::f64::consts::PI * t / (12.42 * 3600.0)).sin();
     let theta = std::f64::consts::PI * z / 100.0 + tide;
-    let s = 0.08 * (1.0 + 0.15 * ((lon - LON0) / (4.0 * DLON)).sin())
+    let s = 0.08
+        * (1.0 + 0.15 * ((lon - LON0) / (4.0 * DLON)).sin())
         * (1.0 + 0.1 * ((lat - LAT0) / (5.0 * DLAT)).cos());
     [s * theta.cos(), s * theta.sin()]
 }
@@ -60,12 +61,42 @@ pub fn write(path: &Path) {
     ds.add_fixed_dim("depth", nz).unwrap();
     ds.set_unlimited_dim("time", HOURS).unwrap();
     let attrs: [(&str, &[&str], &[(&str, &str)]); 6] = [
-        ("lon", &["lon"], &[("standard_name", "longitude"), ("units", "degrees_east")]),
-        ("lat", &["lat"], &[("standard_name", "latitude"), ("units", "degrees_north")]),
-        ("depth", &["depth"], &[("units", "m"), ("positive", "down"), ("axis", "Z")]),
-        ("time", &["time"], &[("units", "hours since 2016-02-01 12:00:00"), ("axis", "T")]),
-        ("u", &["time", "depth", "lat", "lon"], &[("standard_name", "eastward_sea_water_velocity"), ("units", "m s-1")]),
-        ("v", &["time", "depth", "lat", "lon"], &[("standard_name", "northward_sea_water_velocity"), ("units", "m s-1")]),
+        (
+            "lon",
+            &["lon"],
+            &[("standard_name", "longitude"), ("units", "degrees_east")],
+        ),
+        (
+            "lat",
+            &["lat"],
+            &[("standard_name", "latitude"), ("units", "degrees_north")],
+        ),
+        (
+            "depth",
+            &["depth"],
+            &[("units", "m"), ("positive", "down"), ("axis", "Z")],
+        ),
+        (
+            "time",
+            &["time"],
+            &[("units", "hours since 2016-02-01 12:00:00"), ("axis", "T")],
+        ),
+        (
+            "u",
+            &["time", "depth", "lat", "lon"],
+            &[
+                ("standard_name", "eastward_sea_water_velocity"),
+                ("units", "m s-1"),
+            ],
+        ),
+        (
+            "v",
+            &["time", "depth", "lat", "lon"],
+            &[
+                ("standard_name", "northward_sea_water_velocity"),
+                ("units", "m s-1"),
+            ],
+        ),
     ];
     for (name, dims, atts) in attrs {
         ds.add_var_f64(name, dims).unwrap();
@@ -91,10 +122,13 @@ pub fn write(path: &Path) {
     }
     let mut w = FileWriter::create_new(path).unwrap();
     w.set_def(&ds, Version::Classic, 0).unwrap();
-    w.write_var_f64("lon", &(0..NX).map(lon).collect::<Vec<_>>()).unwrap();
-    w.write_var_f64("lat", &(0..NY).map(lat).collect::<Vec<_>>()).unwrap();
+    w.write_var_f64("lon", &(0..NX).map(lon).collect::<Vec<_>>())
+        .unwrap();
+    w.write_var_f64("lat", &(0..NY).map(lat).collect::<Vec<_>>())
+        .unwrap();
     w.write_var_f64("depth", &DEPTHS).unwrap();
-    w.write_var_f64("time", &(0..HOURS).map(|h| h as f64).collect::<Vec<_>>()).unwrap();
+    w.write_var_f64("time", &(0..HOURS).map(|h| h as f64).collect::<Vec<_>>())
+        .unwrap();
     w.write_var_f64("u", &u).unwrap();
     w.write_var_f64("v", &v).unwrap();
     w.close().unwrap();

@@ -196,7 +196,11 @@ pub struct FloatReference {
 
 /// The deepest depth (m) the planner may choose above grid position `p`: the sea floor minus
 /// `clearance_m` (m), and no deeper than the current data; an error on land or outside the grid.
-pub fn depth_ceiling_m<C: CurrentField>(currents: &C, p: [f64; 2], clearance_m: f64) -> Result<f64> {
+pub fn depth_ceiling_m<C: CurrentField>(
+    currents: &C,
+    p: [f64; 2],
+    clearance_m: f64,
+) -> Result<f64> {
     let valid = currents.deepest_valid_depth(p)?;
     Ok(valid.min(currents.sea_floor_depth_m(p)? - clearance_m))
 }

@@ -6,33 +6,15 @@
 //! counts run in parallel), then, in increasing sigma, a re-solve from the refined solution of the
 //! previous count whenever that one was better, so that the best error never increases with sigma.
 
-use super::{solve, Progress, PwcProblem, Solution, SolveSettings};
+use super::{refine, solve, Progress, PwcProblem, Solution, SolveSettings};
 use crate::error::Result;
 use crate::guess::enforce_dwell;
-use crate::signal::Pwc;
 use crate::system::System;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One count's result.
 type Counted = (usize, Result<Solution>);
-
-/// A control with one more switching and the same trajectory: the longest piece split in two.
-pub fn refine(pwc: &Pwc) -> Pwc {
-    let k = pwc.knots();
-    let i = (0..pwc.values.len())
-        .max_by(|&a, &b| (k[a + 1] - k[a]).partial_cmp(&(k[b + 1] - k[b])).unwrap())
-        .unwrap();
-    let mut times = pwc.switching_times.clone();
-    times.insert(i, 0.5 * (k[i] + k[i + 1]));
-    let mut values = pwc.values.clone();
-    values.insert(i, pwc.values[i].clone());
-    Pwc {
-        switching_times: times,
-        values,
-        horizon: pwc.horizon,
-    }
-}
 
 /// The settings of one count's solve inside a sweep: its starts run sequentially (the counts are
 /// the parallel work).

@@ -37,7 +37,11 @@ impl OceanModel {
                             grid,
                             lonlat: z.grid_to_lonlat(grid).unwrap_or([f64::NAN; 2]),
                             land: k < 0,
-                            floor_m: if k < 0 { f64::NAN } else { z.depths[k as usize] },
+                            floor_m: if k < 0 {
+                                f64::NAN
+                            } else {
+                                z.depths[k as usize]
+                            },
                         });
                     }
                 }
