@@ -290,39 +290,46 @@ pub(super) fn ensemble_plots(
         add(nev, "nominal member's schedule", 1)?;
     }
     add(&run.robust, &format!("ensemble schedule ({objective})"), 0)?;
-    let mut markers = vec![];
-    let mut ellipses = vec![];
-    if let Some(s) = &p.start {
-        markers.push(plot::Marker {
-            label: "start".into(),
-            x: s[0],
-            y: s[1],
-        });
+    let lonlat = |v: &Option<Vec<f64>>| v.as_ref().map(|v| [v[0], v[1]]);
+    let tol = p.tolerance_m.unwrap_or(400.0);
+    match &p.model {
+        pwc::models::AnyModel::Float(f) => pwc::kinds::map_file(
+            files,
+            &dir.join("ensemble_tracks"),
+            "float: every member's track",
+            f,
+            &tracks,
+            (lonlat(&p.start), lonlat(&p.goal)),
+            tol,
+            pwc::kinds::longest_held_depth_m(&run.robust.pwc.knots(), &run.robust.pwc.values),
+        )?,
+        _ => {
+            let (start, goal) = (lonlat(&p.start), lonlat(&p.goal));
+            let markers = [("start", start), ("goal", goal)]
+                .into_iter()
+                .filter_map(|(l, at)| {
+                    at.map(|a| plot::Marker {
+                        label: l.into(),
+                        x: a[0],
+                        y: a[1],
+                    })
+                })
+                .collect();
+            let ellipses = goal
+                .map(|g| pwc::kinds::tolerance_ellipse(format!("tolerance {tol:.0} m"), g, tol))
+                .into_iter()
+                .collect();
+            plot::track_plot(
+                files,
+                &dir.join("ensemble_tracks"),
+                "float: every member's track",
+                "lon [deg E]",
+                "lat [deg N]",
+                tracks,
+                markers,
+                ellipses,
+            )?;
+        }
     }
-    if let Some(g) = &p.goal {
-        markers.push(plot::Marker {
-            label: "goal".into(),
-            x: g[0],
-            y: g[1],
-        });
-        let tol = p.tolerance_m.unwrap_or(400.0);
-        ellipses.push(plot::Ellipse {
-            label: format!("tolerance {tol:.0} m"),
-            cx: g[0],
-            cy: g[1],
-            rx: tol / (111_320.0 * g[1].to_radians().cos()),
-            ry: tol / 110_540.0,
-        });
-    }
-    plot::track_plot(
-        files,
-        &dir.join("ensemble_tracks"),
-        "float: every member's track",
-        "lon [deg E]",
-        "lat [deg N]",
-        tracks,
-        markers,
-        ellipses,
-    )?;
     Ok(())
 }

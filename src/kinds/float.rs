@@ -425,8 +425,9 @@ fn min_clearance_m(float: &FloatModel<OceanModel>, u: &Signal, tr: &Trajectory) 
         })
 }
 
-/// The float map `track.svg/png` in `dir`: the reference and PWC tracks in lon/lat, start, goal
-/// and the tolerance circle (m).
+/// The float map `track.svg/png` in `dir` ([`super::map_file`]): land, the sea floor and the
+/// current at the depth the PWC holds longest under the reference and PWC tracks (lon/lat),
+/// start, goal and the tolerance circle (m).
 pub fn float_map(
     files: &mut OutputBatch,
     f: &FloatModel<OceanModel>,
@@ -448,41 +449,18 @@ pub fn float_map(
     };
     let (rx, ry) = track(&sol.reference_trajectory)?;
     let (px, py) = track(&sol.trajectory)?;
-    let mut markers = vec![];
-    let mut ellipses = vec![];
-    if let Some(s) = start {
-        markers.push(plot::Marker {
-            label: "start".into(),
-            x: s[0],
-            y: s[1],
-        });
-    }
-    if let Some(g) = goal {
-        markers.push(plot::Marker {
-            label: "goal".into(),
-            x: g[0],
-            y: g[1],
-        });
-        ellipses.push(plot::Ellipse {
-            label: format!("tolerance {tolerance_m:.0} m"),
-            cx: g[0],
-            cy: g[1],
-            rx: tolerance_m / (111_320.0 * g[1].to_radians().cos()),
-            ry: tolerance_m / 110_540.0,
-        });
-    }
-    plot::track_plot(
+    let sigma = sol.pwc.sigma();
+    super::map_file(
         files,
         &dir.join("track"),
-        &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
-        "lon [deg E]",
-        "lat [deg N]",
-        vec![
-            plot::Series::line("reference (planner)", rx, ry),
-            plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
+        &format!("float: tracks, sigma = {sigma}"),
+        f,
+        &[
+            plot::Series::line("reference (planner)", rx, ry).with_style(plot::Style::Dashed),
+            plot::Series::line(format!("PWC, sigma = {sigma}"), px, py),
         ],
-        markers,
-        ellipses,
-    )?;
-    Ok(())
+        (start, goal),
+        tolerance_m,
+        super::longest_held_depth_m(&sol.pwc.knots(), &sol.pwc.values),
+    )
 }

@@ -13,11 +13,13 @@
 mod double_integrator;
 mod expr;
 mod float;
+mod float_map;
 mod linear;
 mod odin;
 mod pendulum;
 
 pub use float::{float_map, float_report_keys, Float};
+pub use float_map::{longest_held_depth_m, map_file, tolerance_ellipse};
 pub use odin::{forces_plot, odin_report_keys};
 
 use crate::error::{Error, Result};
