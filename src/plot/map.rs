@@ -264,7 +264,15 @@ where
         .position(legend_corner(
             &Panel {
                 y_label: String::new(),
-                series: m.tracks.to_vec(),
+                // The markers weigh like long tracks: the legend must not hide the goal.
+                series: m
+                    .tracks
+                    .iter()
+                    .cloned()
+                    .chain(m.markers.iter().map(|mk| {
+                        Series::line("", vec![mk.x; 50], vec![mk.y; 50]).with_style(Style::Points)
+                    }))
+                    .collect(),
                 log_y: false,
             },
             &|v| v,
