@@ -1,0 +1,121 @@
+//! The `[problem]` and `[solver]` values checked: the initial state, the horizon (a duration
+//! with a unit), the solver settings; and the checks every section's vectors share (length,
+//! finiteness).
+
+use super::model::Names;
+use super::read::Horizon;
+use super::SolverSection;
+use crate::error::{Error, Result};
+use crate::kinds::ModelKind;
+use crate::models::AnyModel;
+
+/// Parses a duration: a number of seconds, or a string with a unit `s`, `min`, `h`, `d`
+/// ("72h", "30min", "90 s", "1.5d"); a string without a unit is seconds.
+pub fn parse_duration_s(text: &str) -> std::result::Result<f64, String> {
+    let s = text.trim();
+    let split = s
+        .find(|c: char| {
+            !(c.is_ascii_digit() || c == '.' || c == 'e' || c == 'E' || c == '+' || c == '-')
+        })
+        .unwrap_or(s.len());
+    let (num, unit) = s.split_at(split);
+    let v: f64 = num.trim().parse().map_err(|_| format!("'{text}' is not a duration (a number of seconds, or e.g. \"72h\", \"30min\", \"90s\", \"2d\")"))?;
+    let factor = match unit.trim() {
+        "" | "s" | "sec" => 1.0,
+        "min" | "m" => 60.0,
+        "h" | "hr" | "hours" => 3600.0,
+        "d" | "days" => 86400.0,
+        u => {
+            return Err(format!(
+                "unknown time unit '{u}' in '{text}' (use s, min, h or d)"
+            ))
+        }
+    };
+    Ok(v * factor)
+}
+
+pub(super) fn check_finite(v: &[f64], field: &str) -> Result<()> {
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(Error::input(
+            format!("{field}[{i}]"),
+            format!("must be a finite number, got {}", v[i]),
+        ));
+    }
+    Ok(())
+}
+
+pub(crate) fn check_len(v: &[f64], n: usize, field: &str, what: &str) -> Result<()> {
+    if v.len() != n {
+        return Err(Error::input(
+            field,
+            format!("has {} entries, expected {n} ({what})", v.len()),
+        ));
+    }
+    Ok(())
+}
+
+/// `problem.x0`, or the kind's initial state from `problem.start` (the float's lon, lat).
+pub(super) fn initial_state(
+    kind: &dyn ModelKind,
+    model: &AnyModel,
+    x0: Option<Vec<f64>>,
+    start: Option<&[f64]>,
+    names: &Names,
+) -> Result<Vec<f64>> {
+    let n = names.states.len();
+    let x0 = match (x0, start.and_then(|s| kind.initial_state(model, s))) {
+        (Some(x0), _) => x0,
+        (None, Some(x0)) => x0?,
+        (None, None) => {
+            return Err(Error::input(
+                "problem.x0",
+                format!(
+                    "missing: give the initial state, {n} entries ({})",
+                    names.states.join(", ")
+                ),
+            ))
+        }
+    };
+    check_len(&x0, n, "problem.x0", &names.per_state())?;
+    check_finite(&x0, "problem.x0")?;
+    Ok(x0)
+}
+
+/// `problem.horizon` in seconds (a number, or a string with a unit).
+pub(super) fn horizon(h: Option<Horizon>) -> Result<f64> {
+    let horizon_s = match h {
+        None => {
+            return Err(Error::input(
+                "problem.horizon",
+                "missing: give the horizon in s (or a string like \"72h\")",
+            ))
+        }
+        Some(Horizon::Seconds(v)) => v,
+        Some(Horizon::Text(s)) => {
+            parse_duration_s(&s).map_err(|m| Error::input("problem.horizon", m))?
+        }
+    };
+    if !(horizon_s.is_finite() && horizon_s > 0.0) {
+        return Err(Error::input(
+            "problem.horizon",
+            format!("must be a positive, finite number of seconds, got {horizon_s}"),
+        ));
+    }
+    Ok(horizon_s)
+}
+
+/// `[solver]`, checked.
+pub(super) fn solver_section(solver: SolverSection) -> Result<SolverSection> {
+    if let Some(h) = solver.step_s {
+        if !(h.is_finite() && h > 0.0) {
+            return Err(Error::input(
+                "solver.step_s",
+                format!("must be a positive number of seconds, got {h}"),
+            ));
+        }
+    }
+    if solver.starts == Some(0) {
+        return Err(Error::input("solver.starts", "must be at least 1"));
+    }
+    Ok(solver)
+}

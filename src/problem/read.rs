@@ -1,0 +1,96 @@
+//! Reading problem-file text into its raw sections (serde: types checked, values not yet), and
+//! a TOML parse error as an input error naming the file.
+
+use crate::error::Error;
+use serde::Deserialize;
+
+/// Optional `[solver]` settings (missing: the solver's defaults).
+#[derive(Debug, Clone, Default, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolverSection {
+    /// RK4 step (s).
+    pub step_s: Option<f64>,
+    /// Number of random starts.
+    pub starts: Option<usize>,
+    /// Maximum NLP iterations.
+    pub max_iter: Option<usize>,
+    /// Seed of the random starts.
+    pub seed: Option<u64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(untagged)]
+pub(super) enum Horizon {
+    Seconds(f64),
+    Text(String),
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawProblem {
+    pub(super) x0: Option<Vec<f64>>,
+    pub(super) horizon: Option<Horizon>,
+    pub(super) switchings: Option<i64>,
+    pub(super) start: Option<Vec<f64>>,
+    pub(super) start_time: Option<String>,
+    pub(super) goal: Option<Vec<f64>>,
+    pub(super) tolerance_m: Option<f64>,
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawControl {
+    pub(super) lower: Option<Vec<f64>>,
+    pub(super) upper: Option<Vec<f64>>,
+    pub(super) min_dwell: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawReference {
+    pub(super) csv: Option<String>,
+    pub(super) t: Option<Vec<f64>>,
+    pub(super) u: Option<Vec<RawRow>>,
+    pub(super) kind: Option<String>,
+    pub(super) target: Option<Vec<f64>>,
+    pub(super) decision_interval_s: Option<f64>,
+    pub(super) cell_m: Option<f64>,
+}
+
+/// A row of `reference.u`: the values of all controls, or a number for a single control.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawRow {
+    One(f64),
+    Row(Vec<f64>),
+}
+
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawObjective {
+    pub(super) weights: Option<Vec<f64>>,
+    pub(super) norm: Option<String>,
+    pub(super) target: Option<toml::Value>,
+    pub(super) ensemble: Option<String>,
+    pub(super) cvar_level: Option<f64>,
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub(super) struct RawFile {
+    #[allow(dead_code)] // checked through the untyped table (kind-dependent keys)
+    pub(super) model: toml::Table,
+    pub(super) problem: RawProblem,
+    pub(super) control: Option<RawControl>,
+    pub(super) reference: Option<RawReference>,
+    pub(super) objective: Option<RawObjective>,
+    pub(super) solver: Option<SolverSection>,
+    #[allow(dead_code)] // checked by crate::ensemble::EnsembleSpec::parse
+    pub(super) ensemble: Option<toml::Value>,
+}
+
+pub(super) fn toml_error(file: &str, e: &toml::de::Error) -> Error {
+    let msg = e.to_string();
+    let msg = msg.trim_end();
+    Error::input(file, msg.replace("TOML parse error", "TOML error"))
+}
