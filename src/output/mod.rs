@@ -29,64 +29,29 @@
 //! the model) on a time grid of at most [`MAX_GRID_ROWS`] + 1 rows plus the knots that fit;
 //! `pwc.csv` and `reference.csv` are zero-order-hold signals in the format of
 //! [`crate::signal::Signal::to_csv`].
+//!
+//! Files: `temporaries` (names, registry, signal cleanup, stale ones), `targets` (where bytes
+//! go, folder locks, writes through), `tables` (CSV bytes, time grid); the batch is here.
+
+mod tables;
+mod targets;
+mod temporaries;
+
+pub use tables::{csv_table, time_grid, trajectory_csv, MAX_GRID_ROWS};
+pub use temporaries::{install_signal_cleanup, remove_stale_temporaries};
 
 use crate::error::{Error, Result};
 use std::collections::BTreeSet;
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Mutex;
+use targets::{destination, folder_of, write_through, FolderLock};
+use temporaries::{filled, live, Temporary};
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
     Error::Io {
         path: path.display().to_string(),
         message: e.to_string(),
-    }
-}
-
-/// The marker in the names of pwc's temporaries (see the module doc).
-const TMP_MARK: &str = ".pwc-tmp-";
-
-/// Temporaries on disk right now (see the module doc: the signal handler removes them).
-static LIVE: Mutex<BTreeSet<PathBuf>> = Mutex::new(BTreeSet::new());
-
-fn live() -> std::sync::MutexGuard<'static, BTreeSet<PathBuf>> {
-    LIVE.lock().unwrap_or_else(|e| e.into_inner())
-}
-
-/// Installs a handler for SIGINT, SIGTERM and SIGHUP (Ctrl-C and friends on Windows) that
-/// removes every temporary of this process and exits with 130. A commit in progress finishes
-/// first (it holds the registry), so an interrupted run leaves either its complete outputs or
-/// none. Call once, from the binary.
-pub fn install_signal_cleanup() {
-    let _ = ctrlc::set_handler(|| {
-        let mut files = live();
-        for f in files.iter() {
-            let _ = std::fs::remove_file(f);
-        }
-        files.clear();
-        let _ = std::io::stderr().write_all(b"pwc: interrupted, no output written\n");
-        std::process::exit(130);
-    });
-}
-
-/// A temporary file on disk, in the registry while it exists; deleted when dropped.
-struct Temporary(Option<tempfile::TempPath>);
-
-impl Temporary {
-    fn path(&self) -> &Path {
-        self.0
-            .as_deref()
-            .expect("a temporary that was not persisted")
-    }
-}
-
-impl Drop for Temporary {
-    fn drop(&mut self) {
-        if let Some(p) = self.0.take() {
-            live().remove(&p.to_path_buf());
-            // Dropping the TempPath deletes the file.
-        }
     }
 }
 
@@ -104,180 +69,6 @@ struct Staged {
     /// Where the bytes go: the target, or the regular file a symlink points to.
     dest: PathBuf,
     content: Content,
-}
-
-/// Where the bytes for `target` go and whether they are written through (see the module doc).
-fn destination(target: &Path) -> Result<(PathBuf, bool)> {
-    if target == Path::new("-") {
-        return Ok((target.to_path_buf(), true));
-    }
-    // Nothing under /dev or /proc is ever replaced, whatever it looks like.
-    let system = |p: &Path| p.starts_with("/dev") || p.starts_with("/proc");
-    if system(target) {
-        return Ok((target.to_path_buf(), true));
-    }
-    match std::fs::symlink_metadata(target) {
-        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok((target.to_path_buf(), false)),
-        Err(e) => Err(io_err(target, e)),
-        Ok(m) if m.is_file() => Ok((target.to_path_buf(), false)),
-        Ok(m) if m.is_dir() => Err(Error::input(
-            target.display().to_string(),
-            "is a folder: give a file name",
-        )),
-        Ok(m) if m.file_type().is_symlink() => match std::fs::metadata(target) {
-            Ok(t) if t.is_dir() => Err(Error::input(
-                target.display().to_string(),
-                "is a link to a folder: give a file name",
-            )),
-            Ok(t) if t.is_file() => match std::fs::canonicalize(target) {
-                Ok(real) if !system(&real) => Ok((real, false)),
-                _ => Ok((target.to_path_buf(), true)),
-            },
-            // A FIFO, a device, a descriptor alias or a dangling link: written through.
-            _ => Ok((target.to_path_buf(), true)),
-        },
-        Ok(_) => Ok((target.to_path_buf(), true)),
-    }
-}
-
-/// The folder holding `path` ("." for a bare file name).
-fn folder_of(path: &Path) -> PathBuf {
-    match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    }
-}
-
-/// A new temporary for `dest` in its folder (see the module doc for the name), entered in the
-/// registry `files` (held by the caller).
-fn temporary_for(files: &mut BTreeSet<PathBuf>, dest: &Path, target: &Path) -> Result<Temporary> {
-    let name = dest
-        .file_name()
-        .map(|n| n.to_string_lossy().to_string())
-        .unwrap_or_default();
-    let suffix = match dest.extension().and_then(|e| e.to_str()) {
-        Some(ext @ ("png" | "svg")) => format!(".{ext}"),
-        _ => String::new(),
-    };
-    let prefix = format!(".{name}{TMP_MARK}{}-", std::process::id());
-    let mut builder = tempfile::Builder::new();
-    builder.prefix(&prefix).suffix(&suffix);
-    // Outputs get the permissions of a file the user creates (0666 less the umask), not the
-    // private 0600 of a temporary.
-    #[cfg(unix)]
-    {
-        use std::os::unix::fs::PermissionsExt;
-        builder.permissions(std::fs::Permissions::from_mode(0o666));
-    }
-    let f = builder
-        .tempfile_in(folder_of(dest))
-        .map_err(|e| io_err(target, e))?;
-    let p = f.into_temp_path();
-    files.insert(p.to_path_buf());
-    Ok(Temporary(Some(p)))
-}
-
-/// A new temporary for `dest` filled by `fill`, which gets its path. The registry is held
-/// meanwhile, so a signal arriving during the write waits for it and then removes the file
-/// (without that, a writer opening the path again could re-create it after the removal).
-fn filled<T>(
-    dest: &Path,
-    target: &Path,
-    fill: impl FnOnce(&Path) -> std::io::Result<T>,
-) -> Result<(Temporary, T)> {
-    let mut files = live();
-    let tmp = temporary_for(&mut files, dest, target)?;
-    let r = fill(tmp.path());
-    // Released before `tmp` can be dropped (its Drop takes the registry).
-    drop(files);
-    let v = r.map_err(|e| io_err(target, e))?;
-    Ok((tmp, v))
-}
-
-/// True if `name` is a temporary of a pwc process that no longer runs (Linux: no `/proc/<pid>`;
-/// elsewhere: older than a day).
-fn is_stale(name: &str, modified: Option<std::time::SystemTime>) -> bool {
-    let Some(rest) = name.split(TMP_MARK).nth(1) else {
-        return false;
-    };
-    if !name.starts_with('.') {
-        return false;
-    }
-    let Some(pid) = rest.split('-').next().and_then(|p| p.parse::<u32>().ok()) else {
-        return false;
-    };
-    if pid == std::process::id() {
-        return false;
-    }
-    if Path::new("/proc/self").exists() {
-        return !Path::new(&format!("/proc/{pid}")).exists();
-    }
-    modified
-        .and_then(|m| m.elapsed().ok())
-        .is_some_and(|age| age > std::time::Duration::from_secs(24 * 3600))
-}
-
-/// Removes the stale temporaries of earlier pwc runs in `dir` (see `is_stale`).
-pub fn remove_stale_temporaries(dir: &Path) {
-    let Ok(entries) = std::fs::read_dir(dir) else {
-        return;
-    };
-    for e in entries.flatten() {
-        let name = e.file_name().to_string_lossy().to_string();
-        if name.contains(TMP_MARK)
-            && is_stale(&name, e.metadata().ok().and_then(|m| m.modified().ok()))
-        {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
-}
-
-/// An advisory exclusive lock on a folder, released when dropped.
-struct FolderLock(#[allow(dead_code)] File);
-
-impl FolderLock {
-    fn acquire(dir: &Path) -> Result<FolderLock> {
-        #[cfg(unix)]
-        let f = File::open(dir);
-        #[cfg(not(unix))]
-        let f = std::fs::OpenOptions::new()
-            .create(true)
-            .truncate(false)
-            .write(true)
-            .open(dir.join(".pwc.lock"));
-        let f = f.map_err(|e| io_err(dir, format!("cannot lock the output folder: {e}")))?;
-        f.lock()
-            .map_err(|e| io_err(dir, format!("cannot lock the output folder: {e}")))?;
-        Ok(FolderLock(f))
-    }
-}
-
-/// Writes `bytes` into `dest` (an existing FIFO, device, ... or stdout for `-`). A reader that
-/// went away (a closed pipe) is not an error: nobody is left to read the rest.
-fn write_through(dest: &Path, target: &Path, bytes: &[u8]) -> Result<()> {
-    let r = if dest == Path::new("-") {
-        let mut out = std::io::stdout().lock();
-        out.write_all(bytes).and_then(|_| out.flush())
-    } else {
-        std::fs::OpenOptions::new()
-            .write(true)
-            .create(true)
-            .truncate(false)
-            .open(dest)
-            .and_then(|mut f| f.write_all(bytes).and_then(|_| f.flush()))
-    };
-    match r {
-        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()),
-        Err(e) => Err(io_err(
-            if target == Path::new("-") {
-                Path::new("<stdout>")
-            } else {
-                target
-            },
-            e,
-        )),
-        Ok(()) => Ok(()),
-    }
 }
 
 /// The output files of one command (see the module doc): staged by the `write*` methods,
@@ -459,76 +250,9 @@ pub fn ensure_dir(dir: &Path) -> Result<()> {
         .map_err(|e| io_err(dir, format!("cannot create the output folder: {e}")))
 }
 
-/// CSV bytes of a table: a header and rows of cells (through the `csv` crate: cells with
-/// commas, quotes or line breaks are quoted).
-pub fn csv_table<R, C>(header: &[String], rows: R) -> Vec<u8>
-where
-    R: IntoIterator<Item = C>,
-    C: IntoIterator,
-    C::Item: AsRef<[u8]>,
-{
-    let mut w = csv::WriterBuilder::new()
-        .flexible(false)
-        .from_writer(vec![]);
-    // Writing into memory cannot fail, and every row has the header's length by construction.
-    w.write_record(header).expect("CSV into memory");
-    for r in rows {
-        w.write_record(r).expect("CSV into memory");
-    }
-    w.into_inner().expect("CSV into memory")
-}
-
-/// CSV bytes `t,<state names>,<control names>`, one row per time (numbers in the shortest form
-/// that reads back exactly).
-pub fn trajectory_csv(
-    times: &[f64],
-    state_names: &[String],
-    states: &[Vec<f64>],
-    control_names: &[String],
-    controls: &[Vec<f64>],
-) -> Vec<u8> {
-    let header: Vec<String> = std::iter::once("t".to_string())
-        .chain(state_names.iter().cloned())
-        .chain(control_names.iter().cloned())
-        .collect();
-    csv_table(
-        &header,
-        times.iter().enumerate().map(|(k, t)| {
-            std::iter::once(t)
-                .chain(&states[k])
-                .chain(&controls[k])
-                .map(|v| format!("{v:?}"))
-                .collect::<Vec<_>>()
-        }),
-    )
-}
-
-/// The most knots a trajectory grid shows sharply, and the number of its uniform steps beyond
-/// that: a 2-million-piece reference gives a trajectory.csv and plots of about 10 000 rows, not
-/// millions.
-pub const MAX_GRID_ROWS: usize = 10_000;
-
-/// `n + 1` equally spaced times on [0, horizon] plus every knot in `knots` (so steps show
-/// sharply), sorted and without duplicates. With more than [`MAX_GRID_ROWS`] knots inside, the
-/// grid is thinned: [`MAX_GRID_ROWS`] uniform steps and no knots.
-pub fn time_grid(horizon: f64, n: usize, knots: &[f64]) -> Vec<f64> {
-    let inside = knots.iter().filter(|&&x| x > 0.0 && x < horizon).count();
-    let n = if inside > MAX_GRID_ROWS {
-        MAX_GRID_ROWS
-    } else {
-        n.max(1)
-    };
-    let mut t: Vec<f64> = (0..=n).map(|k| horizon * k as f64 / n as f64).collect();
-    if inside <= MAX_GRID_ROWS {
-        t.extend(knots.iter().copied().filter(|&x| x > 0.0 && x < horizon));
-    }
-    t.sort_by(|a, b| a.total_cmp(b));
-    t.dedup_by(|a, b| (*a - *b).abs() <= 1e-12 * horizon);
-    t
-}
-
 #[cfg(test)]
 mod tests {
+    use super::temporaries::{is_stale, TMP_MARK};
     use super::*;
 
     fn scratch(tag: &str) -> PathBuf {
@@ -631,33 +355,5 @@ mod tests {
             assert!(!f.exists() && no_temporaries(&dir));
             std::fs::remove_dir_all(&dir).unwrap();
         }
-    }
-
-    #[test]
-    fn csv_quotes_and_round_trips() {
-        let t = trajectory_csv(
-            &[0.0, 0.1],
-            &["x,1".into()],
-            &[vec![1e-300], vec![2.5]],
-            &["u".into()],
-            &[vec![-1.0], vec![1.0 / 3.0]],
-        );
-        let text = String::from_utf8(t).unwrap();
-        assert_eq!(
-            text,
-            "t,\"x,1\",u\n0.0,1e-300,-1.0\n0.1,2.5,0.3333333333333333\n"
-        );
-    }
-
-    #[test]
-    fn grid_has_knots_and_is_bounded() {
-        let g = time_grid(1.0, 4, &[0.3, 0.5]);
-        assert_eq!(g, vec![0.0, 0.25, 0.3, 0.5, 0.75, 1.0]);
-        let many: Vec<f64> = (1..2_000_000).map(|k| k as f64 * 1e-6).collect();
-        let g = time_grid(2.0, 500, &many);
-        assert_eq!(g.len(), MAX_GRID_ROWS + 1);
-        assert_eq!((g[0], *g.last().unwrap()), (0.0, 2.0));
-        // A horizon below the merge tolerance still has its two ends.
-        assert_eq!(time_grid(1e-13, 4, &[]).len(), 5);
     }
 }
