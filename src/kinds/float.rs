@@ -233,8 +233,9 @@ fn lonlat(v: &Option<Vec<f64>>) -> Option<[f64; 2]> {
 }
 
 /// The planner's reference (`[reference] kind = "planner"`): the scenario from `[problem]`
-/// (start, goal, start time, horizon, tolerance), the depth box from `[control]`, the planner's
-/// decision interval (s) and cell size (m) where given, else [`FloatScenario::default`]'s.
+/// (start, goal, start time, horizon, tolerance), the depth box from `[control]`, the floor
+/// clearance from `model.floor_clearance_m` (m, default 0), the planner's decision interval (s)
+/// and cell size (m) where given, else derived from the problem ([`derived_settings`]).
 fn planner_reference(
     p: &Problem,
     decision_interval_s: Option<f64>,

@@ -5,10 +5,10 @@
 //!
 //! 1. **Waypoints by a graph search over the time-varying currents.** The graph is
 //!    time-expanded: a node is a position reached at a decision time (every
-//!    `decision_interval_s`, default 1 h), an edge is one candidate depth held for one interval
+//!    `decision_interval_s`), an edge is one candidate depth held for one interval
 //!    (the position it leads to is simulated exactly, RK4 with `step_s`), so every edge costs one
 //!    interval and the search runs layer by layer (Dijkstra on this DAG). Positions are merged
-//!    per `cell_m` square cell (default 1 km, halved once if the goal is missed; the node closest
+//!    per `cell_m` square cell (halved once if the goal is missed; the node closest
 //!    to the cell centre is kept, its
 //!    position stays exact, so the path found is an exact trajectory) and nodes that could not
 //!    come back to the goal at the fastest current seen are pruned. The goal node is the
@@ -24,6 +24,11 @@
 //!    levels in the box and their midpoints, limited to depths above the local seafloor) the one
 //!    whose predicted drift over the interval ends closest to the next waypoint; in the last
 //!    interval, closest to the goal (the distance at the horizon is minimised).
+//!
+//! Both levels keep `floor_clearance_m` above the sea floor ([`depth_ceiling_m`], checked at every
+//! RK4 step of a predicted drift) and never drift onto land (no current data there). Without
+//! `cell_m` and `decision_interval_s` a problem gets them from [`derived_settings`] (tolerance,
+//! horizon, grid spacing, current speed); [`FloatScenario::default`] keeps 1 km and 1 h.
 //!
 //! The output is a zero-order-hold [`Signal`] of depths ("depth", m) with knots every decision
 //! interval on [0, horizon] (s), the track predicted by [`simulate`] and the final miss (m; grid
