@@ -2,7 +2,7 @@
 //! labels, every series style, markers and ellipses on the first panel, and the legend in the
 //! emptiest corner.
 
-use super::{Figure, Panel, Style, COLORS};
+use super::{Ellipse, Figure, Marker, Panel, Style, COLORS};
 use crate::error::Error;
 use plotters::coord::Shift;
 use plotters::prelude::*;
@@ -188,30 +188,7 @@ where
             }
         }
         if pi == 0 {
-            for (ci, c) in fig.ellipses.iter().enumerate() {
-                let color = COLORS[(ci + 3) % COLORS.len()];
-                let pts: Vec<(f64, f64)> = (0..=120)
-                    .map(|k| k as f64 / 120.0 * std::f64::consts::TAU)
-                    .map(|a| (c.cx + c.rx * a.cos(), c.cy + c.ry * a.sin()))
-                    .collect();
-                chart
-                    .draw_series(DashedLineSeries::new(pts, 6, 4, color.stroke_width(2)))
-                    .map_err(e)?
-                    .label(c.label.as_str())
-                    .legend(move |(x, y)| {
-                        PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
-                    });
-            }
-            for m in &fig.markers {
-                let style = TextStyle::from(("sans-serif", 15).into_font()).color(&BLACK);
-                chart
-                    .draw_series(std::iter::once(
-                        EmptyElement::at((m.x, m.y))
-                            + Circle::new((0, 0), 6, BLACK.filled())
-                            + Text::new(m.label.clone(), (9, -18), style),
-                    ))
-                    .map_err(e)?;
-            }
+            draw_overlays(&mut chart, &fig.ellipses, &fig.markers, true).map_err(e)?;
         }
         chart
             .configure_series_labels()
@@ -223,6 +200,46 @@ where
             .map_err(e)?;
     }
     root.present().map_err(e)?;
+    Ok(())
+}
+
+/// A chart on f64 axes.
+pub(super) type Chart<'a, DB> = ChartContext<
+    'a,
+    DB,
+    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
+>;
+
+/// The ellipses (dashed or solid, with legend entries) and the labelled markers.
+pub(super) fn draw_overlays<DB: DrawingBackend>(
+    chart: &mut Chart<DB>,
+    ellipses: &[Ellipse],
+    markers: &[Marker],
+    dashed: bool,
+) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    for (ci, c) in ellipses.iter().enumerate() {
+        let color = COLORS[(ci + 3) % COLORS.len()];
+        let pts: Vec<(f64, f64)> = (0..=120)
+            .map(|k| k as f64 / 120.0 * std::f64::consts::TAU)
+            .map(|a| (c.cx + c.rx * a.cos(), c.cy + c.ry * a.sin()))
+            .collect();
+        let style = color.stroke_width(2);
+        let drawn = match dashed {
+            true => chart.draw_series(DashedLineSeries::new(pts, 6, 4, style))?,
+            false => chart.draw_series(LineSeries::new(pts, style))?,
+        };
+        drawn.label(c.label.as_str()).legend(move |(x, y)| {
+            PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
+        });
+    }
+    for m in markers {
+        let style = TextStyle::from(("sans-serif", 15).into_font()).color(&BLACK);
+        chart.draw_series(std::iter::once(
+            EmptyElement::at((m.x, m.y))
+                + Circle::new((0, 0), 6, BLACK.filled())
+                + Text::new(m.label.clone(), (9, -18), style),
+        ))?;
+    }
     Ok(())
 }
 

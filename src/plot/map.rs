@@ -4,7 +4,7 @@
 //! longitude/latitude axes drawn at true shape (1 degree of longitude = cos(lat) degrees of
 //! latitude). It draws plain data: [`crate::kinds::float_map`] samples the currents for it.
 
-use super::draw::{fmt_tick, legend_corner, plot_err};
+use super::draw::{draw_overlays, fmt_tick, legend_corner, plot_err, Chart};
 use super::{register_font, Ellipse, Marker, Panel, Series, Style, COLORS};
 use crate::error::Result;
 use crate::output::OutputBatch;
@@ -232,30 +232,7 @@ where
             });
         }
     }
-    for (ci, c) in m.ellipses.iter().enumerate() {
-        let color = COLORS[(ci + 3) % COLORS.len()];
-        let pts: Vec<(f64, f64)> = (0..=120)
-            .map(|k| k as f64 / 120.0 * std::f64::consts::TAU)
-            .map(|a| (c.cx + c.rx * a.cos(), c.cy + c.ry * a.sin()))
-            .collect();
-        chart
-            .draw_series(LineSeries::new(pts, color.stroke_width(2)))
-            .map_err(e)?
-            .label(c.label.as_str())
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
-            });
-    }
-    for mk in m.markers {
-        let style = TextStyle::from(("sans-serif", 15).into_font()).color(&BLACK);
-        chart
-            .draw_series(std::iter::once(
-                EmptyElement::at((mk.x, mk.y))
-                    + Circle::new((0, 0), 6, BLACK.filled())
-                    + Text::new(mk.label.clone(), (9, -18), style),
-            ))
-            .map_err(e)?;
-    }
+    draw_overlays(&mut chart, m.ellipses, m.markers, false).map_err(e)?;
     chart
         .configure_series_labels()
         .label_font(("sans-serif", 13))
@@ -285,15 +262,9 @@ where
     Ok(())
 }
 
-type MapChart<'a, DB> = ChartContext<
-    'a,
-    DB,
-    Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>,
->;
-
 /// Legend entries (no data) for land and the depth classes present.
 fn legend_swatches<DB: DrawingBackend>(
-    chart: &mut MapChart<DB>,
+    chart: &mut Chart<DB>,
     r: &Raster,
     bounds: &[f64],
 ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
@@ -331,7 +302,7 @@ fn legend_swatches<DB: DrawingBackend>(
 
 /// The current arrows, the fastest as long as 0.9 of the lattice spacing.
 fn draw_arrows<DB: DrawingBackend>(
-    chart: &mut MapChart<DB>,
+    chart: &mut Chart<DB>,
     m: &Map,
 ) -> std::result::Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     let arrows = &m.layers.arrows;
