@@ -46,7 +46,7 @@ fn reachable_goal(dir: &Path) -> ([f64; 2], f64) {
             })
             .sum();
     let x = tr.final_state();
-    (f.lonlat_of_state(&x).unwrap(), path)
+    (f.lonlat_of_state(x).unwrap(), path)
 }
 
 /// A problem file for the case: 2 h from START to `goal`, tolerance 30 m, the planner's

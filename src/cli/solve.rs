@@ -67,7 +67,7 @@ pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) 
     }
     write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
     let (p, sol) = (&solved.problem, &solved.solution);
-    let details = solution_text(&p.control_names(), &sol);
+    let details = solution_text(&p.control_names(), sol);
     let summary = format!(
         "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
         p.model.name(),

@@ -51,6 +51,9 @@ pub fn current(lon: f64, lat: f64, z: f64, t: f64) -> [f64; 2] {
     [s * theta.cos(), s * theta.sin()]
 }
 
+/// A variable: its name, dimensions and text attributes.
+type Variable<'a> = (&'a str, &'a [&'a str], &'a [(&'a str, &'a str)]);
+
 /// Writes the file to `path`.
 pub fn write(path: &Path) {
     use netcdf3::{DataSet, FileWriter, Version};
@@ -60,7 +63,7 @@ pub fn write(path: &Path) {
     ds.add_fixed_dim("lat", NY).unwrap();
     ds.add_fixed_dim("depth", nz).unwrap();
     ds.set_unlimited_dim("time", HOURS).unwrap();
-    let attrs: [(&str, &[&str], &[(&str, &str)]); 6] = [
+    let attrs: [Variable; 6] = [
         (
             "lon",
             &["lon"],
