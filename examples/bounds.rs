@@ -5,7 +5,7 @@
 //!     cargo run --release --example bounds [odin|float]
 
 use pwc::assets::build_default;
-use pwc::bound::{bounds, eq16, theorem1, ScalingSettings};
+use pwc::bound::{bounds, eq16, theorem1, BoundFigures, ScalingSettings};
 use pwc::integrate::simulate;
 use pwc::lognorm::Norm;
 use pwc::models::odin::Odin;
@@ -60,6 +60,14 @@ fn cached<S: System>(
     (r, t, x0, sol.pwc)
 }
 
+fn final_error(xr: &pwc::integrate::Trajectory, xp: &pwc::integrate::Trajectory) -> Vec<f64> {
+    xp.final_state()
+        .iter()
+        .zip(xr.final_state())
+        .map(|(a, b)| a - b)
+        .collect()
+}
+
 fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: &Pwc) {
     let method = SolveSettings::default().method_for(t);
     let settings = SolveSettings::default();
@@ -101,6 +109,18 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         th.final_bound()
     );
     let scaling = ScalingSettings::default();
+    if std::env::var("PWC_AP_ONLY").is_ok() {
+        let c = Instant::now();
+        let a = pwc::aposteriori::aposteriori(sys, &Norm::Two, &xr, r, &xp).unwrap();
+        println!(
+            "  a-posteriori default: {:.4e} ({} evaluations) in {:.3} s, ratio {:.1}",
+            a.bound,
+            a.evaluations,
+            c.elapsed().as_secs_f64(),
+            a.bound / err
+        );
+        return;
+    }
     let c = Instant::now();
     let b = bounds(
         sys,
@@ -118,25 +138,37 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
     .unwrap();
     let t_b = c.elapsed().as_secs_f64();
     println!("  bounds() total {t_b:.3} s");
+    if std::env::var("PWC_BOUNDS_ONLY").is_ok() {
+        let f = BoundFigures::new(&b, &Norm::Two, &final_error(&xr, &xp));
+        println!(
+            "  best {:.4e} ({}, rigorous {}), theorem1 {:.4e}, eq16 {:.4e} (direct {:.4e}), aposteriori {:.4e}",
+            f.bound_best, f.bound_best_kind, f.bound_rigorous, f.bound_theorem1, f.bound_eq16,
+            f.bound_eq16_direct, f.bound_aposteriori
+        );
+        return;
+    }
     for (pieces, second, tail) in [
         (0, false, 0.0),
-        (8, false, 0.03),
-        (16, false, 0.03),
-        (3, true, 0.03),
-        (4, true, 0.03),
-        (6, true, 0.03),
+        (16, false, 0.1),
+        (32, false, 0.1),
+        (32, false, 0.07),
+        (64, false, 0.05),
+        (8, true, 0.1),
+        (8, true, 0.05),
+        (12, true, 0.03),
     ] {
         let c = Instant::now();
         let a =
             pwc::aposteriori::aposteriori_with(sys, &Norm::Two, &xr, r, &xp, pieces, second, tail)
                 .unwrap();
         println!(
-            "  a-posteriori ({pieces} pieces, second {second}, tail {tail}): {:.4e} (first order {:.4e}, radius {:.4e}, rigorous {}, {} steps) in {:.3} s, ratio {:.1}",
+            "  a-posteriori ({pieces} pieces, second {second}, tail {tail}): {:.4e} (first order {:.4e}, radius {:.4e}, rigorous {}, {} steps, {} evaluations) in {:.3} s, ratio {:.1}",
             a.bound,
             a.first_order,
             a.radius,
             a.rigorous,
             a.steps,
+            a.evaluations,
             c.elapsed().as_secs_f64(),
             a.bound / err
         );

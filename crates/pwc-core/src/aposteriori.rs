@@ -40,13 +40,16 @@
 //! form encloses a piece's mean as DPsi(x_m) + [-1, 1] L rad\[G\] / 4 with G = D^2 Psi \[e, .\]
 //! ([`crate::interval::Enclosure2`]: the first-order variation integrates to zero over the
 //! piece) and falls like 1 / p^2, third order in |e|, at ~4 times the cost per piece. A first
-//! pass with one first-order piece per step gives each step's contribution to the final radius;
-//! the steps holding all but [`TAIL`] of it are redone with [`PIECES`] pieces. Measured on ODIN
-//! with 2 switchings (actual error 0.215, max 2.2 over time, 240 steps): 1 piece 139 (650x),
-//! first-order 8 pieces 19 (89x) and 16 pieces 11 (52x); second-order 4 pieces 20 (93x) and 6
-//! pieces 11 (51x) at about twice the time of first-order 16: where the error is this large,
-//! first-order pieces are the cheaper way; the second-order form wins as the error shrinks
-//! (`tests/aposteriori.rs`: halving the error divides its excess by ~8 instead of ~4).
+//! pass with one first-order piece per step gives each step's contribution c_k to the final
+//! radius; the refinement then gives step k p_k ~ sqrt(c_k) pieces ([`allocate`]: the radius
+//! sum c_k / p_k for the fewest pieces sum p_k), scaled so that the predicted radius is [`TAIL`]
+//! of the first pass's. Measured on ODIN with 2 switchings (actual error 0.215, max 2.2 over time,
+//! 240 steps): 1 piece 139 (650x); the former allocation (12 pieces on the steps holding 98% of
+//! the radius, ~2300 step Jacobians) 14.7 (68x); this one at the same cost (2251) 12.7 (59x),
+//! 1576 Jacobians for 19.2 (89x). Second-order pieces cost ~4 times as much and give 11.9 (55x)
+//! for 4036: where the error is this large, first-order pieces are the cheaper way; the
+//! second-order form wins as the error shrinks (`tests/aposteriori.rs`: halving the error
+//! divides its excess by ~8 instead of ~4).
 //!
 //! # What it proves (`rigorous`)
 //! The enclosure holds for the two trajectories *as integrated*: x~ (the PWC trajectory, at the
@@ -83,6 +86,9 @@ pub struct Aposteriori {
     pub rigorous: bool,
     /// Steps of the reference trajectory used.
     pub steps: usize,
+    /// Interval Jacobians of a step evaluated in all (the cost: one per step in the first pass,
+    /// one per piece of each refined step, four for a second-order piece).
+    pub evaluations: usize,
 }
 
 /// One classical RK4 step of x' = F(x, u, t) from (t, x) with step h, in any scalar (the same
@@ -352,14 +358,14 @@ fn times(p: &[Interval], j: &[f64], n: usize) -> Vec<Interval> {
     out
 }
 
-/// Pieces of a refined step.
-pub const PIECES: usize = 12;
+/// At most this many pieces per refined step.
+pub const PIECES: usize = 32;
 /// Refine with the second-order form (radius ~ 1 / pieces^2 from 2 pieces on) rather than the
 /// first-order one (radius ~ 1 / pieces, a quarter of the cost per piece).
 pub const SECOND: bool = false;
-/// Steps are refined, largest contribution first, until those left hold at most this fraction
-/// of the first pass's radius.
-pub const TAIL: f64 = 0.02;
+/// The refinement aims at a predicted final radius of at most this fraction of the first pass's
+/// ([`allocate`]).
+pub const TAIL: f64 = 0.1;
 
 /// The a-posteriori bound in `norm` for the PWC trajectory `xp` against the reference
 /// trajectory `xr` under `ur` (module doc), with [`PIECES`] and [`TAIL`]. Both must start at
@@ -399,11 +405,54 @@ fn propagate(steps: &[StepTerms], e0: &[Interval]) -> (Vec<Interval>, Vec<Interv
     (acc, first, contribution)
 }
 
-/// [`aposteriori`] with `pieces` second-order pieces per refined step (0: first order only) and
-/// the refinement stopped when the steps left hold at most `tail` of the first pass's radius.
-/// A first pass with the first-order form measures what each step's remainder adds to the final
-/// radius (the contributions are concentrated where the two trajectories are far apart); the
-/// steps that hold the most are redone with the second-order form on `pieces` pieces.
+/// Pieces per step for the refinement: the first pass's contributions `c` (radius added at T
+/// with one piece) fall like c_k / p_k^order with p_k pieces, so the predicted radius
+/// sum_k c_k / p_k^order at a total cost of sum_k p_k pieces is smallest with
+/// p_k ~ c_k^(1 / (order + 1)) (Lagrange). The scale is the largest for which the predicted radius
+/// is at most `target` of the first pass's (bisection); at most `max_pieces` per step, at least 1.
+pub fn allocate(c: &[f64], order: i32, max_pieces: usize, target: f64) -> Vec<usize> {
+    let total: f64 = c.iter().sum();
+    let exponent = 1.0 / (order as f64 + 1.0);
+    let at = |scale: f64| -> Vec<usize> {
+        c.iter()
+            .map(|&ck| {
+                let p = (ck.max(0.0) / scale).powf(exponent).ceil();
+                if p.is_finite() {
+                    (p as usize).clamp(1, max_pieces.max(1))
+                } else {
+                    max_pieces.max(1)
+                }
+            })
+            .collect()
+    };
+    let predicted = |p: &[usize]| -> f64 {
+        c.iter()
+            .zip(p)
+            .map(|(&ck, &pk)| ck / (pk as f64).powi(order))
+            .sum()
+    };
+    // scale = total: every p_k = 1; scale -> 0: every p_k = max_pieces.
+    let (mut lo, mut hi) = (total * 1e-12, total.max(f64::MIN_POSITIVE));
+    if predicted(&at(lo)) > target * total {
+        return at(lo);
+    }
+    for _ in 0..60 {
+        let mid = (lo * hi).sqrt();
+        if predicted(&at(mid)) <= target * total {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    at(lo)
+}
+
+/// [`aposteriori`] with at most `pieces` pieces per refined step (0 or 1: the first pass only),
+/// second-order pieces if `second`, and a predicted final radius of `tail` of the first pass's
+/// ([`allocate`]).
+/// A first pass with one first-order piece per step measures what each step's remainder adds to
+/// the final radius (the contributions are concentrated where the two trajectories are far
+/// apart); the steps are then redone with the pieces [`allocate`] gives them.
 #[allow(clippy::too_many_arguments)]
 pub fn aposteriori_with<S: System + ?Sized>(
     sys: &S,
@@ -439,21 +488,16 @@ pub fn aposteriori_with<S: System + ?Sized>(
     let e0: Vec<Interval> = (0..n).map(|i| diff(ys[0][i], xr.x[0][i])).collect();
     let (mut acc, mut first, contribution) = propagate(&steps, &e0);
     let total: f64 = contribution.iter().sum();
-    if pieces > 0 && total > 0.0 && total.is_finite() {
-        let mut order: Vec<usize> = (0..k_steps).collect();
-        order.sort_by(|&a, &b| contribution[b].total_cmp(&contribution[a]));
-        let mut left = total;
-        let redo: Vec<usize> = order
-            .into_iter()
-            .take_while(|&k| {
-                let go = left > tail * total;
-                left -= contribution[k];
-                go
-            })
-            .collect();
+    let mut evaluations = k_steps;
+    if pieces > 1 && total > 0.0 && total.is_finite() {
+        let order = if second { 2 } else { 1 };
+        let alloc = allocate(&contribution, order, pieces, tail);
+        let redo: Vec<usize> = (0..k_steps).filter(|&k| alloc[k] > 1).collect();
+        let per_piece = if second { 4 } else { 1 };
+        evaluations += redo.iter().map(|&k| alloc[k] * per_piece).sum::<usize>();
         let fresh: Vec<StepTerms> = redo
             .par_iter()
-            .map(|&k| terms(k, pieces, second))
+            .map(|&k| terms(k, alloc[k], second))
             .collect::<Result<_>>()?;
         for (k, s) in redo.into_iter().zip(fresh) {
             steps[k] = s;
@@ -471,5 +515,6 @@ pub fn aposteriori_with<S: System + ?Sized>(
         radius: norm_upper(norm, &rad),
         rigorous: sys.interval_exact() && !undecided && bound.is_finite(),
         steps: steps.len(),
+        evaluations,
     })
 }

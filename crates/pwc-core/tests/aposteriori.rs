@@ -4,7 +4,7 @@
 //! randomised linear and nonlinear systems (proptest).
 use nalgebra::DMatrix;
 use proptest::prelude::*;
-use pwc_core::aposteriori::{aposteriori, aposteriori_with};
+use pwc_core::aposteriori::{allocate, aposteriori, aposteriori_with};
 use pwc_core::integrate::{simulate, Method};
 use pwc_core::interval::{Enclosure, Interval};
 use pwc_core::lognorm::Norm;
@@ -256,4 +256,88 @@ fn a_model_that_is_not_interval_exact_is_not_called_rigorous() {
     let ap = aposteriori(&spec, &Norm::Two, &xr, &ur, &xp).unwrap();
     assert!(!ap.rigorous);
     assert!(ap.bound >= error(xp.final_state(), xr.final_state(), &Norm::Two));
+}
+
+proptest! {
+    #[test]
+    fn the_allocation_meets_its_target_with_more_pieces_where_more_radius_is(
+        c in proptest::collection::vec(0.0f64..10.0, 1..60),
+        target in 0.05f64..1.0,
+        order in 1i32..3,
+    ) {
+        let max = 64;
+        let p = allocate(&c, order, max, target);
+        let total: f64 = c.iter().sum();
+        let predicted: f64 = c.iter().zip(&p).map(|(&ck, &pk)| ck / (pk as f64).powi(order)).sum();
+        let reachable: f64 = c.iter().map(|&ck| ck / (max as f64).powi(order)).sum();
+        prop_assert!(p.iter().all(|&pk| (1..=max).contains(&pk)));
+        if reachable <= target * total {
+            prop_assert!(predicted <= target * total * (1.0 + 1e-9) + 1e-300, "{predicted} > {}", target * total);
+        }
+        for i in 0..c.len() {
+            for j in 0..c.len() {
+                if c[i] > c[j] {
+                    prop_assert!(p[i] >= p[j]);
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn the_allocation_beats_equal_pieces_on_the_largest_steps() {
+    // Contributions falling like 1/k: 12 pieces on the steps holding 98% (the former rule)
+    // against p_k ~ sqrt(c_k) at no more pieces in all.
+    let c: Vec<f64> = (1..=200).map(|k| 1.0 / k as f64).collect();
+    let total: f64 = c.iter().sum();
+    let (mut left, mut former) = (total, vec![1usize; c.len()]);
+    for (k, ck) in c.iter().enumerate() {
+        if left <= 0.02 * total {
+            break;
+        }
+        former[k] = 12;
+        left -= ck;
+    }
+    let radius = |p: &[usize]| {
+        c.iter()
+            .zip(p)
+            .map(|(&ck, &pk)| ck / pk as f64)
+            .sum::<f64>()
+    };
+    let cost: usize = former.iter().sum();
+    let mut target = 1.0;
+    let mut p = allocate(&c, 1, 32, target);
+    while p.iter().sum::<usize>() <= cost && target > 1e-3 {
+        target *= 0.98;
+        p = allocate(&c, 1, 32, target);
+    }
+    let q = allocate(&c, 1, 32, target / 0.98);
+    assert!(q.iter().sum::<usize>() <= cost);
+    assert!(
+        radius(&q) < radius(&former),
+        "{} vs {}",
+        radius(&q),
+        radius(&former)
+    );
+}
+
+proptest! {
+    #[test]
+    fn the_product_by_sign_cases_contains_every_product_of_members(
+        a in -3.0f64..3.0, wa in 0.0f64..3.0, b in -3.0f64..3.0, wb in 0.0f64..3.0,
+        s in 0.0f64..1.0, t in 0.0f64..1.0,
+    ) {
+        // Every sign combination of [a, a + wa] x [b, b + wb] (point, zero-straddling, one-sided);
+        // the members' product and the four end products all lie in the enclosure.
+        let (x, y) = (Interval::new(a, a + wa), Interval::new(b, b + wb));
+        let p = x.mul(y);
+        let (u, v) = (a + s * wa, b + t * wb);
+        prop_assert!(p.contains(u * v), "{u} * {v} not in {p:?}");
+        for e in [a * b, a * (b + wb), (a + wa) * b, (a + wa) * (b + wb)] {
+            prop_assert!(p.contains(e));
+        }
+        // Tight: within an ulp or two of the exact hull of the end products.
+        let hull_lo = [a * b, a * (b + wb), (a + wa) * b, (a + wa) * (b + wb)].iter().cloned().fold(f64::INFINITY, f64::min);
+        prop_assert!(p.lo >= hull_lo.next_down().next_down());
+    }
 }

@@ -53,9 +53,9 @@ impl Default for ScalingSettings {
         ScalingSettings {
             enabled: true,
             per_state: true,
-            rounds: 3,
-            max_evals: 300,
-            tol: 0.05,
+            rounds: 2,
+            max_evals: 150,
+            tol: 0.1,
             step: 2.0,
             max_ratio: 1e6,
             search_intervals: 80,

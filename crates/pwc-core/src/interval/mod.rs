@@ -59,6 +59,7 @@ pub fn take_undecided() -> bool {
     UNDECIDED.with(|c| c.replace(false))
 }
 
+#[inline]
 pub(crate) fn down(x: f64) -> f64 {
     if x.is_nan() {
         f64::NEG_INFINITY
@@ -67,6 +68,7 @@ pub(crate) fn down(x: f64) -> f64 {
     }
 }
 
+#[inline]
 pub(crate) fn up(x: f64) -> f64 {
     if x.is_nan() {
         f64::INFINITY
@@ -75,6 +77,7 @@ pub(crate) fn up(x: f64) -> f64 {
     }
 }
 
+#[inline]
 pub(crate) fn down_n(mut x: f64, n: usize) -> f64 {
     for _ in 0..n {
         x = down(x);
@@ -82,6 +85,7 @@ pub(crate) fn down_n(mut x: f64, n: usize) -> f64 {
     x
 }
 
+#[inline]
 pub(crate) fn up_n(mut x: f64, n: usize) -> f64 {
     for _ in 0..n {
         x = up(x);

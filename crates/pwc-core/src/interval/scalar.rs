@@ -21,6 +21,7 @@ impl Interval {
     pub const ZERO: Interval = Interval { lo: 0.0, hi: 0.0 };
 
     /// [lo, hi]; the whole line if either end is NaN or lo > hi.
+    #[inline]
     pub fn new(lo: f64, hi: f64) -> Interval {
         if lo <= hi {
             Interval { lo, hi }
@@ -30,16 +31,19 @@ impl Interval {
     }
 
     /// The point interval [x, x].
+    #[inline]
     pub fn point(x: f64) -> Interval {
         Interval::new(x, x)
     }
 
     /// The smallest interval holding both.
+    #[inline]
     pub fn hull(self, o: Interval) -> Interval {
         Interval::new(self.lo.min(o.lo), self.hi.max(o.hi))
     }
 
     /// The midpoint (a float near it).
+    #[inline]
     pub fn mid(self) -> f64 {
         if self.lo.is_finite() && self.hi.is_finite() {
             0.5 * self.lo + 0.5 * self.hi
@@ -55,47 +59,57 @@ impl Interval {
     }
 
     /// An upper bound on max |x| over the interval.
+    #[inline]
     pub fn mag(self) -> f64 {
         self.lo.abs().max(self.hi.abs())
     }
 
     /// An upper bound on half the width.
+    #[inline]
     pub fn rad(self) -> f64 {
         up(0.5 * up(self.hi - self.lo))
     }
 
     /// Widened by one ulp on each side.
+    #[inline]
     pub fn widen(self) -> Interval {
         Interval::new(down(self.lo), up(self.hi))
     }
 
     /// The intersection (both must contain a common point; the whole line if they do not).
+    #[inline]
     pub fn intersect(self, o: Interval) -> Interval {
         Interval::new(self.lo.max(o.lo), self.hi.min(o.hi))
     }
 
+    #[inline]
     pub fn contains(self, x: f64) -> bool {
         self.lo <= x && x <= self.hi
     }
 
+    #[inline]
     pub fn is_finite(self) -> bool {
         self.lo.is_finite() && self.hi.is_finite()
     }
 
+    #[inline]
     pub(super) fn from_rounded(lo: f64, hi: f64) -> Interval {
         Interval::new(down(lo), up(hi))
     }
 
     /// An increasing libm function applied to both ends, widened by [`LIBM_ULPS`].
+    #[inline]
     pub(super) fn increasing(self, f: fn(f64) -> f64) -> Interval {
         Interval::new(down_n(f(self.lo), LIBM_ULPS), up_n(f(self.hi), LIBM_ULPS))
     }
 
+    #[inline]
     pub(super) fn clamp_to(self, lo: f64, hi: f64) -> Interval {
         Interval::new(self.lo.max(lo), self.hi.min(hi))
     }
 
     // Adding an exact 0 is exact: derivative lanes that are 0 stay 0 (and cheap).
+    #[inline]
     pub fn add(self, o: Interval) -> Interval {
         if o == Interval::ZERO {
             return self;
@@ -106,6 +120,7 @@ impl Interval {
         Interval::from_rounded(self.lo + o.lo, self.hi + o.hi)
     }
 
+    #[inline]
     pub fn sub(self, o: Interval) -> Interval {
         if o == Interval::ZERO {
             return self;
@@ -116,43 +131,61 @@ impl Interval {
         Interval::from_rounded(self.lo - o.hi, self.hi - o.lo)
     }
 
+    #[inline]
     pub fn neg(self) -> Interval {
         Interval::new(-self.hi, -self.lo)
     }
 
+    #[inline]
     pub fn mul(self, o: Interval) -> Interval {
-        if self == Interval::ZERO || o == Interval::ZERO {
+        let (a, b, c, d) = (self.lo, self.hi, o.lo, o.hi);
+        if (a == 0.0 && b == 0.0) || (c == 0.0 && d == 0.0) {
             return Interval::ZERO;
         }
-        if self.lo == self.hi && self.lo == 1.0 {
-            return o;
-        }
-        if o.lo == o.hi && o.lo == 1.0 {
+        if c == 1.0 && d == 1.0 {
             return self;
         }
-        // Sign cases for the common non-negative operands, else the four products.
-        if self.lo >= 0.0 && o.lo >= 0.0 && self.hi < f64::INFINITY && o.hi < f64::INFINITY {
-            return Interval::from_rounded(self.lo * o.lo, self.hi * o.hi);
+        if a == 1.0 && b == 1.0 {
+            return o;
         }
-        let p = [
-            self.lo * o.lo,
-            self.lo * o.hi,
-            self.hi * o.lo,
-            self.hi * o.hi,
-        ];
-        if p[0].is_nan() || p[1].is_nan() || p[2].is_nan() || p[3].is_nan() {
+        // The end products by the signs of the operands (one case needs all four).
+        let (lo, hi) = if a >= 0.0 {
+            if c >= 0.0 {
+                (a * c, b * d)
+            } else if d <= 0.0 {
+                (b * c, a * d)
+            } else {
+                (b * c, b * d)
+            }
+        } else if b <= 0.0 {
+            if c >= 0.0 {
+                (a * d, b * c)
+            } else if d <= 0.0 {
+                (b * d, a * c)
+            } else {
+                (a * d, a * c)
+            }
+        } else if c >= 0.0 {
+            (a * d, b * d)
+        } else if d <= 0.0 {
+            (b * c, a * c)
+        } else {
+            ((a * d).min(b * c), (a * c).max(b * d))
+        };
+        // 0 * inf (an unbounded operand with a zero end): no enclosure formed, the whole line.
+        if lo.is_nan() || hi.is_nan() {
             return Interval::ENTIRE;
         }
-        let lo = p[0].min(p[1]).min(p[2].min(p[3]));
-        let hi = p[0].max(p[1]).max(p[2].max(p[3]));
         Interval::from_rounded(lo, hi)
     }
 
     /// x * c for a float c.
+    #[inline]
     pub fn scale(self, c: f64) -> Interval {
         self.mul(Interval::point(c))
     }
 
+    #[inline]
     pub fn div(self, o: Interval) -> Interval {
         if o.contains(0.0) {
             return Interval::ENTIRE;
@@ -174,11 +207,13 @@ impl Interval {
         Interval::from_rounded(lo, hi)
     }
 
+    #[inline]
     pub fn recip(self) -> Interval {
         Interval::point(1.0).div(self)
     }
 
     /// x^2 (not x * x: the two factors are the same number).
+    #[inline]
     pub fn sqr(self) -> Interval {
         let (a, b) = (self.lo.abs(), self.hi.abs());
         let hi = up(a.max(b) * a.max(b));
@@ -189,6 +224,7 @@ impl Interval {
         }
     }
 
+    #[inline]
     pub fn abs(self) -> Interval {
         if self.lo >= 0.0 {
             self
@@ -199,6 +235,7 @@ impl Interval {
         }
     }
 
+    #[inline]
     pub fn powi(self, n: i32) -> Interval {
         if n == 0 {
             return Interval::point(1.0);
@@ -231,6 +268,7 @@ impl Interval {
         }
     }
 
+    #[inline]
     pub fn sqrt(self) -> Interval {
         if self.hi < 0.0 {
             return Interval::ENTIRE;
