@@ -20,8 +20,9 @@
 //! has zero eigenvalues, so mu >= 0 in *every* norm), the large attitude excursions of the
 //! time-optimal manoeuvre (theta ~ -0.8 rad) make the Euler-rate matrix far from orthogonal, and
 //! int delta cannot see that u~ - u* averages out, which is what the NLP exploits. Measured on
-//! ODIN with 2 switchings (error 0.21, max over time 2.2): Theorem 1 4.3e5 -> ~3e3; eq. (16)
-//! ~1e8 (before the fixes below) -> ~6e4, and `bound_direct` ~2e3. Pointwise min_D mu(A(t))
+//! ODIN with 2 switchings (error 0.21, max over time 2.2): Theorem 1 4.3e5 -> ~3.8e3 (the
+//! default 2 rounds of at most 150 evaluations a stage; 3 rounds of 300: 3.0e3 at twice the
+//! cost); eq. (16) ~1e8 (before the fixes below) -> ~6e4, and `bound_direct` ~2e3. Pointwise min_D mu(A(t))
 //! averages ~0.12 against ~0.29 at the best constant D, so a time-varying D(t) (with its
 //! D' D^-1 term) could gain at most e^{0.17 T} ~ 20 more, with weights of extreme ratios. The
 //! grid density matters little (400 -> 1600 steps: -5%).
