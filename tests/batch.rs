@@ -5,21 +5,13 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_pwc"))
-}
-
-fn examples() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")
-}
+mod common;
+use common::{bin, examples, ok, read_json, stderr};
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pwc-batch-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch_in("batch", name)
 }
 
 fn run(args: &[&str], env: &[(&str, &str)]) -> Output {
@@ -37,16 +29,6 @@ fn run(args: &[&str], env: &[(&str, &str)]) -> Output {
         c.env(k, v);
     }
     c.output().expect("run pwc")
-}
-
-fn ok(o: &Output) {
-    assert!(
-        o.status.success(),
-        "exit {:?}\nstdout: {}\nstderr: {}",
-        o.status.code(),
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    );
 }
 
 fn lines(p: &Path) -> Vec<Value> {
@@ -173,7 +155,7 @@ fn four_shards_merged_equal_one_run() {
         ],
         &[],
     ));
-    let solo: Value = serde_json::from_str(&std::fs::read_to_string(&solo).unwrap()).unwrap();
+    let solo = read_json(&solo);
     assert_eq!(numbers(&solo), numbers(&all[6]["report"]));
 }
 
@@ -236,7 +218,7 @@ fn bad_manifests_and_merges_exit_2() {
             &["batch", m.to_str().unwrap(), "--out", out.to_str().unwrap()],
             &[],
         );
-        let err = String::from_utf8_lossy(&o.stderr);
+        let err = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{name}: {err}");
         assert!(err.contains(needle), "{name}: {err}");
         assert!(!out.exists(), "{name}: wrote {}", out.display());
@@ -250,7 +232,7 @@ fn bad_manifests_and_merges_exit_2() {
         &[("JOB_COMPLETION_INDEX", "1")],
     );
     assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("--shard-count"));
+    assert!(stderr(&o).contains("--shard-count"));
     // A merge with a shard missing names the missing jobs.
     let s = d.join("shards");
     ok(&run(
@@ -266,7 +248,7 @@ fn bad_manifests_and_merges_exit_2() {
         &[],
     ));
     let o = run(&["batch", "--merge", s.to_str().unwrap()], &[]);
-    let err = String::from_utf8_lossy(&o.stderr);
+    let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("15 of 20 jobs missing"), "{err}");
 }

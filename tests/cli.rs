@@ -3,21 +3,14 @@
 //! leaves no report behind.
 
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 mod common;
-use common::{bin, examples, run, stderr};
+use common::{bin, examples, read_json, run, stderr};
 
 /// A fresh scratch folder per test.
 fn scratch(name: &str) -> PathBuf {
     common::scratch_in("cli", name)
-}
-
-fn read_json(p: &Path) -> Value {
-    serde_json::from_str(
-        &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
-    )
-    .unwrap()
 }
 
 fn nums(v: &Value) -> Vec<f64> {

@@ -5,24 +5,12 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pwc"))
-        .args(args)
-        .output()
-        .expect("run pwc")
-}
+mod common;
+use common::{read_json, run, stderr};
 
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pwc-ens-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn json(p: &Path) -> Value {
-    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+    common::scratch_in("ens", name)
 }
 
 /// x' = b u, u in [0, 2], T = 1 s, members b = 1 (nominal), 0.5, 2, all aiming at x(T) = 1:
@@ -74,8 +62,8 @@ fn a_linear_ensemble_reaches_its_minimax_optimum_from_a_problem_file() {
         out.to_str().unwrap(),
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r = json(&out.join("report.json"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read_json(&out.join("report.json"));
     let e = &r["ensemble"];
     assert_eq!(e["objective"], "worst");
     assert_eq!(e["members"].as_array().unwrap().len(), 3);
@@ -113,8 +101,8 @@ fn a_linear_ensemble_reaches_its_minimax_optimum_from_a_problem_file() {
         dir.join("sim.json").to_str().unwrap(),
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let s = json(&dir.join("sim.json"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s = read_json(&dir.join("sim.json"));
     assert!((s["ensemble"]["worst_error"].as_f64().unwrap() - worst).abs() < 1e-9);
     assert!(s["ensemble"].get("nominal").is_none());
 }
@@ -128,7 +116,7 @@ fn sampled_members_and_the_cvar_objective() {
         "perturb = { \"b[0][0]\" = 0.5 }\ncount = 7\nseed = 3",
     );
     let o = run(&["solve", f.to_str().unwrap(), "--json", "-", "--quiet"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{}", stderr(&o));
     let r: Value = serde_json::from_slice(&o.stdout).unwrap();
     let e = &r["ensemble"];
     let b: Vec<f64> = e["members"]
@@ -168,7 +156,7 @@ fn refused(text_objective: &str, ensemble: &str, field: &str) {
         out.to_str().unwrap(),
         "--quiet",
     ]);
-    let msg = String::from_utf8_lossy(&o.stderr).to_string();
+    let msg = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{field}: {msg}");
     assert!(msg.contains(field), "{field}: {msg}");
     assert!(!out.join("report.json").exists());
@@ -234,7 +222,7 @@ fn float_currents_errors_name_the_member_position_and_time() {
         "current_error = { std_m_s = -0.05, length_km = 20, time_h = 24 }",
     );
     let o = run(&["solve", f.to_str().unwrap(), "--quiet"]);
-    let msg = String::from_utf8_lossy(&o.stderr);
+    let msg = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{msg}");
     assert!(msg.contains("ensemble.current_error.std_m_s"), "{msg}");
     // Forecast errors of 3 m/s carry some member off the data along the reference's track.
@@ -243,7 +231,7 @@ fn float_currents_errors_name_the_member_position_and_time() {
         "current_error = { std_m_s = 3.0, length_km = 20, time_h = 24, count = 4, seed = 1 }",
     );
     let o = run(&["solve", f.to_str().unwrap(), "--quiet"]);
-    let msg = String::from_utf8_lossy(&o.stderr);
+    let msg = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{msg}");
     assert!(
         msg.contains("ensemble member") && msg.contains("lon") && msg.contains("2016-02-"),
@@ -263,8 +251,8 @@ fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() 
         out.to_str().unwrap(),
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let r = json(&out.join("report.json"));
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r = read_json(&out.join("report.json"));
     let e = &r["ensemble"];
     assert_eq!(e["members"].as_array().unwrap().len(), 16);
     assert_eq!(e["target"], "goal");
@@ -282,7 +270,7 @@ fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() 
 #[test]
 fn the_odin_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() {
     let o = run(&["demo", "odin", "--ensemble", "--json", "-", "--quiet"]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(o.status.success(), "{}", stderr(&o));
     let r: Value = serde_json::from_slice(&o.stdout).unwrap();
     let e = &r["ensemble"];
     assert_eq!(e["members"].as_array().unwrap().len(), 16);
@@ -315,8 +303,8 @@ fn two_ocean_models_share_one_schedule_that_lowers_the_worst_miss() {
         dir.join("r.json").to_str().unwrap(),
         "--quiet",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let e = &json(&dir.join("r.json"))["ensemble"];
+    assert!(o.status.success(), "{}", stderr(&o));
+    let e = &read_json(&dir.join("r.json"))["ensemble"];
     let m = e["members"].as_array().unwrap();
     assert_eq!(m.len(), 2);
     assert_eq!(m[1]["currents"], "Nordic4km_crop_2to4Feb_2016.nc");

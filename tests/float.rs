@@ -11,6 +11,8 @@ use pwc::planner::*;
 use pwc::signal::Signal;
 use pwc::system::{eval, jacobians};
 
+mod common;
+
 // ---------------------------------------------------------------------------------------------
 // A minimal NetCDF-3 classic (CDF-1) writer for test files.
 
@@ -874,7 +876,7 @@ fn solve_on_another_current_file_named_in_the_problem_file() {
     )
     .unwrap();
     std::fs::write(dir.join("unnamed.toml"), problem("")).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pwc"))
+    let out = common::bin()
         .args([
             "solve",
             dir.join("named.toml").to_str().unwrap(),
@@ -884,11 +886,7 @@ fn solve_on_another_current_file_named_in_the_problem_file() {
         ])
         .output()
         .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    assert!(out.status.success(), "{}", common::stderr(&out));
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(r["model"], "float");
     // The reference is itself PWC with one switching: recovered (lon/lat degrees, error in deg).
@@ -903,7 +901,7 @@ fn solve_on_another_current_file_named_in_the_problem_file() {
         r["switching_times_s"]
     );
     assert!(r["final_lonlat"].is_array() && r["miss_m"].as_f64().unwrap().is_finite());
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_pwc"))
+    let out = common::bin()
         .args([
             "solve",
             dir.join("unnamed.toml").to_str().unwrap(),
@@ -911,7 +909,7 @@ fn solve_on_another_current_file_named_in_the_problem_file() {
         ])
         .output()
         .unwrap();
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = common::stderr(&out);
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("model.u"), "{err}");
     std::fs::remove_dir_all(&dir).unwrap();

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 
 mod common;
-use common::{bin, examples, run, stderr};
+use common::{bin, examples, read_json, run, stderr};
 
 /// A fresh scratch folder per test.
 fn scratch(name: &str) -> PathBuf {
@@ -111,7 +111,7 @@ fn links_fifos_and_devices_are_written_into_not_replaced() {
         let o = run(&args);
         assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
     }
-    let r: Value = serde_json::from_str(&std::fs::read_to_string(&real).unwrap()).unwrap();
+    let r = read_json(&real);
     assert_eq!(r["switchings"], 2);
     assert!(std::fs::symlink_metadata(d.join("link.json"))
         .unwrap()
@@ -159,9 +159,7 @@ fn two_runs_into_one_folder_leave_one_complete_result() {
             assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
         }
         // The report and the control in the folder come from the same run.
-        let r: Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap())
-                .unwrap();
+        let r = read_json(&out.join("report.json"));
         let sigma = r["switchings"].as_u64().unwrap() as usize;
         let rows = std::fs::read_to_string(out.join("pwc.csv"))
             .unwrap()

@@ -3,7 +3,7 @@
 //! trajectory.nc read back, and every bad input of the ROMS reader as a clear exit 2.
 
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Output;
 
 #[path = "../crates/pwc-ocean/tests/common/nc3.rs"]
 mod nc3;
@@ -14,11 +14,11 @@ const NORDIC: &str = concat!(
     "/assets/ocean/Nordic4km_crop_2to4Feb_2016.nc"
 );
 
+mod common;
+use common::{bin, stderr};
+
 fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pwc-roms-cli-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+    common::scratch_in("roms-cli", name)
 }
 
 /// A float problem on `currents` (a TOML value) with an optional grid file, 24 h from
@@ -39,7 +39,7 @@ fn setup(d: &Path, currents: &str, grid: Option<&str>) -> (PathBuf, PathBuf) {
 }
 
 fn simulate(p: &Path, c: &Path, out: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_pwc"))
+    bin()
         .args([
             "simulate",
             p.to_str().unwrap(),
@@ -49,10 +49,6 @@ fn simulate(p: &Path, c: &Path, out: &Path) -> Output {
         .args(["--out", out.to_str().unwrap(), "--quiet"])
         .output()
         .unwrap()
-}
-
-fn stderr(o: &Output) -> String {
-    String::from_utf8_lossy(&o.stderr).to_string()
 }
 
 /// Reads trajectory.nc: (lon, lat, depth, time) of its first trajectory, and its attributes.

@@ -1,7 +1,8 @@
 //! Helpers shared by the command-line test files: the binary, the examples folder, scratch
-//! folders, running pwc and reading its stderr.
+//! folders, running pwc, reading its stderr and its JSON reports.
 #![allow(dead_code)] // each test file uses its own subset
 
+use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -31,4 +32,23 @@ pub fn run(args: &[&str]) -> Output {
 /// Its stderr as text.
 pub fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).to_string()
+}
+
+/// Asserts that pwc succeeded, with its exit code, stdout and stderr otherwise.
+pub fn ok(o: &Output) {
+    assert!(
+        o.status.success(),
+        "exit {:?}\nstdout: {}\nstderr: {}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+/// A JSON file (a report), parsed.
+pub fn read_json(p: &Path) -> Value {
+    serde_json::from_str(
+        &std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display())),
+    )
+    .unwrap()
 }
