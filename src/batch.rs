@@ -20,6 +20,7 @@
 //! `--shard-count`.
 
 use crate::error::{Error, Result};
+use crate::output::folder_of;
 use crate::problem::{did_you_mean, Problem, PROBLEM_KEYS};
 use rayon::prelude::*;
 use serde_json::{json, Value};
@@ -57,13 +58,6 @@ fn read_text(path: &Path, what: &str) -> Result<String> {
             e.to_string()
         },
     })
-}
-
-fn folder_of(path: &Path) -> PathBuf {
-    match path.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    }
 }
 
 /// A problem file of the manifest (`field` names it in errors), which must exist.

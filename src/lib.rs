@@ -2,7 +2,7 @@
 //!
 //! Problem files (TOML), the JSON report, atomic output files, plots, the paper's demos and the
 //! embedded data, over the two libraries [`pwc_core`] (the method) and [`pwc_ocean`] (currents,
-//! the float, its planner). The `pwc` binary's command line lives in `src/cli.rs`.
+//! the float, its planner). The `pwc` binary's command line lives in `src/cli/`.
 //!
 //! The libraries' modules are re-exported here under their old names, so `pwc::optimize`,
 //! `pwc::ocean` (= `pwc_ocean::currents`) and `pwc::models::float` keep working.

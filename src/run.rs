@@ -93,6 +93,24 @@ pub fn blame(p: &Problem, e: Error) -> Error {
     p.kind.blame(e, step_s)
 }
 
+/// The report of a simulation without a reference: the control and the final state (state
+/// units of the model).
+pub fn final_state_report(p: &Problem, pwc: &Pwc, final_state: &[f64]) -> Value {
+    let names = p.control_names();
+    let states = p.model.states();
+    json!({
+        "model": p.model.name(),
+        "horizon_s": p.horizon_s,
+        "switchings": pwc.sigma(),
+        "switching_times_s": pwc.switching_times,
+        "values": pwc.values,
+        "control_names": names,
+        "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
+        "x0": p.x0,
+        "final_state": final_state,
+    })
+}
+
 /// The reference and the problem with the reference's horizon (T* for a time-optimal one).
 pub fn reference_of(p: &Problem, log: &dyn Fn(&str)) -> Result<(Problem, Reference)> {
     let r = p.reference(log).map_err(|e| blame(p, e))?;
@@ -313,18 +331,7 @@ pub fn simulate_problem(p: &Problem, control: &Control, log: &dyn Fn(&str)) -> R
             let method = settings.method_for(p.horizon_s);
             let trajectory = integrate(&p.model, &p.x0, &signal, p.horizon_s, method)
                 .map_err(|e| blame(&p, e))?;
-            let states = p.model.states();
-            let report = json!({
-                "model": p.model.name(),
-                "horizon_s": p.horizon_s,
-                "switchings": pwc.sigma(),
-                "switching_times_s": pwc.switching_times,
-                "values": pwc.values,
-                "control_names": names,
-                "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
-                "x0": p.x0,
-                "final_state": trajectory.final_state(),
-            });
+            let report = final_state_report(&p, &pwc, trajectory.final_state());
             let signal = pwc.to_signal(&names);
             Ok(Simulation::Plain(Box::new(Simulated {
                 problem: p,

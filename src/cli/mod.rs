@@ -205,14 +205,9 @@ fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     // A step that cannot fit in memory is refused before any integration.
     check_work(p, 0, None, true)?;
     let pb = progress_bar(quiet, "reference");
-    let r = p
-        .reference(&|m: &str| pb.set_message(m.to_string()))
-        .map_err(|e| blame_expr(p, e));
+    let r = pwc::run::reference_of(p, &|m: &str| pb.set_message(m.to_string()));
     pb.finish_and_clear();
-    let r = r?;
-    let mut q = p.clone();
-    q.horizon_s = r.horizon_s;
-    Ok((q, r))
+    Ok(r?)
 }
 
 /// Refuses what cannot fit in memory ([`pwc::run::work_warning`]) and warns on stderr (unless

@@ -48,18 +48,7 @@ pub(super) fn run_simulate(
         }
         None => {
             // No reference: the final state only.
-            let states = p.model.states();
-            json!({
-                "model": p.model.name(),
-                "horizon_s": p.horizon_s,
-                "switchings": pwc.sigma(),
-                "switching_times_s": pwc.switching_times,
-                "values": pwc.values,
-                "control_names": names,
-                "state_names": states.iter().map(|q| q.name.clone()).collect::<Vec<_>>(),
-                "x0": p.x0,
-                "final_state": xp.final_state(),
-            })
+            pwc::run::final_state_report(p, &pwc, xp.final_state())
         }
         Some(_) => {
             let reference = reference.expect("computed above");

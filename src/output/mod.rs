@@ -38,6 +38,7 @@ mod targets;
 mod temporaries;
 
 pub use tables::{csv_table, time_grid, trajectory_csv, MAX_GRID_ROWS};
+pub use targets::folder_of;
 pub use temporaries::{install_signal_cleanup, remove_stale_temporaries};
 
 use crate::error::{Error, Result};
@@ -45,7 +46,7 @@ use std::collections::BTreeSet;
 use std::fs::File;
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use targets::{destination, folder_of, write_through, FolderLock};
+use targets::{destination, write_through, FolderLock};
 use temporaries::{filled, live, Temporary};
 
 fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {

@@ -42,7 +42,7 @@ pub(super) fn destination(target: &Path) -> Result<(PathBuf, bool)> {
 }
 
 /// The folder holding `path` ("." for a bare file name).
-pub(super) fn folder_of(path: &Path) -> PathBuf {
+pub fn folder_of(path: &Path) -> PathBuf {
     match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),

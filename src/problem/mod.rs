@@ -126,17 +126,7 @@ impl Problem {
             crate::limits::MAX_PROBLEM_FILE_BYTES,
             "problem file",
         )?;
-        let dir = path
-            .parent()
-            .map(|p| {
-                if p.as_os_str().is_empty() {
-                    Path::new(".")
-                } else {
-                    p
-                }
-            })
-            .unwrap_or(Path::new("."))
-            .to_path_buf();
+        let dir = crate::output::folder_of(path);
         Problem::from_str(&text, &path.display().to_string(), &dir)
     }
 
