@@ -2,6 +2,8 @@
 //! folders, running pwc, reading its stderr and its JSON reports.
 #![allow(dead_code)] // each test file uses its own subset
 
+pub mod zlevel;
+
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
