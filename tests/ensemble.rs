@@ -277,6 +277,10 @@ fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() 
     let m = &e["members"][3];
     assert!(m["miss_m"].as_f64().unwrap() > 0.0 && m["final_lonlat"].is_array());
     assert!(out.join("ensemble_tracks.png").exists());
+    // trajectory.nc: one trajectory per member (its contents: tests/ensemble_nc.rs).
+    let nc = netcdf_reader::NcFile::from_bytes(&std::fs::read(out.join("trajectory.nc")).unwrap())
+        .unwrap();
+    assert_eq!(nc.read_variable_as_strings("trajectory").unwrap().len(), 16);
 }
 
 #[test]

@@ -185,6 +185,8 @@ pub(super) fn run_ensemble_solve(
             &sol.on_nominal,
             dir,
         )?;
+        let ur = np.reference.truncate(np.horizon_s);
+        write_ensemble_trajectories(files, &run.members, &run.robust, &ur, np.horizon_s, dir)?;
         ensemble_plots(files, p, &run, dir)?;
     }
     write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;

@@ -90,6 +90,17 @@ pub(super) fn run_simulate(
             model_extras(files, p, &reference, &problem, &sol, &mut report, out)?;
             if let Some(dir) = out {
                 write_solution_files(files, &p.model, &problem, &sol, dir)?;
+                if let Some(e) = &ensemble {
+                    let ur = problem.reference.truncate(problem.horizon_s);
+                    write_ensemble_trajectories(
+                        files,
+                        &e.members,
+                        &e.robust,
+                        &ur,
+                        problem.horizon_s,
+                        dir,
+                    )?;
+                }
             }
             let v = serde_json::to_value(&report).context("serialising the report")?;
             write_report(files, &v, out, json_out)?;

@@ -1,0 +1,221 @@
+//! Ensembles and NetCDF (issues 11, 12): trajectory.nc holds one trajectory per member, equal
+//! to separate simulations of the same schedule on each member's own model.
+
+mod common;
+use common::{examples, run, scratch_in, stderr};
+use std::path::{Path, PathBuf};
+
+fn scratch(name: &str) -> PathBuf {
+    scratch_in("ensnc", name)
+}
+
+/// trajectory.nc read back: the trajectory names and each variable as rows (trajectory, obs).
+struct Nc {
+    names: Vec<String>,
+    file: netcdf_reader::NcFile,
+}
+
+impl Nc {
+    fn open(p: &Path) -> Nc {
+        let bytes = std::fs::read(p).unwrap();
+        let file = netcdf_reader::NcFile::from_bytes(&bytes).unwrap();
+        let names = file.read_variable_as_strings("trajectory").unwrap();
+        Nc { names, file }
+    }
+    fn rows(&self, var: &str) -> Vec<Vec<f64>> {
+        let v: Vec<f64> = self
+            .file
+            .read_variable_as_f64(var)
+            .unwrap()
+            .iter()
+            .copied()
+            .collect();
+        let n = v.len() / self.names.len();
+        v.chunks(n).map(|c| c.to_vec()).collect()
+    }
+    fn string_attr(&self, var: &str, a: &str) -> String {
+        self.file
+            .variable(var)
+            .unwrap()
+            .attribute(a)
+            .unwrap()
+            .value
+            .as_string()
+            .unwrap()
+    }
+}
+
+fn close(a: &[f64], b: &[f64], tol: f64, what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths");
+    for (k, (x, y)) in a.iter().zip(b).enumerate() {
+        assert!(
+            (x - y).abs() <= tol * (1.0 + y.abs()),
+            "{what}[{k}]: {x} vs {y}"
+        );
+    }
+}
+
+/// A double integrator (x1' = x2, x2' = b u) whose members differ in the gain b.
+fn double_integrator(dir: &Path, name: &str, b: f64, ensemble: &str) -> PathBuf {
+    std::fs::write(dir.join("ref.csv"), "t,u1\n0,1\n0.5,-0.5\n1,-0.5\n").unwrap();
+    let text = format!(
+        r#"
+[model]
+kind = "linear"
+a = [[0.0, 1.0], [0.0, 0.0]]
+b = [[0.0], [{b}]]
+lower = [-2.0]
+upper = [2.0]
+[problem]
+x0 = [0.0, 0.0]
+horizon = 1.0
+switchings = 2
+[reference]
+csv = "ref.csv"
+[solver]
+step_s = 0.01
+{ensemble}
+"#
+    );
+    let f = dir.join(name);
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+fn ok(args: &[&str]) {
+    let o = run(args);
+    assert!(o.status.success(), "{:?}: {}", args, stderr(&o));
+}
+
+#[test]
+fn linear_ensemble_trajectory_nc_has_one_trajectory_per_member_equal_to_separate_runs() {
+    let dir = scratch("linear");
+    let gains = [1.0, 0.5, 2.0];
+    let f = double_integrator(
+        &dir,
+        "p.toml",
+        gains[0],
+        "[objective]\nensemble = \"worst\"\n[ensemble]\nmembers = [ { \"b[1][0]\" = 0.5 }, { \"b[1][0]\" = 2.0 } ]",
+    );
+    let out = dir.join("out");
+    ok(&[
+        "solve",
+        f.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let nc = Nc::open(&out.join("trajectory.nc"));
+    assert_eq!(nc.names.len(), 3, "{:?}", nc.names);
+    assert_eq!(nc.names[0], "nominal");
+    assert!(nc.names[1].contains("0.5"), "{:?}", nc.names);
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("report.json")).unwrap()).unwrap();
+    let labels: Vec<String> = report["ensemble"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["label"].as_str().unwrap().to_string())
+        .collect();
+    assert_eq!(nc.names, labels);
+    let (x1, x2, u, t) = (nc.rows("x1"), nc.rows("x2"), nc.rows("u1"), nc.rows("time"));
+    // The same schedule simulated on each member's model alone.
+    for (i, b) in gains.iter().enumerate() {
+        let g = double_integrator(&dir, &format!("m{i}.toml"), *b, "");
+        let sep = dir.join(format!("sep{i}"));
+        ok(&[
+            "simulate",
+            g.to_str().unwrap(),
+            "--control",
+            out.join("pwc.csv").to_str().unwrap(),
+            "--out",
+            sep.to_str().unwrap(),
+            "--quiet",
+        ]);
+        let s = Nc::open(&sep.join("trajectory.nc"));
+        assert_eq!(s.names[0], "pwc");
+        close(&t[i], &s.rows("time")[0], 1e-12, "time");
+        close(&x1[i], &s.rows("x1")[0], 1e-9, &format!("member {i} x1"));
+        close(&x2[i], &s.rows("x2")[0], 1e-9, &format!("member {i} x2"));
+        close(&u[i], &s.rows("u1")[0], 1e-12, &format!("member {i} u"));
+        // x2(T) = b * integral of u: the gain shows in the file.
+        let last = x2[i].len() - 1;
+        assert!((x2[i][last] / x2[0][last] - b).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn two_model_float_trajectory_nc_matches_each_model_simulated_alone() {
+    let dir = scratch("float");
+    std::fs::write(
+        dir.join("c.csv"),
+        "t,depth\n0,100\n43200,600\n100000,1200\n172800,1200\n",
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(examples().join("float_two_models.toml"))
+        .unwrap()
+        .replace("../assets", examples().join("../assets").to_str().unwrap());
+    let f = dir.join("two.toml");
+    std::fs::write(&f, &text).unwrap();
+    let out = dir.join("out");
+    let c = dir.join("c.csv");
+    ok(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--control",
+        c.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let nc = Nc::open(&out.join("trajectory.nc"));
+    assert_eq!(nc.names.len(), 2, "{:?}", nc.names);
+    assert!(nc.names[1].contains("Nordic4km"), "{:?}", nc.names);
+    assert_eq!(
+        nc.string_attr("time", "units"),
+        "seconds since 1970-01-01 00:00:00"
+    );
+    assert_eq!(nc.string_attr("depth", "positive"), "down");
+    let (lon, lat, depth, time) = (
+        nc.rows("lon"),
+        nc.rows("lat"),
+        nc.rows("depth"),
+        nc.rows("time"),
+    );
+    // 2016-02-02T12:00Z in s since 1970.
+    assert_eq!(time[1][0], 1_454_414_400.0);
+    // The Nordic-4km member alone: the same problem with that file as the model's currents.
+    let nordic = examples().join("../assets/ocean/Nordic4km_crop_2to4Feb_2016.nc");
+    let alone = text
+        .replace(
+            "kind = \"float\"                  # the nominal model",
+            &format!("kind = \"float\"\ncurrents = \"{}\"\n#", nordic.display()),
+        )
+        .replace("ensemble = \"worst\"", "")
+        .split("[ensemble]")
+        .next()
+        .unwrap()
+        .to_string();
+    let g = dir.join("nordic.toml");
+    std::fs::write(&g, alone).unwrap();
+    let sep = dir.join("sep");
+    ok(&[
+        "simulate",
+        g.to_str().unwrap(),
+        "--control",
+        c.to_str().unwrap(),
+        "--out",
+        sep.to_str().unwrap(),
+        "--quiet",
+    ]);
+    let s = Nc::open(&sep.join("trajectory.nc"));
+    close(&time[1], &s.rows("time")[0], 1e-12, "time");
+    close(&lon[1], &s.rows("lon")[0], 1e-9, "lon");
+    close(&lat[1], &s.rows("lat")[0], 1e-9, "lat");
+    close(&depth[1], &s.rows("depth")[0], 1e-12, "depth");
+    // The two models end tens of km apart.
+    let n = lon[0].len() - 1;
+    let dx = (lon[0][n] - lon[1][n]) * 111.32 * lat[0][n].to_radians().cos();
+    let dy = (lat[0][n] - lat[1][n]) * 110.54;
+    assert!(dx.hypot(dy) > 10.0, "{dx} {dy} km");
+}
