@@ -900,7 +900,18 @@ impl Problem {
         registry: &Registry,
     ) -> Result<Problem> {
         let table: toml::Table = toml::from_str(text).map_err(|e| toml_error(file, &e))?;
-        let model_table = check_sections(&table)?;
+        let mut model_table = check_sections(&table)?;
+        // `[ensemble] ensemble_dimension` names the dimension in the [model]'s own file too.
+        if let Some(d) = table
+            .get("ensemble")
+            .and_then(|e| e.get("ensemble_dimension"))
+        {
+            if model_table.contains_key("currents")
+                && !model_table.contains_key("ensemble_dimension")
+            {
+                model_table.insert("ensemble_dimension".into(), d.clone());
+            }
+        }
         let raw: RawFile = toml::from_str(text).map_err(|e| toml_error(file, &e))?;
 
         let kind = registry.lookup(&kind_name(&model_table, registry)?)?;

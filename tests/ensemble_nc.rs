@@ -219,3 +219,131 @@ fn two_model_float_trajectory_nc_matches_each_model_simulated_alone() {
     let dy = (lat[0][n] - lat[1][n]) * 110.54;
     assert!(dx.hypot(dy) > 10.0, "{dx} {dy} km");
 }
+
+#[path = "../crates/pwc-ocean/tests/common/cf3.rs"]
+mod cf3;
+
+/// A 24-h float problem on `currents` (from 2016-02-02T12:00Z) with the given `[ensemble]`.
+fn float_problem(dir: &Path, name: &str, currents: &str, ensemble: &str) -> PathBuf {
+    let text = format!(
+        r#"
+[model]
+kind = "float"
+currents = "{currents}"
+[problem]
+start = [10.637, 68.746]
+start_time = "2016-02-02T12:00:00Z"
+goal = [10.70, 68.80]
+tolerance_m = 400
+horizon = "24h"
+switchings = 2
+[control]
+lower = [0.0]
+upper = [1500.0]
+[reference]
+kind = "planner"
+[objective]
+target = "goal"
+[ensemble]
+{ensemble}
+"#
+    );
+    let f = dir.join(name);
+    std::fs::write(&f, text).unwrap();
+    f
+}
+
+/// The members' labels and final states of `pwc simulate` with the schedule c.csv.
+fn member_finals(dir: &Path, f: &Path) -> Vec<(String, Vec<f64>)> {
+    let o = run(&[
+        "simulate",
+        f.to_str().unwrap(),
+        "--control",
+        dir.join("c.csv").to_str().unwrap(),
+        "--json",
+        "-",
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    r["ensemble"]["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| {
+            let s = m["final_state"].as_array().unwrap();
+            (
+                m["label"].as_str().unwrap().to_string(),
+                s.iter().map(|x| x.as_f64().unwrap()).collect(),
+            )
+        })
+        .collect()
+}
+
+#[test]
+fn a_cf_ensemble_dimension_gives_one_member_per_realization_equal_to_single_files() {
+    let dir = scratch("realization");
+    std::fs::write(dir.join("c.csv"), "t,depth\n0,50\n30000,400\n86400,400\n").unwrap();
+    let factors = [1.0, 0.6, 1.4];
+    cf3::write_arctic_members(&dir.join("ens.nc"), Some(("realization", true)), &factors);
+    for (k, f) in factors.iter().enumerate() {
+        cf3::write_arctic_members(&dir.join(format!("alone{k}.nc")), None, &[*f]);
+    }
+    let named = float_problem(
+        &dir,
+        "named.toml",
+        "ens.nc",
+        "ensemble_dimension = \"realization\"",
+    );
+    let listed = float_problem(&dir, "listed.toml", "ens.nc", "currents = [\"ens.nc\"]");
+    let singles = float_problem(
+        &dir,
+        "singles.toml",
+        "alone0.nc",
+        "currents = [\"alone0.nc\", \"alone1.nc\", \"alone2.nc\"]",
+    );
+    let a = member_finals(&dir, &named);
+    let b = member_finals(&dir, &listed);
+    let c = member_finals(&dir, &singles);
+    assert_eq!(a.len(), 3);
+    assert_eq!(a[2].0, "currents: ens.nc realization 2");
+    for k in 0..3 {
+        assert_eq!(a[k], b[k]);
+        close(&a[k].1, &c[k].1, 1e-12, &format!("member {k}"));
+    }
+    // Different currents, different ends.
+    assert!((a[1].1[0] - a[2].1[0]).abs() > 100.0, "{a:?}");
+    // An ensemble dimension that is not there: exit 2, naming it and the ones present.
+    let bad = float_problem(
+        &dir,
+        "bad.toml",
+        "ens.nc",
+        "ensemble_dimension = \"member\"",
+    );
+    let o = run(&["solve", bad.to_str().unwrap(), "--quiet"]);
+    let msg = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    for needle in [
+        "ensemble_dimension",
+        "'member'",
+        "ens.nc",
+        "realization = 3",
+        "time = 5",
+    ] {
+        assert!(msg.contains(needle), "{needle}: {msg}");
+    }
+    // A plain file named with an ensemble dimension.
+    let bad = float_problem(
+        &dir,
+        "bad2.toml",
+        "alone0.nc",
+        "ensemble_dimension = \"realization\"",
+    );
+    let o = run(&["solve", bad.to_str().unwrap(), "--quiet"]);
+    let msg = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    assert!(
+        msg.contains("'realization'") && msg.contains("alone0.nc"),
+        "{msg}"
+    );
+}

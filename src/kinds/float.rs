@@ -51,6 +51,10 @@ struct Raw {
     kind: String,
     currents: Option<Files>,
     grid: Option<String>,
+    /// CF ensemble files: the member to read (index along the ensemble dimension, default 0).
+    realization: Option<usize>,
+    /// CF ensemble files: the ensemble dimension's name (default: found by name/standard_name).
+    ensemble_dimension: Option<String>,
     #[serde(flatten)]
     names: VariableNames,
 }
@@ -98,7 +102,18 @@ impl ModelKind for Float {
     }
     fn keys(&self) -> Vec<String> {
         names(&[
-            "currents", "grid", "u", "v", "time", "depth", "x", "y", "lon", "lat",
+            "currents",
+            "grid",
+            "realization",
+            "ensemble_dimension",
+            "u",
+            "v",
+            "time",
+            "depth",
+            "x",
+            "y",
+            "lon",
+            "lat",
         ])
     }
     fn build(&self, table: &toml::Table, ctx: &BuildContext) -> Result<AnyModel> {
@@ -118,6 +133,12 @@ impl ModelKind for Float {
                     "a grid file needs its currents: set model.currents = \"<ROMS output>.nc\"",
                 ))
             }
+            None if raw.realization.is_some() || raw.ensemble_dimension.is_some() => {
+                return Err(Error::input(
+                    if raw.realization.is_some() { "model.realization" } else { "model.ensemble_dimension" },
+                    "picks a member of a CF ensemble file: set model.currents = \"<ensemble file>.nc\"",
+                ))
+            }
             None => None,
             Some(Files::One(c)) => Some(vec![c]),
             Some(Files::Many(c)) => Some(c),
@@ -131,7 +152,11 @@ impl ModelKind for Float {
                 let options = OpenOptions {
                     names: raw.names.clone(),
                     grid: raw.grid.as_deref().map(resolve),
-                    window: read_window(ctx),
+                    window: ReadWindow {
+                        member: raw.realization.unwrap_or(0),
+                        ensemble_dimension: raw.ensemble_dimension.clone(),
+                        ..read_window(ctx)
+                    },
                 };
                 OceanModel::open_files(&expand_paths(&specs, ctx.dir)?, &options)?
             }

@@ -67,6 +67,7 @@ mod read_roms;
 mod roms;
 mod series;
 mod time;
+mod window;
 
 pub use analytic::ShearedCurrent;
 pub use grid::{Horizontal, ZLevelModel};
@@ -160,7 +161,6 @@ pub trait CurrentField: Sync + Send {
 
 /// What part of the files to read: a time window and a lon/lat box (with a margin in grid
 /// cells), so that a forecast of many gigabytes need not fit in memory. `None` reads all.
-/// Only ROMS files are cut in space; CF z-level files are read whole.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ReadWindow {
     /// [first, last] UTC s since 1970; the records around it are read too.
@@ -169,6 +169,11 @@ pub struct ReadWindow {
     pub lonlat_box: Option<[f64; 4]>,
     /// Grid cells read beyond the box on every side.
     pub margin_cells: usize,
+    /// CF z-level files with an ensemble dimension: the member read (index along it).
+    pub member: usize,
+    /// The ensemble dimension's name; None: found by name (`realization`, `ensemble_member`,
+    /// ...) or by its coordinate's `standard_name = "realization"`.
+    pub ensemble_dimension: Option<String>,
 }
 
 impl Default for ReadWindow {
@@ -177,6 +182,8 @@ impl Default for ReadWindow {
             time_s: None,
             lonlat_box: None,
             margin_cells: 3,
+            member: 0,
+            ensemble_dimension: None,
         }
     }
 }
@@ -257,6 +264,32 @@ impl OceanModel {
         })
     }
 
+    /// The CF ensemble dimension (name, number of members) of a currents file, if it has one
+    /// (a 5-D velocity; see [`ReadWindow::ensemble_dimension`]); `wanted` names it, an error
+    /// naming the file's dimensions if the velocity lacks it.
+    pub fn ensemble_members(
+        path: &Path,
+        names: &VariableNames,
+        wanted: Option<&str>,
+    ) -> Result<Option<(String, usize)>> {
+        let label = path.display().to_string();
+        guarded(&label, || {
+            let nc = ncfile::Nc::from_path(path, &label)?;
+            if read_roms::is_roms(&nc) {
+                return match wanted {
+                    None => Ok(None),
+                    Some(w) => Err(Error::input(
+                        "ensemble_dimension",
+                        format!(
+                            "'{w}': {label} is ROMS native output, which has no ensemble dimension"
+                        ),
+                    )),
+                };
+            }
+            read_cf::ensemble_size(&nc, names, wanted)
+        })
+    }
+
     /// Reads several files as one time series (sorted by time; all on one grid; gaps and
     /// overlaps refused, naming the files and times), only the window of `options`.
     pub fn open_files(paths: &[PathBuf], options: &OpenOptions) -> Result<Self> {
@@ -273,7 +306,7 @@ impl OceanModel {
         if read_roms::is_roms(nc) {
             Ok(read_roms::read_roms(nc, grid, names, window)?.into())
         } else {
-            Ok(read_cf::read_netcdf(nc, names)?.into())
+            Ok(read_cf::read_netcdf(nc, names, window)?.into())
         }
     }
 

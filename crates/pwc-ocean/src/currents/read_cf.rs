@@ -10,9 +10,11 @@
 use super::grid::Horizontal;
 use super::ncfile::{attr_str, Nc};
 use super::time::parse_cf_time_units;
-use super::{GridKind, VariableNames, ZLevelModel};
+use super::window::{axis_range, cut, index_box, record_range, two_records};
+use super::{GridKind, ReadWindow, VariableNames, ZLevelModel};
 use netcdf_reader::NcVariable;
 use pwc_core::error::{Error, Result};
+use std::ops::Range;
 
 const U_STANDARD_NAMES: [&str; 5] = [
     "x_sea_water_velocity",
@@ -44,14 +46,58 @@ const M_PER_S: [&str; 11] = [
     "m s**-1",
 ];
 
-/// Reads a CF z-level file into a model (the steps are named in the module doc).
-pub(super) fn read_netcdf(nc: &Nc, names: &VariableNames) -> Result<ZLevelModel> {
-    let label = nc.label;
+/// Reads a CF z-level file into a model (the steps are named in the module doc): only the
+/// window's records, the index box around its lon/lat box and, in an ensemble file, its member.
+pub(super) fn read_netcdf(
+    nc: &Nc,
+    names: &VariableNames,
+    window: &ReadWindow,
+) -> Result<ZLevelModel> {
     let (u, v) = find_velocities(nc, names)?;
-    let dims: Vec<String> = u.dimensions.iter().map(|d| d.name.clone()).collect();
+    let ens = ensemble_dim(nc, u, window.ensemble_dimension.as_deref())?;
+    let dims: Vec<String> = u
+        .dimensions
+        .iter()
+        .enumerate()
+        .filter(|(k, _)| ens.as_ref().map_or(true, |e| e.0 != *k))
+        .map(|(_, d)| d.name.clone())
+        .collect();
+    if dims.len() != 4 {
+        return Err(Error::input(
+            "model.u",
+            format!(
+                "{}: variable '{}' has dimensions ({}): it needs (time, depth, y, x), and a CF ensemble dimension (realization, ensemble_member, ...; set ensemble_dimension = \"<name>\") if it has a fifth",
+                nc.label,
+                u.name,
+                dim_names(u)
+            ),
+        ));
+    }
+    let mut label = nc.label.to_string();
+    let member = match &ens {
+        None => None,
+        Some((k, name, size)) => {
+            if window.member >= *size {
+                return Err(Error::input(
+                    "model.realization",
+                    format!(
+                        "is {}, {} has {size} members along '{name}' (0 .. {})",
+                        window.member,
+                        nc.label,
+                        size - 1
+                    ),
+                ));
+            }
+            label = format!(
+                "{label} (member {} of {size} along '{name}')",
+                window.member
+            );
+            Some((*k, window.member))
+        }
+    };
     let eastward = attr_str(u, "standard_name").is_some_and(|s| s.contains("eastward"));
     let tvar = coordinate(nc, u, "time", &names.time, &dims[0], "T", &["time"])?;
-    let times = read_times(nc, tvar)?;
+    let all_times = read_times(nc, tvar)?;
     let zvar = coordinate(
         nc,
         u,
@@ -62,20 +108,130 @@ pub(super) fn read_netcdf(nc: &Nc, names: &VariableNames) -> Result<ZLevelModel>
         &["depth", "depth_below_geoid"],
     )?;
     let depths = read_depths(nc, zvar)?;
-    let horizontal = read_horizontal(nc, u, names, &dims)?;
-    let uu = nc.read_f64(u)?;
-    let vv = nc.read_f64(v)?;
-    let mut model = ZLevelModel::new(horizontal, depths, times, uu, vv, label)?;
+    let whole = read_horizontal(nc, u, names, &dims)?;
+    let recs = two_records(record_range(&all_times, window), all_times.len());
+    let (horizontal, rows, cols) = crop_horizontal(whole, window);
+    let times = all_times[recs.clone()].to_vec();
+    let mut ranges = vec![recs, 0..depths.len(), rows, cols];
+    if let Some((k, m)) = member {
+        ranges.insert(k, m..m + 1);
+    }
+    let uu = nc.read_slice_f64(u, &ranges)?;
+    let vv = nc.read_slice_f64(v, &ranges)?;
+    let mut model = ZLevelModel::new(horizontal, depths, times, uu, vv, &label)?;
     if eastward && model.kind == GridKind::Projected {
         model.rotate_east_north_to_grid();
     }
     Ok(model)
 }
 
+/// A variable's dimension names, comma separated (for messages).
+fn dim_names(v: &NcVariable) -> String {
+    v.dimensions
+        .iter()
+        .map(|d| format!("{} = {}", d.name, d.size))
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// Dimension names taken for a CF ensemble dimension without `ensemble_dimension` (as are
+/// dimensions whose coordinate variable has `standard_name = "realization"`).
+const ENSEMBLE_DIM_NAMES: [&str; 6] = [
+    "realization",
+    "ensemble_member",
+    "member",
+    "ensemble",
+    "number",
+    "ens",
+];
+
+/// The CF ensemble dimension of `u`: (its position among u's dimensions, name, size). The one
+/// named `wanted` (an error naming it and u's dimensions if u lacks it), else one called like
+/// [`ENSEMBLE_DIM_NAMES`] or whose coordinate has `standard_name = "realization"`; None if u
+/// has none.
+pub(super) fn ensemble_dim(
+    nc: &Nc,
+    u: &NcVariable,
+    wanted: Option<&str>,
+) -> Result<Option<(usize, String, usize)>> {
+    let at = |k: usize| {
+        let d = &u.dimensions[k];
+        Some((k, d.name.clone(), d.size as usize))
+    };
+    if let Some(w) = wanted {
+        return match u.dimensions.iter().position(|d| d.name == w) {
+            Some(k) => Ok(at(k)),
+            None => Err(Error::input(
+                "ensemble_dimension",
+                format!(
+                    "'{w}' is not a dimension of the velocity '{}' in {}: its dimensions are ({}); name one of them, or leave ensemble_dimension out for a file without members",
+                    u.name,
+                    nc.label,
+                    dim_names(u)
+                ),
+            )),
+        };
+    }
+    let realization = |d: &str| {
+        nc.vars.iter().any(|v| {
+            v.dimensions.len() == 1
+                && v.dimensions[0].name == d
+                && attr_str(v, "standard_name").as_deref() == Some("realization")
+        })
+    };
+    Ok(u.dimensions
+        .iter()
+        .position(|d| ENSEMBLE_DIM_NAMES.contains(&d.name.as_str()) || realization(&d.name))
+        .and_then(at))
+}
+
+/// The ensemble dimension (name, size) of a CF z-level file's velocity, if it has one (see
+/// [`ensemble_dim`]).
+pub(super) fn ensemble_size(
+    nc: &Nc,
+    names: &VariableNames,
+    wanted: Option<&str>,
+) -> Result<Option<(String, usize)>> {
+    let (u, _) = find_velocities(nc, names)?;
+    Ok(ensemble_dim(nc, u, wanted)?.map(|(_, n, s)| (n, s)))
+}
+
+/// The part of a horizontal grid the window's lon/lat box needs (with its margin), and the
+/// rows (y) and columns (x) it is in the file.
+fn crop_horizontal(h: Horizontal, w: &ReadWindow) -> (Horizontal, Range<usize>, Range<usize>) {
+    let m = w.margin_cells;
+    match h {
+        Horizontal::LonLat { lon, lat } => {
+            let b = w.lonlat_box;
+            let cols = axis_range(&lon, b.map(|b| [b[0], b[1]]), true, m);
+            let rows = axis_range(&lat, b.map(|b| [b[2], b[3]]), false, m);
+            let h = Horizontal::LonLat {
+                lon: lon[cols.clone()].to_vec(),
+                lat: lat[rows.clone()].to_vec(),
+            };
+            (h, rows, cols)
+        }
+        Horizontal::Projected { x_m, y_m, lon, lat } => {
+            let (ny, nx) = (y_m.len(), x_m.len());
+            let [rows, cols] = index_box(&lon, &lat, ny, nx, w);
+            let h = Horizontal::Projected {
+                x_m: x_m[cols.clone()].to_vec(),
+                y_m: y_m[rows.clone()].to_vec(),
+                lon: cut(&lon, nx, &rows, &cols),
+                lat: cut(&lat, nx, &rows, &cols),
+            };
+            (h, rows, cols)
+        }
+    }
+}
+
 /// The time axis (UTC s) of a CF z-level file, found as [`read_netcdf`] finds it.
 pub(super) fn time_axis(nc: &Nc, names: &VariableNames) -> Result<Vec<f64>> {
     let (u, _) = find_velocities(nc, names)?;
-    let dim = u.dimensions[0].name.clone();
+    let ens = ensemble_dim(nc, u, None)?.map(|e| e.0);
+    let dim = u.dimensions[if ens == Some(0) { 1 } else { 0 }]
+        .name
+        .clone();
     let tvar = coordinate(nc, u, "time", &names.time, &dim, "T", &["time"])?;
     read_times(nc, tvar)
 }
@@ -95,13 +251,17 @@ fn find_velocity<'n>(
     }
     for s in stds {
         if let Some(v) = nc.vars.iter().find(|v| {
-            attr_str(v, "standard_name").as_deref() == Some(*s) && v.dimensions.len() == 4
+            attr_str(v, "standard_name").as_deref() == Some(*s)
+                && (4..=5).contains(&v.dimensions.len())
         }) {
             return Ok(v);
         }
     }
     for f in fallback {
-        if let Some(v) = nc.by_name(f).filter(|v| v.dimensions.len() == 4) {
+        if let Some(v) = nc
+            .by_name(f)
+            .filter(|v| (4..=5).contains(&v.dimensions.len()))
+        {
             return Ok(v);
         }
     }
@@ -150,11 +310,11 @@ fn find_velocities<'n>(
             }
         }
     }
-    if u.dimensions.len() != 4 {
+    if !(4..=5).contains(&u.dimensions.len()) {
         return Err(Error::input(
             "model.u",
             format!(
-                "variable '{}' must have 4 dimensions (time, depth, y, x), it has {}",
+                "variable '{}' must have 4 dimensions (time, depth, y, x), or 5 with a CF ensemble dimension; it has {}",
                 u.name,
                 u.dimensions.len()
             ),
@@ -313,7 +473,13 @@ fn read_horizontal(
     };
     let xs = nc.read_f64(xvar)?;
     let ys = nc.read_f64(yvar)?;
-    let (nx, ny) = (u.dimensions[3].size as usize, u.dimensions[2].size as usize);
+    let size = |n: &str| {
+        u.dimensions
+            .iter()
+            .find(|d| d.name == n)
+            .map_or(0, |d| d.size as usize)
+    };
+    let (nx, ny) = (size(&dims[3]), size(&dims[2]));
     if xs.len() != nx || ys.len() != ny {
         return Err(Error::input("model.x", format!("{label}: coordinates '{}' ({}) and '{}' ({}) do not match the grid of '{}' ({nx} x {ny})", xvar.name, xs.len(), yvar.name, ys.len(), u.name)));
     }

@@ -13,6 +13,7 @@ use super::grid::NodeBins;
 use super::ncfile::{attr_str, Nc};
 use super::read_cf::read_times;
 use super::roms::{RomsModel, SLevels, Staggered};
+use super::window::{cut, index_box, record_range};
 use super::{ReadWindow, VariableNames};
 use netcdf_reader::NcVariable;
 use pwc_core::error::{Error, Result};
@@ -102,38 +103,6 @@ fn find_uv<'n>(nc: &'n Nc, names: &VariableNames) -> Result<(&'n NcVariable, &'n
 /// A dimension's size in the file, by name (0 if absent).
 fn dim_size(var: &NcVariable, k: usize) -> usize {
     var.dimensions.get(k).map_or(0, |d| d.size as usize)
-}
-
-/// The rho-grid index box that covers `window.lonlat_box` (deg) plus `window.margin_cells`,
-/// all of it without a box.
-fn index_box(lon: &[f64], lat: &[f64], ny: usize, nx: usize, w: &ReadWindow) -> [Range<usize>; 2] {
-    let Some([lo0, lo1, la0, la1]) = w.lonlat_box else {
-        return [0..ny, 0..nx];
-    };
-    let (mut j0, mut j1, mut i0, mut i1) = (usize::MAX, 0, usize::MAX, 0);
-    for j in 0..ny {
-        for i in 0..nx {
-            let k = j * nx + i;
-            if lon[k] >= lo0 && lon[k] <= lo1 && lat[k] >= la0 && lat[k] <= la1 {
-                (j0, j1, i0, i1) = (j0.min(j), j1.max(j + 1), i0.min(i), i1.max(i + 1));
-            }
-        }
-    }
-    if j0 == usize::MAX {
-        return [0..ny, 0..nx];
-    }
-    let m = w.margin_cells;
-    [
-        j0.saturating_sub(m)..(j1 + m).min(ny),
-        i0.saturating_sub(m)..(i1 + m).min(nx),
-    ]
-}
-
-/// Rows `r` and columns `c` of a (ny, nx) row-major array.
-fn cut(a: &[f64], nx: usize, r: &Range<usize>, c: &Range<usize>) -> Vec<f64> {
-    r.clone()
-        .flat_map(|j| a[j * nx + c.start..j * nx + c.end].iter().copied())
-        .collect()
 }
 
 /// The grid from `g` (the history file or the grid file), cut to the window's box.
@@ -265,16 +234,6 @@ fn read_s_levels(nc: &Nc, grid: Option<&Nc>, nz: usize) -> Result<SLevels> {
         c,
         hc,
     })
-}
-
-/// Records whose times (UTC s) the window [t0, t1] needs: those inside it and one on each side.
-fn record_range(times: &[f64], w: &ReadWindow) -> Range<usize> {
-    let Some([t0, t1]) = w.time_s else {
-        return 0..times.len();
-    };
-    let a = times.partition_point(|&t| t <= t0).saturating_sub(1);
-    let b = (times.partition_point(|&t| t < t1) + 1).min(times.len());
-    a..b.max(a + 1)
 }
 
 /// zeta, u, v for `recs` on the grid's box: u, v at land faces (mask <= 0.5) set to 0.

@@ -1,1 +1,2 @@
+pub mod cf3;
 pub mod nc3;
