@@ -19,6 +19,34 @@ pub static NORDIC4KM_BYTES: &[u8] =
 /// Name of the shipped Nordic-4km file, as error messages and reports show it.
 pub const NORDIC4KM_NAME: &str = "assets/ocean/Nordic4km_crop_2to4Feb_2016.nc";
 
+/// The shipped files by the names a problem file may give them (`currents = "builtin:arctic20"`),
+/// with their file names and bytes: they need no file on disk.
+pub const BUILTIN: [(&str, &str, &[u8]); 2] = [
+    ("builtin:arctic20", ARCTIC20_NAME, ARCTIC20_BYTES),
+    ("builtin:nordic4km", NORDIC4KM_NAME, NORDIC4KM_BYTES),
+];
+
+/// The shipped file a `builtin:` currents name stands for (its name and bytes); None for other
+/// names, an error naming the builtin names for an unknown `builtin:` one.
+pub fn builtin(spec: &str) -> Option<Result<(&'static str, &'static [u8])>> {
+    spec.strip_prefix("builtin:")?;
+    Some(
+        BUILTIN
+            .iter()
+            .find(|b| b.0 == spec)
+            .map(|b| (b.1, b.2))
+            .ok_or_else(|| {
+                crate::Error::input(
+                    "model.currents",
+                    format!(
+                        "'{spec}' is not a shipped file: the builtin currents are {}",
+                        BUILTIN.map(|b| b.0).join(", ")
+                    ),
+                )
+            }),
+    )
+}
+
 /// The shipped Nordic-4km currents (ROMS C-grid, s-levels).
 pub fn nordic4km() -> Result<OceanModel> {
     OceanModel::from_bytes(NORDIC4KM_BYTES, NORDIC4KM_NAME, &VariableNames::default())

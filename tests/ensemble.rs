@@ -281,6 +281,20 @@ fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() 
     let nc = netcdf_reader::NcFile::from_bytes(&std::fs::read(out.join("trajectory.nc")).unwrap())
         .unwrap();
     assert_eq!(nc.read_variable_as_strings("trajectory").unwrap().len(), 16);
+    // The two-model case beside it (Arctic-20km + the embedded Nordic-4km crop, 48 h).
+    let t = &r["two_models"];
+    let (robust, nominal) = (
+        t["worst_miss_m"].as_f64().unwrap(),
+        t["nominal_worst_miss_m"].as_f64().unwrap(),
+    );
+    assert!(robust < nominal, "two models: {robust} vs {nominal}");
+    assert_eq!(t["members"].as_array().unwrap().len(), 2);
+    assert_eq!(
+        t["members"][1]["currents"],
+        "Nordic4km_crop_2to4Feb_2016.nc"
+    );
+    let two = json(&out.join("two_models/report.json"));
+    assert_eq!(two["ensemble"]["worst_error"].as_f64().unwrap(), robust);
 }
 
 #[test]

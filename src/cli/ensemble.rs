@@ -18,6 +18,112 @@ pub(super) fn ensemble_demo_problem(which: Demo) -> pwc::Result<Problem> {
     Problem::from_str(text, name, Path::new("."))
 }
 
+/// The two-model problem of `pwc demo float --ensemble`: examples/float_two_models.toml on the
+/// embedded copies of its two files.
+fn two_models_problem() -> pwc::Result<Problem> {
+    let text = include_str!("../../examples/float_two_models.toml")
+        .replace(
+            "../assets/ocean/Arctic20_1to5Feb_2016.nc",
+            "builtin:arctic20",
+        )
+        .replace(
+            "../assets/ocean/Nordic4km_crop_2to4Feb_2016.nc",
+            "builtin:nordic4km",
+        );
+    Problem::from_str(
+        &text,
+        "demo float --ensemble (examples/float_two_models.toml)",
+        Path::new("."),
+    )
+}
+
+/// `pwc demo odin|float --ensemble`. The float's runs two ensembles: the two ocean models
+/// (Arctic-20km and Nordic-4km, 48 h; its outputs in `<out>/two_models/`, its figures in the
+/// report's `two_models` key) and the generated forecast errors (the report itself).
+pub(super) fn run_ensemble_demo(
+    files: &mut OutputBatch,
+    which: Demo,
+    args: &SolveArgs,
+) -> Result<()> {
+    let p = ensemble_demo_problem(which)?;
+    if which == Demo::Odin {
+        return run_solve(files, &p, args);
+    }
+    let two = two_models_problem()?;
+    let spec = two
+        .ensemble
+        .clone()
+        .context("the two-model demo has an [ensemble]")?;
+    let two_args = SolveArgs {
+        switchings: None,
+        out: args.out.as_ref().map(|d| d.join("two_models")),
+        json: None,
+        quiet: args.quiet || to_stdout(args.json.as_deref()),
+    };
+    let clock = Instant::now();
+    let report = solve_ensemble_problem(files, &two, &spec, &two_args, vec![])?;
+    let block = two_models_block(&report, &two, clock.elapsed().as_secs_f64());
+    let spec = p
+        .ensemble
+        .clone()
+        .context("the float demo has an [ensemble]")?;
+    solve_ensemble_problem(files, &p, &spec, args, vec![("two_models".into(), block)]).map(|_| ())
+}
+
+/// The report's `two_models` key: the two-model ensemble's worst miss under its own schedule
+/// and under the nominal (Arctic-20km) schedule, per model, with the goal and how it was chosen.
+fn two_models_block(report: &Value, p: &Problem, seconds: f64) -> Value {
+    let e = &report["ensemble"];
+    let misses = |b: &Value| -> Vec<Value> {
+        b["members"]
+            .as_array()
+            .map(|a| {
+                a.iter()
+                    .map(|m| json!({"currents": m["currents"], "miss_m": m["miss_m"]}))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    json!({
+        "problem": "examples/float_two_models.toml",
+        "start": p.start,
+        "goal": p.goal,
+        "start_time": p.start_time,
+        "horizon_s": p.horizon_s,
+        "goal_choice": "the midpoint of the closest pair of 48-h constant-depth endpoints of the two models (depths 0..1500 m every 50 m): both models' reachable sets come within half that distance of it; see docs/data.md",
+        "switchings": report["switchings"],
+        "objective": e["objective"],
+        "worst_miss_m": e["worst_error"],
+        "nominal_worst_miss_m": e["nominal"]["worst_error"],
+        "worst_miss_reduction_m": e["worst_error_reduction"],
+        "members": misses(e),
+        "nominal_members": misses(&e["nominal"]),
+        "switching_times_s": report["switching_times_s"],
+        "values": report["values"],
+        "seconds": seconds,
+        "outputs": "two_models/ in the --out folder",
+    })
+}
+
+/// `pwc solve` of a problem with an [ensemble] (bad members refused before the reference is
+/// computed); `extra` goes into the report, which is returned.
+pub(super) fn solve_ensemble_problem(
+    files: &mut OutputBatch,
+    p: &Problem,
+    spec: &pwc::ensemble::EnsembleSpec,
+    args: &SolveArgs,
+    extra: Vec<(String, Value)>,
+) -> Result<Value> {
+    pwc::ensemble::members(p, spec)?;
+    let (p, reference) = reference_of(p, args.quiet)?;
+    let sigma = p.sigma(args.switchings)?;
+    let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
+    problem.validate(&p.model)?;
+    let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    check_work(&p, reference.signal.values.len(), solvable, args.quiet)?;
+    run_ensemble_solve(files, &p, spec, &reference, problem, args, extra)
+}
+
 /// An ensemble and one or two schedules evaluated on it: the report block and what the plots need.
 pub(super) struct EnsembleRun {
     pub(super) members: Vec<pwc::ensemble::Member<AnyModel>>,
@@ -109,7 +215,8 @@ pub(super) fn run_ensemble_solve(
     reference: &Reference,
     problem: PwcProblem,
     args: &SolveArgs,
-) -> Result<()> {
+    extra: Vec<(String, Value)>,
+) -> Result<Value> {
     let (members, infos, nominal) = pwc::ensemble::members(p, spec)?;
     let ep = pwc::ensemble::EnsembleProblem {
         base: problem.clone(),
@@ -168,6 +275,7 @@ pub(super) fn run_ensemble_solve(
         args.out.as_deref(),
     )?;
     report.extra.insert("ensemble".into(), block.clone());
+    report.extra.extend(extra);
     let value = serde_json::to_value(&report).context("serialising the report")?;
     let run = EnsembleRun {
         robust_errors: block_errors(&block, None),
@@ -218,7 +326,7 @@ pub(super) fn run_ensemble_solve(
         &solution_text(&p.control_names(), &sol.on_nominal),
         &summary,
     )?;
-    Ok(())
+    Ok(value)
 }
 
 /// ensemble_errors.svg/png (every member's error under the ensemble schedule and the nominal

@@ -261,7 +261,7 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             ensemble,
             args,
             ..
-        } if ensemble => run_solve(files, &ensemble_demo_problem(which)?, &args),
+        } if ensemble => run_ensemble_demo(files, which, &args),
         Command::Demo {
             which, sweep, args, ..
         } => {

@@ -5,15 +5,7 @@ use super::*;
 pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
     let sigma = p.sigma(args.switchings)?;
     if let Some(spec) = &p.ensemble {
-        // Bad members are refused before the reference is computed.
-        pwc::ensemble::members(p, spec)?;
-        let (p, reference) = reference_of(p, args.quiet)?;
-        let sigma = p.sigma(args.switchings)?;
-        let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
-        problem.validate(&p.model)?;
-        let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
-        check_work(&p, reference.signal.values.len(), solvable, args.quiet)?;
-        return run_ensemble_solve(files, &p, spec, &reference, problem, args);
+        return solve_ensemble_problem(files, p, spec, args, vec![]).map(|_| ());
     }
     let pb = progress_bar(args.quiet, &format!("solve sigma = {sigma}"));
     let solved = pwc::run::solve_problem(

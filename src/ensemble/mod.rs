@@ -231,6 +231,21 @@ fn current_sources(p: &Problem, spec: &EnsembleSpec) -> Result<Vec<CurrentSource
                 .collect(),
             _ => vec![],
         };
+        let mut table = p.model_table.clone();
+        table.insert("currents".into(), c.clone());
+        if let Some(b) = specs.first().and_then(|s| crate::assets::builtin(s)) {
+            let (path, _) = b.map_err(|e| remap(e, &field))?;
+            let name = path.rsplit('/').next().unwrap_or(path).to_string();
+            let mut info = Map::new();
+            info.insert("currents".into(), json!(name));
+            out.push(CurrentSource {
+                table,
+                label: format!("currents: {name}"),
+                info,
+                field,
+            });
+            continue;
+        }
         let paths =
             pwc_ocean::currents::expand_paths(&specs, &p.dir).map_err(|e| remap(e, &field))?;
         let first = paths
@@ -247,8 +262,6 @@ fn current_sources(p: &Problem, spec: &EnsembleSpec) -> Result<Vec<CurrentSource
                 }
                 e => remap(e, &field),
             })?;
-        let mut table = p.model_table.clone();
-        table.insert("currents".into(), c.clone());
         let mut info = Map::new();
         info.insert("currents".into(), json!(name));
         match members {

@@ -148,6 +148,10 @@ impl ModelKind for Float {
                 Some((bytes, label)) => OceanModel::from_bytes(bytes, label, &raw.names)?,
                 None => crate::assets::arctic20_named(&raw.names)?,
             },
+            Some(specs) if specs.len() == 1 && crate::assets::builtin(&specs[0]).is_some() => {
+                let (name, bytes) = crate::assets::builtin(&specs[0]).expect("checked")?;
+                OceanModel::from_bytes(bytes, name, &raw.names)?
+            }
             Some(specs) => {
                 let options = OpenOptions {
                     names: raw.names.clone(),
