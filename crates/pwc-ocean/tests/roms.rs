@@ -277,6 +277,7 @@ fn roms_read_window_reads_less_and_gives_the_same_values() {
             time_s: Some([T0, T0 + 6.0 * 3600.0]),
             lonlat_box: Some([10.3, 11.0, 68.6, 68.9]),
             margin_cells: 2,
+            ..Default::default()
         },
         ..OpenOptions::default()
     };
@@ -357,4 +358,58 @@ fn roms_derivatives_match_finite_differences() {
             );
         }
     }
+}
+
+/// A raw variable of the crop unpacked by hand (raw x scale_factor + add_offset).
+fn unpacked(name: &str) -> Vec<f64> {
+    let nc = netcdf_reader::NcFile::open(NORDIC).unwrap();
+    let v = nc.variable(name).unwrap();
+    let num = |a: &str| v.attribute(a).and_then(|a| a.value.as_f64());
+    let (scale, offset) = (
+        num("scale_factor").unwrap_or(1.0),
+        num("add_offset").unwrap_or(0.0),
+    );
+    nc.read_variable_as_f64(name)
+        .unwrap()
+        .iter()
+        .map(|r| r * scale + offset)
+        .collect()
+}
+
+#[test]
+fn roms_vtransform_1_levels_follow_the_g1_formula() {
+    // The crop rewritten as NetCDF-3 with Vtransform = 1 (ROMS's original transform).
+    let dir = tmp_dir("vt1");
+    let p = dir.join("nordic_vt1.nc");
+    let edit = common::nc3::Edit {
+        shift: &[("Vtransform", -1.0)],
+        ..Default::default()
+    };
+    common::nc3::write_nc3_with(Path::new(NORDIC), 0..3, &p, 0.0, &edit);
+    let m = OceanModel::open(&p, &VariableNames::default()).unwrap();
+    let roms = m.as_roms().unwrap();
+    assert_eq!(roms.s_levels().vtransform, 1);
+    assert!(m.describe().contains("Vtransform 1"), "{}", m.describe());
+    let (s, c, hc) = (unpacked("s_rho"), unpacked("Cs_r"), 30.0);
+    assert_eq!(unpacked("hc"), vec![hc]);
+    for r in &REFS {
+        let z = roms.level_heights_m([r.lon, r.lat], T1).unwrap();
+        assert_eq!(z.len(), 35);
+        for k in 0..35 {
+            // z = hc s + (h - hc) C + zeta (1 + (hc s + (h - hc) C) / h), with the h and zeta
+            // computed by hand from the file at this rho point.
+            let z0 = hc * s[k] + (r.h - hc) * c[k];
+            let want = z0 + r.zeta * (1.0 + z0 / r.h);
+            assert!((z[k] - want).abs() < 1e-5, "k {k}: {} vs {want}", z[k]);
+        }
+        // The two transforms differ in the interior (they agree at the surface and the bottom).
+        let z2 = nordic()
+            .as_roms()
+            .unwrap()
+            .level_heights_m([r.lon, r.lat], T1)
+            .unwrap();
+        assert!((z[10] - z2[10]).abs() > 0.01, "{} vs {}", z[10], z2[10]);
+        assert!((z[34] - z2[34]).abs() < 0.5 && (z[0] - z2[0]).abs() < 0.5);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }
