@@ -87,6 +87,19 @@ fn ok(args: &[&str]) {
     assert!(o.status.success(), "{:?}: {}", args, stderr(&o));
 }
 
+/// `pwc simulate PROBLEM --control CONTROL --out OUT`, which must succeed.
+fn simulate_to(problem: &Path, control: &Path, out: &Path) {
+    ok(&[
+        "simulate",
+        problem.to_str().unwrap(),
+        "--control",
+        control.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--quiet",
+    ]);
+}
+
 #[test]
 fn linear_ensemble_trajectory_nc_has_one_trajectory_per_member_equal_to_separate_runs() {
     let dir = scratch("linear");
@@ -123,15 +136,7 @@ fn linear_ensemble_trajectory_nc_has_one_trajectory_per_member_equal_to_separate
     for (i, b) in gains.iter().enumerate() {
         let g = double_integrator(&dir, &format!("m{i}.toml"), *b, "");
         let sep = dir.join(format!("sep{i}"));
-        ok(&[
-            "simulate",
-            g.to_str().unwrap(),
-            "--control",
-            out.join("pwc.csv").to_str().unwrap(),
-            "--out",
-            sep.to_str().unwrap(),
-            "--quiet",
-        ]);
+        simulate_to(&g, &out.join("pwc.csv"), &sep);
         let s = Nc::open(&sep.join("trajectory.nc"));
         assert_eq!(s.names[0], "pwc");
         close(&t[i], &s.rows("time")[0], 1e-12, "time");
@@ -159,15 +164,7 @@ fn two_model_float_trajectory_nc_matches_each_model_simulated_alone() {
     std::fs::write(&f, &text).unwrap();
     let out = dir.join("out");
     let c = dir.join("c.csv");
-    ok(&[
-        "simulate",
-        f.to_str().unwrap(),
-        "--control",
-        c.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-        "--quiet",
-    ]);
+    simulate_to(&f, &c, &out);
     let nc = Nc::open(&out.join("trajectory.nc"));
     assert_eq!(nc.names.len(), 2, "{:?}", nc.names);
     assert!(nc.names[1].contains("Nordic4km"), "{:?}", nc.names);
@@ -199,15 +196,7 @@ fn two_model_float_trajectory_nc_matches_each_model_simulated_alone() {
     let g = dir.join("nordic.toml");
     std::fs::write(&g, alone).unwrap();
     let sep = dir.join("sep");
-    ok(&[
-        "simulate",
-        g.to_str().unwrap(),
-        "--control",
-        c.to_str().unwrap(),
-        "--out",
-        sep.to_str().unwrap(),
-        "--quiet",
-    ]);
+    simulate_to(&g, &c, &sep);
     let s = Nc::open(&sep.join("trajectory.nc"));
     close(&time[1], &s.rows("time")[0], 1e-12, "time");
     close(&lon[1], &s.rows("lon")[0], 1e-9, "lon");
