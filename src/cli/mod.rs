@@ -63,7 +63,7 @@ use sweep::*;
 use terminal::*;
 use trajectories::*;
 
-pub use args::{parse_range, Cli, Command, Demo, SolveArgs};
+pub use args::{parse_range, Cli, Command, Demo, SolveArgs, Switchings};
 pub use terminal::note;
 /// The exit code for an error: 2 for bad input, 1 for a solve that failed.
 pub fn exit_code(e: &anyhow::Error) -> u8 {

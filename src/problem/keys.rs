@@ -73,7 +73,14 @@ const REFERENCE_KEYS: &[&str] = &[
     "decision_interval_s",
     "cell_m",
 ];
-const OBJECTIVE_KEYS: &[&str] = &["weights", "norm", "target", "ensemble", "cvar_level"];
+const OBJECTIVE_KEYS: &[&str] = &[
+    "weights",
+    "norm",
+    "target",
+    "ensemble",
+    "cvar_level",
+    "tolerance",
+];
 const SOLVER_KEYS: &[&str] = &["step_s", "starts", "max_iter", "seed"];
 
 /// Checks the top-level keys and the sections' keys; returns the `[model]` table.
