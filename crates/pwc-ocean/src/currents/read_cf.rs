@@ -59,7 +59,7 @@ pub(super) fn read_netcdf(
         .dimensions
         .iter()
         .enumerate()
-        .filter(|(k, _)| ens.as_ref().map_or(true, |e| e.0 != *k))
+        .filter(|(k, _)| ens.as_ref().is_none_or(|e| e.0 != *k))
         .map(|(_, d)| d.name.clone())
         .collect();
     if dims.len() != 4 {
