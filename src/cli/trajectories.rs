@@ -1,7 +1,11 @@
-//! The trajectory files of a run: `trajectory.csv` (states and controls on a common grid) and
-//! `trajectory.nc` (CF trajectories; a float's as lon, lat, depth and UTC).
+//! trajectory.csv and trajectory.nc of a run: the states and controls on a common time grid.
+//! trajectory.nc is a CF discrete-sampling-geometry file (`pwc_ocean::trajectory_nc`) with one
+//! trajectory per run: the PWC run and its reference for a solve, and for an `[ensemble]` one
+//! per member under the ensemble schedule, named by the member's label (the `trajectory`
+//! variable, `cf_role = "trajectory_id"`).
 
 use super::*;
+use pwc_ocean::trajectory_nc::{Quantity, Track, Trajectories};
 
 /// The states and controls of each run on a common grid: `t,<states>,<controls>` for the first
 /// run, then the same columns with the next run's prefix (`ref_` for the reference).
@@ -31,7 +35,7 @@ pub(super) fn trajectories_csv(
 }
 
 /// trajectory.csv and trajectory.nc of `runs` on `grid` (s) into `dir`; `main` names the run
-/// without prefix in trajectory.nc.
+/// without prefix in trajectory.nc, `reference` the one with the prefix `ref_`.
 pub(super) fn write_trajectories<S: System + 'static>(
     files: &mut OutputBatch,
     model: &S,
@@ -44,10 +48,52 @@ pub(super) fn write_trajectories<S: System + 'static>(
         &dir.join("trajectory.csv"),
         &trajectories_csv(model, grid, runs),
     )?;
+    let nc_runs: Vec<NcRun<S>> = runs
+        .iter()
+        .map(|(prefix, tr, u)| NcRun {
+            name: if prefix.is_empty() {
+                main.to_string()
+            } else {
+                "reference".into()
+            },
+            model,
+            trajectory: tr,
+            control: u,
+        })
+        .collect();
     files.write(
         &dir.join("trajectory.nc"),
-        &trajectories_nc(model, grid, runs, main)?,
+        &trajectories_nc(&nc_runs, grid)?,
     )
+}
+
+/// trajectory.nc of an ensemble (replacing the nominal member's one written beside the
+/// solution): every member's trajectory under the schedule `pwc`, named by its label, on the
+/// time grid of the schedule's knots and `reference`'s (s).
+pub(super) fn write_ensemble_trajectories(
+    files: &mut OutputBatch,
+    members: &[pwc::ensemble::Member<AnyModel>],
+    ev: &pwc::ensemble::Evaluation,
+    reference: &Signal,
+    horizon_s: f64,
+    dir: &Path,
+) -> pwc::Result<()> {
+    let names = members[0].model.control_names();
+    let up = ev.pwc.to_signal(&names);
+    let mut knots = up.knots.clone();
+    knots.extend_from_slice(&reference.knots);
+    let grid = time_grid(horizon_s, 500, &knots);
+    let runs: Vec<NcRun<AnyModel>> = members
+        .iter()
+        .zip(&ev.members)
+        .map(|(mb, o)| NcRun {
+            name: mb.label.clone(),
+            model: &mb.model,
+            trajectory: &o.trajectory,
+            control: &up,
+        })
+        .collect();
+    files.write(&dir.join("trajectory.nc"), &trajectories_nc(&runs, &grid)?)
 }
 
 /// The float inside `model`, if it is one (trajectory.nc then holds lon, lat, depth, UTC).
@@ -61,19 +107,18 @@ pub(super) fn as_float<S: 'static>(model: &S) -> Option<&pwc::models::float::Flo
     )
 }
 
-/// trajectory.nc (CF discrete-sampling-geometry trajectories, see `pwc_ocean::trajectory_nc`):
-/// one trajectory per run sampled on `grid` (s), named `main` for the run without prefix and
-/// `reference` for `ref_`; a float's as lon, lat (deg), depth (m) and UTC, other models' as
-/// their states and controls.
-pub(super) fn trajectories_nc<S: System + 'static>(
-    model: &S,
-    grid: &[f64],
-    runs: &[(&str, &Trajectory, &Signal)],
-    main: &str,
-) -> pwc::Result<Vec<u8>> {
-    use pwc_ocean::trajectory_nc::{Quantity, Track, Trajectories};
-    let float = as_float(model);
-    let quantities: Vec<Quantity> = match float {
+/// One trajectory of trajectory.nc: its name, the model it ran on, its states and its control.
+pub(super) struct NcRun<'a, S> {
+    pub(super) name: String,
+    pub(super) model: &'a S,
+    pub(super) trajectory: &'a Trajectory,
+    pub(super) control: &'a Signal,
+}
+
+/// The variables of trajectory.nc for `model`: a float's lon, lat (deg) and depth (m), other
+/// models' states and controls in their own units.
+fn nc_quantities<S: System + 'static>(model: &S) -> Vec<Quantity> {
+    match as_float(model) {
         Some(_) => [
             ("lon", "degrees_east", "longitude"),
             ("lat", "degrees_north", "latitude"),
@@ -101,38 +146,71 @@ pub(super) fn trajectories_nc<S: System + 'static>(
                 standard_name: None,
             })
             .collect(),
-    };
-    let mut tracks = Vec::new();
-    for (prefix, tr, u) in runs {
-        let mut values = vec![Vec::with_capacity(grid.len()); quantities.len()];
-        for &t in grid {
-            let (x, c) = (tr.sample(t), u.value_at(t));
-            let row: Vec<f64> = match float {
-                Some(f) => {
-                    let ll = f.lonlat_of_state(&x)?;
-                    vec![ll[0], ll[1], c[0]]
-                }
-                None => x.into_iter().chain(c.iter().copied()).collect(),
-            };
-            for (v, r) in values.iter_mut().zip(row) {
-                v.push(r);
-            }
-        }
-        tracks.push(Track {
-            name: if prefix.is_empty() {
-                main.to_string()
-            } else {
-                "reference".into()
-            },
-            times_s: grid.to_vec(),
-            values,
-        });
     }
+}
+
+/// One run sampled on `grid` (s from its own t = 0); a float's times are shifted by its epoch's
+/// offset from `epoch0` (UTC s), so that members starting at different instants keep theirs.
+fn nc_track<S: System + 'static>(
+    run: &NcRun<S>,
+    grid: &[f64],
+    n_quantities: usize,
+    epoch0: f64,
+) -> pwc::Result<Track> {
+    let float = as_float(run.model);
+    let mut values = vec![Vec::with_capacity(grid.len()); n_quantities];
+    for &t in grid {
+        let (x, c) = (run.trajectory.sample(t), run.control.value_at(t));
+        let row: Vec<f64> = match float {
+            Some(f) => {
+                let ll = f.lonlat_of_state(&x)?;
+                vec![ll[0], ll[1], c[0]]
+            }
+            None => x.into_iter().chain(c.iter().copied()).collect(),
+        };
+        if row.len() != n_quantities {
+            return Err(Error::input(
+                "ensemble",
+                format!(
+                    "member '{}' has {} states and controls, the first one {n_quantities}: trajectory.nc needs members of one model",
+                    run.name,
+                    row.len()
+                ),
+            ));
+        }
+        for (v, r) in values.iter_mut().zip(row) {
+            v.push(r);
+        }
+    }
+    let shift = float.map_or(0.0, |f| f.epoch_unix_s - epoch0);
+    Ok(Track {
+        name: run.name.clone(),
+        times_s: grid.iter().map(|t| t + shift).collect(),
+        values,
+    })
+}
+
+/// trajectory.nc (CF discrete-sampling-geometry trajectories, see `pwc_ocean::trajectory_nc`):
+/// one trajectory per run sampled on `grid` (s); a float's as lon, lat (deg), depth (m) and
+/// UTC, other models' as their states and controls.
+pub(super) fn trajectories_nc<S: System + 'static>(
+    runs: &[NcRun<S>],
+    grid: &[f64],
+) -> pwc::Result<Vec<u8>> {
+    let first = runs
+        .first()
+        .ok_or_else(|| Error::input("ensemble", "no trajectory to write: the ensemble is empty"))?;
+    let quantities = nc_quantities(first.model);
+    let epoch = as_float(first.model).map(|f| f.epoch_unix_s);
+    let tracks = runs
+        .iter()
+        .map(|r| nc_track(r, grid, quantities.len(), epoch.unwrap_or(0.0)))
+        .collect::<pwc::Result<Vec<_>>>()?;
     Trajectories {
-        epoch_unix_s: float.map(|f| f.epoch_unix_s),
+        epoch_unix_s: epoch,
         quantities,
         tracks,
-        title: format!("pwc {} trajectories", model.name()),
+        title: format!("pwc {} trajectories", first.model.name()),
     }
     .to_bytes()
 }
