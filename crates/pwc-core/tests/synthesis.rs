@@ -428,3 +428,37 @@ fn a_given_control_is_evaluated_unchanged_or_rejected() {
         "{w:?}"
     );
 }
+
+#[test]
+fn a_sweep_gives_every_count_at_least_its_own_solve() {
+    // The sweep reuses each count's result as the nested solve of the count below (one pass
+    // downward): the same starts as separate solves, so no count may end worse than its own solve.
+    let sys = Pendulum::default();
+    let t_end = 4.0;
+    let n = 80;
+    let knots: Vec<f64> = (0..=n).map(|k| t_end * k as f64 / n as f64).collect();
+    let values: Vec<Vec<f64>> = (0..n)
+        .map(|k| vec![1.8 * (2.3 * knots[k]).sin() + 0.4 * (7.0 * knots[k]).cos()])
+        .collect();
+    let reference = Signal::new(vec!["u".into()], knots, values).unwrap();
+    let problem = PwcProblem::new(&sys, vec![0.3, 0.0], t_end, reference, 1);
+    let settings = SolveSettings {
+        method: Method::Rk4 { step_s: 0.02 },
+        ..Default::default()
+    };
+    let counts = [1, 2, 3, 4, 5, 6];
+    let res = sweep(&sys, &problem, &counts, &settings, &quiet);
+    for (s, r) in res {
+        let swept = r.unwrap().objective_norm;
+        let p = PwcProblem {
+            sigma: s,
+            ..problem.clone()
+        };
+        let own = solve(&sys, &p, &settings, &quiet).unwrap().objective_norm;
+        eprintln!("sigma {s}: sweep {swept:e}, own solve {own:e}");
+        assert!(
+            swept <= own * (1.0 + 1e-9) + 1e-15,
+            "sigma {s}: sweep {swept} > solve {own}"
+        );
+    }
+}

@@ -351,6 +351,7 @@ pub fn solve_ensemble<S: System>(
         max_iter: settings.max_iter,
         parallel: settings.parallel,
         what: format!("{} error", problem.objective.label()),
+        own: None,
     };
     let (outcomes, best) = race
         .run(&list, &|st: &Pwc| value_of(&pack(st)), &run, progress)

@@ -71,7 +71,9 @@ pub struct Solution {
 /// The NLP of one problem: its starts, plus (with `coarsen_levels` > 0) every coarsening of the
 /// best control found for sigma + 1 switchings (itself solved the same way, one level less):
 /// a control with one more switching finds better basins, and merging two of its pieces keeps
-/// it there. Returns the outcomes and the best index.
+/// it there. `nested`: that best control, already known (a sweep's result for sigma + 1, see
+/// [`sweep`]), in place of the nested solve. Returns the outcomes and the best index.
+#[allow(clippy::too_many_arguments)]
 fn nlp<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
@@ -79,6 +81,7 @@ fn nlp<S: System + ?Sized>(
     xr: &Trajectory,
     x_ref_t: &DVector<f64>,
     method: Method,
+    nested: Option<&Pwc>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Vec<StartOutcome>, usize)> {
     let mut list = starts(sys, problem, settings, xr);
@@ -93,24 +96,42 @@ fn nlp<S: System + ?Sized>(
     } else if settings.coarsen_levels > 0
         && (problem.sigma + 2) as f64 * problem.min_dwell_s <= problem.horizon_s
     {
-        let up = PwcProblem {
-            sigma: problem.sigma + 1,
-            ..problem.clone()
+        let best_above = match nested {
+            Some(p) => Some(p.clone()),
+            None => nested_best(sys, problem, settings, xr, x_ref_t, method),
         };
-        // Only a source of starts: its best control alone goes on to the end.
-        let st = SolveSettings {
-            coarsen_levels: settings.coarsen_levels - 1,
-            warm_start: None,
-            keep: 1,
-            ..settings.clone()
-        };
-        if let Ok((o, i)) = nlp(sys, &up, &st, xr, x_ref_t, method, &|_| {}) {
-            for (k, c) in coarsen(o[i].pwc.as_ref().unwrap()).into_iter().enumerate() {
+        if let Some(above) = best_above {
+            for (k, c) in coarsen(&above).into_iter().enumerate() {
                 list.push((format!("coarsened-{}", k + 1), Ok(c)));
             }
         }
     }
     run_starts(sys, problem, settings, x_ref_t, method, &list, progress)
+}
+
+/// The nested solve of [`nlp`]: the best control for sigma + 1 switchings, found with one
+/// coarsening level less, its own starts only, and only the best screened start continued.
+fn nested_best<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    xr: &Trajectory,
+    x_ref_t: &DVector<f64>,
+    method: Method,
+) -> Option<Pwc> {
+    let up = PwcProblem {
+        sigma: problem.sigma + 1,
+        ..problem.clone()
+    };
+    // Only a source of starts: its best control alone goes on to the end.
+    let st = SolveSettings {
+        coarsen_levels: settings.coarsen_levels - 1,
+        warm_start: None,
+        keep: 1,
+        ..settings.clone()
+    };
+    let (o, i) = nlp(sys, &up, &st, xr, x_ref_t, method, None, &|_| {}).ok()?;
+    o[i].pwc.clone()
 }
 
 /// More pieces than integration steps over the horizon cannot be resolved (and the NLP's cost
@@ -203,20 +224,100 @@ pub fn solve<S: System + ?Sized>(
     settings: &SolveSettings,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solution> {
+    solve_nlp(sys, problem, settings, None, progress)?.finish(sys, problem, settings)
+}
+
+/// A solve up to its NLP's outcomes (the bounds still to come: [`Solved::finish`]).
+struct Solved {
+    method: Method,
+    xr: Trajectory,
+    outcomes: Vec<StartOutcome>,
+    best: usize,
+    /// Seconds so far, and per phase.
+    seconds: f64,
+    phases: Vec<(String, f64)>,
+}
+
+/// The reference and the NLP of a solve (`nested`: as [`nlp`]).
+fn solve_nlp<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    nested: Option<&Pwc>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Solved> {
     let clock = Instant::now();
     let (method, xr) = prepare(sys, problem, settings)?;
     let x_aim = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
     let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
-    let (outcomes, best) = nlp(sys, problem, settings, &xr, &x_aim, method, progress)?;
+    let (outcomes, best) = nlp(
+        sys, problem, settings, &xr, &x_aim, method, nested, progress,
+    )?;
     phases.push(("nlp".into(), clock.elapsed().as_secs_f64() - phases[0].1));
-    let (pwc, label, iterations) = (
-        outcomes[best].pwc.clone().unwrap(),
-        outcomes[best].label.clone(),
-        outcomes[best].iterations,
-    );
-    finish(
-        sys, problem, settings, method, xr, pwc, outcomes, label, iterations, clock, phases,
-    )
+    Ok(Solved {
+        method,
+        xr,
+        outcomes,
+        best,
+        seconds: clock.elapsed().as_secs_f64(),
+        phases,
+    })
+}
+
+impl Solved {
+    /// The solution of the best start, with its bounds.
+    fn finish<S: System + ?Sized>(
+        self,
+        sys: &S,
+        problem: &PwcProblem,
+        settings: &SolveSettings,
+    ) -> Result<Solution> {
+        let b = &self.outcomes[self.best];
+        let (pwc, label, iterations) = (b.pwc.clone().unwrap(), b.label.clone(), b.iterations);
+        finish(
+            sys,
+            problem,
+            settings,
+            self.method,
+            self.xr,
+            pwc,
+            self.outcomes,
+            label,
+            iterations,
+            self.seconds,
+            self.phases,
+        )
+    }
+
+    /// The best control.
+    fn best_pwc(&self) -> &Pwc {
+        self.outcomes[self.best].pwc.as_ref().unwrap()
+    }
+
+    /// The best cost 0.5 ||W (x(T) - aim)||^2.
+    fn best_cost(&self) -> f64 {
+        self.outcomes[self.best].cost
+    }
+
+    /// Adds the outcomes of another NLP of the same problem (relabelled `label`), the best kept.
+    fn absorb(&mut self, other: Solved, label: &str) {
+        let offset = self.outcomes.len();
+        let better = other.best_cost() < self.best_cost();
+        self.seconds += other.seconds;
+        for mut o in other.outcomes {
+            o.label = label.to_string();
+            self.outcomes.push(o);
+        }
+        if better {
+            self.best = offset + other.best;
+        }
+    }
+
+    /// The best control among the starts of the problem itself (no coarsened or warm start):
+    /// what the nested solve of the count below would find ([`nested_best`]).
+    fn best_own(&self) -> Option<Pwc> {
+        race::best_own(&self.outcomes, race::is_own).and_then(|i| self.outcomes[i].pwc.clone())
+    }
 }
 
 /// The trajectories, errors and bounds of a given PWC control (no optimisation): what
@@ -243,7 +344,7 @@ pub fn evaluate<S: System + ?Sized>(
         vec![],
         "given control".into(),
         0,
-        clock,
+        clock.elapsed().as_secs_f64(),
         phases,
     )
 }
@@ -260,10 +361,10 @@ fn finish<S: System + ?Sized>(
     starts: Vec<StartOutcome>,
     best_start: String,
     iterations: usize,
-    clock: Instant,
+    spent: f64,
     mut phases: Vec<(String, f64)>,
 ) -> Result<Solution> {
-    let t0 = clock.elapsed().as_secs_f64();
+    let clock = Instant::now();
     let up = pwc.to_signal(&problem.reference.names);
     let xp = simulate(sys, &problem.x0, &up, problem.horizon_s, method)?;
     // Eq. (16) sampled as densely as the Theorem-1 grid (at least guess_samples per piece).
@@ -293,7 +394,7 @@ fn finish<S: System + ?Sized>(
     let aim = problem.target.as_deref().unwrap_or(&reference_final_state);
     let miss: Vec<f64> = final_state.iter().zip(aim).map(|(a, b)| a - b).collect();
     let weights = Norm::Weighted2(problem.weights.clone());
-    phases.push(("bounds".into(), clock.elapsed().as_secs_f64() - t0));
+    phases.push(("bounds".into(), clock.elapsed().as_secs_f64()));
     Ok(Solution {
         weighted_error_norm: weights.vector(&final_error),
         objective_norm: weights.vector(&miss),
@@ -307,7 +408,7 @@ fn finish<S: System + ?Sized>(
         best_start,
         iterations,
         starts,
-        solve_seconds: clock.elapsed().as_secs_f64(),
+        solve_seconds: spent + clock.elapsed().as_secs_f64(),
         phase_seconds: phases,
         reference_trajectory: xr,
         trajectory: xp,

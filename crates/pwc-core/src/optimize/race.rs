@@ -149,8 +149,15 @@ pub(super) fn run_starts<S: System + ?Sized>(
         max_iter: settings.max_iter,
         parallel: settings.parallel,
         what: "error".into(),
+        own: Some(is_own),
     };
     race.run(list, &initial, &run, progress)
+}
+
+/// A start of the problem itself, not one added from another count (coarsened) or by the caller
+/// (warm start): the starts of a nested solve.
+pub(super) fn is_own(label: &str) -> bool {
+    !label.starts_with("coarsened-") && label != "warm-start"
 }
 
 /// Racing over labelled starts (the single solve's and the ensemble's): every start runs
@@ -163,6 +170,10 @@ pub(crate) struct Race {
     pub parallel: bool,
     /// What the progress messages call the start's error ("error", "worst error", ...).
     pub what: String,
+    /// If set, the best screened start whose label passes goes on too (even outside the `keep`
+    /// best): the choice a solve without the added starts would have made, so that a sweep can
+    /// reuse this count's result as the nested solve of the count below ([`super::sweep`]).
+    pub own: Option<fn(&str) -> bool>,
 }
 
 impl Race {
@@ -188,6 +199,7 @@ impl Race {
                 error: None,
                 pwc: None,
                 cost: f64::INFINITY,
+                screened_cost: f64::INFINITY,
                 continued: false,
             };
             match start {
@@ -197,6 +209,7 @@ impl Race {
                 }
                 Err(e) => o.error = Some(e.to_string()),
             }
+            o.screened_cost = o.cost;
             let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             progress(Progress {
                 done: k,
@@ -216,6 +229,13 @@ impl Race {
             .collect();
         order.sort_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost));
         order.truncate(self.keep.max(1));
+        if let Some(own) = self.own {
+            if let Some(i) = best_own(&outcomes, own) {
+                if !order.contains(&i) {
+                    order.push(i);
+                }
+            }
+        }
         let rest = self.max_iter.saturating_sub(self.screen);
         if rest > 0 {
             let finish = |mut o: StartOutcome| -> StartOutcome {
@@ -256,4 +276,15 @@ impl Race {
             })?;
         Ok((outcomes, best))
     }
+}
+
+/// The index of the best screened start whose label passes `own` (finite cost; the first of equals).
+pub(super) fn best_own(outcomes: &[StartOutcome], own: fn(&str) -> bool) -> Option<usize> {
+    (0..outcomes.len())
+        .filter(|&i| own(&outcomes[i].label) && outcomes[i].screened_cost.is_finite())
+        .min_by(|&a, &b| {
+            outcomes[a]
+                .screened_cost
+                .total_cmp(&outcomes[b].screened_cost)
+        })
 }

@@ -102,6 +102,9 @@ pub struct StartOutcome {
     /// Weighted objective 0.5 ||W e||^2 after optimisation.
     #[serde(skip)]
     pub cost: f64,
+    /// ... after screening (the racing's ranking).
+    #[serde(skip)]
+    pub screened_cost: f64,
     /// True if the start survived screening and was optimised to the end.
     pub continued: bool,
 }
