@@ -150,29 +150,55 @@ fn check_finite(
     Ok(())
 }
 
-/// One classical RK4 step of y' = rhs(t, y) from (t, y) with step h; `k1` is rhs(t, y) already
-/// computed. Returns y(t + h).
-fn rk4_step<R>(rhs: &mut R, t: f64, y: &[f64], k1: &[f64], h: f64) -> Result<Vec<f64>>
+/// The stage buffers of [`rk4_step`], allocated once per segment and reused by every step.
+struct Rk4Work {
+    k2: Vec<f64>,
+    k3: Vec<f64>,
+    k4: Vec<f64>,
+    tmp: Vec<f64>,
+}
+
+impl Rk4Work {
+    fn new(d: usize) -> Self {
+        Rk4Work {
+            k2: vec![0.0; d],
+            k3: vec![0.0; d],
+            k4: vec![0.0; d],
+            tmp: vec![0.0; d],
+        }
+    }
+}
+
+/// One classical RK4 step of y' = rhs(t, y) from (t, y) with step h, in place: `k1` is
+/// rhs(t, y) already computed; y becomes y(t + h). No allocation (the stages live in `w`).
+fn rk4_step<R>(
+    rhs: &mut R,
+    t: f64,
+    y: &mut [f64],
+    k1: &[f64],
+    h: f64,
+    w: &mut Rk4Work,
+) -> Result<()>
 where
     R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
 {
-    let d = y.len();
-    let mut k2 = vec![0.0; d];
-    let mut k3 = vec![0.0; d];
-    let mut k4 = vec![0.0; d];
-    let mut tmp: Vec<f64> = (0..d).map(|i| y[i] + 0.5 * h * k1[i]).collect();
-    rhs(t + 0.5 * h, &tmp, &mut k2)?;
-    for i in 0..d {
+    let Rk4Work { k2, k3, k4, tmp } = w;
+    for i in 0..y.len() {
+        tmp[i] = y[i] + 0.5 * h * k1[i];
+    }
+    rhs(t + 0.5 * h, tmp, k2)?;
+    for i in 0..y.len() {
         tmp[i] = y[i] + 0.5 * h * k2[i];
     }
-    rhs(t + 0.5 * h, &tmp, &mut k3)?;
-    for i in 0..d {
+    rhs(t + 0.5 * h, tmp, k3)?;
+    for i in 0..y.len() {
         tmp[i] = y[i] + h * k3[i];
     }
-    rhs(t + h, &tmp, &mut k4)?;
-    Ok((0..d)
-        .map(|i| y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]))
-        .collect())
+    rhs(t + h, tmp, k4)?;
+    for i in 0..y.len() {
+        y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+    Ok(())
 }
 
 // Dormand-Prince 5(4) tableau.
@@ -282,6 +308,7 @@ where
             // vanishes), so the discrete map is continuous in the switching times; equal steps
             // per segment would jump whenever their count changed.
             let tol = 1e-9 * step_s;
+            let mut work = Rk4Work::new(d);
             let mut t = a;
             let mut k = (a / step_s).floor() + 1.0;
             while t < b {
@@ -293,7 +320,7 @@ where
                 if b - t1 <= tol {
                     t1 = b;
                 }
-                y = rk4_step(rhs, t, &y, &f, t1 - t)?;
+                rk4_step(rhs, t, &mut y, &f, t1 - t, &mut work)?;
                 rhs(t1, &y, &mut f)?;
                 record(t1, &y, &f)?;
                 t = t1;

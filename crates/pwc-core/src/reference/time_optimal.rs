@@ -333,26 +333,121 @@ fn time_optimal_inner<S: System>(
     progress: &dyn Fn(&str),
 ) -> Result<TimeOptimal> {
     let start = Instant::now();
-    let n = sys.n_states();
     let m = sys.n_controls();
+    check_inputs(sys, x0, target, settings)?;
+    let (lower, upper) = sys.control_bounds();
+    check_box(&lower, &upper, m)?;
+    let n_int = settings.intervals;
+    let bounds = Bounds {
+        lower: (0..n_int).flat_map(|_| lower.iter().copied()).collect(),
+        upper: (0..n_int).flat_map(|_| upper.iter().copied()).collect(),
+        constraints: vec![],
+    };
+    let prob = Problem {
+        sys,
+        x0,
+        target,
+        weights: state_weights(sys, settings),
+        bounds,
+        n_int,
+        substeps: settings.substeps,
+        lsq: &settings.lsq,
+    };
+    let mut bracket = Bracket::default();
+    let mut t_next = settings.t_guess_s;
+    let (mut iterations, mut lsq_iterations) = (0, 0);
+    loop {
+        if iterations >= settings.max_solves {
+            return Err(bracket.exhausted(iterations, settings.rel_tol));
+        }
+        // Warm start from the best-miss solution below T* if there is one: it is closest to the
+        // bang structure of the time-optimal control (starting from the feasible solution above
+        // T* tends to end in worse local minima of the miss); else from the feasible one.
+        let warm: Vec<f64> = match (&bracket.lo, &bracket.hi) {
+            (Some(l), _) => l.p.clone(),
+            (None, Some(h)) => h.p.clone(),
+            (None, None) => (0..n_int)
+                .flat_map(|_| (0..m).map(|j| 0.5 * (lower[j] + upper[j])))
+                .collect(),
+        };
+        let trial = prob.solve_at(t_next, &warm)?;
+        iterations += 1;
+        lsq_iterations += trial.iterations;
+        let tried_miss = trial.miss;
+        let feasible = bracket.record(trial, settings.reach_tol);
+        let (lo_t, hi_t) = bracket.ends();
+        progress(&format!(
+            "time-optimal step {iterations}: T = {t_next:.4} s, miss {:.3e} ({}), bracket ({lo_t:.4}, {}] s, {} LM iterations, {:.2} s",
+            tried_miss,
+            if feasible { "reached" } else { "not reached" },
+            hi_t.map_or("-".to_string(), |t| format!("{t:.4}")),
+            lsq_iterations,
+            start.elapsed().as_secs_f64()
+        ));
+        match bracket.next_horizon(settings.t_cap_s, settings.rel_tol)? {
+            Some(t) => t_next = t,
+            None => break,
+        }
+    }
+    let best = bracket.hi.expect("loop ends with a feasible horizon");
+    let lower_bound_s = bracket.lo.as_ref().map_or(0.0, |l| l.t);
+    let names: Vec<String> = sys.controls().into_iter().map(|q| q.name).collect();
+    let signal = prob.pwc(best.t, &best.p).to_signal(&names);
+    // Final state by plain simulation with the same integrator (it equals the solve's x(T)).
+    let traj = simulate(sys, x0, &signal, best.t, prob.method(best.t))?;
+    let final_state = traj.final_state().to_vec();
+    let miss = distance(&final_state, target);
+    debug_assert!(
+        (miss - best.miss).abs() < 1e-9 + 1e-6 * best.miss,
+        "{} vs {}",
+        miss,
+        best.miss
+    );
+    Ok(TimeOptimal {
+        signal,
+        t_min_s: best.t,
+        lower_bound_s,
+        final_state,
+        miss,
+        iterations,
+        lsq_iterations,
+        seconds: start.elapsed().as_secs_f64(),
+    })
+}
+
+/// Euclidean distance of two states.
+fn distance(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// The states, the target and the settings checked: a target apart from x0.
+fn check_inputs<S: System>(
+    sys: &S,
+    x0: &[f64],
+    target: &[f64],
+    settings: &TimeOptimalSettings,
+) -> Result<()> {
+    let n = sys.n_states();
     check_state(x0, n, "problem.x0")?;
     check_state(target, n, "reference.target")?;
     check_settings(settings, n)?;
-    let dist = x0
-        .iter()
-        .zip(target)
-        .map(|(a, b)| (a - b) * (a - b))
-        .sum::<f64>()
-        .sqrt();
-    if dist <= settings.reach_tol {
+    if distance(x0, target) <= settings.reach_tol {
         return Err(Error::input(
             "reference.target",
             "equals x0: the minimum time is 0 s, there is nothing to steer",
         ));
     }
-    let (lower, upper) = sys.control_bounds();
-    check_box(&lower, &upper, m)?;
-    let weights = match &settings.weights {
+    Ok(())
+}
+
+/// The miss weights W: the settings' own, else 1 per state and `rate_weight_s` for rates
+/// (states whose unit ends in "/s").
+fn state_weights<S: System>(sys: &S, settings: &TimeOptimalSettings) -> Vec<f64> {
+    match &settings.weights {
         Some(w) => w.clone(),
         None => sys
             .states()
@@ -365,95 +460,69 @@ fn time_optimal_inner<S: System>(
                 }
             })
             .collect(),
-    };
-    let n_int = settings.intervals;
-    let bounds = Bounds {
-        lower: (0..n_int).flat_map(|_| lower.iter().copied()).collect(),
-        upper: (0..n_int).flat_map(|_| upper.iter().copied()).collect(),
-        constraints: vec![],
-    };
-    let prob = Problem {
-        sys,
-        x0,
-        target,
-        weights,
-        bounds,
-        n_int,
-        substeps: settings.substeps,
-        lsq: &settings.lsq,
-    };
+    }
+}
 
-    let tol = settings.rel_tol;
-    let cap = settings.t_cap_s;
-    let mut lo: Option<Trial> = None; // largest infeasible horizon
-    let mut hi: Option<Trial> = None; // smallest feasible horizon
-    let mut t_next = settings.t_guess_s;
-    let mut probe_scale = 1.0; // grows while probes below T_hi keep being feasible
-    let mut iterations = 0;
-    let mut lsq_iterations = 0;
-    let mut last_was_probe = false;
-    loop {
-        if iterations >= settings.max_solves {
-            return Err(Error::Solve(match (&lo, &hi) {
-                (_, None) => format!(
-                    "time-optimal: no feasible horizon found in {} solves (largest tried {:.4} s): the target may be unreachable with this control box",
-                    iterations,
-                    lo.as_ref().map_or(0.0, |l| l.t)
-                ),
-                (l, Some(h)) => format!(
-                    "time-optimal: the bracket ({:.4}, {:.4}] s did not close to rel_tol {} in {} solves: raise reference.max_solves or rel_tol",
-                    l.as_ref().map_or(0.0, |l| l.t),
-                    h.t,
-                    tol,
-                    iterations
-                ),
-            }));
+/// The bracket (T_lo, T_hi] around T*: the largest infeasible and the smallest feasible horizon
+/// solved so far, and the growth of the probes below T_hi.
+struct Bracket {
+    lo: Option<Trial>,
+    hi: Option<Trial>,
+    /// Grows 4x while probes below T_hi keep being feasible.
+    probe_scale: f64,
+    last_was_probe: bool,
+}
+
+impl Default for Bracket {
+    fn default() -> Self {
+        Bracket {
+            lo: None,
+            hi: None,
+            probe_scale: 1.0,
+            last_was_probe: false,
         }
-        // Warm start from the best-miss solution below T* if there is one: it is closest to the
-        // bang structure of the time-optimal control (starting from the feasible solution above
-        // T* tends to end in worse local minima of the miss); else from the feasible one.
-        let warm: Vec<f64> = match (&lo, &hi) {
-            (Some(l), _) => l.p.clone(),
-            (None, Some(h)) => h.p.clone(),
-            (None, None) => (0..n_int)
-                .flat_map(|_| (0..m).map(|j| 0.5 * (lower[j] + upper[j])))
-                .collect(),
-        };
-        let trial = prob.solve_at(t_next, &warm)?;
-        iterations += 1;
-        lsq_iterations += trial.iterations;
-        let feasible = trial.miss <= settings.reach_tol;
-        let tried_miss = trial.miss;
+    }
+}
+
+impl Bracket {
+    /// (T_lo or 0, T_hi if any).
+    fn ends(&self) -> (f64, Option<f64>) {
+        (
+            self.lo.as_ref().map_or(0.0, |l| l.t),
+            self.hi.as_ref().map(|h| h.t),
+        )
+    }
+
+    /// Files a solve as feasible (miss <= reach_tol: a new T_hi if smaller) or not (a new T_lo
+    /// if larger and below T_hi); returns whether it was feasible.
+    fn record(&mut self, trial: Trial, reach_tol: f64) -> bool {
+        let feasible = trial.miss <= reach_tol;
         if feasible {
-            if last_was_probe {
-                probe_scale *= 4.0;
+            if self.last_was_probe {
+                self.probe_scale *= 4.0;
             }
-            if hi.as_ref().is_none_or(|h| trial.t < h.t) {
+            if self.hi.as_ref().is_none_or(|h| trial.t < h.t) {
                 // A feasible horizon below T_lo means T_lo's solve stopped at a local minimum.
-                if lo.as_ref().is_some_and(|l| l.t >= trial.t) {
-                    lo = None;
+                if self.lo.as_ref().is_some_and(|l| l.t >= trial.t) {
+                    self.lo = None;
                 }
-                hi = Some(trial);
+                self.hi = Some(trial);
             }
         } else {
-            probe_scale = 1.0;
-            let below_hi = hi.as_ref().is_none_or(|h| trial.t < h.t);
-            if below_hi && lo.as_ref().is_none_or(|l| trial.t > l.t) {
-                lo = Some(trial);
+            self.probe_scale = 1.0;
+            let below_hi = self.hi.as_ref().is_none_or(|h| trial.t < h.t);
+            if below_hi && self.lo.as_ref().is_none_or(|l| trial.t > l.t) {
+                self.lo = Some(trial);
             }
         }
-        let (lo_t, hi_t) = (lo.as_ref().map_or(0.0, |l| l.t), hi.as_ref().map(|h| h.t));
-        progress(&format!(
-            "time-optimal step {iterations}: T = {t_next:.4} s, miss {:.3e} ({}), bracket ({lo_t:.4}, {}] s, {} LM iterations, {:.2} s",
-            tried_miss,
-            if feasible { "reached" } else { "not reached" },
-            hi_t.map_or("-".to_string(), |t| format!("{t:.4}")),
-            lsq_iterations,
-            start.elapsed().as_secs_f64()
-        ));
-        last_was_probe = false;
-        // Next horizon.
-        t_next = match (&lo, &hi) {
+        self.last_was_probe = false;
+        feasible
+    }
+
+    /// The next horizon to solve: down from T_hi, up (Newton, else doubling) from T_lo, inside
+    /// the bracket by Newton or a probe below T_hi; None once the bracket is within `tol`.
+    fn next_horizon(&mut self, cap: f64, tol: f64) -> Result<Option<f64>> {
+        Ok(Some(match (&self.lo, &self.hi) {
             (None, None) => unreachable!("every solve sets lo or hi"),
             (None, Some(h)) => 0.6 * h.t,
             (Some(l), None) => {
@@ -474,7 +543,7 @@ fn time_optimal_inner<S: System>(
             (Some(l), Some(h)) => {
                 let width = h.t - l.t;
                 if width <= tol * h.t {
-                    break;
+                    return Ok(None);
                 }
                 let newton = newton_from(l, tol);
                 if newton.is_finite() && newton > l.t + 0.02 * width && newton < h.t * (1.0 - tol) {
@@ -482,44 +551,33 @@ fn time_optimal_inner<S: System>(
                 } else {
                     // Probe below T_hi: a step of tol/2 relative, growing 4x while probes keep
                     // being feasible, never below the midpoint of the bracket.
-                    last_was_probe = true;
-                    let step = (0.5 * tol * h.t * probe_scale)
+                    self.last_was_probe = true;
+                    let step = (0.5 * tol * h.t * self.probe_scale)
                         .max(0.25 * width)
                         .min(0.5 * width);
                     h.t - step
                 }
             }
-        };
+        }))
     }
-    let best = hi.expect("loop ends with a feasible horizon");
-    let lower_bound_s = lo.as_ref().map_or(0.0, |l| l.t);
-    let names: Vec<String> = sys.controls().into_iter().map(|q| q.name).collect();
-    let signal = prob.pwc(best.t, &best.p).to_signal(&names);
-    // Final state by plain simulation with the same integrator (it equals the solve's x(T)).
-    let traj = simulate(sys, x0, &signal, best.t, prob.method(best.t))?;
-    let final_state = traj.final_state().to_vec();
-    let miss = final_state
-        .iter()
-        .zip(target)
-        .map(|(a, b)| (a - b) * (a - b))
-        .sum::<f64>()
-        .sqrt();
-    debug_assert!(
-        (miss - best.miss).abs() < 1e-9 + 1e-6 * best.miss,
-        "{} vs {}",
-        miss,
-        best.miss
-    );
-    Ok(TimeOptimal {
-        signal,
-        t_min_s: best.t,
-        lower_bound_s,
-        final_state,
-        miss,
-        iterations,
-        lsq_iterations,
-        seconds: start.elapsed().as_secs_f64(),
-    })
+
+    /// The error after `solves` solves without closing the bracket.
+    fn exhausted(&self, solves: usize, tol: f64) -> Error {
+        Error::Solve(match (&self.lo, &self.hi) {
+            (_, None) => format!(
+                "time-optimal: no feasible horizon found in {} solves (largest tried {:.4} s): the target may be unreachable with this control box",
+                solves,
+                self.lo.as_ref().map_or(0.0, |l| l.t)
+            ),
+            (l, Some(h)) => format!(
+                "time-optimal: the bracket ({:.4}, {:.4}] s did not close to rel_tol {} in {} solves: raise reference.max_solves or rel_tol",
+                l.as_ref().map_or(0.0, |l| l.t),
+                h.t,
+                tol,
+                solves
+            ),
+        })
+    }
 }
 
 /// The Newton prediction of T* from an infeasible horizon: T + miss / (-slope), with a small
