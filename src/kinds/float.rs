@@ -18,9 +18,10 @@ use crate::ocean::{
 };
 use crate::optimize::Solution;
 use crate::output::OutputBatch;
-use crate::planner::{plan, FloatReference, FloatScenario};
+use crate::planner::{derived_settings, fastest_current_m_s, plan, FloatReference, FloatScenario};
 use crate::plot;
 use crate::problem::{Problem, Reference, ReferenceSpec};
+use crate::signal::Signal;
 use pwc_ocean::float::Float as FloatModel;
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
@@ -176,6 +177,25 @@ impl ModelKind for Float {
             _ => None,
         }
     }
+    fn auto_tolerance_m(&self, p: &Problem) -> Option<Result<f64>> {
+        Some(match (p.tolerance_m, &p.goal) {
+            (_, None) => Err(Error::input(
+                "problem.goal",
+                "switchings = \"auto\" measures the miss to the goal: give goal = [lon, lat]",
+            )),
+            (None, _) => Err(Error::input(
+                "problem.tolerance_m",
+                "switchings = \"auto\" needs the tolerance the miss to the goal must meet, e.g. tolerance_m = 400",
+            )),
+            (Some(t), Some(_)) => Ok(t),
+        })
+    }
+    fn goal_miss_m(&self, p: &Problem, sol: &Solution) -> Option<Result<f64>> {
+        match (&p.model, lonlat(&p.goal)) {
+            (AnyModel::Float(f), Some(g)) => Some(f.miss_m(&sol.final_state, g)),
+            _ => None,
+        }
+    }
     fn report_keys(&self, run: &Run) -> Result<Map<String, Value>> {
         let AnyModel::Float(f) = &run.problem.model else {
             return Err(Error::Model("kind float without a float model".into()));
@@ -213,8 +233,9 @@ fn lonlat(v: &Option<Vec<f64>>) -> Option<[f64; 2]> {
 }
 
 /// The planner's reference (`[reference] kind = "planner"`): the scenario from `[problem]`
-/// (start, goal, start time, horizon, tolerance), the depth box from `[control]`, the planner's
-/// decision interval (s) and cell size (m) where given, else [`FloatScenario::default`]'s.
+/// (start, goal, start time, horizon, tolerance), the depth box from `[control]`, the floor
+/// clearance from `model.floor_clearance_m` (m, default 0), the planner's decision interval (s)
+/// and cell size (m) where given, else derived from the problem ([`derived_settings`]).
 fn planner_reference(
     p: &Problem,
     decision_interval_s: Option<f64>,
@@ -243,17 +264,29 @@ fn planner_reference(
         }
     };
     let d = FloatScenario::default();
+    let tolerance_m = p.tolerance_m.unwrap_or(d.tolerance_m);
+    let s = f
+        .currents
+        .lonlat_to_grid(start)
+        .map_err(|e| Error::input("problem.start", e.to_string()))?;
+    let derived = derived_settings(
+        tolerance_m,
+        p.horizon_s,
+        f.currents.grid_spacing_m(),
+        fastest_current_m_s(f, s, &f.currents.depth_levels()),
+    );
     let sc = FloatScenario {
         start_lonlat: start,
         goal_lonlat: goal,
         start_time: p.start_time.clone().unwrap_or(d.start_time),
         horizon_s: p.horizon_s,
-        tolerance_m: p.tolerance_m.unwrap_or(d.tolerance_m),
+        tolerance_m,
         depth_min_m: p.lower[0],
         depth_max_m: p.upper[0],
-        decision_interval_s: decision_interval_s.unwrap_or(d.decision_interval_s),
-        cell_m: cell_m.unwrap_or(d.cell_m),
+        decision_interval_s: decision_interval_s.unwrap_or(derived.0),
+        cell_m: cell_m.unwrap_or(derived.1),
         step_s: p.solver.step_s.unwrap_or(d.step_s),
+        floor_clearance_m: floor_clearance_m(p)?,
     };
     let (t0, t1) = f.currents.time_span();
     if f.epoch_unix_s < t0 || f.epoch_unix_s + p.horizon_s > t1 {
@@ -268,10 +301,6 @@ fn planner_reference(
             ),
         ));
     }
-    let s = f
-        .currents
-        .lonlat_to_grid(start)
-        .map_err(|e| Error::input("problem.start", e.to_string()))?;
     let g = f
         .currents
         .lonlat_to_grid(goal)
@@ -294,6 +323,20 @@ fn planner_reference(
         time_optimal: None,
         planner: Some((sc, r)),
     })
+}
+
+/// `model.floor_clearance_m` (m, default 0): the planner keeps this far above the sea floor.
+fn floor_clearance_m(p: &Problem) -> Result<f64> {
+    match p.model_table.get("floor_clearance_m") {
+        None => Ok(0.0),
+        Some(v) => match v.as_float().or(v.as_integer().map(|i| i as f64)) {
+            Some(c) if c.is_finite() && c >= 0.0 => Ok(c),
+            _ => Err(Error::input(
+                "model.floor_clearance_m",
+                format!("must be a distance >= 0 m above the sea floor, got {v}"),
+            )),
+        },
+    }
 }
 
 /// The float keys of the report (interface.md): `start_lonlat`, `goal_lonlat`, `final_lonlat`,
@@ -352,11 +395,40 @@ pub fn float_report_keys(
         json!(float.currents.distance_kind()),
     );
     m.insert("currents".into(), json!(float.currents.describe()));
+    m.insert("start_time".into(), json!(format_utc(float.epoch_unix_s)));
+    let u = sol.pwc.to_signal(&["depth".to_string()]);
+    m.insert(
+        "min_clearance_m".into(),
+        json!(min_clearance_m(float, &u, &sol.trajectory)?),
+    );
+    let track: Vec<[f64; 2]> = sol.trajectory.x.iter().map(|x| [x[0], x[1]]).collect();
+    m.insert(
+        "min_distance_to_land_m".into(),
+        json!(float.currents.min_distance_to_land_m(&track)),
+    );
     Ok(m)
 }
 
-/// The float map `track.svg/png` in `dir`: the reference and PWC tracks in lon/lat, start, goal
-/// and the tolerance circle (m).
+/// The least clearance (m) above the sea floor along the track `tr` flown at the depths `u`:
+/// min over the track's points of the sea-floor depth minus the float's depth (at a switching
+/// instant the deeper of the two depths).
+fn min_clearance_m(float: &FloatModel<OceanModel>, u: &Signal, tr: &Trajectory) -> Result<f64> {
+    tr.t.iter()
+        .zip(&tr.x)
+        .try_fold(f64::INFINITY, |acc, (&t, x)| {
+            let k = u.piece_at(t);
+            let before = match k > 0 && u.knots[k] == t {
+                true => u.values[k - 1][0],
+                false => f64::MIN,
+            };
+            let depth = u.values[k][0].max(before);
+            Ok(acc.min(float.currents.sea_floor_depth_m([x[0], x[1]])? - depth))
+        })
+}
+
+/// The float map `track.svg/png` in `dir` ([`super::map_file`]): land, the sea floor and the
+/// current at the depth the PWC holds longest under the reference and PWC tracks (lon/lat),
+/// start, goal and the tolerance circle (m).
 pub fn float_map(
     files: &mut OutputBatch,
     f: &FloatModel<OceanModel>,
@@ -378,41 +450,18 @@ pub fn float_map(
     };
     let (rx, ry) = track(&sol.reference_trajectory)?;
     let (px, py) = track(&sol.trajectory)?;
-    let mut markers = vec![];
-    let mut ellipses = vec![];
-    if let Some(s) = start {
-        markers.push(plot::Marker {
-            label: "start".into(),
-            x: s[0],
-            y: s[1],
-        });
-    }
-    if let Some(g) = goal {
-        markers.push(plot::Marker {
-            label: "goal".into(),
-            x: g[0],
-            y: g[1],
-        });
-        ellipses.push(plot::Ellipse {
-            label: format!("tolerance {tolerance_m:.0} m"),
-            cx: g[0],
-            cy: g[1],
-            rx: tolerance_m / (111_320.0 * g[1].to_radians().cos()),
-            ry: tolerance_m / 110_540.0,
-        });
-    }
-    plot::track_plot(
+    let sigma = sol.pwc.sigma();
+    super::map_file(
         files,
         &dir.join("track"),
-        &format!("float: tracks, sigma = {}", sol.pwc.sigma()),
-        "lon [deg E]",
-        "lat [deg N]",
-        vec![
-            plot::Series::line("reference (planner)", rx, ry),
-            plot::Series::line(format!("PWC, sigma = {}", sol.pwc.sigma()), px, py),
+        &format!("float: tracks, sigma = {sigma}"),
+        f,
+        &[
+            plot::Series::line("reference (planner)", rx, ry).with_style(plot::Style::Dashed),
+            plot::Series::line(format!("PWC, sigma = {sigma}"), px, py),
         ],
-        markers,
-        ellipses,
-    )?;
-    Ok(())
+        (start, goal),
+        tolerance_m,
+        super::longest_held_depth_m(&sol.pwc.knots(), &sol.pwc.values),
+    )
 }

@@ -13,11 +13,13 @@
 mod double_integrator;
 mod expr;
 mod float;
+mod float_map;
 mod linear;
 mod odin;
 mod pendulum;
 
 pub use float::{float_map, float_report_keys, Float};
+pub use float_map::{longest_held_depth_m, map_file, tolerance_ellipse};
 pub use odin::{forces_plot, odin_report_keys};
 
 use crate::error::{Error, Result};
@@ -88,6 +90,17 @@ pub trait ModelKind: std::fmt::Debug + Send + Sync {
     /// float's map, ODIN's generalized forces).
     fn plots(&self, _files: &mut OutputBatch, _run: &Run, _dir: &Path) -> Result<()> {
         Ok(())
+    }
+    /// The tolerance `switchings = "auto"` must meet when this kind measures its results itself
+    /// (the float: `problem.tolerance_m` on the miss to the goal, [`ModelKind::goal_miss_m`]);
+    /// None: the final-error norm against `[objective] tolerance`. An error names what is missing.
+    fn auto_tolerance_m(&self, _problem: &Problem) -> Option<Result<f64>> {
+        None
+    }
+    /// The distance (m) from a solution's final state to the problem's goal, for kinds with a
+    /// goal (the float); None otherwise.
+    fn goal_miss_m(&self, _problem: &Problem, _solution: &Solution) -> Option<Result<f64>> {
+        None
     }
     /// Rewrites a failed integration's error for this kind (expr: a non-finite state is the
     /// expressions' doing, reported as bad input naming `model.rhs`); `step_s` is the RK4 step

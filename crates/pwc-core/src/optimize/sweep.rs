@@ -1,13 +1,19 @@
-//! The sweep over switching counts: one solve per count, then a pass that keeps the best error
-//! non-increasing in sigma.
+//! Solves over a range of switching counts sigma (the paper's Section IV studies of the final
+//! error against sigma): [`sweep`] solves every count of a list, [`sweep_until`] goes up a range a
+//! few counts at a time and stops at the first count whose solution meets a criterion (the fewest
+//! switchings that meet a tolerance, `switchings = "auto"`). Both give each count the same
+//! solution.
 //!
 //! One pass, no repeated work: a solve for sigma takes its coarsened starts from the best control
 //! of a nested solve for sigma + 1 (the best screened start of that count's own starts, continued:
-//! [`super::nlp`]). The sweep solves the counts downward from the largest, so that sigma + 1 is
+//! [`super::nlp`]). A pass solves its counts downward from the largest, so that sigma + 1 is
 //! always done first, and the racing of each count continues that same start too
 //! ([`super::race::Race::own`]): its result is exactly the nested solve's, reused. Each count
-//! therefore has the same starts as a solve of its own, and the same result. Within a count the
-//! starts run in parallel; the bounds of all counts run in parallel at the end.
+//! therefore has the same starts as a solve of its own. Then every count is also tried from the
+//! result of the count below, refined (its longest piece split), and, in increasing sigma, a
+//! count still worse than the one below is re-solved from that one refined, so that the best
+//! error never increases with sigma. Within a count the starts run in parallel; the bounds of
+//! all counts run in parallel at the end.
 
 use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved};
 use crate::error::Result;
@@ -16,25 +22,26 @@ use crate::signal::Pwc;
 use crate::system::System;
 use rayon::prelude::*;
 
-/// One solve per switching count (see the module doc); each count also tried from the refined
-/// result of the count below, then a pass in increasing sigma that re-solves a count from the
-/// refined final result of the count below whenever that is better, so that the best error never
-/// increases with sigma.
-pub fn sweep<S: System + ?Sized>(
+/// One count's result.
+type Counted = (usize, Result<Solution>);
+
+/// The count below a pass: its count, the best control of its NLP (before the refinements) and
+/// its final control with that one's cost.
+type Below = (usize, Pwc, Pwc, f64);
+
+/// The NLP of every count of `counts` (sorted), downward; `done` counts reported before.
+fn nlps_downward<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
-    sigmas: &[usize],
+    counts: &[usize],
     settings: &SolveSettings,
+    (done, total): (usize, usize),
     progress: &(dyn Fn(Progress) + Sync),
-) -> Vec<(usize, Result<Solution>)> {
-    let mut sorted = sigmas.to_vec();
-    sorted.sort_unstable();
-    sorted.dedup();
-    let total = sorted.len();
-    let mut solved = Vec::with_capacity(total);
+) -> Vec<(usize, PwcProblem, Result<Solved>)> {
+    let mut solved = Vec::with_capacity(counts.len());
     // The best own control of the count just solved (sigma + 1 of the next one).
     let mut above: Option<(usize, Pwc)> = None;
-    for (k, &s) in sorted.iter().rev().enumerate() {
+    for (k, &s) in counts.iter().rev().enumerate() {
         let p = PwcProblem {
             sigma: s,
             ..problem.clone()
@@ -51,59 +58,88 @@ pub fn sweep<S: System + ?Sized>(
             .and_then(|x| x.best_own())
             .map(|pwc| (s, pwc));
         progress(Progress {
-            done: k + 1,
+            done: done + k + 1,
             total,
             message: format!(
                 "sigma = {s}: {}",
                 r.as_ref()
-                    .map(|x| format!("final cost {:.4e}", x.outcomes[x.best].cost))
+                    .map(|x| format!("final cost {:.4e}", x.best_cost()))
                     .unwrap_or_else(|e| e.to_string())
             ),
         });
         solved.push((s, p, r));
     }
     solved.reverse();
-    // Every count also from its lower neighbour's result, refined (in parallel): a control with
-    // one more piece and the same trajectory, often in a better basin than the count's own starts.
-    let tries: Vec<Option<Solved>> = (0..solved.len())
+    solved
+}
+
+/// One pass over `counts` (sorted; see the module doc), above the count `below` if any.
+/// Returns the solutions and what the next pass needs of the last count.
+fn pass<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    counts: &[usize],
+    settings: &SolveSettings,
+    below: Option<Below>,
+    done: (usize, usize),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> (Vec<Counted>, Option<Below>) {
+    let mut solved = nlps_downward(sys, problem, counts, settings, done, progress);
+    let nlp_best: Vec<Option<(usize, Pwc)>> = solved
+        .iter()
+        .map(|(s, _, r)| r.as_ref().ok().map(|x| (*s, x.best_pwc().clone())))
+        .collect();
+    // Every count also from its lower neighbour's NLP result, refined (in parallel).
+    let tries: Vec<Option<(usize, Solved)>> = (0..solved.len())
         .into_par_iter()
         .map(|k| {
-            let (below, _, prev) = solved.get(k.checked_sub(1)?)?;
+            let (b, start) = match k.checked_sub(1) {
+                Some(j) => nlp_best[j].clone()?,
+                None => below.as_ref().map(|b| (b.0, b.1.clone()))?,
+            };
             let (s, p, _) = &solved[k];
-            refined(sys, p, settings, prev.as_ref().ok()?.best_pwc(), *below, *s)
+            Some((b, refined(sys, p, settings, &start, b, *s)?))
         })
         .collect();
     for (k, t) in tries.into_iter().enumerate() {
-        let label = format!("refined-from-{}", solved[k.saturating_sub(1)].0);
-        if let (Some(t), Ok(cur)) = (t, &mut solved[k].2) {
-            cur.absorb(t, &label);
+        if let (Some((b, t)), Ok(cur)) = (t, &mut solved[k].2) {
+            cur.absorb(t, &format!("refined-from-{b}"));
         }
     }
-    // Then upward, so that the best error never increases with sigma: a count still worse than
-    // the one below is re-solved from that one's (final) result, refined.
-    for k in 1..solved.len() {
-        let (below, _, prev) = &solved[k - 1];
-        let Ok(prev) = prev else { continue };
-        let (prev_cost, start, below) = (prev.best_cost(), prev.best_pwc().clone(), *below);
-        let (s, p, cur) = &mut solved[k];
-        if cur.as_ref().map_or(true, |c| c.best_cost() > prev_cost) {
-            if let Some(t) = refined(sys, p, settings, &start, below, *s) {
-                match cur {
-                    Ok(c) => c.absorb(t, &format!("refined-from-{below}")),
-                    Err(_) => *cur = Ok(t),
+    // Then upward: a count still worse than the one below is re-solved from that one's final
+    // result, refined.
+    let mut prev: Option<(usize, Pwc, f64)> = below.as_ref().map(|b| (b.0, b.2.clone(), b.3));
+    for (s, p, cur) in solved.iter_mut() {
+        if let Some((b, start, prev_cost)) = &prev {
+            if cur.as_ref().map_or(true, |c| c.best_cost() > *prev_cost) {
+                if let Some(t) = refined(sys, p, settings, start, *b, *s) {
+                    match cur {
+                        Ok(c) => c.absorb(t, &format!("refined-from-{b}")),
+                        Err(_) => *cur = Ok(t),
+                    }
                 }
             }
         }
+        if let Ok(c) = cur {
+            prev = Some((*s, c.best_pwc().clone(), c.best_cost()));
+        }
     }
+    let last = match (solved.last(), nlp_best.last()) {
+        (Some((s, _, Ok(c))), Some(Some((_, nb)))) => {
+            Some((*s, nb.clone(), c.best_pwc().clone(), c.best_cost()))
+        }
+        _ => None,
+    };
     // The bounds of every count, in parallel.
     let inner = SolveSettings {
         parallel: false,
         ..settings.clone()
     };
-    solved
+    let results = solved
         .into_par_iter()
         .map(|(s, p, r)| (s, r.and_then(|x| x.finish(sys, &p, &inner))))
-        .collect()
+        .collect();
+    (results, last)
 }
 
 /// The NLP of count `s` from the control `pwc` of count `below` (< s), refined to s switchings,
@@ -127,4 +163,67 @@ fn refined<S: System + ?Sized>(
         ..settings.clone()
     };
     solve_nlp(sys, problem, &st, None, &|_| {}).ok()
+}
+
+/// One solve per switching count (see the module doc). The results are sorted by count,
+/// duplicates removed.
+pub fn sweep<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    sigmas: &[usize],
+    settings: &SolveSettings,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Vec<Counted> {
+    let mut sorted = sigmas.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let total = sorted.len();
+    pass(sys, problem, &sorted, settings, None, (0, total), progress).0
+}
+
+/// The counts of `sigmas` in increasing order, `chunk` counts at a time (one pass each), each with
+/// the solution [`sweep`] over all of `sigmas` gives it, stopping after the first count whose
+/// solution `meets` the criterion: the results up to and including that count (all of them if
+/// no count meets it). `chunk` 0 means the number of rayon threads.
+pub fn sweep_until<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    sigmas: &[usize],
+    chunk: usize,
+    settings: &SolveSettings,
+    meets: &(dyn Fn(&Solution) -> bool + Sync),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Vec<Counted> {
+    let mut sorted = sigmas.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let chunk = if chunk == 0 {
+        rayon::current_num_threads().max(1)
+    } else {
+        chunk
+    };
+    let mut results: Vec<Counted> = Vec::with_capacity(sorted.len());
+    let mut below = None;
+    for counts in sorted.chunks(chunk) {
+        let from = results.len();
+        let (r, last) = pass(
+            sys,
+            problem,
+            counts,
+            settings,
+            below,
+            (from, sorted.len()),
+            progress,
+        );
+        results.extend(r);
+        below = last;
+        let first = results[from..]
+            .iter()
+            .position(|(_, r)| r.as_ref().is_ok_and(meets));
+        if let Some(i) = first {
+            results.truncate(from + i + 1);
+            break;
+        }
+    }
+    results
 }
