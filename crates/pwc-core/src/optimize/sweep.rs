@@ -2,118 +2,171 @@
 //! error against sigma): [`sweep`] solves every count of a list, [`sweep_until`] goes up a range a
 //! few counts at a time and stops at the first count whose solution meets a criterion (the fewest
 //! switchings that meet a tolerance, `switchings = "auto"`). Both give each count the same
-//! solution: an independent solve ([`super::solve`], its starts run one after another while the
-//! counts run in parallel), then, in increasing sigma, a re-solve from the refined solution of the
-//! previous count whenever that one was better, so that the best error never increases with sigma.
+//! solution.
+//!
+//! One pass, no repeated work: a solve for sigma takes its coarsened starts from the best control
+//! of a nested solve for sigma + 1 (the best screened start of that count's own starts, continued:
+//! [`super::nlp`]). A pass solves its counts downward from the largest, so that sigma + 1 is
+//! always done first, and the racing of each count continues that same start too
+//! ([`super::race::Race::own`]): its result is exactly the nested solve's, reused. Each count
+//! therefore has the same starts as a solve of its own. Then every count is also tried from the
+//! result of the count below, refined (its longest piece split), and, in increasing sigma, a
+//! count still worse than the one below is re-solved from that one refined, so that the best
+//! error never increases with sigma. Within a count the starts run in parallel; the bounds of
+//! all counts run in parallel at the end.
 
-use super::{refine, solve, Progress, PwcProblem, Solution, SolveSettings};
+use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved};
 use crate::error::Result;
 use crate::guess::enforce_dwell;
+use crate::signal::Pwc;
 use crate::system::System;
 use rayon::prelude::*;
-use std::sync::atomic::{AtomicUsize, Ordering};
 
 /// One count's result.
 type Counted = (usize, Result<Solution>);
 
-/// The settings of one count's solve inside a sweep: its starts run sequentially (the counts are
-/// the parallel work).
-fn inner_settings(settings: &SolveSettings) -> SolveSettings {
-    SolveSettings {
-        parallel: false,
-        ..settings.clone()
-    }
-}
+/// The count below a pass: its count, the best control of its NLP (before the refinements) and
+/// its final control with that one's cost.
+type Below = (usize, Pwc, Pwc, f64);
 
-/// Independent solves of `counts`, in parallel; `done` of `total` counts reported to `progress`.
-fn solve_counts<S: System + ?Sized>(
+/// The NLP of every count of `counts` (sorted), downward; `done` counts reported before.
+fn nlps_downward<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
     counts: &[usize],
-    inner: &SolveSettings,
-    (done, total): (&AtomicUsize, usize),
+    settings: &SolveSettings,
+    (done, total): (usize, usize),
     progress: &(dyn Fn(Progress) + Sync),
-) -> Vec<Counted> {
-    counts
-        .par_iter()
-        .map(|&s| {
-            let p = PwcProblem {
-                sigma: s,
-                ..problem.clone()
-            };
-            let r = solve(sys, &p, inner, &|_| {});
-            let k = done.fetch_add(1, Ordering::SeqCst) + 1;
-            progress(Progress {
-                done: k,
-                total,
-                message: format!(
-                    "sigma = {s}: {}",
-                    r.as_ref()
-                        .map(|x| format!("final error {:.4e}", x.final_error_norm))
-                        .unwrap_or_else(|e| e.to_string())
-                ),
-            });
-            (s, r)
-        })
-        .collect()
-}
-
-/// The pass in increasing sigma over `results[from..]` (sorted by count): a count whose
-/// solution is worse than the previous count's (or failed) is re-solved from the previous one
-/// refined to its count, and keeps whichever is better.
-fn carry_up<S: System + ?Sized>(
-    sys: &S,
-    problem: &PwcProblem,
-    inner: &SolveSettings,
-    results: &mut [Counted],
-    from: usize,
-) {
-    for k in from.max(1)..results.len() {
-        let (prev_s, cur_s) = (results[k - 1].0, results[k].0);
-        let prev = match &results[k - 1].1 {
-            Ok(p) => p.clone(),
-            Err(_) => continue,
-        };
-        let worse = match &results[k].1 {
-            Ok(c) => c.objective_norm > prev.objective_norm,
-            Err(_) => true,
-        };
-        if !worse {
-            continue;
-        }
-        let mut w = prev.pwc.clone();
-        for _ in prev_s..cur_s {
-            w = refine(&w);
-        }
-        if enforce_dwell(&mut w.switching_times, w.horizon, problem.min_dwell_s).is_none() {
-            continue;
-        }
+) -> Vec<(usize, PwcProblem, Result<Solved>)> {
+    let mut solved = Vec::with_capacity(counts.len());
+    // The best own control of the count just solved (sigma + 1 of the next one).
+    let mut above: Option<(usize, Pwc)> = None;
+    for (k, &s) in counts.iter().rev().enumerate() {
         let p = PwcProblem {
-            sigma: cur_s,
+            sigma: s,
             ..problem.clone()
         };
-        // The refined control alone (the other starts gave results[k] already).
-        let st = SolveSettings {
-            warm_start: Some(w),
-            only_starts: vec!["warm-start".into()],
-            ..inner.clone()
+        // The reuse reproduces the nested solve only with one coarsening level.
+        let nested = match &above {
+            Some((t, pwc)) if *t == s + 1 && settings.coarsen_levels == 1 => Some(pwc),
+            _ => None,
         };
-        if let Ok(sol) = solve(sys, &p, &st, &|_| {}) {
-            let better = results[k]
-                .1
-                .as_ref()
-                .map(|c| sol.objective_norm < c.objective_norm)
-                .unwrap_or(true);
-            if better {
-                results[k].1 = Ok(sol);
-            }
-        }
+        let r = solve_nlp(sys, &p, settings, nested, &|_| {});
+        above = r
+            .as_ref()
+            .ok()
+            .and_then(|x| x.best_own())
+            .map(|pwc| (s, pwc));
+        progress(Progress {
+            done: done + k + 1,
+            total,
+            message: format!(
+                "sigma = {s}: {}",
+                r.as_ref()
+                    .map(|x| format!("final cost {:.4e}", x.best_cost()))
+                    .unwrap_or_else(|e| e.to_string())
+            ),
+        });
+        solved.push((s, p, r));
     }
+    solved.reverse();
+    solved
 }
 
-/// One solve per switching count, in parallel, then a pass in increasing sigma that re-solves a
-/// count from the refined solution of sigma - 1 whenever that is better, so that the best error
-/// never increases with sigma. The results are sorted by count, duplicates removed.
+/// One pass over `counts` (sorted; see the module doc), above the count `below` if any.
+/// Returns the solutions and what the next pass needs of the last count.
+fn pass<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    counts: &[usize],
+    settings: &SolveSettings,
+    below: Option<Below>,
+    done: (usize, usize),
+    progress: &(dyn Fn(Progress) + Sync),
+) -> (Vec<Counted>, Option<Below>) {
+    let mut solved = nlps_downward(sys, problem, counts, settings, done, progress);
+    let nlp_best: Vec<Option<(usize, Pwc)>> = solved
+        .iter()
+        .map(|(s, _, r)| r.as_ref().ok().map(|x| (*s, x.best_pwc().clone())))
+        .collect();
+    // Every count also from its lower neighbour's NLP result, refined (in parallel).
+    let tries: Vec<Option<(usize, Solved)>> = (0..solved.len())
+        .into_par_iter()
+        .map(|k| {
+            let (b, start) = match k.checked_sub(1) {
+                Some(j) => nlp_best[j].clone()?,
+                None => below.as_ref().map(|b| (b.0, b.1.clone()))?,
+            };
+            let (s, p, _) = &solved[k];
+            Some((b, refined(sys, p, settings, &start, b, *s)?))
+        })
+        .collect();
+    for (k, t) in tries.into_iter().enumerate() {
+        if let (Some((b, t)), Ok(cur)) = (t, &mut solved[k].2) {
+            cur.absorb(t, &format!("refined-from-{b}"));
+        }
+    }
+    // Then upward: a count still worse than the one below is re-solved from that one's final
+    // result, refined.
+    let mut prev: Option<(usize, Pwc, f64)> = below.as_ref().map(|b| (b.0, b.2.clone(), b.3));
+    for (s, p, cur) in solved.iter_mut() {
+        if let Some((b, start, prev_cost)) = &prev {
+            if cur.as_ref().map_or(true, |c| c.best_cost() > *prev_cost) {
+                if let Some(t) = refined(sys, p, settings, start, *b, *s) {
+                    match cur {
+                        Ok(c) => c.absorb(t, &format!("refined-from-{b}")),
+                        Err(_) => *cur = Ok(t),
+                    }
+                }
+            }
+        }
+        if let Ok(c) = cur {
+            prev = Some((*s, c.best_pwc().clone(), c.best_cost()));
+        }
+    }
+    let last = match (solved.last(), nlp_best.last()) {
+        (Some((s, _, Ok(c))), Some(Some((_, nb)))) => {
+            Some((*s, nb.clone(), c.best_pwc().clone(), c.best_cost()))
+        }
+        _ => None,
+    };
+    // The bounds of every count, in parallel.
+    let inner = SolveSettings {
+        parallel: false,
+        ..settings.clone()
+    };
+    let results = solved
+        .into_par_iter()
+        .map(|(s, p, r)| (s, r.and_then(|x| x.finish(sys, &p, &inner))))
+        .collect();
+    (results, last)
+}
+
+/// The NLP of count `s` from the control `pwc` of count `below` (< s), refined to s switchings,
+/// alone; None if that cannot keep the dwell or the NLP fails.
+fn refined<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    pwc: &Pwc,
+    below: usize,
+    s: usize,
+) -> Option<Solved> {
+    let mut w = pwc.clone();
+    for _ in below..s {
+        w = refine(&w);
+    }
+    enforce_dwell(&mut w.switching_times, w.horizon, problem.min_dwell_s)?;
+    let st = SolveSettings {
+        warm_start: Some(w),
+        only_starts: vec!["warm-start".into()],
+        ..settings.clone()
+    };
+    solve_nlp(sys, problem, &st, None, &|_| {}).ok()
+}
+
+/// One solve per switching count (see the module doc). The results are sorted by count,
+/// duplicates removed.
 pub fn sweep<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
@@ -124,21 +177,11 @@ pub fn sweep<S: System + ?Sized>(
     let mut sorted = sigmas.to_vec();
     sorted.sort_unstable();
     sorted.dedup();
-    let inner = inner_settings(settings);
-    let done = AtomicUsize::new(0);
-    let mut results = solve_counts(
-        sys,
-        problem,
-        &sorted,
-        &inner,
-        (&done, sorted.len()),
-        progress,
-    );
-    carry_up(sys, problem, &inner, &mut results, 1);
-    results
+    let total = sorted.len();
+    pass(sys, problem, &sorted, settings, None, (0, total), progress).0
 }
 
-/// The counts of `sigmas` in increasing order, `chunk` counts at a time in parallel, each with
+/// The counts of `sigmas` in increasing order, `chunk` counts at a time (one pass each), each with
 /// the solution [`sweep`] over all of `sigmas` gives it, stopping after the first count whose
 /// solution `meets` the criterion: the results up to and including that count (all of them if
 /// no count meets it). `chunk` 0 means the number of rayon threads.
@@ -159,20 +202,21 @@ pub fn sweep_until<S: System + ?Sized>(
     } else {
         chunk
     };
-    let inner = inner_settings(settings);
-    let done = AtomicUsize::new(0);
     let mut results: Vec<Counted> = Vec::with_capacity(sorted.len());
+    let mut below = None;
     for counts in sorted.chunks(chunk) {
         let from = results.len();
-        results.extend(solve_counts(
+        let (r, last) = pass(
             sys,
             problem,
             counts,
-            &inner,
-            (&done, sorted.len()),
+            settings,
+            below,
+            (from, sorted.len()),
             progress,
-        ));
-        carry_up(sys, problem, &inner, &mut results, from);
+        );
+        results.extend(r);
+        below = last;
         let first = results[from..]
             .iter()
             .position(|(_, r)| r.as_ref().is_ok_and(meets));
