@@ -488,7 +488,9 @@ pub fn members(
                 f.epoch_unix_s,
                 f.depth_min_m,
                 f.depth_max_m,
-            )?;
+            )?
+            .with_transit(f.w_max_m_s, f.start_depth_m)?
+            .with_floor_clearance(f.floor_clearance_m)?;
             let mut info = Map::new();
             info.insert(
                 "current_error".into(),

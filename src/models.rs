@@ -52,6 +52,12 @@ macro_rules! any_model {
             fn interval_exact(&self) -> bool {
                 match self { $(AnyModel::$variant(m) => m.interval_exact(),)* }
             }
+            fn rate_limits(&self) -> Option<crate::system::RateLimits> {
+                match self { $(AnyModel::$variant(m) => m.rate_limits(),)* }
+            }
+            fn control_ceiling(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
+                match self { $(AnyModel::$variant(m) => m.control_ceiling(x, t),)* }
+            }
             fn n_states(&self) -> usize {
                 match self { $(AnyModel::$variant(m) => m.n_states(),)* }
             }

@@ -51,8 +51,41 @@ struct Raw {
     kind: String,
     currents: Option<Files>,
     grid: Option<String>,
+    /// Vertical speed limit (m/s) or "inf".
+    w_max: Option<Speed>,
+    /// Depth (m) at t = 0 with a finite w_max.
+    start_depth_m: Option<f64>,
+    /// Least distance (m) kept above the sea floor.
+    floor_clearance_m: Option<f64>,
     #[serde(flatten)]
     names: VariableNames,
+}
+
+/// `model.w_max`: a speed (m/s) or "inf".
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Speed {
+    MetresPerSecond(f64),
+    Text(String),
+}
+
+/// `model.w_max` in m/s: infinite when absent or "inf".
+fn w_max_m_s(w: &Option<Speed>) -> Result<f64> {
+    match w {
+        None => Ok(f64::INFINITY),
+        Some(Speed::MetresPerSecond(v)) => Ok(*v),
+        Some(Speed::Text(t))
+            if matches!(t.trim().to_ascii_lowercase().as_str(), "inf" | "infinity") =>
+        {
+            Ok(f64::INFINITY)
+        }
+        Some(Speed::Text(t)) => Err(Error::input(
+            "model.w_max",
+            format!(
+                "\"{t}\" is not a vertical speed: give metres per second (e.g. 0.1) or \"inf\""
+            ),
+        )),
+    }
 }
 
 /// `model.currents`: one file (or pattern) or a list of them.
@@ -98,7 +131,19 @@ impl ModelKind for Float {
     }
     fn keys(&self) -> Vec<String> {
         names(&[
-            "currents", "grid", "u", "v", "time", "depth", "x", "y", "lon", "lat",
+            "currents",
+            "grid",
+            "u",
+            "v",
+            "time",
+            "depth",
+            "x",
+            "y",
+            "lon",
+            "lat",
+            "w_max",
+            "start_depth_m",
+            "floor_clearance_m",
         ])
     }
     fn build(&self, table: &toml::Table, ctx: &BuildContext) -> Result<AnyModel> {
@@ -144,7 +189,16 @@ impl ModelKind for Float {
         })?;
         let epoch =
             parse_utc(start_time).map_err(|e| Error::input("problem.start_time", e.to_string()))?;
-        Ok(FloatModel::new(currents, epoch)?.into())
+        if raw.start_depth_m.is_some() && raw.w_max.is_none() {
+            return Err(Error::input(
+                "model.start_depth_m",
+                "only matters with a vertical speed limit: set model.w_max (m/s) too",
+            ));
+        }
+        Ok(FloatModel::new(currents, epoch)?
+            .with_transit(w_max_m_s(&raw.w_max)?, raw.start_depth_m)?
+            .with_floor_clearance(raw.floor_clearance_m.unwrap_or(0.0))?
+            .into())
     }
     fn initial_state(&self, model: &AnyModel, start: &[f64]) -> Option<Result<Vec<f64>>> {
         Some(match (model, start) {

@@ -17,11 +17,17 @@
 //! Integrated by the same Runge-Kutta scheme as the state, these are the exact derivatives of the
 //! discrete map with respect to the values (internal differentiation), and accurate to the
 //! integration error with respect to the times.
+//!
+//! Models with rate-limited controls ([`System::rate_limits`], e.g. the float's vertical speed)
+//! are integrated under the applied control, continuous and piecewise affine, with its kinks as
+//! knots: [`rate_limited`].
 
 use crate::error::{Error, Result};
 use crate::signal::{Pwc, Signal};
 use crate::system::{eval, tangents, System};
 use nalgebra::{DMatrix, DVector};
+
+pub mod rate_limited;
 
 /// Integration method (solver settings, kept apart from problem data).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -350,7 +356,8 @@ fn state_namer<S: System + ?Sized>(sys: &S) -> impl Fn(usize) -> String {
     }
 }
 
-/// Simulates x' = F(x, u(t), t) from x(0) = x0 on [0, t_end] under the zero-order-hold control `u`.
+/// Simulates x' = F(x, u(t), t) from x(0) = x0 on [0, t_end] under the zero-order-hold control `u`
+/// (the applied control of [`rate_limited`] where the model has [`System::rate_limits`]).
 pub fn simulate<S: System + ?Sized>(
     sys: &S,
     x0: &[f64],
@@ -373,13 +380,46 @@ pub fn simulate<S: System + ?Sized>(
             format!("has {} entries, the model has {n} states", x0.len()),
         ));
     }
+    check_finite(x0, n, 0.0, &state_namer(sys), x0)?;
+    if let Some(limits) = sys.rate_limits() {
+        let (knots, values) = rate_limited::cut(&u.knots, &u.values, t_end);
+        let ap = rate_limited::applied(&knots, &values, &limits);
+        let spans: Vec<(f64, f64)> = ap.stretches.iter().map(|s| (s.a, s.b)).collect();
+        return simulate_spans(sys, x0, &spans, method, |k, t, v| ap.stretches[k].at(t, v));
+    }
+    let spans = segments(t_end, &[&u.knots]);
+    let held: Vec<Vec<f64>> = spans
+        .iter()
+        .map(|&(a, b)| u.value_at(0.5 * (a + b)).to_vec())
+        .collect();
+    simulate_spans(sys, x0, &spans, method, |k, _, v| {
+        v.copy_from_slice(&held[k])
+    })
+}
+
+/// Integrates from x0 over consecutive spans [a, b], the control on span k at time t given by
+/// `control(k, t, u)`, recording every step.
+fn simulate_spans<S, U>(
+    sys: &S,
+    x0: &[f64],
+    spans: &[(f64, f64)],
+    method: Method,
+    control: U,
+) -> Result<Trajectory>
+where
+    S: System + ?Sized,
+    U: Fn(usize, f64, &mut [f64]),
+{
+    let (n, m) = (sys.n_states(), sys.n_controls());
     let names = state_namer(sys);
-    check_finite(x0, n, 0.0, &names, x0)?;
     let mut tr = Trajectory::default();
     let mut x = x0.to_vec();
-    for (a, b) in segments(t_end, &[&u.knots]) {
-        let uv = u.value_at(0.5 * (a + b)).to_vec();
-        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| sys.rhs(y, &uv, t, dy);
+    let mut uv = vec![0.0; m];
+    for (k, &(a, b)) in spans.iter().enumerate() {
+        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| {
+            control(k, t, &mut uv);
+            sys.rhs(y, &uv, t, dy)
+        };
         let mut f0 = vec![0.0; n];
         rhs(a, &x, &mut f0)?;
         if tr.t.is_empty() {
@@ -413,6 +453,8 @@ pub struct Sensitivity {
     pub d_values: DMatrix<f64>,
     /// The state at each knot 0, t_1, ..., t_sigma, T.
     pub x_knots: Vec<DVector<f64>>,
+    /// (t, x(t)) at every integration step point, from (0, x0) to (T, x(T)).
+    pub steps: Vec<(f64, Vec<f64>)>,
 }
 
 /// x(T) of the PWC control `pwc` from x0, with dx(T)/d(switching times) and dx(T)/d(values).
@@ -431,10 +473,23 @@ pub fn final_sensitivities<S: System + ?Sized>(
             format!("has {} entries, the model has {n} states", x0.len()),
         ));
     }
+    if let Some(i) = pwc.values.iter().position(|v| v.len() != m) {
+        return Err(Error::input(
+            format!("values[{i}]"),
+            format!(
+                "has {} components, the model has {m} controls",
+                pwc.values[i].len()
+            ),
+        ));
+    }
+    if let Some(limits) = sys.rate_limits() {
+        return rate_limited::final_sensitivities(sys, x0, pwc, method, &limits);
+    }
     let knots = pwc.knots();
     let pieces = pwc.values.len();
     let names = state_namer(sys);
     let d = n + n * n + n * m;
+    let mut steps = vec![(0.0, x0.to_vec())];
     let mut x = DVector::from_column_slice(x0);
     let mut x_knots = vec![x.clone()];
     let mut phis = Vec::with_capacity(pieces);
@@ -444,12 +499,6 @@ pub fn final_sensitivities<S: System + ?Sized>(
     for i in 0..pieces {
         let (a, b) = (knots[i], knots[i + 1]);
         let ui = &pwc.values[i];
-        if ui.len() != m {
-            return Err(Error::input(
-                format!("values[{i}]"),
-                format!("has {} components, the model has {m} controls", ui.len()),
-            ));
-        }
         let f_start = eval(sys, x.as_slice(), ui, a)?;
         if let Some(fe) = f_prev_end.take() {
             jumps.push(fe - &f_start);
@@ -474,6 +523,7 @@ pub fn final_sensitivities<S: System + ?Sized>(
         let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
             check_finite(y, d, t, &names, &previous)?;
             previous.copy_from_slice(y);
+            steps.push((t, y[..n].to_vec()));
             Ok(())
         })?;
         x = DVector::from_column_slice(&y[..n]);
@@ -501,5 +551,6 @@ pub fn final_sensitivities<S: System + ?Sized>(
         d_times,
         d_values,
         x_knots,
+        steps,
     })
 }

@@ -43,6 +43,7 @@
 
 pub mod aposteriori;
 pub mod bound;
+pub mod ceiling;
 pub mod ensemble;
 pub mod error;
 pub mod guess;

@@ -13,6 +13,7 @@
 //! optional warm start. The best is kept, all are reported.
 
 use crate::bound::{bounds, BoundFigures, Eq16, ScalingSettings, Theorem1};
+use crate::ceiling;
 use crate::error::{Error, Result};
 use crate::guess::{
     enforce_dwell, even_times, largest_jump_times, sampled_reference, segmentation_times,
@@ -383,7 +384,7 @@ fn optimise_start<S: System + ?Sized>(
     let (sigma, m) = (problem.sigma, problem.lower.len());
     let w = DVector::from_column_slice(&problem.weights);
     let bounds = nlp_bounds(problem, m);
-    let f = |p: &[f64]| -> Result<(DVector<f64>, DMatrix<f64>)> {
+    let f = |p: &[f64]| -> Result<ceiling::Evaluation> {
         let pwc = unpack(p, sigma, m, problem.horizon_s);
         let s = final_sensitivities(sys, &problem.x0, &pwc, method)?;
         let r = (&s.x_final - x_ref_t).component_mul(&w);
@@ -393,10 +394,23 @@ fn optimise_start<S: System + ?Sized>(
         for i in 0..r.len() {
             j.row_mut(i).scale_mut(w[i]);
         }
-        Ok((r, j))
+        Ok((r, j, s.steps))
     };
-    let mut f = f;
-    let out = nlp.minimize(&mut f, &pack(start), &bounds, max_iter)?;
+    let layout = ceiling::Layout {
+        sigma,
+        m,
+        horizon_s: problem.horizon_s,
+    };
+    let out = ceiling::minimize(
+        sys,
+        &problem.x0,
+        nlp,
+        f,
+        &pack(start),
+        &bounds,
+        layout,
+        max_iter,
+    )?;
     Ok((
         unpack(&out.p, sigma, m, problem.horizon_s),
         out.cost,

@@ -56,6 +56,20 @@ pub trait System: Sync {
     fn interval_exact(&self) -> bool {
         false
     }
+    /// Bounded rates of change of the applied controls (actuators that cannot jump, e.g. the
+    /// float's vertical speed): the applied control follows the commanded PWC control at these
+    /// rates ([`crate::integrate::rate_limited`]). None (the default): it changes instantaneously,
+    /// as the paper assumes.
+    fn rate_limits(&self) -> Option<RateLimits> {
+        None
+    }
+    /// Upper limits on the applied controls that depend on the state (e.g. the float's sea floor
+    /// under its position): u_j(t) <= ceiling_j(x(t), t), enforced by the NLP
+    /// ([`crate::ceiling`]). None (the default): no such limits. An error where the state
+    /// admits no control at all (e.g. on land).
+    fn control_ceiling(&self, _x: &[f64], _t: f64) -> Option<Result<Vec<f64>>> {
+        None
+    }
 
     /// Number of states n.
     fn n_states(&self) -> usize {
@@ -65,6 +79,18 @@ pub trait System: Sync {
     fn n_controls(&self) -> usize {
         self.controls().len()
     }
+}
+
+/// Rate limits of the applied controls ([`System::rate_limits`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RateLimits {
+    /// The largest rate of change of each control (control units per second), finite and > 0.
+    pub rates: Vec<f64>,
+    /// The applied control at t = 0; None: the first commanded value (no transit at the start).
+    pub start: Option<Vec<f64>>,
+    /// Per control, values where F has a kink in u (e.g. the depth levels of the float's
+    /// currents, between which they are linear): a ramp gets a knot where it crosses one.
+    pub breakpoints: Vec<Vec<f64>>,
 }
 
 /// F(x, u, t) in f64.

@@ -14,10 +14,24 @@
 //!
 //! Time t (s) counts from the problem's start time, `epoch_unix_s` (UTC s since 1970).
 //! The system is not control-affine (the current is piecewise linear in depth).
+//!
+//! Vertical transit (`model.w_max`, m/s): with a finite vertical speed the depth follows the
+//! commanded depth at w_max, the float drifting with the currents of the depths it passes
+//! ([`System::rate_limits`]; the ramps, their knots and the exact sensitivities are
+//! [`pwc_core::integrate::rate_limited`]); it starts at `start_depth_m` (default: the first
+//! commanded depth). Infinite w_max (the default) is the paper's instantaneous model.
+//!
+//! Sea floor and land (`model.floor_clearance_m`, m): the depth may never exceed the local sea
+//! floor minus the clearance, nor the deepest depth with current data
+//! ([`System::control_ceiling`], enforced by the NLP in [`pwc_core::ceiling`]); a position
+//! where no depth in the box keeps the clearance (or on land) strands the track: an error.
 
 use crate::currents::{CurrentField, GridKind, OceanModel, EARTH_RADIUS_M};
 use pwc_core::error::{Error, Result};
-use pwc_core::system::{Quantity, Scalar, System};
+use pwc_core::integrate::rate_limited::{applied, cut};
+use pwc_core::integrate::Trajectory;
+use pwc_core::signal::Signal;
+use pwc_core::system::{Quantity, RateLimits, Scalar, System};
 
 /// The float model x' = F(x, u, t) of eq. (22) over a current field `C`.
 #[derive(Debug, Clone)]
@@ -29,6 +43,12 @@ pub struct Float<C: CurrentField = OceanModel> {
     /// Depth box [lower, upper] (m).
     pub depth_min_m: f64,
     pub depth_max_m: f64,
+    /// Vertical speed limit (m/s); infinite: instantaneous depth changes (the paper's model).
+    pub w_max_m_s: f64,
+    /// Depth (m) at t = 0 with a finite `w_max_m_s`; None: the first commanded depth.
+    pub start_depth_m: Option<f64>,
+    /// Least distance (m) kept above the sea floor.
+    pub floor_clearance_m: f64,
 }
 
 impl<C: CurrentField> Float<C> {
@@ -84,7 +104,114 @@ impl<C: CurrentField> Float<C> {
             epoch_unix_s,
             depth_min_m,
             depth_max_m,
+            w_max_m_s: f64::INFINITY,
+            start_depth_m: None,
+            floor_clearance_m: 0.0,
         })
+    }
+
+    /// With vertical transit at `w_max_m_s` (m/s, > 0; infinite: instantaneous) from
+    /// `start_depth_m` (m, inside the depth box; None: the first commanded depth).
+    pub fn with_transit(mut self, w_max_m_s: f64, start_depth_m: Option<f64>) -> Result<Self> {
+        if !(w_max_m_s > 0.0) {
+            return Err(Error::input(
+                "model.w_max",
+                format!("must be a vertical speed > 0 m/s (or \"inf\" for instantaneous depth changes), got {w_max_m_s}"),
+            ));
+        }
+        if let Some(d) = start_depth_m {
+            if !(d >= self.depth_min_m && d <= self.depth_max_m) {
+                return Err(Error::input(
+                    "model.start_depth_m",
+                    format!(
+                        "{d} m is outside the depth box [{}, {}] m",
+                        self.depth_min_m, self.depth_max_m
+                    ),
+                ));
+            }
+        }
+        self.w_max_m_s = w_max_m_s;
+        self.start_depth_m = start_depth_m;
+        Ok(self)
+    }
+
+    /// With `clearance_m` (m, >= 0) kept above the sea floor.
+    pub fn with_floor_clearance(mut self, clearance_m: f64) -> Result<Self> {
+        if !(clearance_m >= 0.0 && clearance_m.is_finite()) {
+            return Err(Error::input(
+                "model.floor_clearance_m",
+                format!("must be a distance >= 0 m above the sea floor, got {clearance_m}"),
+            ));
+        }
+        self.floor_clearance_m = clearance_m;
+        Ok(self)
+    }
+
+    /// The depth (m) of the float at each point of `tr` under the commanded depths `u` (the
+    /// ramps of [`Float::with_transit`]; at a switching instant of instantaneous commands, the
+    /// deeper of the two).
+    pub fn depths_along(&self, u: &Signal, tr: &Trajectory) -> Vec<f64> {
+        let t_end = *tr.t.last().unwrap_or(&0.0);
+        match self.rate_limits() {
+            Some(limits) => {
+                let (k, v) = cut(&u.knots, &u.values, t_end);
+                let ap = applied(&k, &v, &limits);
+                tr.t.iter().map(|&t| ap.at(t)[0]).collect()
+            }
+            None => {
+                tr.t.iter()
+                    .map(|&t| {
+                        let k = u.piece_at(t);
+                        let before = if k > 0 && u.knots[k] == t {
+                            u.values[k - 1][0]
+                        } else {
+                            f64::MIN
+                        };
+                        u.values[k][0].max(before)
+                    })
+                    .collect()
+            }
+        }
+    }
+
+    /// The least clearance (m) above the sea floor along `tr` flown under the commanded
+    /// depths `u`: min over the track's points of sea floor depth - the float's depth.
+    pub fn min_clearance_m(&self, u: &Signal, tr: &Trajectory) -> Result<f64> {
+        let depths = self.depths_along(u, tr);
+        tr.x.iter()
+            .zip(depths)
+            .try_fold(f64::INFINITY, |acc, (x, d)| {
+                Ok(acc.min(self.currents.sea_floor_depth_m([x[0], x[1]])? - d))
+            })
+    }
+
+    /// The deepest depth (m) the float may be at above grid position `p` at time t (s):
+    /// the sea floor minus the clearance, and no deeper than the current data; an error where
+    /// no depth in the box is left (the track strands) or on land.
+    pub fn depth_ceiling_m(&self, p: [f64; 2], t: f64) -> Result<f64> {
+        let strands = |why: String| {
+            let at = self.currents.grid_to_lonlat(p).map_or_else(
+                |_| format!("grid position ({:.1}, {:.1})", p[0], p[1]),
+                |ll| format!("lon {:.4} E, lat {:.4} N", ll[0], ll[1]),
+            );
+            Error::Model(format!(
+                "the track strands at {at}, {}: {why}",
+                crate::currents::format_utc(self.epoch_unix_s + t)
+            ))
+        };
+        let valid = self
+            .currents
+            .deepest_valid_depth(p)
+            .map_err(|e| strands(e.to_string()))?;
+        let floor = self.currents.sea_floor_depth_m(p)?;
+        let c = (floor - self.floor_clearance_m).min(valid);
+        if c < self.depth_min_m {
+            return Err(strands(format!(
+                "the sea floor is at {floor:.1} m, so no depth in [{}, {}] m keeps model.floor_clearance_m = {} m (and current data)",
+                self.depth_min_m, self.depth_max_m, self.floor_clearance_m
+            )));
+        }
+        Ok(c)
     }
 
     /// The state (grid X/Y in m, or lon/lat in deg) of a (lon, lat) position (deg).
@@ -135,6 +262,16 @@ impl<C: CurrentField> System for Float<C> {
     }
     fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
         (vec![self.depth_min_m], vec![self.depth_max_m])
+    }
+    fn rate_limits(&self) -> Option<RateLimits> {
+        self.w_max_m_s.is_finite().then(|| RateLimits {
+            rates: vec![self.w_max_m_s],
+            start: self.start_depth_m.map(|d| vec![d]),
+            breakpoints: vec![self.currents.depth_levels()],
+        })
+    }
+    fn control_ceiling(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
+        Some(self.depth_ceiling_m([x[0], x[1]], t).map(|c| vec![c]))
     }
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
         let w = self.drift(x, u[0], t)?;
