@@ -68,7 +68,7 @@ mod roms;
 mod series;
 mod time;
 
-pub use analytic::ShearedCurrent;
+pub use analytic::{Bank, ShearedCurrent};
 pub use grid::{Horizontal, ZLevelModel};
 pub use roms::{RomsModel, SLevels};
 pub use series::expand_paths;

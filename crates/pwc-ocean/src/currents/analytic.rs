@@ -13,6 +13,8 @@ use pwc_core::system::Scalar;
 /// rotates with depth (half a turn every `half_turn_depth` m) and, if `omega` != 0 (rad/s), in time.
 /// Valid for depths in [0, `max_depth`] (m) and times in [t0, t1] (UTC s), everywhere in the plane;
 /// lon/lat are an equirectangular tangent plane at (`origin_lon`, `origin_lat`) (deg).
+/// With a [`Bank`] the sea floor rises from `max_depth` to the bank's top, and there is no
+/// current below it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ShearedCurrent {
     pub surface_speed: f64,
@@ -26,6 +28,31 @@ pub struct ShearedCurrent {
     pub t1: f64,
     pub origin_lon: f64,
     pub origin_lat: f64,
+    /// A shallow bank on the otherwise flat sea floor at `max_depth`.
+    pub bank: Option<Bank>,
+}
+
+/// A Gaussian bank: the sea floor at grid position p is
+/// h(p) = max_depth - (max_depth - `top_m`) exp(-|p - (`x_m`, `y_m`)|^2 / `radius_m`^2) (m).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bank {
+    pub x_m: f64,
+    pub y_m: f64,
+    pub radius_m: f64,
+    pub top_m: f64,
+}
+
+impl ShearedCurrent {
+    /// The sea floor depth (m) at grid position `p` (m).
+    fn floor_m(&self, p: [f64; 2]) -> f64 {
+        match self.bank {
+            None => self.max_depth,
+            Some(b) => {
+                let r2 = ((p[0] - b.x_m).powi(2) + (p[1] - b.y_m).powi(2)) / b.radius_m.powi(2);
+                self.max_depth - (self.max_depth - b.top_m) * (-r2).exp()
+            }
+        }
+    }
 }
 
 impl Default for ShearedCurrent {
@@ -45,6 +72,7 @@ impl Default for ShearedCurrent {
             t1: t0 + 10.0 * 86_400.0,
             origin_lon: 10.637,
             origin_lat: 68.746,
+            bank: None,
         }
     }
 }
@@ -55,17 +83,17 @@ impl CurrentField for ShearedCurrent {
     }
     fn velocity<D: Scalar>(&self, p: [D; 2], depth: D, t: f64) -> Result<[D; 2]> {
         let z = depth.re();
-        if !(0.0..=self.max_depth).contains(&z)
+        let floor = self.floor_m([p[0].re(), p[1].re()]);
+        if !(0.0..=floor).contains(&z)
             || !(self.t0..=self.t1).contains(&t)
             || !p[0].re().is_finite()
             || !p[1].re().is_finite()
         {
             return Err(Error::Model(format!(
-                "no analytic current at X {:.1} m, Y {:.1} m, depth {z:.1} m, {} (depths 0..{} m, times {} .. {})",
+                "no analytic current at X {:.1} m, Y {:.1} m, depth {z:.1} m, {} (depths 0..{floor:.1} m, times {} .. {})",
                 p[0].re(),
                 p[1].re(),
                 format_utc(t),
-                self.max_depth,
                 format_utc(self.t0),
                 format_utc(self.t1)
             )));
@@ -77,8 +105,8 @@ impl CurrentField for ShearedCurrent {
             + self.omega * (t - self.t0);
         Ok([speed * phi.cos(), speed * phi.sin()])
     }
-    fn deepest_valid_depth(&self, _p: [f64; 2]) -> Result<f64> {
-        Ok(self.max_depth)
+    fn deepest_valid_depth(&self, p: [f64; 2]) -> Result<f64> {
+        Ok(self.floor_m(p))
     }
     fn depth_levels(&self) -> Vec<f64> {
         (0..=20).map(|k| self.max_depth * k as f64 / 20.0).collect()
