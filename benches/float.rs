@@ -6,8 +6,8 @@
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use pwc::assets::ARCTIC20_BYTES;
-use pwc::ocean::{OceanModel, VariableNames};
 use pwc::integrate::simulate;
+use pwc::ocean::{CurrentField, OceanModel, VariableNames};
 use pwc::optimize::{solve, PwcProblem, SolveSettings};
 use pwc::planner::{build, FloatScenario};
 use std::hint::black_box;
@@ -88,10 +88,18 @@ fn transit(c: &mut Criterion) {
     let mut g = c.benchmark_group("float");
     g.sample_size(10);
     g.bench_function("solve w_max = 0.1, sigma = 8 (demo)", |b| {
-        b.iter(|| solve(&slow, &problem, &settings, &|_| {}).unwrap().final_error_norm)
+        b.iter(|| {
+            solve(&slow, &problem, &settings, &|_| {})
+                .unwrap()
+                .final_error_norm
+        })
     });
     g.bench_function("solve w_max = 0.1, sigma = 8, aimed at the goal", |b| {
-        b.iter(|| solve(&slow, &aimed, &settings, &|_| {}).unwrap().final_error_norm)
+        b.iter(|| {
+            solve(&slow, &aimed, &settings, &|_| {})
+                .unwrap()
+                .final_error_norm
+        })
     });
     g.finish();
 }

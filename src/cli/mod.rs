@@ -534,6 +534,16 @@ fn write_trajectories<S: System + 'static>(
     main: &str,
     dir: &Path,
 ) -> pwc::Result<()> {
+    let applied: Vec<Signal> = runs
+        .iter()
+        .map(|(_, _, u)| applied_on_grid(model, u, grid))
+        .collect();
+    let runs: Vec<(&str, &Trajectory, &Signal)> = runs
+        .iter()
+        .zip(&applied)
+        .map(|(&(p, tr, _), u)| (p, tr, u))
+        .collect();
+    let runs = &runs[..];
     files.write(
         &dir.join("trajectory.csv"),
         &trajectories_csv(model, grid, runs),
@@ -542,6 +552,23 @@ fn write_trajectories<S: System + 'static>(
         &dir.join("trajectory.nc"),
         &trajectories_nc(model, grid, runs, main)?,
     )
+}
+
+/// The control `u` as the model applies it, sampled at the points of `grid` (s, increasing):
+/// under rate limits (the float's vertical transit) the ramps, else `u` itself.
+fn applied_on_grid<S: System>(model: &S, u: &Signal, grid: &[f64]) -> Signal {
+    let (Some(limits), Some(&last)) = (model.rate_limits(), grid.last()) else {
+        return u.clone();
+    };
+    let (k, v) = pwc::integrate::rate_limited::cut(&u.knots, &u.values, last);
+    let ap = pwc::integrate::rate_limited::applied(&k, &v, &limits);
+    let mut knots = grid.to_vec();
+    knots.push(last + 1.0);
+    Signal {
+        names: u.names.clone(),
+        values: grid.iter().map(|&t| ap.at(t)).collect(),
+        knots,
+    }
 }
 
 /// The float inside `model`, if it is one (trajectory.nc then holds lon, lat, depth, UTC).

@@ -352,7 +352,9 @@ fn planner_reference(
 
 /// The float keys of the report (interface.md): `start_lonlat`, `goal_lonlat`, `final_lonlat`,
 /// `reference_final_lonlat` (degrees), `miss_m`, `reference_miss_m`, `tolerance_m` (metres, in
-/// the field's distance: see `distance_kind`), `depths_m` (= values), `currents` (the source).
+/// the field's distance: see `distance_kind`), `depths_m` (= values), `currents` (the source),
+/// `min_clearance_m` (least sea-floor depth minus the float's depth along the PWC track, m),
+/// `floor_clearance_m` and, when finite, `w_max_m_s` (the model's keys).
 /// With the planner's reference its own final point and miss are reported.
 pub fn float_report_keys(
     float: &FloatModel<OceanModel>,
@@ -396,6 +398,17 @@ pub fn float_report_keys(
     }
     if let Some(t) = tolerance_m {
         m.insert("tolerance_m".into(), json!(t));
+    }
+    // The least clearance above the sea floor along the PWC track, at the depths the float
+    // actually passes (with w_max, the ramps).
+    let u = sol.pwc.to_signal(&["depth".to_string()]);
+    m.insert(
+        "min_clearance_m".into(),
+        json!(float.min_clearance_m(&u, &sol.trajectory)?),
+    );
+    m.insert("floor_clearance_m".into(), json!(float.floor_clearance_m));
+    if float.w_max_m_s.is_finite() {
+        m.insert("w_max_m_s".into(), json!(float.w_max_m_s));
     }
     m.insert(
         "depths_m".into(),

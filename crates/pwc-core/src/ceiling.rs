@@ -78,7 +78,9 @@ where
             for (j, &cij) in ci.iter().enumerate() {
                 let q = layout.sigma + i * layout.m + j;
                 let upper = bounds.upper[q].min(cij).max(bounds.lower[q]);
-                changed |= (upper - b.upper[q]).abs() > 1e-9 * (1.0 + upper.abs());
+                // A moved bound matters only where it is (or was) active at p.
+                let tol = 1e-9 * (1.0 + upper.abs());
+                changed |= (upper - b.upper[q]).abs() > tol && p[q] >= upper.min(b.upper[q]) - tol;
                 b.upper[q] = upper;
                 p[q] = p[q].min(upper);
             }
