@@ -361,3 +361,51 @@ fn w_max_inf_in_a_problem_file_gives_the_same_report() {
         assert_eq!(a[key], b[key], "{key}");
     }
 }
+
+#[test]
+fn the_transit_example_solves_and_simulates_end_to_end() {
+    let dir = common::scratch_in("float_transit", "example");
+    let problem = examples().join("float_transit.toml");
+    let o = run(&[
+        "solve",
+        problem.to_str().unwrap(),
+        "--out",
+        dir.to_str().unwrap(),
+        "--quiet",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let r: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("report.json")).unwrap()).unwrap();
+    assert_eq!(r["w_max_m_s"], 0.1);
+    assert!(r["miss_m"].as_f64().unwrap() < 400.0, "{}", r["miss_m"]);
+    assert!(r["min_clearance_m"].as_f64().unwrap() >= 10.0 - 1e-6);
+    // The trajectory's depth is the depth passed: from the surface, at most 0.1 m/s.
+    let csv = std::fs::read_to_string(dir.join("trajectory.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').take(4).map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows[0][3], 0.0);
+    for w in rows.windows(2) {
+        assert!((w[1][3] - w[0][3]).abs() <= 0.1 * (w[1][0] - w[0][0]) + 1e-6);
+    }
+    let o = run(&[
+        "simulate",
+        problem.to_str().unwrap(),
+        "--control",
+        dir.join("pwc.csv").to_str().unwrap(),
+        "--json",
+        "-",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    for (a, b) in s["final_state"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(r["final_state"].as_array().unwrap())
+    {
+        assert!((a.as_f64().unwrap() - b.as_f64().unwrap()).abs() < 1e-3);
+    }
+}

@@ -72,6 +72,19 @@ fn the_applied_control_ramps_and_holds_as_computed_by_hand() {
     assert!((at(7.2) - 0.34).abs() < 1e-12 && (at(9.0) - 0.2).abs() < 1e-12);
     // One stretch per ramp and per hold (the piece that never finishes has no hold).
     assert_eq!(ap.stretches.len(), 7);
+    // A breakpoint at 0.5 cuts the ramps that cross it (pieces 0 and 1; piece 2 ends on it).
+    let cut = applied(
+        &p.knots(),
+        &p.values,
+        &RateLimits {
+            breakpoints: vec![vec![0.5]],
+            ..limits
+        },
+    );
+    assert_eq!(cut.stretches.len(), 9);
+    assert!(cut.stretches.iter().any(|s| (s.a - 0.625).abs() < 1e-12));
+    assert!(cut.stretches.iter().any(|s| (s.a - 2.625).abs() < 1e-12));
+    assert!((cut.at(3.0) - at(3.0)).abs() < 1e-12);
 }
 
 fn check_fd(sys: &Bent, pwc: &Pwc) {
