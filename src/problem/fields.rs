@@ -3,11 +3,31 @@
 //! finiteness).
 
 use super::model::Names;
-use super::read::Horizon;
+use super::read::{Horizon, RawSwitchings};
 use super::SolverSection;
 use crate::error::{Error, Result};
 use crate::kinds::ModelKind;
 use crate::models::AnyModel;
+
+/// `problem.switchings`: a count (0 or more) or `"auto"` (then the count is None and the flag true).
+pub(super) fn switchings(s: Option<RawSwitchings>) -> Result<(Option<usize>, bool)> {
+    match s {
+        None => Ok((None, false)),
+        Some(RawSwitchings::Count(s)) if s < 0 => Err(Error::input(
+            "problem.switchings",
+            format!("must be 0 or more, got {s}"),
+        )),
+        Some(RawSwitchings::Count(s)) => Ok((Some(s as usize), false)),
+        Some(RawSwitchings::Word(w)) if w == "auto" => Ok((None, true)),
+        Some(RawSwitchings::Word(w)) => Err(Error::input(
+            "problem.switchings",
+            format!(
+                "must be a count (0 or more) or \"auto\", got \"{}\"",
+                pwc_core::error::excerpt(&w)
+            ),
+        )),
+    }
+}
 
 /// Parses a duration: a number of seconds, or a string with a unit `s`, `min`, `h`, `d`
 /// ("72h", "30min", "90 s", "1.5d"); a string without a unit is seconds.

@@ -89,6 +89,9 @@ pub struct Problem {
     pub horizon_s: f64,
     /// Number of switchings sigma, if the file gives it (`--switchings` overrides).
     pub switchings: Option<usize>,
+    /// `switchings = "auto"`: the fewest switchings that meet the tolerance
+    /// ([`crate::run::solve_problem`]); `switchings` is then None.
+    pub switchings_auto: bool,
     /// Float only: start (lon, lat) in degrees.
     pub start: Option<Vec<f64>>,
     /// Float only: start time (ISO 8601, UTC).
@@ -112,6 +115,9 @@ pub struct Problem {
     pub solver: SolverSection,
     /// What the NLP aims at (`objective.target`).
     pub target: TargetSpec,
+    /// `objective.tolerance`: the final-error norm (state units) `switchings = "auto"` must meet
+    /// (models other than the float, whose tolerance is `problem.tolerance_m`).
+    pub tolerance: Option<f64>,
     /// The ensemble objective (`objective.ensemble`, `objective.cvar_level`).
     pub ensemble_objective: crate::ensemble::Objective,
     /// The `[ensemble]` section, if any.
@@ -181,16 +187,7 @@ impl Problem {
         let p = raw.problem;
         let x0 = initial_state(kind.as_ref(), &model, p.x0, p.start.as_deref(), &names)?;
         let horizon_s = horizon(p.horizon)?;
-        let switchings = match p.switchings {
-            None => None,
-            Some(s) if s < 0 => {
-                return Err(Error::input(
-                    "problem.switchings",
-                    format!("must be 0 or more, got {s}"),
-                ))
-            }
-            Some(s) => Some(s as usize),
-        };
+        let (switchings, switchings_auto) = fields::switchings(p.switchings)?;
         for (field, v) in [("problem.start", &p.start), ("problem.goal", &p.goal)] {
             if let Some(v) = v {
                 check_len(v, 2, field, "lon, lat in degrees")?;
@@ -214,6 +211,7 @@ impl Problem {
         let o = raw.objective.unwrap_or_default();
         let (target, ensemble_objective, ensemble) =
             aims(&o, kind.name(), p.goal.is_some(), &names, &table)?;
+        let tolerance = objective::objective_tolerance(o.tolerance, kind.name())?;
         let (weights, norm) = objective::objective(o, &names)?;
         let solver = solver_section(raw.solver.unwrap_or_default())?;
 
@@ -227,6 +225,7 @@ impl Problem {
             x0,
             horizon_s,
             switchings,
+            switchings_auto,
             start: p.start,
             start_time: p.start_time,
             goal: p.goal,
@@ -239,6 +238,7 @@ impl Problem {
             norm,
             solver,
             target,
+            tolerance,
             ensemble_objective,
             ensemble,
         })
@@ -249,10 +249,16 @@ impl Problem {
     pub fn sigma(&self, override_: Option<usize>) -> Result<usize> {
         let s = match override_.or(self.switchings) {
             Some(s) => s,
+            None if self.switchings_auto => {
+                return Err(Error::input(
+                    "problem.switchings",
+                    "\"auto\" is solved by `pwc solve` (and `pwc batch`); here give a count: --switchings N",
+                ))
+            }
             None => {
                 return Err(Error::input(
                     "problem.switchings",
-                    "missing: give switchings = N in [problem] or --switchings N",
+                    "missing: give switchings = N (or \"auto\") in [problem] or --switchings N",
                 ))
             }
         };

@@ -7,6 +7,22 @@ use super::read::RawObjective;
 use super::{check_len, did_you_mean};
 use crate::error::{Error, Result};
 
+/// `objective.tolerance`: a positive final-error norm, not for the float (its tolerance is
+/// `problem.tolerance_m`, in metres).
+pub(super) fn objective_tolerance(t: Option<f64>, kind: &str) -> Result<Option<f64>> {
+    match t {
+        Some(_) if kind == "float" => Err(Error::input(
+            "objective.tolerance",
+            "the float's tolerance is problem.tolerance_m (metres around the goal): set that instead",
+        )),
+        Some(t) if !(t.is_finite() && t > 0.0) => Err(Error::input(
+            "objective.tolerance",
+            format!("must be a positive final-error norm (state units), got {t}"),
+        )),
+        t => Ok(t),
+    }
+}
+
 /// The final state the NLP aims at (`[objective] target`).
 #[derive(Debug, Clone, PartialEq, Default)]
 pub enum TargetSpec {

@@ -30,11 +30,19 @@ pub(super) enum Horizon {
 pub(super) struct RawProblem {
     pub(super) x0: Option<Vec<f64>>,
     pub(super) horizon: Option<Horizon>,
-    pub(super) switchings: Option<i64>,
+    pub(super) switchings: Option<RawSwitchings>,
     pub(super) start: Option<Vec<f64>>,
     pub(super) start_time: Option<String>,
     pub(super) goal: Option<Vec<f64>>,
     pub(super) tolerance_m: Option<f64>,
+}
+
+/// `problem.switchings`: a count or `"auto"`.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+pub(super) enum RawSwitchings {
+    Count(i64),
+    Word(String),
 }
 
 #[derive(Debug, Default, Deserialize)]
@@ -73,6 +81,7 @@ pub(super) struct RawObjective {
     pub(super) target: Option<toml::Value>,
     pub(super) ensemble: Option<String>,
     pub(super) cvar_level: Option<f64>,
+    pub(super) tolerance: Option<f64>,
 }
 
 #[derive(Debug, Deserialize)]

@@ -33,6 +33,18 @@ use pwc_core::integrate::Trajectory;
 use pwc_core::signal::Signal;
 use pwc_core::system::{Quantity, RateLimits, Scalar, System};
 
+/// The deepest depth (m) a float may be at above grid position `p`: the sea floor minus
+/// `clearance_m` (m), and no deeper than the current data; an error on land or outside the grid.
+/// (The planner's depth choices and the NLP's ceiling, [`Float::depth_ceiling_m`].)
+pub fn depth_ceiling_m<C: CurrentField>(
+    currents: &C,
+    p: [f64; 2],
+    clearance_m: f64,
+) -> Result<f64> {
+    let valid = currents.deepest_valid_depth(p)?;
+    Ok(valid.min(currents.sea_floor_depth_m(p)? - clearance_m))
+}
+
 /// The float model x' = F(x, u, t) of eq. (22) over a current field `C`.
 #[derive(Debug, Clone)]
 pub struct Float<C: CurrentField = OceanModel> {
