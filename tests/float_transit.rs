@@ -8,7 +8,7 @@ use common::{examples, run, stderr};
 use pwc::integrate::{final_sensitivities, simulate, Method};
 use pwc::models::float::Float;
 use pwc::ocean::{Bank, ShearedCurrent};
-use pwc::optimize::{solve, PwcProblem, SolveSettings};
+use pwc::optimize::{pack, solve, unpack, PwcProblem, SolveSettings};
 use pwc::signal::{Pwc, Signal};
 
 fn sheared() -> ShearedCurrent {
@@ -190,30 +190,26 @@ fn float_sensitivities_with_ramps_match_finite_differences() {
             .unwrap();
         let p = schedule();
         let s = final_sensitivities(&f, &[0.0, 0.0], &p, m).unwrap();
-        let xf = |q: &Pwc| final_sensitivities(&f, &[0.0, 0.0], q, m).unwrap().x_final;
-        let scale = s.d_times.norm().max(s.d_values.norm());
-        for i in 0..p.sigma() {
-            let (mut a, mut b) = (p.clone(), p.clone());
-            a.switching_times[i] += 1e-3;
-            b.switching_times[i] -= 1e-3;
+        let xf = |q: &[f64]| {
+            let q = unpack(q, p.sigma(), 1, p.horizon);
+            final_sensitivities(&f, &[0.0, 0.0], &q, m).unwrap().x_final
+        };
+        // Every parameter (times, then depths, as the NLP packs them), central differences.
+        let q = pack(&p);
+        for k in 0..q.len() {
+            let (mut a, mut b) = (q.clone(), q.clone());
+            a[k] += 1e-3;
+            b[k] -= 1e-3;
             let fd = (xf(&a) - xf(&b)) / 2e-3;
-            let err = (&fd - s.d_times.column(i)).norm();
+            let exact = match k < p.sigma() {
+                true => s.d_times.column(k),
+                false => s.d_values.column(k - p.sigma()),
+            };
+            let err = (&fd - exact).norm();
+            let scale = s.d_times.norm().max(s.d_values.norm());
             assert!(
                 err <= 1e-6 * scale,
-                "w {w}, time {i}: fd {fd} vs {}",
-                s.d_times.column(i)
-            );
-        }
-        for i in 0..p.values.len() {
-            let (mut a, mut b) = (p.clone(), p.clone());
-            a.values[i][0] += 1e-3;
-            b.values[i][0] -= 1e-3;
-            let fd = (xf(&a) - xf(&b)) / 2e-3;
-            let err = (&fd - s.d_values.column(i)).norm();
-            assert!(
-                err <= 1e-6 * scale,
-                "w {w}, value {i}: fd {fd} vs {}",
-                s.d_values.column(i)
+                "w {w}, parameter {k}: fd {fd} vs {exact}"
             );
         }
     }

@@ -1,8 +1,10 @@
 //! Rate-limited controls (integrate::rate_limited): the applied control by hand, the final state
 //! against a closed form, exact sensitivities against finite differences with ramps that do
 //! and do not finish within their piece, and the instantaneous model as the limit.
+use nalgebra::DMatrix;
 use pwc::integrate::rate_limited::applied;
 use pwc::integrate::{final_sensitivities, simulate, Method};
+use pwc::optimize::{pack, unpack};
 use pwc::signal::Pwc;
 use pwc::system::{Quantity, RateLimits, Scalar, System};
 use pwc_core as pwc;
@@ -84,38 +86,33 @@ fn the_applied_control_ramps_and_holds_as_computed_by_hand() {
     assert_eq!(cut.stretches.len(), 9);
     assert!(cut.stretches.iter().any(|s| (s.a - 0.625).abs() < 1e-12));
     assert!(cut.stretches.iter().any(|s| (s.a - 2.625).abs() < 1e-12));
-    assert!((cut.at(3.0) - at(3.0)).abs() < 1e-12);
+    assert!((cut.at(3.0)[0] - at(3.0)).abs() < 1e-12);
 }
 
 fn check_fd(sys: &Bent, pwc: &Pwc) {
     let method = Method::Rk4 { step_s: 1e-3 };
     let x0 = [0.3, -0.2];
     let sens = final_sensitivities(sys, &x0, pwc, method).unwrap();
-    let xf = |p: &Pwc| final_sensitivities(sys, &x0, p, method).unwrap().x_final;
-    let scale = sens.d_times.norm().max(sens.d_values.norm());
-    let h = 1e-6;
-    for i in 0..pwc.sigma() {
-        let (mut a, mut b) = (pwc.clone(), pwc.clone());
-        a.switching_times[i] += h;
-        b.switching_times[i] -= h;
+    let xf = |p: &[f64]| {
+        let q = unpack(p, pwc.sigma(), 1, pwc.horizon);
+        final_sensitivities(sys, &x0, &q, method).unwrap().x_final
+    };
+    // Every parameter (times, then values, as the NLP packs them) by central differences.
+    let exact = DMatrix::from_fn(2, 2 * pwc.sigma() + 1, |r, c| match c < pwc.sigma() {
+        true => sens.d_times[(r, c)],
+        false => sens.d_values[(r, c - pwc.sigma())],
+    });
+    let (p, h) = (pack(pwc), 1e-6);
+    for k in 0..p.len() {
+        let (mut a, mut b) = (p.clone(), p.clone());
+        a[k] += h;
+        b[k] -= h;
         let fd = (xf(&a) - xf(&b)) / (2.0 * h);
-        let err = (&fd - sens.d_times.column(i)).norm();
+        let err = (&fd - exact.column(k)).norm();
         assert!(
-            err <= 1e-6 * scale,
-            "time {i}: fd {fd} vs {} (err {err:e})",
-            sens.d_times.column(i)
-        );
-    }
-    for i in 0..pwc.values.len() {
-        let (mut a, mut b) = (pwc.clone(), pwc.clone());
-        a.values[i][0] += h;
-        b.values[i][0] -= h;
-        let fd = (xf(&a) - xf(&b)) / (2.0 * h);
-        let err = (&fd - sens.d_values.column(i)).norm();
-        assert!(
-            err <= 1e-6 * scale,
-            "value {i}: fd {fd} vs {} (err {err:e})",
-            sens.d_values.column(i)
+            err <= 1e-6 * exact.norm(),
+            "parameter {k}: fd {fd} vs {} (err {err:e})",
+            exact.column(k)
         );
     }
     // The final state agrees with the plain simulation of the same control.
