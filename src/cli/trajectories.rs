@@ -3,6 +3,7 @@
 //! trajectory per run: the PWC run and its reference for a solve, and for an `[ensemble]` one
 //! per member under the ensemble schedule, named by the member's label (the `trajectory`
 //! variable, `cf_role = "trajectory_id"`).
+//! The controls are written as the model applies them (the float's ramps with `w_max`).
 
 use super::*;
 use pwc_ocean::trajectory_nc::{Quantity, Track, Trajectories};
@@ -44,6 +45,16 @@ pub(super) fn write_trajectories<S: System + 'static>(
     main: &str,
     dir: &Path,
 ) -> pwc::Result<()> {
+    let applied: Vec<Signal> = runs
+        .iter()
+        .map(|(_, _, u)| applied_on_grid(model, u, grid))
+        .collect();
+    let runs: Vec<(&str, &Trajectory, &Signal)> = runs
+        .iter()
+        .zip(&applied)
+        .map(|(&(p, tr, _), u)| (p, tr, u))
+        .collect();
+    let runs = &runs[..];
     files.write(
         &dir.join("trajectory.csv"),
         &trajectories_csv(model, grid, runs),
@@ -83,17 +94,39 @@ pub(super) fn write_ensemble_trajectories(
     let mut knots = up.knots.clone();
     knots.extend_from_slice(&reference.knots);
     let grid = time_grid(horizon_s, 500, &knots);
+    let applied: Vec<Signal> = members
+        .iter()
+        .map(|mb| applied_on_grid(&mb.model, &up, &grid))
+        .collect();
     let runs: Vec<NcRun<AnyModel>> = members
         .iter()
         .zip(&ev.members)
-        .map(|(mb, o)| NcRun {
+        .zip(&applied)
+        .map(|((mb, o), u)| NcRun {
             name: mb.label.clone(),
             model: &mb.model,
             trajectory: &o.trajectory,
-            control: &up,
+            control: u,
         })
         .collect();
     files.write(&dir.join("trajectory.nc"), &trajectories_nc(&runs, &grid)?)
+}
+
+/// The control `u` as the model applies it, sampled at the points of `grid` (s, increasing):
+/// under rate limits (the float's vertical transit) the ramps, else `u` itself.
+fn applied_on_grid<S: System>(model: &S, u: &Signal, grid: &[f64]) -> Signal {
+    let (Some(limits), Some(&last)) = (model.rate_limits(), grid.last()) else {
+        return u.clone();
+    };
+    let (k, v) = pwc::integrate::rate_limited::cut(&u.knots, &u.values, last);
+    let ap = pwc::integrate::rate_limited::applied(&k, &v, &limits);
+    let mut knots = grid.to_vec();
+    knots.push(last + 1.0);
+    Signal {
+        names: u.names.clone(),
+        values: grid.iter().map(|&t| ap.at(t)).collect(),
+        knots,
+    }
 }
 
 /// The float inside `model`, if it is one (trajectory.nc then holds lon, lat, depth, UTC).

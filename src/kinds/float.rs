@@ -21,7 +21,6 @@ use crate::output::OutputBatch;
 use crate::planner::{derived_settings, fastest_current_m_s, plan, FloatReference, FloatScenario};
 use crate::plot;
 use crate::problem::{Problem, Reference, ReferenceSpec};
-use crate::signal::Signal;
 use pwc_ocean::float::Float as FloatModel;
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
@@ -56,8 +55,41 @@ struct Raw {
     realization: Option<usize>,
     /// CF ensemble files: the ensemble dimension's name (default: found by name/standard_name).
     ensemble_dimension: Option<String>,
+    /// Vertical speed limit (m/s) or "inf".
+    w_max: Option<Speed>,
+    /// Depth (m) at t = 0 with a finite w_max.
+    start_depth_m: Option<f64>,
+    /// Least distance (m) kept above the sea floor.
+    floor_clearance_m: Option<f64>,
     #[serde(flatten)]
     names: VariableNames,
+}
+
+/// `model.w_max`: a speed (m/s) or "inf".
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Speed {
+    MetresPerSecond(f64),
+    Text(String),
+}
+
+/// `model.w_max` in m/s: infinite when absent or "inf".
+fn w_max_m_s(w: &Option<Speed>) -> Result<f64> {
+    match w {
+        None => Ok(f64::INFINITY),
+        Some(Speed::MetresPerSecond(v)) => Ok(*v),
+        Some(Speed::Text(t))
+            if matches!(t.trim().to_ascii_lowercase().as_str(), "inf" | "infinity") =>
+        {
+            Ok(f64::INFINITY)
+        }
+        Some(Speed::Text(t)) => Err(Error::input(
+            "model.w_max",
+            format!(
+                "\"{t}\" is not a vertical speed: give metres per second (e.g. 0.1) or \"inf\""
+            ),
+        )),
+    }
 }
 
 /// `model.currents`: one file (or pattern) or a list of them.
@@ -115,6 +147,9 @@ impl ModelKind for Float {
             "y",
             "lon",
             "lat",
+            "w_max",
+            "start_depth_m",
+            "floor_clearance_m",
         ])
     }
     fn build(&self, table: &toml::Table, ctx: &BuildContext) -> Result<AnyModel> {
@@ -174,7 +209,16 @@ impl ModelKind for Float {
         })?;
         let epoch =
             parse_utc(start_time).map_err(|e| Error::input("problem.start_time", e.to_string()))?;
-        Ok(FloatModel::new(currents, epoch)?.into())
+        if raw.start_depth_m.is_some() && raw.w_max.is_none() {
+            return Err(Error::input(
+                "model.start_depth_m",
+                "only matters with a vertical speed limit: set model.w_max (m/s) too",
+            ));
+        }
+        Ok(FloatModel::new(currents, epoch)?
+            .with_transit(w_max_m_s(&raw.w_max)?, raw.start_depth_m)?
+            .with_floor_clearance(raw.floor_clearance_m.unwrap_or(0.0))?
+            .into())
     }
     fn initial_state(&self, model: &AnyModel, start: &[f64]) -> Option<Result<Vec<f64>>> {
         Some(match (model, start) {
@@ -315,7 +359,7 @@ fn planner_reference(
         decision_interval_s: decision_interval_s.unwrap_or(derived.0),
         cell_m: cell_m.unwrap_or(derived.1),
         step_s: p.solver.step_s.unwrap_or(d.step_s),
-        floor_clearance_m: floor_clearance_m(p)?,
+        floor_clearance_m: f.floor_clearance_m,
     };
     let (t0, t1) = f.currents.time_span();
     if f.epoch_unix_s < t0 || f.epoch_unix_s + p.horizon_s > t1 {
@@ -354,23 +398,11 @@ fn planner_reference(
     })
 }
 
-/// `model.floor_clearance_m` (m, default 0): the planner keeps this far above the sea floor.
-fn floor_clearance_m(p: &Problem) -> Result<f64> {
-    match p.model_table.get("floor_clearance_m") {
-        None => Ok(0.0),
-        Some(v) => match v.as_float().or(v.as_integer().map(|i| i as f64)) {
-            Some(c) if c.is_finite() && c >= 0.0 => Ok(c),
-            _ => Err(Error::input(
-                "model.floor_clearance_m",
-                format!("must be a distance >= 0 m above the sea floor, got {v}"),
-            )),
-        },
-    }
-}
-
 /// The float keys of the report (interface.md): `start_lonlat`, `goal_lonlat`, `final_lonlat`,
 /// `reference_final_lonlat` (degrees), `miss_m`, `reference_miss_m`, `tolerance_m` (metres, in
-/// the field's distance: see `distance_kind`), `depths_m` (= values), `currents` (the source).
+/// the field's distance: see `distance_kind`), `depths_m` (= values), `currents` (the source),
+/// `min_clearance_m` (least sea-floor depth minus the float's depth along the PWC track, m),
+/// `floor_clearance_m` and, when finite, `w_max_m_s` (the model's keys).
 /// With the planner's reference its own final point and miss are reported.
 pub fn float_report_keys(
     float: &FloatModel<OceanModel>,
@@ -415,6 +447,17 @@ pub fn float_report_keys(
     if let Some(t) = tolerance_m {
         m.insert("tolerance_m".into(), json!(t));
     }
+    // The least clearance above the sea floor along the PWC track, at the depths the float
+    // actually passes (with w_max, the ramps).
+    let u = sol.pwc.to_signal(&["depth".to_string()]);
+    m.insert(
+        "min_clearance_m".into(),
+        json!(float.min_clearance_m(&u, &sol.trajectory)?),
+    );
+    m.insert("floor_clearance_m".into(), json!(float.floor_clearance_m));
+    if float.w_max_m_s.is_finite() {
+        m.insert("w_max_m_s".into(), json!(float.w_max_m_s));
+    }
     m.insert(
         "depths_m".into(),
         json!(sol.pwc.values.iter().map(|v| v[0]).collect::<Vec<_>>()),
@@ -425,34 +468,12 @@ pub fn float_report_keys(
     );
     m.insert("currents".into(), json!(float.currents.describe()));
     m.insert("start_time".into(), json!(format_utc(float.epoch_unix_s)));
-    let u = sol.pwc.to_signal(&["depth".to_string()]);
-    m.insert(
-        "min_clearance_m".into(),
-        json!(min_clearance_m(float, &u, &sol.trajectory)?),
-    );
     let track: Vec<[f64; 2]> = sol.trajectory.x.iter().map(|x| [x[0], x[1]]).collect();
     m.insert(
         "min_distance_to_land_m".into(),
         json!(float.currents.min_distance_to_land_m(&track)),
     );
     Ok(m)
-}
-
-/// The least clearance (m) above the sea floor along the track `tr` flown at the depths `u`:
-/// min over the track's points of the sea-floor depth minus the float's depth (at a switching
-/// instant the deeper of the two depths).
-fn min_clearance_m(float: &FloatModel<OceanModel>, u: &Signal, tr: &Trajectory) -> Result<f64> {
-    tr.t.iter()
-        .zip(&tr.x)
-        .try_fold(f64::INFINITY, |acc, (&t, x)| {
-            let k = u.piece_at(t);
-            let before = match k > 0 && u.knots[k] == t {
-                true => u.values[k - 1][0],
-                false => f64::MIN,
-            };
-            let depth = u.values[k][0].max(before);
-            Ok(acc.min(float.currents.sea_floor_depth_m([x[0], x[1]])? - depth))
-        })
 }
 
 /// The float map `track.svg/png` in `dir` ([`super::map_file`]): land, the sea floor and the

@@ -71,7 +71,7 @@ mod series;
 mod time;
 mod window;
 
-pub use analytic::ShearedCurrent;
+pub use analytic::{Bank, ShearedCurrent};
 pub use grid::{Horizontal, ZLevelModel};
 pub use nodes::GridNode;
 pub use roms::{RomsModel, SLevels};

@@ -6,7 +6,8 @@
 //! The NLP is a least-squares problem with n residuals and exact Jacobians
 //! ([`crate::integrate::final_sensitivities`]), solved by the constrained Levenberg-Marquardt
 //! method of [`crate::lsq`]: values in the box U, switching times ordered with a minimum dwell
-//! (linear inequalities t_1 >= d, t_{i+1} - t_i >= d, t_sigma <= T - d). Several deterministic
+//! (linear inequalities t_1 >= d, t_{i+1} - t_i >= d, t_sigma <= T - d), and under the model's
+//! state-dependent ceilings where it has them ([`crate::ceiling`]: the float's sea floor). Several deterministic
 //! starts run in parallel (rayon): eq. (19) values on evenly spaced times, on the optimal
 //! segmentation and on the reference's largest jumps; the sampled reference (the paper's naive
 //! guess); the paper's "opposite" guesses (zero and full actuation); seeded random values; and an

@@ -3,6 +3,7 @@
 //! solve share: every start screened for a few iterations, the best few continued.
 
 use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
+use crate::ceiling;
 use crate::error::{Error, Result};
 use crate::integrate::{final_sensitivities, simulate, Method};
 use crate::lsq::{Bounds, LinearConstraint, LsqSolver};
@@ -74,7 +75,7 @@ fn optimise_start<S: System + ?Sized>(
     let (sigma, m) = (problem.sigma, problem.lower.len());
     let w = DVector::from_column_slice(&problem.weights);
     let bounds = nlp_bounds(problem, m);
-    let f = |p: &[f64]| -> Result<(DVector<f64>, DMatrix<f64>)> {
+    let f = |p: &[f64]| -> Result<ceiling::Evaluation> {
         let pwc = unpack(p, sigma, m, problem.horizon_s);
         let s = final_sensitivities(sys, &problem.x0, &pwc, method)?;
         let r = (&s.x_final - x_ref_t).component_mul(&w);
@@ -84,10 +85,24 @@ fn optimise_start<S: System + ?Sized>(
         for i in 0..r.len() {
             j.row_mut(i).scale_mut(w[i]);
         }
-        Ok((r, j))
+        Ok((r, j, s.steps))
     };
-    let mut f = f;
-    let out = nlp.minimize(&mut f, &pack(start), &bounds, max_iter)?;
+    // The values under the model's state-dependent ceilings (the float's sea floor), if any.
+    let layout = ceiling::Layout {
+        sigma,
+        m,
+        horizon_s: problem.horizon_s,
+    };
+    let out = ceiling::minimize(
+        sys,
+        &problem.x0,
+        nlp,
+        f,
+        &pack(start),
+        &bounds,
+        layout,
+        max_iter,
+    )?;
     Ok((
         unpack(&out.p, sigma, m, problem.horizon_s),
         out.cost,
