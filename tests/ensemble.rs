@@ -281,7 +281,7 @@ fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() 
         t["members"][1]["currents"],
         "Nordic4km_crop_2to4Feb_2016.nc"
     );
-    let two = json(&out.join("two_models/report.json"));
+    let two = read_json(&out.join("two_models/report.json"));
     assert_eq!(two["ensemble"]["worst_error"].as_f64().unwrap(), robust);
 }
 
