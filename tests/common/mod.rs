@@ -2,6 +2,7 @@
 //! folders, running pwc, reading its stderr and its JSON reports.
 #![allow(dead_code)] // each test file uses its own subset
 
+pub mod cdf;
 pub mod zlevel;
 
 use serde_json::Value;
