@@ -37,7 +37,7 @@ pub struct EnsembleSpec {
     pub seed: u64,
     /// Float: one member per current file (paths as written, resolved against the problem's folder).
     pub currents: Vec<String>,
-    /// Float: the CF ensemble dimension of the current files (`currents`, else the [model]'s)
+    /// Float: the CF ensemble dimension of the current files (`currents`, else the `[model]`'s)
     /// whose every index is one member; None: found by name or standard_name where a file has one.
     pub ensemble_dimension: Option<String>,
     /// Float: generated forecast errors, their count and first seed.
@@ -75,7 +75,7 @@ fn seed_of(v: &toml::Value, field: &str) -> Result<u64> {
 
 impl EnsembleSpec {
     /// Checks an `[ensemble]` table (keys, types, signs); the members are built later by
-    /// [`members`] (they need the model).
+    /// [`members`](super::members) (they need the model).
     pub fn parse(t: &toml::Table) -> Result<EnsembleSpec> {
         crate::problem::check_keys(t, "ensemble", ENSEMBLE_KEYS)?;
         let members = match t.get("members") {
