@@ -1,6 +1,6 @@
 //! Measures the Theorem-1 and eq. (16) bounds on the paper's two examples (ODIN with 2 switchings,
 //! the float with 8), with their timings. The solved PWC controls are cached in
-//! `$PWC_BOUNDS_CACHE` (default `/tmp/pwc-bounds-cache`) so that re-runs only time the bounds.
+//! `$PWC_BOUNDS_CACHE` (default `pwc-bounds-cache` in the system's temporary folder) so that re-runs only time the bounds.
 //!
 //!     cargo run --release --example bounds [odin|float]
 
@@ -18,9 +18,9 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 fn cache_dir() -> PathBuf {
-    let d = PathBuf::from(
-        std::env::var("PWC_BOUNDS_CACHE").unwrap_or_else(|_| "/tmp/pwc-bounds-cache".into()),
-    );
+    let d = std::env::var_os("PWC_BOUNDS_CACHE")
+        .map(PathBuf::from)
+        .unwrap_or_else(|| std::env::temp_dir().join("pwc-bounds-cache"));
     std::fs::create_dir_all(&d).unwrap();
     d
 }
