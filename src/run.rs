@@ -21,7 +21,9 @@ use serde_json::{json, Value};
 use std::time::Instant;
 
 mod auto;
+mod ensemble;
 pub use auto::{auto_cap, auto_criterion, solve_auto, AutoCriterion, AUTO_MAX_SWITCHINGS};
+pub use ensemble::{evaluate_ensemble, no_auto_ensemble, solve_ensemble, EnsembleRun};
 
 /// A solve or an evaluation with everything its outputs need.
 #[derive(Debug, Clone)]
@@ -33,6 +35,9 @@ pub struct Solved {
     pub solution: Solution,
     /// report.json (with the kind's and the reference's keys).
     pub report: Report,
+    /// With an `[ensemble]`: the members and both schedules on each ([`solve_ensemble`]); the
+    /// fields above are then the nominal member's view of the ensemble schedule.
+    pub ensemble: Option<Box<EnsembleRun>>,
 }
 
 impl Solved {
@@ -191,17 +196,6 @@ pub fn target_of(p: &Problem) -> Result<Option<Vec<f64>>> {
     })
 }
 
-/// Problems with an `[ensemble]` are solved by `pwc solve`/`simulate` only (for now).
-fn no_ensemble(p: &Problem) -> Result<()> {
-    match &p.ensemble {
-        None => Ok(()),
-        Some(_) => Err(Error::input(
-            "ensemble",
-            "[ensemble] problems are solved by `pwc solve` and `pwc simulate` only, not yet by pwc batch or from Python: remove [ensemble] or use the command line",
-        )),
-    }
-}
-
 /// The report of a solve or an evaluation: [`build_report`], then the reference's own keys
 /// (`reference_time_optimal_s`, `reference_miss_m`, ...) and the kind's
 /// ([`crate::kinds::ModelKind::report_keys`]).
@@ -261,12 +255,13 @@ pub fn solve_problem(
     log: &dyn Fn(&str),
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solved> {
+    if let Some(spec) = &p.ensemble {
+        return solve_ensemble(p, spec, switchings, log, progress);
+    }
     if switchings.is_none() && p.switchings_auto {
-        no_ensemble(p)?;
         return solve_auto(p, log, progress);
     }
     p.sigma(switchings)?;
-    no_ensemble(p)?;
     let (p, reference) = reference_of(p, log)?;
     let sigma = p.sigma(switchings)?;
     let pwc_problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
@@ -286,6 +281,7 @@ pub fn solve_problem(
         pwc_problem,
         solution,
         report,
+        ensemble: None,
     })
 }
 
@@ -293,7 +289,12 @@ pub fn solve_problem(
 /// optimised) when the problem has one, else simulated for its final state.
 pub fn simulate_problem(p: &Problem, control: &Control, log: &dyn Fn(&str)) -> Result<Simulation> {
     let clock = Instant::now();
-    no_ensemble(p)?;
+    if p.ensemble.is_some() && p.reference.is_none() {
+        return Err(Error::input(
+            "reference",
+            "missing: simulating an [ensemble] compares every member with its aim, which needs the [reference] section",
+        ));
+    }
     let (p, reference) = match &p.reference {
         Some(_) => {
             let (q, r) = reference_of(p, log)?;
@@ -333,6 +334,14 @@ pub fn simulate_problem(p: &Problem, control: &Control, log: &dyn Fn(&str)) -> R
             (pwc.to_signal(&names), pwc)
         }
     };
+    let pieces = signal.values.len() + reference.as_ref().map_or(0, |r| r.signal.values.len());
+    let evaluated = reference
+        .as_ref()
+        .map(|_| pwc.sigma())
+        .filter(|&s| s <= optimize::MAX_SWITCHINGS);
+    if let Some(warning) = work_warning(&p, pieces, evaluated)? {
+        log(&format!("warning: {warning}"));
+    }
     let settings = settings_of(&p);
     match reference {
         None => {
@@ -355,13 +364,22 @@ pub fn simulate_problem(p: &Problem, control: &Control, log: &dyn Fn(&str)) -> R
                 .map_err(|e| blame(&p, e))?;
             solution.best_start = "given control".into();
             solution.solve_seconds = clock.elapsed().as_secs_f64();
-            let report = report_of(&p, &reference, &pwc_problem, &solution)?;
+            let mut report = report_of(&p, &reference, &pwc_problem, &solution)?;
+            let ensemble = match &p.ensemble {
+                None => None,
+                Some(spec) => {
+                    let run = evaluate_ensemble(&p, spec, &pwc_problem, &pwc)?;
+                    report.extra.insert("ensemble".into(), run.block.clone());
+                    Some(Box::new(run))
+                }
+            };
             Ok(Simulation::Evaluated(Box::new(Solved {
                 problem: p,
                 reference,
                 pwc_problem,
                 solution,
                 report,
+                ensemble,
             })))
         }
     }

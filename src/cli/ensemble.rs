@@ -1,6 +1,8 @@
-//! `pwc solve` / `pwc simulate` with an `[ensemble]`, and `pwc demo ... --ensemble`.
+//! The outputs of `pwc solve` / `pwc simulate` with an `[ensemble]` (the solve itself is
+//! [`pwc::run::solve_ensemble`]), and `pwc demo ... --ensemble`.
 
 use super::*;
+use pwc::run::EnsembleRun;
 
 /// The problems of `pwc demo odin|float --ensemble`: examples/odin_ensemble.toml and
 /// examples/float_ensemble.toml, embedded in the binary.
@@ -51,10 +53,6 @@ pub(super) fn run_ensemble_demo(
         return run_solve(files, &p, args);
     }
     let two = two_models_problem()?;
-    let spec = two
-        .ensemble
-        .clone()
-        .context("the two-model demo has an [ensemble]")?;
     let two_args = SolveArgs {
         switchings: None,
         out: args.out.as_ref().map(|d| d.join("two_models")),
@@ -62,13 +60,9 @@ pub(super) fn run_ensemble_demo(
         quiet: args.quiet || to_stdout(args.json.as_deref()),
     };
     let clock = Instant::now();
-    let report = solve_ensemble_problem(files, &two, &spec, &two_args, vec![])?;
+    let report = solve_and_write(files, &two, &two_args, vec![])?;
     let block = two_models_block(&report, &two, clock.elapsed().as_secs_f64());
-    let spec = p
-        .ensemble
-        .clone()
-        .context("the float demo has an [ensemble]")?;
-    solve_ensemble_problem(files, &p, &spec, args, vec![("two_models".into(), block)]).map(|_| ())
+    solve_and_write(files, &p, args, vec![("two_models".into(), block)]).map(|_| ())
 }
 
 /// The report's `two_models` key: the two-model ensemble's worst miss under its own schedule
@@ -106,249 +100,64 @@ fn two_models_block(report: &Value, p: &Problem, seconds: f64) -> Value {
     })
 }
 
-/// `pwc solve` of a problem with an [ensemble] (bad members refused before the reference is
-/// computed); `extra` goes into the report, which is returned.
-pub(super) fn solve_ensemble_problem(
-    files: &mut OutputBatch,
-    p: &Problem,
-    spec: &pwc::ensemble::EnsembleSpec,
-    args: &SolveArgs,
-    extra: Vec<(String, Value)>,
-) -> Result<Value> {
-    pwc::ensemble::members(p, spec)?;
-    let (p, reference) = reference_of(p, args.quiet)?;
-    let sigma = p.sigma(args.count())?;
-    let problem = pwc_problem(&p, reference.signal.clone(), sigma)?;
-    problem.validate(&p.model)?;
-    let solvable = Some(sigma).filter(|&s| s <= optimize::MAX_SWITCHINGS);
-    check_work(&p, reference.signal.values.len(), solvable, args.quiet)?;
-    run_ensemble_solve(files, &p, spec, &reference, problem, args, extra)
-}
-
-/// An ensemble and one or two schedules evaluated on it: the report block and what the plots need.
-pub(super) struct EnsembleRun {
-    pub(super) members: Vec<pwc::ensemble::Member<AnyModel>>,
-    pub(super) block: Value,
-    pub(super) robust: pwc::ensemble::Evaluation,
-    pub(super) nominal: Option<pwc::ensemble::Evaluation>,
-    pub(super) robust_errors: Vec<f64>,
-    pub(super) nominal_errors: Option<Vec<f64>>,
-}
-
-/// The errors per member as the report counts them (miss in m for the float aimed at its goal).
-pub(super) fn block_errors(block: &Value, key: Option<&str>) -> Vec<f64> {
-    let b = match key {
-        Some(k) => &block[k],
-        None => block,
-    };
-    let goal = block["target"] == "goal";
-    b["members"]
-        .as_array()
-        .map(|a| {
-            a.iter()
-                .map(|m| {
-                    let v = if goal && m.get("miss_m").is_some() {
-                        &m["miss_m"]
-                    } else {
-                        &m["final_error_norm"]
-                    };
-                    v.as_f64().unwrap_or(f64::NAN)
-                })
-                .collect()
+/// The one-line summary of an ensemble solve (`sigma` switchings, `seconds` of solving).
+pub(super) fn ensemble_summary(
+    e: &EnsembleRun,
+    sigma: usize,
+    seconds: f64,
+    outputs: &str,
+) -> String {
+    let p = &e.problem;
+    let (rs, unit) = (&e.robust_stats, e.unit());
+    let nominal = e
+        .nominal_stats
+        .map(|ns| {
+            format!(
+                "; the nominal schedule alone: worst {:.4e}{unit}, mean {:.4e}{unit}",
+                ns.worst_error, ns.mean_error
+            )
         })
-        .unwrap_or_default()
-}
-
-/// The problem as the nominal member sees it (its x0, aim and weights) and a `Problem` whose
-/// model is that member (for the float's report keys and map).
-pub(super) fn nominal_view(
-    p: &Problem,
-    problem: &PwcProblem,
-    mb: &pwc::ensemble::Member<AnyModel>,
-) -> (Problem, PwcProblem) {
-    let mut np = problem.clone();
-    if let Some(x0) = &mb.x0 {
-        np.x0 = x0.clone();
-    }
-    if let Some(t) = &mb.target {
-        np.target = Some(t.clone());
-    }
-    let mut q = p.clone();
-    q.model = mb.model.clone();
-    q.x0 = np.x0.clone();
-    (q, np)
-}
-
-/// `pwc simulate` with an [ensemble]: the given schedule on every member.
-pub(super) fn ensemble_evaluation(
-    p: &Problem,
-    spec: &pwc::ensemble::EnsembleSpec,
-    problem: &PwcProblem,
-    pwc: &Pwc,
-    settings: &SolveSettings,
-) -> pwc::Result<EnsembleRun> {
-    let (members, infos, nominal) = pwc::ensemble::members(p, spec)?;
-    let ep = pwc::ensemble::EnsembleProblem {
-        base: problem.clone(),
-        objective: p.ensemble_objective,
-        nominal,
-    };
-    let (ev, _) = pwc::ensemble::evaluate_ensemble(&members, &ep, pwc, settings)
-        .map_err(|e| blame_expr(p, e))?;
-    let (block, _, _) =
-        pwc::ensemble::report_block(p, &members, &infos, p.ensemble_objective, &ev, None)?;
-    Ok(EnsembleRun {
-        robust_errors: block_errors(&block, None),
-        nominal_errors: None,
-        members,
-        block,
-        robust: ev,
-        nominal: None,
-    })
-}
-
-/// `pwc solve` with an [ensemble]: one schedule for every member (`objective.ensemble`), with
-/// the nominal member's own schedule evaluated on every member beside it.
-pub(super) fn run_ensemble_solve(
-    files: &mut OutputBatch,
-    p: &Problem,
-    spec: &pwc::ensemble::EnsembleSpec,
-    reference: &Reference,
-    problem: PwcProblem,
-    args: &SolveArgs,
-    extra: Vec<(String, Value)>,
-) -> Result<Value> {
-    let (members, infos, nominal) = pwc::ensemble::members(p, spec)?;
-    let ep = pwc::ensemble::EnsembleProblem {
-        base: problem.clone(),
-        objective: p.ensemble_objective,
-        nominal,
-    };
-    let settings = settings_of(p);
-    let pb = progress_bar(
-        args.quiet,
-        &format!(
-            "ensemble of {} ({}), sigma = {}",
-            members.len(),
-            p.ensemble_objective.label(),
-            problem.sigma
-        ),
-    );
-    let sol = pwc::ensemble::solve_ensemble(&members, &ep, &settings, &progress_fn(&pb))
-        .map_err(|e| blame_expr(p, e));
-    pb.finish_and_clear();
-    let sol = sol.with_context(|| {
-        format!(
-            "{}: solving the ensemble with {} switchings",
-            p.file.display(),
-            problem.sigma
-        )
-    })?;
-    let (q, np) = nominal_view(p, &problem, &members[nominal]);
-    let mut report = build_report(&members[nominal].model, &np, &sol.on_nominal);
-    report.starts = sol.starts.clone();
-    report.best_start = sol.best_start.clone();
-    report.iterations = sol.iterations;
-    report.solve_seconds = sol.solve_seconds;
-    report.phase_seconds = sol
-        .phase_seconds
-        .iter()
-        .map(|(k, v)| (k.clone(), json!(v)))
-        .collect();
-    let (block, rs, ns) = pwc::ensemble::report_block(
-        p,
-        &members,
-        &infos,
-        p.ensemble_objective,
-        &sol.robust,
-        Some((&sol.nominal, nominal)),
-    )?;
-    if let Some(dir) = &args.out {
-        ensure_dir(dir)?;
-    }
-    model_extras(
-        files,
-        &q,
-        reference,
-        &np,
-        &sol.on_nominal,
-        &mut report,
-        args.out.as_deref(),
-    )?;
-    report.extra.insert("ensemble".into(), block.clone());
-    report.extra.extend(extra);
-    let value = serde_json::to_value(&report).context("serialising the report")?;
-    let run = EnsembleRun {
-        robust_errors: block_errors(&block, None),
-        nominal_errors: Some(block_errors(&block, Some("nominal"))),
-        members,
-        block,
-        robust: sol.robust.clone(),
-        nominal: Some(sol.nominal.clone()),
-    };
-    if let Some(dir) = &args.out {
-        write_solution_files(
-            files,
-            &run.members[nominal].model,
-            &np,
-            &sol.on_nominal,
-            dir,
-        )?;
-        let ur = np.reference.truncate(np.horizon_s);
-        write_ensemble_trajectories(files, &run.members, &run.robust, &ur, np.horizon_s, dir)?;
-        ensemble_plots(files, p, &run, dir)?;
-    }
-    write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
-    let unit = if p.target == TargetSpec::Goal {
-        " m"
-    } else {
-        ""
-    };
-    let ns = ns.expect("a nominal schedule was given");
-    let summary = format!(
-        "{} ensemble of {} members, objective {}: worst error {:.4e}{unit} (member '{}'), mean {:.4e}{unit}, p90 {:.4e}{unit}; the nominal schedule alone: worst {:.4e}{unit}, mean {:.4e}{unit}; sigma = {}, {:.2} s{}",
+        .unwrap_or_default();
+    format!(
+        "{} ensemble of {} members, objective {}: worst error {:.4e}{unit} (member '{}'), mean {:.4e}{unit}, p90 {:.4e}{unit}{nominal}; sigma = {sigma}, {seconds:.2} s{outputs}",
         p.model.name(),
-        run.members.len(),
+        e.members.len(),
         p.ensemble_objective.label(),
         rs.worst_error,
-        run.members[rs.worst_member].label,
+        e.members[rs.worst_member].label,
         rs.mean_error,
         rs.p90_error,
-        ns.worst_error,
-        ns.mean_error,
-        problem.sigma,
-        sol.solve_seconds,
-        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
-    );
-    finish(
-        args.quiet,
-        args.out.as_deref(),
-        args.json.as_deref(),
-        &solution_text(&p.control_names(), &sol.on_nominal),
-        &summary,
-    )?;
-    Ok(value)
+    )
+}
+
+/// An ensemble's own outputs in `dir`: trajectory.nc with one trajectory per member (under the
+/// ensemble schedule, or the given one), ensemble_errors and (float) ensemble_tracks.
+pub(super) fn write_ensemble_outputs(
+    files: &mut OutputBatch,
+    e: &EnsembleRun,
+    problem: &PwcProblem,
+    dir: &Path,
+) -> pwc::Result<()> {
+    let ur = problem.reference.truncate(problem.horizon_s);
+    write_ensemble_trajectories(files, &e.members, &e.robust, &ur, problem.horizon_s, dir)?;
+    ensemble_plots(files, e, dir)
 }
 
 /// ensemble_errors.svg/png (every member's error under the ensemble schedule and the nominal
 /// one) and, for the float, ensemble_tracks.svg/png (every member's track under both, on the map).
-pub(super) fn ensemble_plots(
-    files: &mut OutputBatch,
-    p: &Problem,
-    run: &EnsembleRun,
-    dir: &Path,
-) -> pwc::Result<()> {
+fn ensemble_plots(files: &mut OutputBatch, run: &EnsembleRun, dir: &Path) -> pwc::Result<()> {
+    let p = &run.problem;
     let x: Vec<f64> = (0..run.members.len()).map(|i| i as f64).collect();
     let objective = p.ensemble_objective.label();
     let mut series = vec![plot::Series::line(
         format!("ensemble schedule ({objective})"),
         x.clone(),
-        run.robust_errors.clone(),
+        run.robust_errors(),
     )
     .with_style(plot::Style::Points)];
-    if let Some(ne) = &run.nominal_errors {
+    if let Some(ne) = run.nominal_errors() {
         series.push(
-            plot::Series::line("nominal member's schedule", x.clone(), ne.clone())
+            plot::Series::line("nominal member's schedule", x.clone(), ne)
                 .with_style(plot::Style::Points),
         );
     }
@@ -397,7 +206,7 @@ pub(super) fn ensemble_plots(
         }
         Ok(())
     };
-    if let Some(nev) = &run.nominal {
+    if let Some(nev) = &run.nominal_schedule {
         add(nev, "nominal member's schedule", 1)?;
     }
     add(&run.robust, &format!("ensemble schedule ({objective})"), 0)?;

@@ -35,7 +35,7 @@ use pwc::plot;
 use pwc::problem::{Problem, Reference, TargetSpec};
 use pwc::report::{build_report, Report};
 use pwc::run::{pwc_problem, settings_of};
-use pwc::signal::{Pwc, Signal};
+use pwc::signal::Signal;
 use pwc::system::System;
 use serde_json::{json, Value};
 use std::io::IsTerminal;

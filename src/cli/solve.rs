@@ -1,42 +1,43 @@
-//! `pwc solve`: one PWC control for a problem file, its report and output files.
+//! `pwc solve`: one PWC control for a problem file (with an `[ensemble]` one for all its
+//! members), its report and output files.
 
 use super::*;
 
 pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) -> Result<()> {
+    solve_and_write(files, p, args, vec![]).map(|_| ())
+}
+
+/// `pwc solve` ([`pwc::run::solve_problem`], with an `[ensemble]` the ensemble solve), then the
+/// output files, the report (with `extra` added to its keys, which is returned) and the summary.
+pub(super) fn solve_and_write(
+    files: &mut OutputBatch,
+    p: &Problem,
+    args: &SolveArgs,
+    extra: Vec<(String, Value)>,
+) -> Result<Value> {
     let p = &args.apply(p);
     let auto = args.count().is_none() && p.switchings_auto;
     if auto {
-        if p.ensemble.is_some() {
-            return Err(Error::input(
-                "problem.switchings",
-                "\"auto\" is not available with [ensemble] yet: give a count, switchings = N",
-            )
-            .into());
-        }
+        pwc::run::no_auto_ensemble(p, args.count())?;
         // A missing tolerance is refused before the reference is computed.
         pwc::run::auto_criterion(p)?;
     }
     let sigma = if auto { 0 } else { p.sigma(args.count())? };
-    if let Some(spec) = &p.ensemble {
-        return solve_ensemble_problem(files, p, spec, args, vec![]).map(|_| ());
-    }
     let what = if auto {
         "solve sigma = auto".to_string()
     } else {
         format!("solve sigma = {sigma}")
     };
     let pb = progress_bar(args.quiet, &what);
-    let solved = pwc::run::solve_problem(
-        p,
-        args.count(),
-        &|m: &str| pb.set_message(m.to_string()),
-        &progress_fn(&pb),
-    );
+    let solved =
+        pwc::run::solve_problem(p, args.count(), &log_fn(&pb, args.quiet), &progress_fn(&pb));
     pb.finish_and_clear();
-    let solved = solved.with_context(|| match auto {
-        true => format!("{}: solving with switchings = auto", p.file.display()),
-        false => format!("{}: solving with {sigma} switchings", p.file.display()),
-    })?;
+    let what = match (auto, &p.ensemble) {
+        (true, _) => "solving with switchings = auto".to_string(),
+        (false, None) => format!("solving with {sigma} switchings"),
+        (false, Some(_)) => format!("solving the ensemble with {sigma} switchings"),
+    };
+    let mut solved = solved.with_context(|| format!("{}: {what}", p.file.display()))?;
     let sigma = solved.solution.pwc.sigma();
     if let (Some(Value::String(n)), false) =
         (solved.report.extra.get("switchings_auto_note"), args.quiet)
@@ -44,6 +45,7 @@ pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) 
         // What the sweep found: the count that meets the tolerance, or how close the best came.
         note(&format!("{n}\n"));
     }
+    solved.report.extra.extend(extra);
     let value = solved.report_json();
     // Everything is computed: only now are files written.
     if let Some(dir) = &args.out {
@@ -56,20 +58,30 @@ pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) 
             &solved.solution,
             dir,
         )?;
+        if let Some(e) = &solved.ensemble {
+            write_ensemble_outputs(files, e, &solved.pwc_problem, dir)?;
+        }
     }
     write_report(files, &value, args.out.as_deref(), args.json.as_deref())?;
-    let (p, sol) = (&solved.problem, &solved.solution);
-    let details = solution_text(&p.control_names(), sol);
-    let summary = format!(
-        "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{}",
-        p.model.name(),
-        sol.final_error_norm,
-        sol.bounds.bound_theorem1,
-        sol.bounds.bound_eq16,
-        sol.iterations,
-        sol.solve_seconds,
-        args.out.as_ref().map(|d| format!(", outputs in {}", d.display())).unwrap_or_default()
-    );
+    let (q, sol) = (&solved.problem, &solved.solution);
+    let details = solution_text(&q.control_names(), sol);
+    let outputs = args
+        .out
+        .as_ref()
+        .map(|d| format!(", outputs in {}", d.display()))
+        .unwrap_or_default();
+    let summary = match &solved.ensemble {
+        Some(e) => ensemble_summary(e, sigma, solved.report.solve_seconds, &outputs),
+        None => format!(
+            "{}: sigma = {sigma}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e}), {} iterations, {:.2} s{outputs}",
+            q.model.name(),
+            sol.final_error_norm,
+            sol.bounds.bound_theorem1,
+            sol.bounds.bound_eq16,
+            sol.iterations,
+            sol.solve_seconds,
+        ),
+    };
     finish(
         args.quiet,
         args.out.as_deref(),
@@ -77,7 +89,7 @@ pub(super) fn run_solve(files: &mut OutputBatch, p: &Problem, args: &SolveArgs) 
         &details,
         &summary,
     )?;
-    Ok(())
+    Ok(value)
 }
 
 pub(super) fn solution_text(names: &[String], sol: &Solution) -> String {

@@ -37,6 +37,18 @@ pub(super) fn progress_fn(pb: &ProgressBar) -> impl Fn(Progress) + Sync + '_ {
     }
 }
 
+/// The library's status lines ([`pwc::run`]'s `log`): warnings on stderr (unless `quiet`), the
+/// others as the bar's message.
+pub(super) fn log_fn(pb: &ProgressBar, quiet: bool) -> impl Fn(&str) + '_ {
+    move |m: &str| {
+        if !m.starts_with("warning:") {
+            pb.set_message(m.to_string());
+        } else if !quiet {
+            pb.suspend(|| note(&format!("{m}\n")));
+        }
+    }
+}
+
 pub(super) fn to_stdout(json: Option<&Path>) -> bool {
     json == Some(Path::new("-"))
 }

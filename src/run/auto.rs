@@ -165,5 +165,6 @@ pub fn solve_auto(
         pwc_problem,
         solution,
         report,
+        ensemble: None,
     })
 }
