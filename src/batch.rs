@@ -1,5 +1,6 @@
 //! Batch runs (`pwc batch`, the Python package's `pwc.batch` and `pwc.load_manifest`): a manifest
-//! lists jobs, each one solve of a problem file (eqs. (1)-(3) per job, as `pwc solve`); a shard of
+//! lists jobs, each one solve of a problem file (eqs. (1)-(3) per job, as `pwc solve`; with an
+//! `[ensemble]` the ensemble solve, [`crate::run::solve_ensemble`]); a shard of
 //! a job array runs every COUNT-th job; each job's result is one JSON line; shards' lines merge
 //! back in job order.
 //!
@@ -12,7 +13,8 @@
 //! switchings = [4, 8]
 //! ```
 //!
-//! A line is `{"job", "jobs", "problem", "params", "report"}` or, for a job that failed,
+//! A line is `{"job", "jobs", "problem", "params", "report"}` (with an `[ensemble]` also
+//! `"ensemble"`, its summary: [`ensemble_summary`]) or, for a job that failed,
 //! `{"job", "jobs", "problem", "params", "error", "exit_code"}` (2 bad input, 1 solve failed):
 //! a failing job never stops the others. Shards: job `i` belongs to shard `i % COUNT`; INDEX/COUNT
 //! come from `--shard`, else `SLURM_ARRAY_TASK_ID` (minus `SLURM_ARRAY_TASK_MIN`) and
@@ -25,6 +27,9 @@ use crate::problem::{did_you_mean, Problem, PROBLEM_KEYS};
 use rayon::prelude::*;
 use serde_json::{json, Value};
 use std::path::{Path, PathBuf};
+
+mod shard;
+pub use shard::Shard;
 
 /// One job: a problem file and the `[problem]` keys that override its own.
 #[derive(Debug, Clone, PartialEq)]
@@ -269,7 +274,11 @@ impl Job {
             .and_then(|p| crate::run::solve_problem(&p, None, &|_| {}, &|_| {}));
         match r {
             Ok(s) => {
-                line.insert("report".into(), s.report_json());
+                let report = s.report_json();
+                if let Some(summary) = ensemble_summary(&report) {
+                    line.insert("ensemble".into(), summary);
+                }
+                line.insert("report".into(), report);
             }
             Err(e) => {
                 line.insert("error".into(), json!(e.to_string()));
@@ -283,120 +292,43 @@ impl Job {
     }
 }
 
+/// The line's `ensemble` key for a job with an `[ensemble]`: the report's ensemble figures
+/// (`objective`, `target`, `error_unit`, `member_count`, `mean_error`, `worst_error`,
+/// `p90_error`, `worst_member`, `worst_member_label`) and the nominal schedule's
+/// (`nominal_mean_error`, `nominal_worst_error`, `nominal_p90_error`, `worst_error_reduction`),
+/// copied from `report.ensemble`; None for a plain problem.
+pub fn ensemble_summary(report: &Value) -> Option<Value> {
+    let e = report.get("ensemble")?;
+    let mut m = serde_json::Map::new();
+    for k in [
+        "objective",
+        "target",
+        "error_unit",
+        "member_count",
+        "mean_error",
+        "worst_error",
+        "p90_error",
+        "worst_member",
+        "worst_member_label",
+        "worst_error_reduction",
+    ] {
+        if let Some(v) = e.get(k) {
+            m.insert(k.into(), v.clone());
+        }
+    }
+    if let Some(n) = e.get("nominal") {
+        for k in ["mean_error", "worst_error", "p90_error"] {
+            if let Some(v) = n.get(k) {
+                m.insert(format!("nominal_{k}"), v.clone());
+            }
+        }
+    }
+    Some(Value::Object(m))
+}
+
 /// Runs jobs in parallel (rayon); the lines in the jobs' order.
 pub fn run_jobs(jobs: &[&Job], total: usize) -> Vec<Value> {
     jobs.par_iter().map(|j| j.run(total)).collect()
-}
-
-/// A shard of a job array: jobs `i` with `i % count == index`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct Shard {
-    pub index: usize,
-    pub count: usize,
-}
-
-impl Shard {
-    /// Checks index < count, count >= 1 (`field` names the source in errors).
-    pub fn new(index: usize, count: usize, field: &str) -> Result<Shard> {
-        if count == 0 || index >= count {
-            return Err(bad(
-                field,
-                format!("shard {index} of {count}: the index must be 0 <= INDEX < COUNT"),
-            ));
-        }
-        Ok(Shard { index, count })
-    }
-
-    /// Parses `INDEX/COUNT` (0-based index).
-    pub fn parse(s: &str) -> Result<Shard> {
-        let err = || {
-            bad(
-                "--shard",
-                format!("'{s}' is not INDEX/COUNT (e.g. 0/4; INDEX from 0 to COUNT - 1)"),
-            )
-        };
-        let (i, n) = s.split_once('/').ok_or_else(err)?;
-        let (i, n) = (
-            i.trim().parse().map_err(|_| err())?,
-            n.trim().parse().map_err(|_| err())?,
-        );
-        Shard::new(i, n, "--shard")
-    }
-
-    /// The shard of this process: `--shard` (`arg`), else the job array's environment (`env`
-    /// looks a variable up; see the module doc); None: not sharded.
-    pub fn resolve(
-        arg: Option<&str>,
-        shard_count: Option<usize>,
-        env: &dyn Fn(&str) -> Option<String>,
-    ) -> Result<Option<Shard>> {
-        if let Some(s) = arg {
-            if shard_count.is_some() {
-                return Err(bad(
-                    "--shard-count",
-                    "goes with JOB_COMPLETION_INDEX only: --shard INDEX/COUNT gives the count",
-                ));
-            }
-            return Shard::parse(s).map(Some);
-        }
-        let num =
-            |name: &str| -> Result<Option<usize>> {
-                match env(name) {
-                    None => Ok(None),
-                    Some(v) if v.trim().is_empty() => Ok(None),
-                    Some(v) => v.trim().parse().map(Some).map_err(|_| {
-                        bad(name, format!("'{v}' is not a non-negative whole number"))
-                    }),
-                }
-            };
-        if let Some(id) = num("SLURM_ARRAY_TASK_ID")? {
-            let count = match (num("SLURM_ARRAY_TASK_COUNT")?, shard_count) {
-                (_, Some(c)) | (Some(c), None) => c,
-                (None, None) => {
-                    return Err(bad(
-                        "SLURM_ARRAY_TASK_COUNT",
-                        "missing beside SLURM_ARRAY_TASK_ID: give --shard-count COUNT",
-                    ))
-                }
-            };
-            let min = num("SLURM_ARRAY_TASK_MIN")?.unwrap_or(0);
-            let index = id.checked_sub(min).ok_or_else(|| {
-                bad(
-                    "SLURM_ARRAY_TASK_ID",
-                    format!("{id} is below SLURM_ARRAY_TASK_MIN = {min}"),
-                )
-            })?;
-            return Shard::new(index, count, "SLURM_ARRAY_TASK_ID").map(Some);
-        }
-        if let Some(index) = num("JOB_COMPLETION_INDEX")? {
-            let count = shard_count.ok_or_else(|| {
-                bad(
-                    "--shard-count",
-                    "missing: JOB_COMPLETION_INDEX is set, give the job's completions as --shard-count COUNT",
-                )
-            })?;
-            return Shard::new(index, count, "JOB_COMPLETION_INDEX").map(Some);
-        }
-        if shard_count.is_some() {
-            return Err(bad(
-                "--shard-count",
-                "given, but neither JOB_COMPLETION_INDEX nor SLURM_ARRAY_TASK_ID is set: use --shard INDEX/COUNT",
-            ));
-        }
-        Ok(None)
-    }
-
-    /// This shard's jobs.
-    pub fn select<'a>(&self, jobs: &'a [Job]) -> Vec<&'a Job> {
-        jobs.iter()
-            .filter(|j| j.index % self.count == self.index)
-            .collect()
-    }
-
-    /// The shard's folder inside `--out`: `shard-INDEX-of-COUNT`.
-    pub fn folder(&self) -> String {
-        format!("shard-{}-of-{}", self.index, self.count)
-    }
 }
 
 /// JSON lines as text (one compact object per line).
@@ -518,69 +450,4 @@ pub fn merge(files: &[PathBuf]) -> Result<Vec<Value>> {
         ));
     }
     Ok(all.into_iter().map(|(_, _, l)| l).collect())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn env<'a>(vars: &'a [(&'a str, &'a str)]) -> impl Fn(&str) -> Option<String> + 'a {
-        move |k| {
-            vars.iter()
-                .find(|(n, _)| *n == k)
-                .map(|(_, v)| v.to_string())
-        }
-    }
-
-    #[test]
-    fn shards_from_arguments_and_environment() {
-        let none = env(&[]);
-        assert_eq!(Shard::resolve(None, None, &none).unwrap(), None);
-        assert_eq!(
-            Shard::resolve(Some("2/4"), None, &none).unwrap(),
-            Some(Shard { index: 2, count: 4 })
-        );
-        for bad in ["4/4", "1", "a/b", "0/0", "-1/3"] {
-            assert!(Shard::resolve(Some(bad), None, &none).is_err(), "{bad}");
-        }
-        let slurm = env(&[
-            ("SLURM_ARRAY_TASK_ID", "3"),
-            ("SLURM_ARRAY_TASK_COUNT", "4"),
-            ("SLURM_ARRAY_TASK_MIN", "1"),
-        ]);
-        assert_eq!(
-            Shard::resolve(None, None, &slurm).unwrap(),
-            Some(Shard { index: 2, count: 4 })
-        );
-        let k8s = env(&[("JOB_COMPLETION_INDEX", "1")]);
-        assert!(Shard::resolve(None, None, &k8s).is_err());
-        assert_eq!(
-            Shard::resolve(None, Some(3), &k8s).unwrap(),
-            Some(Shard { index: 1, count: 3 })
-        );
-        assert!(Shard::resolve(None, Some(3), &none).is_err());
-        // --shard wins over the environment.
-        assert_eq!(
-            Shard::resolve(Some("0/2"), None, &slurm).unwrap(),
-            Some(Shard { index: 0, count: 2 })
-        );
-    }
-
-    #[test]
-    fn shards_partition_the_jobs() {
-        let jobs: Vec<Job> = (0..20)
-            .map(|i| Job {
-                index: i,
-                name: "p.toml".into(),
-                file: "p.toml".into(),
-                params: toml::Table::new(),
-            })
-            .collect();
-        let mut seen: Vec<usize> = (0..4)
-            .flat_map(|i| Shard { index: i, count: 4 }.select(&jobs))
-            .map(|j| j.index)
-            .collect();
-        seen.sort();
-        assert_eq!(seen, (0..20).collect::<Vec<_>>());
-    }
 }

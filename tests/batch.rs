@@ -252,3 +252,60 @@ fn bad_manifests_and_merges_exit_2() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("15 of 20 jobs missing"), "{err}");
 }
+
+#[test]
+fn an_ensemble_job_has_its_summary_and_the_solve_report() {
+    let d = scratch("ensemble");
+    manifest(&d, false);
+    std::fs::copy(
+        examples().join("integrator_ensemble.toml"),
+        d.join("ens.toml"),
+    )
+    .unwrap();
+    let m = d.join("two.toml");
+    std::fs::write(&m, "problems = [\"ens.toml\", \"di.toml\"]\n").unwrap();
+    let out = d.join("out");
+    ok(&run(
+        &[
+            "batch",
+            m.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--quiet",
+        ],
+        &[],
+    ));
+    let all = lines(&out.join("results.jsonl"));
+    assert_eq!(all.len(), 2);
+    // The plain job has no ensemble key; the ensemble job's report is `pwc solve`'s.
+    assert!(all[1].get("ensemble").is_none() && all[1].get("report").is_some());
+    let solo = d.join("solo.json");
+    ok(&run(
+        &[
+            "solve",
+            d.join("ens.toml").to_str().unwrap(),
+            "--json",
+            solo.to_str().unwrap(),
+            "--quiet",
+        ],
+        &[],
+    ));
+    let solo = read_json(&solo);
+    assert_eq!(numbers(&solo), numbers(&all[0]["report"]));
+    // The summary: the report's figures; the minimax optimum 0.6 against the nominal's 1.
+    let s = &all[0]["ensemble"];
+    let e = &solo["ensemble"];
+    for k in ["mean_error", "worst_error", "p90_error", "worst_member"] {
+        assert_eq!(s[k], e[k], "{k}");
+    }
+    assert_eq!(s["nominal_worst_error"], e["nominal"]["worst_error"]);
+    assert_eq!(s["member_count"], serde_json::json!(3));
+    assert!(
+        (s["worst_error"].as_f64().unwrap() - 0.6).abs() < 1e-6,
+        "{s}"
+    );
+    assert!(
+        (s["nominal_worst_error"].as_f64().unwrap() - 1.0).abs() < 1e-6,
+        "{s}"
+    );
+}
