@@ -10,7 +10,7 @@ use std::process::Output;
 mod common;
 use common::{bin, examples, ok, read_json, stderr};
 
-fn scratch(name: &str) -> PathBuf {
+fn scratch(name: &str) -> common::Scratch {
     common::scratch_in("batch", name)
 }
 

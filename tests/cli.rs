@@ -2,13 +2,12 @@
 //! interface's report keys and files (bad input: tests/cli_errors.rs).
 
 use serde_json::Value;
-use std::path::PathBuf;
 
 mod common;
 use common::{bin, examples, read_json, run, stderr};
 
 /// A fresh scratch folder per test.
-fn scratch(name: &str) -> PathBuf {
+fn scratch(name: &str) -> common::Scratch {
     common::scratch_in("cli", name)
 }
 

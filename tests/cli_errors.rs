@@ -8,7 +8,7 @@ mod common;
 use common::{examples, run, stderr};
 
 /// A fresh scratch folder per test.
-fn scratch(name: &str) -> PathBuf {
+fn scratch(name: &str) -> common::Scratch {
     common::scratch_in("cli-errors", name)
 }
 
@@ -31,7 +31,7 @@ step_s = 0.02
 const REF: &str = "t,u\n0,1\n0.5,-1\n0.8,1\n1.5,-1\n2.5,1\n3,-1\n4,-1\n";
 
 /// Writes a problem file (and the reference CSV beside it) into a scratch folder.
-fn problem(name: &str, text: &str) -> (PathBuf, PathBuf) {
+fn problem(name: &str, text: &str) -> (common::Scratch, PathBuf) {
     let d = scratch(name);
     std::fs::write(d.join("ref.csv"), REF).unwrap();
     let p = d.join("p.toml");

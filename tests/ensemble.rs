@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 mod common;
 use common::{read_json, run, stderr};
 
-fn scratch(name: &str) -> PathBuf {
+fn scratch(name: &str) -> common::Scratch {
     common::scratch_in("ens", name)
 }
 

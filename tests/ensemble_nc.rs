@@ -5,7 +5,7 @@ mod common;
 use common::{examples, run, scratch_in, stderr};
 use std::path::{Path, PathBuf};
 
-fn scratch(name: &str) -> PathBuf {
+fn scratch(name: &str) -> common::Scratch {
     scratch_in("ensnc", name)
 }
 

@@ -526,8 +526,7 @@ fn eastward_velocities_on_a_projected_grid_are_rotated_to_the_grid() {
 /// named in the problem file; without the names the error says which key to set.
 #[test]
 fn solve_on_another_current_file_named_in_the_problem_file() {
-    let dir = std::env::temp_dir().join(format!("pwc-other-nc-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = common::scratch_in("float", "other-nc");
     std::fs::write(dir.join("other.nc"), linear_file_named(false, true, false)).unwrap();
     std::fs::write(
         dir.join("depths.csv"),

@@ -20,7 +20,7 @@ const START: [f64; 2] = [
 ];
 
 /// A folder with the currents file `norkyst_like.nc`.
-fn case(name: &str) -> PathBuf {
+fn case(name: &str) -> common::Scratch {
     let dir = common::scratch_in("float-auto", name);
     zlevel::write(&dir.join("norkyst_like.nc"));
     dir

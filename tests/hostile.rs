@@ -12,7 +12,7 @@ mod common;
 use common::{bin, examples, read_json, run, stderr};
 
 /// A fresh scratch folder per test.
-fn scratch(name: &str) -> PathBuf {
+fn scratch(name: &str) -> common::Scratch {
     common::scratch_in("hostile", name)
 }
 

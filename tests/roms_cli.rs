@@ -17,7 +17,7 @@ const NORDIC: &str = concat!(
 mod common;
 use common::{bin, stderr};
 
-fn scratch(name: &str) -> PathBuf {
+fn scratch(name: &str) -> common::Scratch {
     common::scratch_in("roms-cli", name)
 }
 

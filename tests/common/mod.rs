@@ -19,12 +19,39 @@ pub fn examples() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("examples")
 }
 
-/// A fresh scratch folder per test: `<tmp>/pwc-<suite>-<pid>-<name>`.
-pub fn scratch_in(suite: &str, name: &str) -> PathBuf {
+/// A fresh scratch folder per test, `<tmp>/pwc-<suite>-<pid>-<name>`, removed when the value
+/// is dropped at the end of the test, kept (and named on stderr) when the test fails.
+pub struct Scratch(PathBuf);
+
+impl std::ops::Deref for Scratch {
+    type Target = Path;
+    fn deref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl AsRef<Path> for Scratch {
+    fn as_ref(&self) -> &Path {
+        &self.0
+    }
+}
+
+impl Drop for Scratch {
+    fn drop(&mut self) {
+        if std::thread::panicking() {
+            eprintln!("scratch folder kept for inspection: {}", self.0.display());
+        } else {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+}
+
+/// See [`Scratch`].
+pub fn scratch_in(suite: &str, name: &str) -> Scratch {
     let d = std::env::temp_dir().join(format!("pwc-{suite}-{}-{name}", std::process::id()));
     let _ = std::fs::remove_dir_all(&d);
     std::fs::create_dir_all(&d).unwrap();
-    d
+    Scratch(d)
 }
 
 /// Runs pwc with `args` and waits for it.

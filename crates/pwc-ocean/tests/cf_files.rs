@@ -4,16 +4,17 @@
 //! The files are written here as NetCDF-3 (`common::cf3`).
 
 use pwc_ocean::currents::{CurrentField, OceanModel, OpenOptions, ReadWindow, VariableNames};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod common;
 use common::cf3::{arctic_path, linear_uv, write_arctic_members, write_lonlat_linear};
 
-fn scratch(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pwc-cf-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A folder for the test's files, removed when the test ends (also when it fails).
+fn scratch(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pwc-cf-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 fn open(path: &Path, window: ReadWindow) -> pwc_core::error::Result<OceanModel> {
@@ -51,7 +52,8 @@ fn same_field(a: &OceanModel, b: &OceanModel, scale: f64) {
 
 #[test]
 fn members_of_a_cf_ensemble_file_equal_the_fields_written_alone() {
-    let d = scratch("ens");
+    let dir = scratch("ens");
+    let d = dir.path();
     let factors = [1.0, 0.5, 1.5];
     let lead = d.join("ens_leading.nc");
     write_arctic_members(&lead, Some(("realization", true)), &factors);
@@ -121,7 +123,8 @@ fn members_of_a_cf_ensemble_file_equal_the_fields_written_alone() {
 
 #[test]
 fn a_z_level_file_is_read_only_in_the_window_with_the_values_of_the_whole_file() {
-    let d = scratch("window");
+    let dir = scratch("window");
+    let d = dir.path();
     let big = d.join("big_lonlat.nc");
     // 240 x 200 nodes of 0.1 deg, 4 depths, 24 hourly records: 2 x 18 MB of f32 (ten times
     // the shipped Arctic-20km file).

@@ -213,16 +213,18 @@ fn roms_constant_depth_drift_matches_the_independent_computations() {
     }
 }
 
-fn tmp_dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("pwc-roms-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+/// A folder for the test's files, removed when the test ends.
+fn tmp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("pwc-roms-{name}-"))
+        .tempdir()
+        .unwrap()
 }
 
 #[test]
 fn roms_per_day_netcdf3_files_give_the_single_file_trajectory() {
-    let dir = tmp_dir("split");
+    let tmp = tmp_dir("split");
+    let dir = tmp.path();
     let files: Vec<PathBuf> = (0..3)
         .map(|k| {
             let p = dir.join(format!("nordic_day{k}.nc"));
@@ -249,7 +251,8 @@ fn roms_per_day_netcdf3_files_give_the_single_file_trajectory() {
 
 #[test]
 fn roms_series_with_a_gap_or_an_overlap_is_refused_naming_the_files() {
-    let dir = tmp_dir("gap");
+    let tmp = tmp_dir("gap");
+    let dir = tmp.path();
     let a = dir.join("a.nc");
     let b = dir.join("b.nc");
     let c = dir.join("c.nc");
@@ -379,7 +382,8 @@ fn unpacked(name: &str) -> Vec<f64> {
 #[test]
 fn roms_vtransform_1_levels_follow_the_g1_formula() {
     // The crop rewritten as NetCDF-3 with Vtransform = 1 (ROMS's original transform).
-    let dir = tmp_dir("vt1");
+    let tmp = tmp_dir("vt1");
+    let dir = tmp.path();
     let p = dir.join("nordic_vt1.nc");
     let edit = common::nc3::Edit {
         shift: &[("Vtransform", -1.0)],
