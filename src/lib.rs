@@ -26,8 +26,8 @@ pub mod report;
 pub mod run;
 
 pub use pwc_core::{
-    aposteriori, bound, error, guess, integrate, interval, limits, lognorm, lsq, optimize, qp,
-    reference, signal, system,
+    aposteriori, bound, duration, error, guess, integrate, interval, limits, lognorm, lsq,
+    optimize, qp, reference, signal, system,
 };
 pub use pwc_core::{Error, Result};
 pub use pwc_ocean::currents as ocean;

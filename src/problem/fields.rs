@@ -29,31 +29,6 @@ pub(super) fn switchings(s: Option<RawSwitchings>) -> Result<(Option<usize>, boo
     }
 }
 
-/// Parses a duration: a number of seconds, or a string with a unit `s`, `min`, `h`, `d`
-/// ("72h", "30min", "90 s", "1.5d"); a string without a unit is seconds.
-pub fn parse_duration_s(text: &str) -> std::result::Result<f64, String> {
-    let s = text.trim();
-    let split = s
-        .find(|c: char| {
-            !(c.is_ascii_digit() || c == '.' || c == 'e' || c == 'E' || c == '+' || c == '-')
-        })
-        .unwrap_or(s.len());
-    let (num, unit) = s.split_at(split);
-    let v: f64 = num.trim().parse().map_err(|_| format!("'{text}' is not a duration (a number of seconds, or e.g. \"72h\", \"30min\", \"90s\", \"2d\")"))?;
-    let factor = match unit.trim() {
-        "" | "s" | "sec" => 1.0,
-        "min" | "m" => 60.0,
-        "h" | "hr" | "hours" => 3600.0,
-        "d" | "days" => 86400.0,
-        u => {
-            return Err(format!(
-                "unknown time unit '{u}' in '{text}' (use s, min, h or d)"
-            ))
-        }
-    };
-    Ok(v * factor)
-}
-
 pub(super) fn check_finite(v: &[f64], field: &str) -> Result<()> {
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
         return Err(Error::input(
@@ -111,9 +86,7 @@ pub(super) fn horizon(h: Option<Horizon>) -> Result<f64> {
             ))
         }
         Some(Horizon::Seconds(v)) => v,
-        Some(Horizon::Text(s)) => {
-            parse_duration_s(&s).map_err(|m| Error::input("problem.horizon", m))?
-        }
+        Some(Horizon::Text(s)) => crate::duration::parse_duration_s(&s, "problem.horizon")?,
     };
     if !(horizon_s.is_finite() && horizon_s > 0.0) {
         return Err(Error::input(

@@ -47,7 +47,6 @@ mod read;
 mod reference;
 
 pub(crate) use fields::check_len;
-pub use fields::parse_duration_s;
 pub(crate) use keys::check_keys;
 pub use keys::{did_you_mean, PROBLEM_KEYS};
 pub use model::build_model;
@@ -321,15 +320,6 @@ csv = "ref.csv"
             e.contains("problem.switchngs") && e.contains("did you mean `switchings`?"),
             "{e}"
         );
-    }
-
-    #[test]
-    fn durations() {
-        assert_eq!(parse_duration_s("72h").unwrap(), 72.0 * 3600.0);
-        assert_eq!(parse_duration_s("30min").unwrap(), 1800.0);
-        assert_eq!(parse_duration_s("1.5 d").unwrap(), 1.5 * 86400.0);
-        assert_eq!(parse_duration_s("17.39").unwrap(), 17.39);
-        assert!(parse_duration_s("3 weeks").is_err());
     }
 
     #[test]

@@ -44,6 +44,7 @@
 pub mod aposteriori;
 pub mod bound;
 pub mod ceiling;
+pub mod duration;
 pub mod ensemble;
 pub mod error;
 pub mod guess;

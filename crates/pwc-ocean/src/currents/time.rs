@@ -127,32 +127,7 @@ pub(super) fn parse_datetime(s: &str) -> Option<f64> {
     Some(secs - sign * (th * 3600.0 + tm * 60.0))
 }
 
-/// Parses a duration: a number of seconds ("3600", "3600s") or with a unit suffix "90min",
-/// "72h", "3d" (also "m" for minutes). Returns seconds (s); errors name `field`.
-pub fn parse_duration_s(s: &str, field: &str) -> Result<f64> {
-    let t = s.trim().to_ascii_lowercase();
-    let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
-    let (num, unit) = (t[..split].trim(), t[split..].trim());
-    let scale = match unit {
-        "" | "s" | "sec" | "secs" | "second" | "seconds" => 1.0,
-        "m" | "min" | "mins" | "minute" | "minutes" => 60.0,
-        "h" | "hr" | "hrs" | "hour" | "hours" => 3600.0,
-        "d" | "day" | "days" => 86_400.0,
-        _ => {
-            return Err(Error::input(
-                field,
-                format!("'{s}': unknown unit '{unit}' (use s, min, h or d, e.g. \"72h\")"),
-            ))
-        }
-    };
-    match num.parse::<f64>() {
-        Ok(v) if v.is_finite() && v > 0.0 => Ok(v * scale),
-        _ => Err(Error::input(
-            field,
-            format!("'{s}' is not a positive duration (e.g. \"72h\" or 259200)"),
-        )),
-    }
-}
+pub use pwc_core::duration::parse_duration_s;
 
 /// Parses an ISO-8601 UTC time such as "2016-02-01T12:00:00Z" (also "2016-02-01 12:00",
 /// offsets "+01:00") to seconds since 1970-01-01 00:00:00 UTC (s).
