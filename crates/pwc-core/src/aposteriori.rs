@@ -91,6 +91,20 @@ pub struct Aposteriori {
     pub evaluations: usize,
 }
 
+impl Aposteriori {
+    /// No bound (infinite, not rigorous): some step of the tube has no enclosure.
+    fn unbounded(steps: usize) -> Self {
+        Aposteriori {
+            bound: f64::INFINITY,
+            first_order: f64::INFINITY,
+            radius: f64::INFINITY,
+            rigorous: false,
+            steps,
+            evaluations: steps,
+        }
+    }
+}
+
 /// One classical RK4 step of x' = F(x, u, t) from (t, x) with step h, in any scalar (the same
 /// stages and float constants as [`crate::integrate`]'s step).
 pub fn rk4_step<S: System + ?Sized, D: Scalar>(
@@ -481,10 +495,15 @@ pub fn aposteriori_with<S: System + ?Sized>(
         )
     };
     let k_steps = ts.len() - 1;
-    let mut steps: Vec<StepTerms> = (0..k_steps)
+    // A step whose tube leaves the model's domain (e.g. a box of the float's positions that
+    // touches land, where the currents have no data) has no enclosure: no bound.
+    let Ok(mut steps) = (0..k_steps)
         .into_par_iter()
         .map(|k| terms(k, 1, false))
-        .collect::<Result<_>>()?;
+        .collect::<Result<Vec<StepTerms>>>()
+    else {
+        return Ok(Aposteriori::unbounded(k_steps));
+    };
     let e0: Vec<Interval> = (0..n).map(|i| diff(ys[0][i], xr.x[0][i])).collect();
     let (mut acc, mut first, contribution) = propagate(&steps, &e0);
     let total: f64 = contribution.iter().sum();
@@ -495,10 +514,13 @@ pub fn aposteriori_with<S: System + ?Sized>(
         let redo: Vec<usize> = (0..k_steps).filter(|&k| alloc[k] > 1).collect();
         let per_piece = if second { 4 } else { 1 };
         evaluations += redo.iter().map(|&k| alloc[k] * per_piece).sum::<usize>();
-        let fresh: Vec<StepTerms> = redo
+        let Ok(fresh) = redo
             .par_iter()
             .map(|&k| terms(k, alloc[k], second))
-            .collect::<Result<_>>()?;
+            .collect::<Result<Vec<StepTerms>>>()
+        else {
+            return Ok(Aposteriori::unbounded(k_steps));
+        };
         for (k, s) in redo.into_iter().zip(fresh) {
             steps[k] = s;
         }

@@ -11,9 +11,50 @@ use nalgebra::SVector;
 use nalgebra::{DMatrix, DVector};
 use num_dual::{Derivative, DualNum, DualSVec64};
 
-/// The scalar types a model is evaluated with: `f64` and the dual numbers used for Jacobians.
-pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
-impl<T: DualNum<Primitive = f64> + Copy + Send + Sync> Scalar for T {}
+/// The scalar types a model is evaluated with: `f64`, the dual numbers used for Jacobians and
+/// the interval enclosures of [`crate::interval`].
+pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync + Ranged {}
+impl<T: DualNum<Primitive = f64> + Copy + Send + Sync + Ranged> Scalar for T {}
+
+/// What a model defined piece by piece (data interpolated on a grid: linear inside each cell)
+/// needs to be enclosed over a box: the range of values a scalar stands for, the scalar
+/// restricted to one piece, and the hull of the results on the pieces the box touches. For
+/// floats and dual numbers the range is the point `re()`, which lies in one piece: `restrict` and
+/// `join` leave them unchanged. For an interval enclosure ([`crate::interval::Enclosure`]) the
+/// range is its interval; evaluating every piece the range touches on the restricted scalar and
+/// joining the results encloses the function and its (Clarke) derivatives over the whole box.
+pub trait Ranged: Sized {
+    /// The interval [lo, hi] of values this scalar stands for.
+    fn range(&self) -> (f64, f64);
+    /// This scalar restricted to its values in [lo, hi] (one piece of a piecewise function; the
+    /// derivatives stay enclosures over the box).
+    fn restrict(self, _lo: f64, _hi: f64) -> Self {
+        self
+    }
+    /// The hull of a piecewise function's results on two pieces: values and first derivatives;
+    /// second derivatives become unknown (the kink between the pieces has no second derivative).
+    fn join(self, _other: Self) -> Self {
+        self
+    }
+}
+
+impl Ranged for f64 {
+    fn range(&self) -> (f64, f64) {
+        (*self, *self)
+    }
+}
+
+impl Ranged for num_dual::Dual64 {
+    fn range(&self) -> (f64, f64) {
+        (self.re, self.re)
+    }
+}
+
+impl<const N: usize> Ranged for DualSVec64<N> {
+    fn range(&self) -> (f64, f64) {
+        (self.re, self.re)
+    }
+}
 
 /// A named quantity with its unit, e.g. `b1` in `m`.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]

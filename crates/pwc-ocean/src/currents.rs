@@ -146,6 +146,14 @@ pub trait CurrentField: Sync + Send {
     }
     /// A one-line description (source, grid, time span, georeferencing).
     fn describe(&self) -> String;
+    /// True if [`CurrentField::velocity`] evaluated with the interval scalar of
+    /// `pwc_core::interval` encloses the field and its derivatives over a box of positions and
+    /// depths (every cell the box touches: `currents/interp.rs`), so that the float's bound can be
+    /// rigorous (`System::interval_exact`). False (the default) where the lookup reads the
+    /// midpoint only (ROMS: its sigma levels are interpolated at the midpoint's water column).
+    fn interval_exact(&self) -> bool {
+        false
+    }
     /// Depth of the sea floor h (m, positive down, below mean sea level) at grid position `p`;
     /// files without bathymetry give [`CurrentField::deepest_valid_depth`].
     fn sea_floor_depth_m(&self, p: [f64; 2]) -> Result<f64> {
@@ -393,6 +401,9 @@ impl CurrentField for OceanModel {
     }
     fn describe(&self) -> String {
         both!(self, m => m.describe())
+    }
+    fn interval_exact(&self) -> bool {
+        both!(self, m => m.interval_exact())
     }
     fn sea_floor_depth_m(&self, p: [f64; 2]) -> Result<f64> {
         both!(self, m => m.sea_floor_depth_m(p))

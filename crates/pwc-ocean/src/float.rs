@@ -282,6 +282,11 @@ impl<C: CurrentField> System for Float<C> {
             breakpoints: vec![self.currents.depth_levels()],
         })
     }
+    /// The rhs is the current field's interpolant (times a cosine of the latitude on lon/lat
+    /// grids): enclosed over boxes where the field says so ([`CurrentField::interval_exact`]).
+    fn interval_exact(&self) -> bool {
+        self.currents.interval_exact()
+    }
     fn control_ceiling(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
         Some(self.depth_ceiling_m([x[0], x[1]], t).map(|c| vec![c]))
     }

@@ -188,6 +188,11 @@ impl<C: CurrentField> CurrentField for Perturbed<C> {
     fn is_land(&self, p: [f64; 2]) -> Result<bool> {
         self.base.is_land(p)
     }
+    /// The perturbation is a sum of cosines of the position, depth and time: exact when the
+    /// base field is.
+    fn interval_exact(&self) -> bool {
+        self.base.interval_exact()
+    }
     fn describe(&self) -> String {
         format!(
             "{} + generated error (std {} m/s, L {} km, Lz {} m, tau {} h, seed {})",

@@ -151,6 +151,27 @@ impl<const N: usize, const S: usize> Enclosure<N, S> {
     }
 }
 
+/// Piecewise models ([`crate::system::Ranged`]): the value's interval is the range; a piece
+/// keeps the part of it inside the piece with the derivative enclosures unchanged (they hold
+/// over the whole box, so over any part of it); two pieces join as the hull of the values and
+/// of the first derivatives, the second derivatives (`ds`) unknown across the kink.
+impl<const N: usize, const S: usize> crate::system::Ranged for Enclosure<N, S> {
+    fn range(&self) -> (f64, f64) {
+        (self.v.lo, self.v.hi)
+    }
+    fn restrict(mut self, lo: f64, hi: f64) -> Self {
+        self.v = self.v.intersect(Interval::new(lo, hi));
+        self
+    }
+    fn join(self, o: Self) -> Self {
+        let mut out = self.lanewise(&o, self.v.hull(o.v), Interval::hull);
+        for q in 0..S {
+            out.ds[q] = [Interval::ENTIRE; N];
+        }
+        out
+    }
+}
+
 impl<const N: usize, const S: usize> fmt::Display for Enclosure<N, S> {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         write!(f, "[{}, {}]", self.v.lo, self.v.hi)

@@ -134,4 +134,9 @@ impl CurrentField for ShearedCurrent {
     fn describe(&self) -> String {
         "analytic depth-sheared current".into()
     }
+    /// The formula is arithmetic and elementary functions of the depth (the position enters
+    /// only the check that the depth is above the sea floor).
+    fn interval_exact(&self) -> bool {
+        true
+    }
 }

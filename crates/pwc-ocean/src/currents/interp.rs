@@ -2,6 +2,13 @@
 //! (the H(b3, t) of the paper's eq. (21)), generic over [`Scalar`] so that the float's
 //! Jacobians are exact, and the rest of the [`CurrentField`] contract (deepest valid depth,
 //! grid/lon-lat maps, distances, description).
+//!
+//! Enclosures over boxes (for the rigorous a-posteriori bound, `pwc_core::aposteriori`): with
+//! the interval scalar of `pwc_core::interval`, [`CurrentField::velocity`] evaluates every cell
+//! the box of positions and depths touches, each on the box restricted to the cell (where the
+//! interpolant is one trilinear polynomial, enclosed with outward rounding), and joins them: the
+//! hull of every value the interpolant takes over the box, and of its derivatives on every
+//! cell. Time is a float (a point) in every evaluation: the interpolation in time is exact.
 
 use super::grid::{axis_at, frac_index, invert_bilinear_lonlat, locate};
 use super::time::format_utc;
@@ -16,9 +23,7 @@ impl CurrentField for ZLevelModel {
 
     fn velocity<D: Scalar>(&self, p: [D; 2], depth: D, t: f64) -> Result<[D; 2]> {
         let (pr, zr) = ([p[0].re(), p[1].re()], depth.re());
-        let ix = locate(&self.x, pr[0]);
-        let iy = locate(&self.y, pr[1]);
-        let (ix, iy) = match (ix, iy) {
+        let (ix, iy) = match (cells(&self.x, p[0].range()), cells(&self.y, p[1].range())) {
             (Some(a), Some(b)) => (a, b),
             _ => return Err(self.no_data(pr, zr, t, "outside the model grid")),
         };
@@ -34,7 +39,7 @@ impl CurrentField for ZLevelModel {
                 ),
             ));
         };
-        let Some(iz) = locate(&self.depths, zr) else {
+        let Some(iz) = cells(&self.depths, depth.range()) else {
             return Err(self.no_data(
                 pr,
                 zr,
@@ -46,50 +51,31 @@ impl CurrentField for ZLevelModel {
                 ),
             ));
         };
-        let (_, nz, ny, nx) = self.nodes();
         let wt = (t - self.times[it]) / (self.times[it + 1] - self.times[it]);
-        // Time interpolation first (f64), 8 spatial corners for u and v.
-        let mut c = [[0.0f64; 2]; 8];
-        for dz in 0..2 {
-            for dy in 0..2 {
-                for dx in 0..2 {
-                    let base = ((iz + dz) * ny + iy + dy) * nx + ix + dx;
-                    let a = self.uv[it * nz * ny * nx + base];
-                    let b = self.uv[(it + 1) * nz * ny * nx + base];
-                    if a[0].is_nan() || a[1].is_nan() || b[0].is_nan() || b[1].is_nan() {
-                        let floor = self.deepest_valid_depth(pr).ok();
-                        let why = match floor {
-                            Some(f) if zr > f => {
-                                format!("below the seafloor (deepest valid depth here {f} m)")
-                            }
-                            None => "on land".to_string(),
-                            _ => "on land or below the seafloor at a neighbouring grid node"
-                                .to_string(),
-                        };
-                        return Err(self.no_data(pr, zr, t, &why));
-                    }
-                    c[dz * 4 + dy * 2 + dx] =
-                        [(1.0 - wt) * a[0] + wt * b[0], (1.0 - wt) * a[1] + wt * b[1]];
+        // Every cell the (box of) position and depth touches, on the scalars restricted to it,
+        // joined: one cell for floats and dual numbers ([`Scalar`]'s `Ranged`).
+        let mut out: Option<[D; 2]> = None;
+        for kz in iz.0..=iz.1 {
+            for ky in iy.0..=iy.1 {
+                for kx in ix.0..=ix.1 {
+                    let q = [
+                        p[0].restrict(self.x[kx], self.x[kx + 1]),
+                        p[1].restrict(self.y[ky], self.y[ky + 1]),
+                    ];
+                    let z = depth.restrict(self.depths[kz], self.depths[kz + 1]);
+                    let w = self.cell_velocity(q, z, [kx, ky, kz], (it, wt), t)?;
+                    out = Some(match out {
+                        None => w,
+                        Some(o) => [o[0].join(w[0]), o[1].join(w[1])],
+                    });
                 }
             }
         }
-        let wx = (p[0] - self.x[ix]) / (self.x[ix + 1] - self.x[ix]);
-        let wy = (p[1] - self.y[iy]) / (self.y[iy + 1] - self.y[iy]);
-        let wz = (depth - self.depths[iz]) / (self.depths[iz + 1] - self.depths[iz]);
-        let one = D::from(1.0);
-        let mut out = [D::from(0.0); 2];
-        for (k, out_k) in out.iter_mut().enumerate() {
-            let lerp = |a: f64, b: f64, w: D| (w * (b - a)) + a;
-            let mut zs = [D::from(0.0); 2];
-            for (dz, z) in zs.iter_mut().enumerate() {
-                let b = dz * 4;
-                let y0 = lerp(c[b][k], c[b + 1][k], wx);
-                let y1 = lerp(c[b + 2][k], c[b + 3][k], wx);
-                *z = y0 * (one - wy) + y1 * wy;
-            }
-            *out_k = zs[0] * (one - wz) + zs[1] * wz;
-        }
-        Ok(out)
+        Ok(out.expect("at least one cell"))
+    }
+
+    fn interval_exact(&self) -> bool {
+        true
     }
 
     fn deepest_valid_depth(&self, p: [f64; 2]) -> Result<f64> {
@@ -213,5 +199,72 @@ impl CurrentField for ZLevelModel {
             format_utc(self.times[0]),
             format_utc(*self.times.last().unwrap())
         )
+    }
+}
+
+/// The first and last cell of `axis` that the range [lo, hi] touches; None outside the axis.
+fn cells(axis: &[f64], r: (f64, f64)) -> Option<(usize, usize)> {
+    let a = locate(axis, r.0)?;
+    Some(if r.1 == r.0 { (a, a) } else { (a, locate(axis, r.1)?) })
+}
+
+impl ZLevelModel {
+    /// The trilinear interpolant of cell `k` = (x, y, depth) at position `p` and `depth` (inside
+    /// the cell), the corners interpolated linearly in time with weight `wt` between the model's
+    /// times `it` and `it + 1`; an error where a corner has no data (land, below the sea floor).
+    fn cell_velocity<D: Scalar>(
+        &self,
+        p: [D; 2],
+        depth: D,
+        k: [usize; 3],
+        (it, wt): (usize, f64),
+        t: f64,
+    ) -> Result<[D; 2]> {
+        let [ix, iy, iz] = k;
+        let (_, nz, ny, nx) = self.nodes();
+        // Time interpolation first (f64), 8 spatial corners for u and v.
+        let mut c = [[0.0f64; 2]; 8];
+        for dz in 0..2 {
+            for dy in 0..2 {
+                for dx in 0..2 {
+                    let base = ((iz + dz) * ny + iy + dy) * nx + ix + dx;
+                    let a = self.uv[it * nz * ny * nx + base];
+                    let b = self.uv[(it + 1) * nz * ny * nx + base];
+                    if a[0].is_nan() || a[1].is_nan() || b[0].is_nan() || b[1].is_nan() {
+                        let pr = [p[0].re(), p[1].re()];
+                        let zr = depth.re();
+                        let floor = self.deepest_valid_depth(pr).ok();
+                        let why = match floor {
+                            Some(f) if zr > f => {
+                                format!("below the seafloor (deepest valid depth here {f} m)")
+                            }
+                            None => "on land".to_string(),
+                            _ => "on land or below the seafloor at a neighbouring grid node"
+                                .to_string(),
+                        };
+                        return Err(self.no_data(pr, zr, t, &why));
+                    }
+                    c[dz * 4 + dy * 2 + dx] =
+                        [(1.0 - wt) * a[0] + wt * b[0], (1.0 - wt) * a[1] + wt * b[1]];
+                }
+            }
+        }
+        let wx = (p[0] - self.x[ix]) / (self.x[ix + 1] - self.x[ix]);
+        let wy = (p[1] - self.y[iy]) / (self.y[iy + 1] - self.y[iy]);
+        let wz = (depth - self.depths[iz]) / (self.depths[iz + 1] - self.depths[iz]);
+        let one = D::from(1.0);
+        let mut out = [D::from(0.0); 2];
+        for (k, out_k) in out.iter_mut().enumerate() {
+            let lerp = |a: f64, b: f64, w: D| (w * (b - a)) + a;
+            let mut zs = [D::from(0.0); 2];
+            for (dz, z) in zs.iter_mut().enumerate() {
+                let b = dz * 4;
+                let y0 = lerp(c[b][k], c[b + 1][k], wx);
+                let y1 = lerp(c[b + 2][k], c[b + 3][k], wx);
+                *z = y0 * (one - wy) + y1 * wy;
+            }
+            *out_k = zs[0] * (one - wz) + zs[1] * wz;
+        }
+        Ok(out)
     }
 }
