@@ -63,6 +63,7 @@
 //! maximum can hide between samples, which is what Theorem 1's sampled l(t) can miss.
 
 use crate::error::Result;
+use crate::integrate::rate_limited::{applied, cut};
 use crate::integrate::Trajectory;
 use crate::interval::{take_undecided, Enclosure, Enclosure2, Interval};
 use crate::lognorm::Norm;
@@ -105,31 +106,38 @@ impl Aposteriori {
     }
 }
 
-/// One classical RK4 step of x' = F(x, u, t) from (t, x) with step h, in any scalar (the same
-/// stages and float constants as [`crate::integrate`]'s step).
+/// The control at the three stage times t, t + h / 2, t + h of an RK4 step: one value for a
+/// held control, the applied ramp's values for a rate-limited one ([`reference_controls`]).
+pub type StageControls<'a> = [&'a [f64]; 3];
+
+/// One classical RK4 step of x' = F(x, u(t), t) from (t, x) with step h, in any scalar (the same
+/// stages and float constants as [`crate::integrate`]'s step), the control at the stage times
+/// given by `u`.
 pub fn rk4_step<S: System + ?Sized, D: Scalar>(
     sys: &S,
     x: &[D],
-    u: &[D],
+    u: StageControls,
     t: f64,
     h: f64,
 ) -> Result<Vec<D>> {
+    let lift = |v: &[f64]| -> Vec<D> { v.iter().map(|&c| D::from(c)).collect() };
+    let (u0, u1, u2) = (lift(u[0]), lift(u[1]), lift(u[2]));
     let n = x.len();
     let zero = D::from(0.0);
     let (mut k1, mut k2, mut k3, mut k4) =
         (vec![zero; n], vec![zero; n], vec![zero; n], vec![zero; n]);
-    sys.rhs(x, u, t, &mut k1)?;
+    sys.rhs(x, &u0, t, &mut k1)?;
     let half = 0.5 * h;
     let mut tmp: Vec<D> = (0..n).map(|i| x[i] + k1[i] * half).collect();
-    sys.rhs(&tmp, u, t + half, &mut k2)?;
+    sys.rhs(&tmp, &u1, t + half, &mut k2)?;
     for i in 0..n {
         tmp[i] = x[i] + k2[i] * half;
     }
-    sys.rhs(&tmp, u, t + half, &mut k3)?;
+    sys.rhs(&tmp, &u1, t + half, &mut k3)?;
     for i in 0..n {
         tmp[i] = x[i] + k3[i] * h;
     }
-    sys.rhs(&tmp, u, t + h, &mut k4)?;
+    sys.rhs(&tmp, &u2, t + h, &mut k4)?;
     let sixth = h / 6.0;
     Ok((0..n)
         .map(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * sixth)
@@ -140,13 +148,12 @@ pub fn rk4_step<S: System + ?Sized, D: Scalar>(
 pub fn step_enclosure<S: System + ?Sized>(
     sys: &S,
     x: &[f64],
-    u: &[f64],
+    u: StageControls,
     t: f64,
     h: f64,
 ) -> Result<Vec<Interval>> {
     let xe: Vec<Enclosure<0>> = x.iter().map(|&v| Enclosure::from(v)).collect();
-    let ue: Vec<Enclosure<0>> = u.iter().map(|&v| Enclosure::from(v)).collect();
-    Ok(rk4_step(sys, &xe, &ue, t, h)?
+    Ok(rk4_step(sys, &xe, u, t, h)?
         .into_iter()
         .map(|e| e.v)
         .collect())
@@ -157,12 +164,11 @@ pub fn step_enclosure<S: System + ?Sized>(
 pub fn step_jacobian_enclosure<S: System + ?Sized>(
     sys: &S,
     b: &[Interval],
-    u: &[f64],
+    u: StageControls,
     t: f64,
     h: f64,
 ) -> Result<Vec<Interval>> {
     let n = b.len();
-    let ue: Vec<Enclosure<LANES>> = u.iter().map(|&v| Enclosure::from(v)).collect();
     let mut jac = vec![Interval::ZERO; n * n];
     for c in 0..n.div_ceil(LANES) {
         let xe: Vec<Enclosure<LANES>> = (0..n)
@@ -174,7 +180,7 @@ pub fn step_jacobian_enclosure<S: System + ?Sized>(
                 }
             })
             .collect();
-        let out = rk4_step(sys, &xe, &ue, t, h)?;
+        let out = rk4_step(sys, &xe, u, t, h)?;
         for i in 0..n {
             for l in 0..LANES {
                 let j = c * LANES + l;
@@ -194,12 +200,11 @@ pub fn step_second_order<S: System + ?Sized>(
     sys: &S,
     b: &[Interval],
     dir: &[Interval],
-    u: &[f64],
+    u: StageControls,
     t: f64,
     h: f64,
 ) -> Result<(Vec<Interval>, Vec<Interval>)> {
     let n = b.len();
-    let ue: Vec<Enclosure2<LANES>> = u.iter().map(|&v| Enclosure2::from(v)).collect();
     let mut jac = vec![Interval::ZERO; n * n];
     let mut g = vec![Interval::ZERO; n * n];
     for c in 0..n.div_ceil(LANES) {
@@ -212,7 +217,7 @@ pub fn step_second_order<S: System + ?Sized>(
                 }
             })
             .collect();
-        let out = rk4_step(sys, &xe, &ue, t, h)?;
+        let out = rk4_step(sys, &xe, u, t, h)?;
         for i in 0..n {
             for l in 0..LANES {
                 let j = c * LANES + l;
@@ -224,6 +229,44 @@ pub fn step_second_order<S: System + ?Sized>(
         }
     }
     Ok((jac, g))
+}
+
+/// The reference's control at the stage times of each of its steps `ts` (s): the held value of
+/// `ur` in the step, or with rate limits the applied ramp of [`crate::integrate::rate_limited`]
+/// at t, t + h / 2 and t + h, evaluated as the integrator evaluates it (the stretch holding
+/// the step: the steps are cut at the stretches' ends), so that the step map Psi_k is the
+/// reference's own step and c_k's second bracket is its rounding only.
+fn reference_controls<S: System + ?Sized>(sys: &S, ur: &Signal, ts: &[f64]) -> Vec<[Vec<f64>; 3]> {
+    let t_end = *ts.last().unwrap_or(&0.0);
+    let applied = sys.rate_limits().map(|limits| {
+        let (k, v) = cut(&ur.knots, &ur.values, t_end);
+        applied(&k, &v, &limits)
+    });
+    ts.windows(2)
+        .map(|w| {
+            let (a, h) = (w[0], w[1] - w[0]);
+            let mid = 0.5 * (w[0] + w[1]);
+            match &applied {
+                None => {
+                    let u = ur.value_at(mid).to_vec();
+                    [u.clone(), u.clone(), u]
+                }
+                Some(ap) => {
+                    let k = ap
+                        .stretches
+                        .partition_point(|s| s.b < mid)
+                        .min(ap.stretches.len() - 1);
+                    let s = &ap.stretches[k];
+                    let at = |t: f64| {
+                        let mut u = vec![0.0; s.value.len()];
+                        s.at(t, &mut u);
+                        u
+                    };
+                    [at(a), at(a + 0.5 * h), at(a + h)]
+                }
+            }
+        })
+        .collect()
 }
 
 /// a - b for floats, enclosed.
@@ -262,7 +305,7 @@ struct StepTerms {
 fn step_terms<S: System + ?Sized>(
     sys: &S,
     t: (f64, f64),
-    u: &[f64],
+    u: StageControls,
     y: (&[f64], &[f64]),
     r: (&[f64], &[f64]),
     pieces: usize,
@@ -481,13 +524,14 @@ pub fn aposteriori_with<S: System + ?Sized>(
     let n = xr.x[0].len();
     let ts = &xr.t;
     let ys: Vec<Vec<f64>> = ts.iter().map(|&t| xp.sample(t)).collect();
+    let controls = reference_controls(sys, ur, ts);
     let terms = |k: usize, p: usize, second: bool| {
         let (a, b) = (ts[k], ts[k + 1]);
-        let u = ur.value_at(0.5 * (a + b));
+        let u = &controls[k];
         step_terms(
             sys,
             (a, b),
-            u,
+            [&u[0], &u[1], &u[2]],
             (&ys[k], &ys[k + 1]),
             (&xr.x[k], &xr.x[k + 1]),
             p,

@@ -205,7 +205,11 @@ impl CurrentField for ZLevelModel {
 /// The first and last cell of `axis` that the range [lo, hi] touches; None outside the axis.
 fn cells(axis: &[f64], r: (f64, f64)) -> Option<(usize, usize)> {
     let a = locate(axis, r.0)?;
-    Some(if r.1 == r.0 { (a, a) } else { (a, locate(axis, r.1)?) })
+    Some(if r.1 == r.0 {
+        (a, a)
+    } else {
+        (a, locate(axis, r.1)?)
+    })
 }
 
 impl ZLevelModel {
@@ -252,19 +256,30 @@ impl ZLevelModel {
         let wx = (p[0] - self.x[ix]) / (self.x[ix + 1] - self.x[ix]);
         let wy = (p[1] - self.y[iy]) / (self.y[iy + 1] - self.y[iy]);
         let wz = (depth - self.depths[iz]) / (self.depths[iz + 1] - self.depths[iz]);
-        let one = D::from(1.0);
         let mut out = [D::from(0.0); 2];
         for (k, out_k) in out.iter_mut().enumerate() {
-            let lerp = |a: f64, b: f64, w: D| (w * (b - a)) + a;
-            let mut zs = [D::from(0.0); 2];
-            for (dz, z) in zs.iter_mut().enumerate() {
-                let b = dz * 4;
-                let y0 = lerp(c[b][k], c[b + 1][k], wx);
-                let y1 = lerp(c[b + 2][k], c[b + 3][k], wx);
-                *z = y0 * (one - wy) + y1 * wy;
-            }
-            *out_k = zs[0] * (one - wz) + zs[1] * wz;
+            *out_k = trilinear(&c.map(|w| w[k]), wx, wy, wz);
         }
         Ok(out)
     }
+}
+
+/// The trilinear interpolant of the corner values `c` (index z * 4 + y * 2 + x) at the cell
+/// weights (wx, wy, wz) in [0, 1], as the polynomial
+///   c000 + wx dx + wy (dy + wx dxy) + wz (dz + wx dxz + wy (dyz + wx dxyz))
+/// with its coefficients (differences of the corners) computed first: each weight multiplies
+/// differences of the data, not the data, so over a box of weights the interval evaluation
+/// overestimates by the box times the field's second differences (small for smooth currents)
+/// rather than by the box times the speed itself, as the nested form a (1 - w) + b w does.
+fn trilinear<D: Scalar>(c: &[f64; 8], wx: D, wy: D, wz: D) -> D {
+    let dx = c[1] - c[0];
+    let dy = c[2] - c[0];
+    let dxy = (c[3] - c[2]) - (c[1] - c[0]);
+    let dz = c[4] - c[0];
+    let dxz = (c[5] - c[4]) - (c[1] - c[0]);
+    let dyz = (c[6] - c[4]) - (c[2] - c[0]);
+    let dxyz = ((c[7] - c[6]) - (c[5] - c[4])) - ((c[3] - c[2]) - (c[1] - c[0]));
+    let xy = wx * dx + wy * (wx * dxy + dy);
+    let z = wz * (wx * dxz + wy * (wx * dxyz + dyz) + dz);
+    xy + z + c[0]
 }
