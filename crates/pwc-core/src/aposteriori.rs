@@ -52,15 +52,33 @@
 //! divides its excess by ~8 instead of ~4).
 //!
 //! # What it proves (`rigorous`)
-//! The enclosure holds for the two trajectories *as integrated*: x~ (the PWC trajectory, at the
-//! reference's steps through its cubic-Hermite dense output) and x* (the reference's RK4 steps),
-//! so it bounds the reported final error. It is true when the model declares its `rhs` exact in
-//! interval arithmetic (`System::interval_exact`: no data looked up through `re()`), no branch on
-//! an interval was undecided ([`crate::interval::take_undecided`]) and the result is finite. The
-//! RK4 discretisation error against the exact ODE solutions is not part of it (the error of
-//! the model as integrated is bounded, not that of the continuous model; for the 400-step
-//! default grid on ODIN that error is ~1e-6 of the final error). Not sampled anywhere: no
-//! maximum can hide between samples, which is what Theorem 1's sampled l(t) can miss.
+//! The identity holds for *any* sequence y_1 .. y_{K-1}: only y_0 = x~(0) and y_K = x~(T) must be
+//! the PWC trajectory's own values (they are: both are step points). So reading the PWC
+//! trajectory at the reference's steps through its cubic-Hermite dense output (where its steps
+//! differ: around its switching times, and wherever the reference has knots off the step grid)
+//! cannot break the bound; an interpolation error there enters c_k and is cancelled by the next
+//! step's J_k to first order (exactly for a linear system). x* are the reference's RK4 steps and
+//! Psi_k its step map, with the control of that step at the RK4 stage times: the held value, or
+//! with rate limits ([`System::rate_limits`], the float's w_max) the applied ramp, so that both
+//! trajectories are the ones flown and c_k's second bracket is rounding only. The enclosure
+//! therefore bounds the reported final error of the model as integrated. It is `rigorous` when
+//! the model declares its `rhs` exact in interval arithmetic (`System::interval_exact`: every
+//! value it takes over a box enclosed, e.g. the float's gridded currents evaluated on every cell
+//! a box touches, not looked up at the box's midpoint), no branch on an interval was undecided
+//! ([`crate::interval::take_undecided`]) and the result is finite (a tube that leaves the
+//! model's domain, e.g. a box of float positions touching land, gives an infinite bound). The RK4
+//! discretisation error against the exact ODE solutions is not part of it (the error of the
+//! model as integrated is bounded, not that of the continuous model; for the 400-step default
+//! grid on ODIN that error is ~1e-6 of the final error). Not sampled anywhere: no maximum can
+//! hide between samples, which is what Theorem 1's sampled l(t) can miss.
+//!
+//! # When it cannot be tight
+//! The remainder is second order in the distance between the trajectories *along the way*,
+//! not in the final error. When a PWC control lands on the reference's end point after parting
+//! from it (the float at 2 switchings against the planner's end point: 1e-8 m at T, 8.7 km
+//! apart at mid-horizon), the bound certifies only that the two end points agree to within the
+//! remainder of that tube (383 m there). Where the final error is of the size of the tube
+//! (the float aiming at the planner's goal: 174 m, bound 510 m, 2.9x) it is tight.
 
 use crate::error::Result;
 use crate::integrate::rate_limited::{applied, cut};
