@@ -18,8 +18,16 @@
 //! w_k ~ N(0, 1 / tau^2) (rad/s) and phases phi_k ~ U(0, 2 pi), K modes per component (the
 //! covariance is exact as K grows; 64 by default). All draws come from the seed (SplitMix64,
 //! Box-Muller): the same seed gives the same member. The perturbation is smooth, so the float's
-//! exact Jacobians stay exact (dual numbers through the cosines). On lon/lat grids positions are
-//! measured in metres on the tangent plane at the perturbation's reference latitude.
+//! exact Jacobians stay exact. On lon/lat grids positions are measured in metres on the tangent
+//! plane at the perturbation's reference latitude.
+//!
+//! Evaluation (the float ensemble's hot loop: 2 K angles per velocity): the sum and its exact
+//! gradient in (x, y, z) are computed in f64, one [`sincos::sin_cos`] per mode, and the dual
+//! number is then composed by the chain rule (value + gradient . (input - its value)), so the
+//! derivative lanes of the integrator's dual numbers are touched three times per component, not
+//! per mode.
+
+mod sincos;
 
 use crate::currents::{CurrentField, GridKind, EARTH_RADIUS_M};
 use pwc_core::error::{Error, Result};
@@ -93,8 +101,110 @@ pub struct Perturbed<C: CurrentField> {
     pub lat0_deg: f64,
     /// Time origin of the phases (UTC s): the base field's first time.
     t0: f64,
-    modes: [Vec<Mode>; 2],
+    modes: [Modes; 2],
 }
+
+/// The modes of one component, one array per field (the loop over them is the hot loop).
+#[derive(Debug, Clone, Default)]
+struct Modes {
+    kx: Vec<f64>,
+    ky: Vec<f64>,
+    kz: Vec<f64>,
+    w: Vec<f64>,
+    phase: Vec<f64>,
+    /// max_k |kx|, |ky|, |kz|, |w| (bounds the angles).
+    max_abs: [f64; 4],
+}
+
+impl Modes {
+    fn of(list: &[Mode]) -> Modes {
+        let pick = |f: fn(&Mode) -> f64| list.iter().map(f).collect();
+        let max = |f: fn(&Mode) -> f64| list.iter().fold(0.0f64, |a, m| a.max(f(m).abs()));
+        Modes {
+            max_abs: [max(|m| m.kx), max(|m| m.ky), max(|m| m.kz), max(|m| m.w)],
+            kx: pick(|m| m.kx),
+            ky: pick(|m| m.ky),
+            kz: pick(|m| m.kz),
+            w: pick(|m| m.w),
+            phase: pick(|m| m.phase),
+        }
+    }
+
+    /// [sum_k cos(a_k), d/dx, d/dy, d/dz] with a_k = kx x + ky y + kz z + w dt + phase: the
+    /// same code compiled for AVX2 where the processor has it (4 modes per instruction instead
+    /// of 2; no fused multiply-add, so both give the same numbers).
+    fn sum_and_gradient(&self, x: f64, y: f64, z: f64, dt: f64) -> [f64; 4] {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (tested just above).
+            return unsafe { self.sum_and_gradient_avx2(x, y, z, dt) };
+        }
+        self.sum_and_gradient_portable(x, y, z, dt)
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn sum_and_gradient_avx2(&self, x: f64, y: f64, z: f64, dt: f64) -> [f64; 4] {
+        self.sum_and_gradient_portable(x, y, z, dt)
+    }
+
+    #[inline(always)]
+    fn sum_and_gradient_portable(&self, x: f64, y: f64, z: f64, dt: f64) -> [f64; 4] {
+        // |a_k| <= this: within the branch-free reduction's range, the vectorisable loop.
+        let bound = x.abs() * self.max_abs[0]
+            + y.abs() * self.max_abs[1]
+            + z.abs() * self.max_abs[2]
+            + dt.abs() * self.max_abs[3]
+            + std::f64::consts::TAU;
+        let angle = |k: usize| {
+            x * self.kx[k] + y * self.ky[k] + z * self.kz[k] + (self.w[k] * dt + self.phase[k])
+        };
+        let mut acc = [[0.0; LANES]; 4];
+        let len = self.kx.len();
+        let add = |acc: &mut [[f64; LANES]; 4], k: usize, (s, c): (f64, f64)| {
+            acc[0][0] += c;
+            acc[1][0] -= s * self.kx[k];
+            acc[2][0] -= s * self.ky[k];
+            acc[3][0] -= s * self.kz[k];
+        };
+        if bound <= sincos::REDUCED_RANGE {
+            let full = len - len % LANES;
+            for k0 in (0..full).step_by(LANES) {
+                let lane = |v: &[f64]| -> [f64; LANES] { v[k0..k0 + LANES].try_into().unwrap() };
+                let (kx, ky, kz, w, ph) = (
+                    lane(&self.kx),
+                    lane(&self.ky),
+                    lane(&self.kz),
+                    lane(&self.w),
+                    lane(&self.phase),
+                );
+                let (mut s, mut c) = ([0.0; LANES], [0.0; LANES]);
+                for l in 0..LANES {
+                    let a = x * kx[l] + y * ky[l] + z * kz[l] + (w[l] * dt + ph[l]);
+                    (s[l], c[l]) = sincos::reduced(a);
+                }
+                for l in 0..LANES {
+                    acc[0][l] += c[l];
+                    acc[1][l] -= s[l] * kx[l];
+                    acc[2][l] -= s[l] * ky[l];
+                    acc[3][l] -= s[l] * kz[l];
+                }
+            }
+            for k in full..len {
+                add(&mut acc, k, sincos::reduced(angle(k)));
+            }
+        } else {
+            for k in 0..len {
+                add(&mut acc, k, sincos::sin_cos(angle(k)));
+            }
+        }
+        acc.map(|a| a.iter().sum())
+    }
+}
+
+/// Modes summed side by side in [`Modes::sum_and_gradient`] (independent partial sums, so the
+/// loop vectorises).
+const LANES: usize = 4;
 
 /// A standard normal number (Box-Muller).
 fn normal(rng: &mut SplitMix) -> f64 {
@@ -120,7 +230,7 @@ impl<C: CurrentField> Perturbed<C> {
                 })
                 .collect()
         };
-        let modes = [draw(), draw()];
+        let modes = [Modes::of(&draw()), Modes::of(&draw())];
         let t0 = base.time_span().0;
         Ok(Perturbed {
             base,
@@ -143,10 +253,14 @@ impl<C: CurrentField> Perturbed<C> {
         };
         let s = self.error.std_m_s * (2.0 / self.error.modes as f64).sqrt();
         let dt = t_unix_s - self.t0;
-        let comp = |modes: &[Mode]| -> D {
-            modes.iter().fold(D::from(0.0), |acc, m| {
-                acc + (x * m.kx + y * m.ky + depth * m.kz + (m.w * dt + m.phase)).cos()
-            }) * s
+        let (xr, yr, zr) = (x.re(), y.re(), depth.re());
+        let comp = |modes: &Modes| -> D {
+            let g = modes.sum_and_gradient(xr, yr, zr, dt);
+            // The chain rule: the value exactly, the derivative lanes from the gradient.
+            D::from(g[0] * s)
+                + (x - xr) * (g[1] * s)
+                + (y - yr) * (g[2] * s)
+                + (depth - zr) * (g[3] * s)
         };
         [comp(&self.modes[0]), comp(&self.modes[1])]
     }
