@@ -101,6 +101,15 @@ impl AnyModel {
     pub fn miss_m(&self, x: &[f64], goal_lonlat: [f64; 2]) -> Option<Result<f64>> {
         with_float!(self, f => f.miss_m(x, goal_lonlat))
     }
+    /// Float only: the least clearance (m) above the sea floor along `tr` flown under the
+    /// commanded depths `u` ([`float::Float::min_clearance_m`]).
+    pub fn min_clearance_m(
+        &self,
+        u: &pwc_core::signal::Signal,
+        tr: &pwc_core::integrate::Trajectory,
+    ) -> Option<Result<f64>> {
+        with_float!(self, f => f.min_clearance_m(u, tr))
+    }
     /// Float only: metres per state unit along each state axis near (lon, lat) (1 on projected
     /// grids; the local metres per degree on lon/lat grids), so that errors of members on
     /// different grids are comparable.

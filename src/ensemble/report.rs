@@ -1,10 +1,14 @@
 //! The report's `ensemble` block: per member its final state, error and (float) final position
 //! and miss, the statistics over the members, and the nominal schedule's figures beside them.
+//! For the float also each member's `min_clearance_m` (the least sea-floor depth minus the
+//! float's depth along that member's track, m) and the block's `min_clearance_m`, the least over
+//! the members.
 
 use super::{Evaluation, Member, MemberInfo, Objective, Stats};
 use crate::error::Result;
 use crate::models::AnyModel;
 use crate::problem::{Problem, TargetSpec};
+use crate::system::System;
 use serde_json::{json, Map, Value};
 
 /// Per member: its figures under one schedule (final state and error, for the float the final
@@ -14,10 +18,16 @@ fn member_rows(
     members: &[Member<AnyModel>],
     infos: &[MemberInfo],
     ev: &Evaluation,
-) -> Result<(Vec<Value>, Vec<f64>)> {
+) -> Result<(Vec<Value>, Vec<f64>, Option<f64>)> {
     let goal = p.goal.as_ref().map(|g| [g[0], g[1]]);
     let mut rows = vec![];
     let mut errors = vec![];
+    let mut least: Option<f64> = None;
+    let names: Vec<String> = members
+        .first()
+        .map(|mb| mb.model.controls().into_iter().map(|q| q.name).collect())
+        .unwrap_or_default();
+    let u = ev.pwc.to_signal(&names);
     for ((mb, info), o) in members.iter().zip(infos).zip(&ev.members) {
         let mut row = Map::new();
         row.insert("label".into(), json!(o.label));
@@ -37,10 +47,15 @@ fn member_rows(
                 }
             }
         }
+        if let Some(c) = mb.model.min_clearance_m(&u, &o.trajectory) {
+            let c = c?;
+            row.insert("min_clearance_m".into(), json!(c));
+            least = Some(least.map_or(c, |l: f64| l.min(c)));
+        }
         rows.push(Value::Object(row));
         errors.push(err);
     }
-    Ok((rows, errors))
+    Ok((rows, errors, least))
 }
 
 fn stats_json(s: &Stats, members: &[Member<AnyModel>]) -> Map<String, Value> {
@@ -69,7 +84,7 @@ pub fn report_block(
     robust: &Evaluation,
     nominal: Option<(&Evaluation, usize)>,
 ) -> Result<(Value, Stats, Option<Stats>)> {
-    let (rows, e) = member_rows(p, members, infos, robust)?;
+    let (rows, e, least) = member_rows(p, members, infos, robust)?;
     let rs = Stats::of(&e, objective);
     let mut block = Map::new();
     block.insert("objective".into(), json!(objective.label()));
@@ -90,10 +105,13 @@ pub fn report_block(
     );
     block.insert("member_count".into(), json!(members.len()));
     block.insert("members".into(), Value::Array(rows));
+    if let Some(c) = least {
+        block.insert("min_clearance_m".into(), json!(c));
+    }
     block.extend(stats_json(&rs, members));
     let mut ns_out = None;
     if let Some((nev, nominal_index)) = nominal {
-        let (nrows, ne) = member_rows(p, members, infos, nev)?;
+        let (nrows, ne, nleast) = member_rows(p, members, infos, nev)?;
         let ns = Stats::of(&ne, objective);
         let mut nb = Map::new();
         nb.insert("member".into(), json!(nominal_index));
@@ -101,6 +119,9 @@ pub fn report_block(
         nb.insert("switching_times_s".into(), json!(nev.pwc.switching_times));
         nb.insert("values".into(), json!(nev.pwc.values));
         nb.insert("members".into(), Value::Array(nrows));
+        if let Some(c) = nleast {
+            nb.insert("min_clearance_m".into(), json!(c));
+        }
         nb.extend(stats_json(&ns, members));
         block.insert("nominal".into(), Value::Object(nb));
         block.insert(

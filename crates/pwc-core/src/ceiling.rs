@@ -65,14 +65,57 @@ where
         let mut rj = |p: &[f64]| f(p).map(|(r, j, _)| (r, j));
         return nlp.minimize(&mut rj, p0, bounds, max_iter);
     }
+    let f = std::cell::RefCell::new(f);
+    let ceilings = |p: &[f64]| {
+        let (_, _, steps) = (f.borrow_mut())(p)?;
+        piece_ceilings(sys, &pwc_of(p), &steps)
+    };
+    let is_admissible = |p: &[f64]| {
+        let (_, _, steps) = (f.borrow_mut())(p)?;
+        admissible(sys, &pwc_of(p), &steps)
+    };
+    let run = |p: &[f64], b: &Bounds, iters: usize| {
+        let mut rj = |q: &[f64]| {
+            let (r, j, steps) = (f.borrow_mut())(q)?;
+            admissible(sys, &pwc_of(q), &steps)?;
+            Ok((r, j))
+        };
+        let out = nlp.minimize(&mut rj, p, b, iters)?;
+        Ok((out.p.clone(), out.iterations, out))
+    };
+    let (_, used, mut out) = tighten(ceilings, is_admissible, run, p0, bounds, layout, max_iter)?;
+    out.iterations = used;
+    Ok(out)
+}
+
+/// The rounds of bound tightening of [`minimize`] for any NLP method and any number of tracks
+/// (the ensemble's members share one schedule: [`crate::ensemble`]): `ceilings(p)` gives the
+/// lowest ceiling per piece and component along the track(s) of p (None: no ceilings; the
+/// shallowest over the members for an ensemble), `admissible(p)` tests p's tracks, and
+/// `run(p, bounds, max_iter)` minimises from p in `bounds`, rejecting every trial point that
+/// is not admissible, and returns (p, iterations, its outcome). Returns the last run's
+/// (p, total iterations, outcome); an error if no admissible point was found from `p0`.
+#[allow(clippy::too_many_arguments)]
+pub fn tighten<O, C, A, R>(
+    mut ceilings: C,
+    mut admissible: A,
+    mut run: R,
+    p0: &[f64],
+    bounds: &Bounds,
+    layout: Layout,
+    max_iter: usize,
+) -> Result<(Vec<f64>, usize, O)>
+where
+    C: FnMut(&[f64]) -> Result<Option<Vec<Vec<f64>>>>,
+    A: FnMut(&[f64]) -> Result<()>,
+    R: FnMut(&[f64], &Bounds, usize) -> Result<(Vec<f64>, usize, O)>,
+{
     let mut b = bounds.clone();
     let mut p = p0.to_vec();
-    let (mut best, mut left, mut used) = (None::<LsqOutcome>, max_iter, 0);
+    let (mut best, mut left, mut used) = (None::<O>, max_iter, 0);
     let mut last_error = None;
     for round in 0..ROUNDS {
-        let pwc = pwc_of(&p);
-        let (_, _, steps) = f(&p)?;
-        let c = piece_ceilings(sys, &pwc, &steps)?.unwrap_or_default();
+        let c = ceilings(&p)?.unwrap_or_default();
         let mut changed = false;
         for (i, ci) in c.iter().enumerate() {
             for (j, &cij) in ci.iter().enumerate() {
@@ -88,29 +131,37 @@ where
         if round > 0 && (!changed || left == 0) && best.is_some() {
             break;
         }
-        let (_, _, steps) = f(&p)?;
-        if let Err(e) = admissible(sys, &pwc_of(&p), &steps) {
+        if let Err(e) = admissible(&p) {
             last_error = Some(e);
             continue;
         }
-        let mut rj = |q: &[f64]| {
-            let (r, j, steps) = f(q)?;
-            admissible(sys, &pwc_of(q), &steps)?;
-            Ok((r, j))
-        };
-        let out = nlp.minimize(&mut rj, &p, &b, left.max(1))?;
-        left = left.saturating_sub(out.iterations);
-        used += out.iterations;
-        p.clone_from(&out.p);
+        let (q, iterations, out) = run(&p, &b, left.max(1))?;
+        left = left.saturating_sub(iterations);
+        used += iterations;
+        p = q;
         best = Some(out);
     }
     match best {
-        Some(mut out) => {
-            out.iterations = used;
-            Ok(out)
-        }
+        Some(out) => Ok((p, used, out)),
         None => Err(last_error
             .unwrap_or_else(|| Error::Solve("no start under the model's limits was found".into()))),
+    }
+}
+
+/// The elementwise minimum of per-piece ceilings (None: no ceilings), the ceilings of a schedule
+/// shared by several tracks.
+pub fn shallowest(a: Option<Vec<Vec<f64>>>, b: Option<Vec<Vec<f64>>>) -> Option<Vec<Vec<f64>>> {
+    match (a, b) {
+        (Some(mut a), Some(b)) => {
+            for (ai, bi) in a.iter_mut().zip(&b) {
+                for (x, y) in ai.iter_mut().zip(bi) {
+                    *x = x.min(*y);
+                }
+            }
+            Some(a)
+        }
+        (a, None) => a,
+        (None, b) => b,
     }
 }
 

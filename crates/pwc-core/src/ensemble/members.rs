@@ -1,8 +1,12 @@
 //! The checked ensemble (per member its initial state, aim, weights and reference trajectory)
 //! and what it evaluates: every member's residual and exact Jacobian (in parallel), errors and
-//! outcomes of a schedule, and one optimisation from a start by the objective's method.
+//! outcomes of a schedule, and one optimisation from a start by the objective's method, the
+//! values kept under every member's state-dependent ceilings (the float's sea floor under each
+//! member's own track: [`crate::ceiling`], the shallowest over the members per piece, since the
+//! schedule is shared; every trial point admissible for every member).
 
 use super::{scp, EnsembleProblem, Evaluation, Member, MemberOutcome, Objective, Stats};
+use crate::ceiling;
 use crate::error::{Error, Result};
 use crate::integrate::{final_sensitivities, simulate, Method, Trajectory};
 use crate::lsq::{solve_lsq, Bounds, LsqSettings};
@@ -22,6 +26,8 @@ pub(super) struct Prepared<'a, S> {
     /// Per member its weights W.
     ws: Vec<DVector<f64>>,
     method: Method,
+    /// Some member's model has state-dependent ceilings ([`System::control_ceiling`]).
+    ceilings: bool,
 }
 
 /// Prefixes an error with the member that caused it.
@@ -116,7 +122,12 @@ pub(super) fn prepare<'a, S: System>(
         refs.push(xr);
         ws.push(w);
     }
+    let ceilings = members
+        .iter()
+        .zip(&x0s)
+        .any(|(mb, x0)| mb.model.control_ceiling(x0, 0.0).is_some());
     Ok(Prepared {
+        ceilings,
         members,
         problem,
         x0s,
@@ -143,6 +154,10 @@ impl<S: System> Prepared<'_, S> {
                 let mb = &self.members[i];
                 let s = final_sensitivities(&mb.model, &self.x0s[i], &pwc, self.method)
                     .map_err(|e| in_member(i, &mb.label, e))?;
+                if self.ceilings {
+                    ceiling::admissible(&mb.model, &pwc, &s.steps)
+                        .map_err(|e| in_member(i, &mb.label, e))?;
+                }
                 let w = &self.ws[i];
                 let r = (&s.x_final - &self.aims[i]).component_mul(w);
                 let mut j = DMatrix::zeros(r.len(), p.len());
@@ -213,14 +228,88 @@ impl<S: System> Prepared<'_, S> {
         })
     }
 
+    /// Member i's track (t, x) at its step points under `pwc` (simulation only).
+    fn track(&self, i: usize, pwc: &Pwc) -> Result<Vec<(f64, Vec<f64>)>> {
+        let mb = &self.members[i];
+        let up = pwc.to_signal(&self.problem.base.reference.names);
+        let tr = simulate(
+            &mb.model,
+            &self.x0s[i],
+            &up,
+            self.problem.base.horizon_s,
+            self.method,
+        )
+        .map_err(|e| in_member(i, &mb.label, e))?;
+        Ok(tr.t.into_iter().zip(tr.x).collect())
+    }
+
+    /// The lowest ceiling per piece and component along any member's track under the
+    /// parameters p ([`ceiling::piece_ceilings`], the shallowest over the members; members in
+    /// parallel); an error naming the member whose track strands.
+    fn piece_ceilings(&self, p: &[f64]) -> Result<Option<Vec<Vec<f64>>>> {
+        let (sigma, m) = self.sigma_m();
+        let pwc = unpack(p, sigma, m, self.problem.base.horizon_s);
+        let per: Vec<Result<Option<Vec<Vec<f64>>>>> = (0..self.members.len())
+            .into_par_iter()
+            .map(|i| {
+                let steps = self.track(i, &pwc)?;
+                ceiling::piece_ceilings(&self.members[i].model, &pwc, &steps)
+                    .map_err(|e| in_member(i, &self.members[i].label, e))
+            })
+            .collect();
+        per.into_iter()
+            .try_fold(None, |acc, c| Ok(ceiling::shallowest(acc, c?)))
+    }
+
+    /// Error unless the parameters p keep every member's applied control under its ceilings
+    /// ([`ceiling::admissible`]), naming the first member that crosses one.
+    fn admissible(&self, p: &[f64]) -> Result<()> {
+        let (sigma, m) = self.sigma_m();
+        let pwc = unpack(p, sigma, m, self.problem.base.horizon_s);
+        (0..self.members.len())
+            .into_par_iter()
+            .map(|i| {
+                let steps = self.track(i, &pwc)?;
+                ceiling::admissible(&self.members[i].model, &pwc, &steps)
+                    .map_err(|e| in_member(i, &self.members[i].label, e))
+            })
+            .collect::<Result<Vec<()>>>()
+            .map(|_| ())
+    }
+
     /// Optimises one start for at most `max_iter` iterations: returns the parameters and the
-    /// iterations used.
+    /// iterations used. With ceilings, the rounds of [`ceiling::tighten`] on the members'
+    /// shallowest per-piece ceilings, each round one run of the objective's method.
     pub(super) fn optimise(
         &self,
         bounds: &Bounds,
         p0: &[f64],
         max_iter: usize,
     ) -> Result<(Vec<f64>, usize)> {
+        if !self.ceilings {
+            return self.minimise(bounds, p0, max_iter);
+        }
+        let (sigma, m) = self.sigma_m();
+        let layout = ceiling::Layout {
+            sigma,
+            m,
+            horizon_s: self.problem.base.horizon_s,
+        };
+        let (p, used, ()) = ceiling::tighten(
+            |p| self.piece_ceilings(p),
+            |p| self.admissible(p),
+            |p, b, iters| self.minimise(b, p, iters).map(|(q, it)| (q, it, ())),
+            p0,
+            bounds,
+            layout,
+            max_iter,
+        )?;
+        Ok((p, used))
+    }
+
+    /// One run of the objective's method from p0 in `bounds` (Levenberg-Marquardt for the
+    /// mean, [`scp`] otherwise); trial points outside a member's ceilings are rejected.
+    fn minimise(&self, bounds: &Bounds, p0: &[f64], max_iter: usize) -> Result<(Vec<f64>, usize)> {
         match self.problem.objective {
             Objective::Mean => {
                 let scale = 1.0 / (self.members.len() as f64).sqrt();
