@@ -264,6 +264,16 @@ fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() 
     // Misses are metres to the goal, per member with the final position.
     let m = &e["members"][3];
     assert!(m["miss_m"].as_f64().unwrap() > 0.0 && m["final_lonlat"].is_array());
+    // Every member's track keeps above its sea floor (floor_clearance_m = 0), the block's
+    // min_clearance_m the least of theirs.
+    let least = e["members"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|m| m["min_clearance_m"].as_f64().unwrap())
+        .fold(f64::INFINITY, f64::min);
+    assert!(least >= -1e-6, "clearance {least} m");
+    assert_eq!(e["min_clearance_m"].as_f64().unwrap(), least);
     assert!(out.join("ensemble_tracks.png").exists());
     // trajectory.nc: one trajectory per member (its contents: tests/ensemble_nc.rs).
     let nc = netcdf_reader::NcFile::from_bytes(&std::fs::read(out.join("trajectory.nc")).unwrap())

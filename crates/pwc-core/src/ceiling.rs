@@ -12,6 +12,9 @@
 //! is the slow part that a fixed-point iteration on the bounds handles. The rejection makes the
 //! result feasible whatever the iteration does, so a ceiling is a constraint, never a post-check.
 //! Penalty residuals would have to trade the miss against the violation and leave it nonzero.
+//! The rounds ([`tighten`]) take any NLP method and any number of tracks: the ensemble solve
+//! ([`crate::ensemble`]) bounds each piece by the shallowest of its members' ceilings
+//! ([`shallowest`]) and runs its own methods inside.
 //!
 //! Which value bounds the applied control at time t: with instantaneous controls the value of
 //! the piece holding t (both pieces at a switching instant); with rate limits

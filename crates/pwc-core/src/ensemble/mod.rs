@@ -25,6 +25,11 @@
 //!   worst (1 - beta) M members' errors (beta >= 1 - 1/M: the worst member, beta = 0: the mean
 //!   error).
 //!
+//! State-dependent ceilings (the float's sea floor, [`crate::ceiling`]): each member's per-piece
+//! ceilings along its own track, the shallowest per piece over the members (the schedule is
+//! shared), re-tightened as in the single solve ([`crate::ceiling::tighten`]), every trial point
+//! of either method admissible for every member.
+//!
 //! Starts: those of [`crate::optimize::starts`] on the nominal member (eq. (19) against its
 //! reference, the segmentation, the naive and the opposite guesses, seeded random values, the
 //! warm start of the settings), plus the schedule solved on the nominal member alone (which the
