@@ -256,11 +256,26 @@ fn the_float_demo_ensemble_schedule_beats_the_nominal_one_on_the_worst_member() 
     let e = &r["ensemble"];
     assert_eq!(e["members"].as_array().unwrap().len(), 16);
     assert_eq!(e["target"], "goal");
-    let (robust, nominal) = (
-        e["worst_error"].as_f64().unwrap(),
-        e["nominal"]["worst_error"].as_f64().unwrap(),
+    let robust = e["worst_error"].as_f64().unwrap();
+    // The nominal member's schedule keeps only its own sea floor: where it strands on another
+    // member, that member is listed and its error counts as +inf (null), worse than any miss.
+    let stranded: Vec<usize> = e["nominal"]["stranded_members"]
+        .as_array()
+        .map(|a| a.iter().map(|i| i.as_u64().unwrap() as usize).collect())
+        .unwrap_or_default();
+    for &i in &stranded {
+        let why = e["nominal"]["members"][i]["stranded"].as_str().unwrap();
+        assert!(why.contains("lon") && why.contains("2016-02-"), "{why}");
+        assert!(e["nominal"]["members"][i]["miss_m"].is_null());
+    }
+    assert!(
+        e.get("stranded_members").is_none(),
+        "the ensemble schedule strands"
     );
-    assert!(robust < nominal, "{robust} vs {nominal}");
+    match e["nominal"]["worst_error"].as_f64() {
+        Some(nominal) => assert!(robust < nominal, "{robust} vs {nominal}"),
+        None => assert!(!stranded.is_empty(), "{}", e["nominal"]),
+    }
     // Misses are metres to the goal, per member with the final position.
     let m = &e["members"][3];
     assert!(m["miss_m"].as_f64().unwrap() > 0.0 && m["final_lonlat"].is_array());

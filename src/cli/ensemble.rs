@@ -112,10 +112,19 @@ pub(super) fn ensemble_summary(
     let nominal = e
         .nominal_stats
         .map(|ns| {
-            format!(
-                "; the nominal schedule alone: worst {:.4e}{unit}, mean {:.4e}{unit}",
-                ns.worst_error, ns.mean_error
-            )
+            let stranded = e.nominal_schedule.as_ref().map_or(0, |nev| {
+                nev.members.iter().filter(|o| o.stranded.is_some()).count()
+            });
+            if stranded > 0 {
+                format!(
+                    "; the nominal schedule alone strands on {stranded} member(s) (report: ensemble.nominal.stranded_members)"
+                )
+            } else {
+                format!(
+                    "; the nominal schedule alone: worst {:.4e}{unit}, mean {:.4e}{unit}",
+                    ns.worst_error, ns.mean_error
+                )
+            }
         })
         .unwrap_or_default();
     format!(
@@ -156,9 +165,15 @@ fn ensemble_plots(files: &mut OutputBatch, run: &EnsembleRun, dir: &Path) -> pwc
     )
     .with_style(plot::Style::Points)];
     if let Some(ne) = run.nominal_errors() {
+        // Members on which the nominal schedule strands have no error to draw.
+        let (xs, ys): (Vec<f64>, Vec<f64>) = x
+            .iter()
+            .zip(ne)
+            .filter(|(_, e)| e.is_finite())
+            .map(|(a, e)| (*a, e))
+            .unzip();
         series.push(
-            plot::Series::line("nominal member's schedule", x.clone(), ne)
-                .with_style(plot::Style::Points),
+            plot::Series::line("nominal member's schedule", xs, ys).with_style(plot::Style::Points),
         );
     }
     let y_label = if p.target == TargetSpec::Goal {
@@ -188,7 +203,12 @@ fn ensemble_plots(files: &mut OutputBatch, run: &EnsembleRun, dir: &Path) -> pwc
     }
     let mut tracks = vec![];
     let mut add = |ev: &pwc::ensemble::Evaluation, name: &str, color: usize| -> pwc::Result<()> {
-        for (i, (mb, o)) in run.members.iter().zip(&ev.members).enumerate() {
+        let flown = ev.members.iter().filter(|o| o.stranded.is_none()).count();
+        let mut first = true;
+        for (mb, o) in run.members.iter().zip(&ev.members) {
+            if o.stranded.is_some() {
+                continue; // not flown to the end: no track
+            }
             let (mut lon, mut lat) = (vec![], vec![]);
             for xs in &o.trajectory.x {
                 if let Some(ll) = mb.model.lonlat_of_state(xs) {
@@ -197,8 +217,13 @@ fn ensemble_plots(files: &mut OutputBatch, run: &EnsembleRun, dir: &Path) -> pwc
                     lat.push(ll[1]);
                 }
             }
-            let label = if i == 0 {
-                format!("{name} ({} members)", run.members.len())
+            let label = if std::mem::take(&mut first) {
+                let n = run.members.len();
+                if flown < n {
+                    format!("{name} ({flown} of {n} members; the others strand)")
+                } else {
+                    format!("{name} ({n} members)")
+                }
             } else {
                 String::new()
             };

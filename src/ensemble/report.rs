@@ -2,7 +2,9 @@
 //! and miss, the statistics over the members, and the nominal schedule's figures beside them.
 //! For the float also each member's `min_clearance_m` (the least sea-floor depth minus the
 //! float's depth along that member's track, m) and the block's `min_clearance_m`, the least over
-//! the members.
+//! the members. A schedule that could not be flown on a member (the nominal member's schedule
+//! below another member's sea floor) marks that member `stranded` (the message says where and
+//! when) and lists it in `stranded_members`; its error counts as +inf (null in JSON).
 
 use super::{Evaluation, Member, MemberInfo, Objective, Stats};
 use crate::error::Result;
@@ -36,6 +38,14 @@ fn member_rows(
         }
         row.insert("final_state".into(), json!(o.final_state));
         row.insert("final_error_norm".into(), json!(o.final_error_norm));
+        if let Some(why) = &o.stranded {
+            // Not flown to the end: no final position, miss or clearance; the error is +inf
+            // in the statistics (null in JSON).
+            row.insert("stranded".into(), json!(why));
+            rows.push(Value::Object(row));
+            errors.push(f64::INFINITY);
+            continue;
+        }
         let mut err = o.final_error_norm;
         if let Some(ll) = mb.model.lonlat_of_state(&o.final_state) {
             row.insert("final_lonlat".into(), json!(ll?));
@@ -58,8 +68,16 @@ fn member_rows(
     Ok((rows, errors, least))
 }
 
-fn stats_json(s: &Stats, members: &[Member<AnyModel>]) -> Map<String, Value> {
+/// The statistics' keys; `stranded_members` (indices) where the schedule could not be flown on
+/// some members, whose errors count as +inf (null in JSON: worst, mean, ...).
+fn stats_json(s: &Stats, members: &[Member<AnyModel>], ev: &Evaluation) -> Map<String, Value> {
     let mut m = Map::new();
+    let stranded: Vec<usize> = (0..ev.members.len())
+        .filter(|&i| ev.members[i].stranded.is_some())
+        .collect();
+    if !stranded.is_empty() {
+        m.insert("stranded_members".into(), json!(stranded));
+    }
     m.insert("mean_error".into(), json!(s.mean_error));
     m.insert("rms_error".into(), json!(s.rms_error));
     m.insert("worst_error".into(), json!(s.worst_error));
@@ -108,7 +126,7 @@ pub fn report_block(
     if let Some(c) = least {
         block.insert("min_clearance_m".into(), json!(c));
     }
-    block.extend(stats_json(&rs, members));
+    block.extend(stats_json(&rs, members, robust));
     let mut ns_out = None;
     if let Some((nev, nominal_index)) = nominal {
         let (nrows, ne, nleast) = member_rows(p, members, infos, nev)?;
@@ -122,7 +140,7 @@ pub fn report_block(
         if let Some(c) = nleast {
             nb.insert("min_clearance_m".into(), json!(c));
         }
-        nb.extend(stats_json(&ns, members));
+        nb.extend(stats_json(&ns, members, nev));
         block.insert("nominal".into(), Value::Object(nb));
         block.insert(
             "worst_error_reduction".into(),

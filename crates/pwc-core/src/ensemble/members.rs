@@ -5,7 +5,7 @@
 //! member's own track: [`crate::ceiling`], the shallowest over the members per piece, since the
 //! schedule is shared; every trial point admissible for every member).
 
-use super::{scp, EnsembleProblem, Evaluation, Member, MemberOutcome, Objective, Stats};
+use super::{scp, EnsembleProblem, Evaluation, Member, MemberOutcome, Objective, Stats, Strand};
 use crate::ceiling;
 use crate::error::{Error, Result};
 use crate::integrate::{final_sensitivities, simulate, Method, Trajectory};
@@ -174,27 +174,33 @@ impl<S: System> Prepared<'_, S> {
     /// The members' errors e_i of a schedule (simulation only).
     pub(super) fn errors(&self, pwc: &Pwc) -> Result<Vec<f64>> {
         Ok(self
-            .outcomes(pwc)?
+            .outcomes(pwc, Strand::Fail)?
             .iter()
             .map(|o| o.final_error_norm)
             .collect())
     }
 
-    /// Every member's trajectory and error under `pwc` (members in parallel).
-    pub(super) fn outcomes(&self, pwc: &Pwc) -> Result<Vec<MemberOutcome>> {
+    /// Every member's trajectory and error under `pwc` (members in parallel); with
+    /// [`Strand::Report`] a member whose simulation leaves its data is marked `stranded`.
+    pub(super) fn outcomes(&self, pwc: &Pwc, strand: Strand) -> Result<Vec<MemberOutcome>> {
         let up = pwc.to_signal(&self.problem.base.reference.names);
         (0..self.members.len())
             .into_par_iter()
             .map(|i| {
                 let mb = &self.members[i];
-                let tr = simulate(
+                let tr = match simulate(
                     &mb.model,
                     &self.x0s[i],
                     &up,
                     self.problem.base.horizon_s,
                     self.method,
-                )
-                .map_err(|e| in_member(i, &mb.label, e))?;
+                ) {
+                    Ok(tr) => tr,
+                    Err(e) if strand == Strand::Report && e.is_bad_input() => {
+                        return Ok(self.stranded(i, in_member(i, &mb.label, e)))
+                    }
+                    Err(e) => return Err(in_member(i, &mb.label, e)),
+                };
                 let final_state = tr.final_state().to_vec();
                 let aim = self.aims[i].as_slice().to_vec();
                 let final_error: Vec<f64> =
@@ -212,13 +218,28 @@ impl<S: System> Prepared<'_, S> {
                     final_error,
                     final_error_norm,
                     trajectory: tr,
+                    stranded: None,
                 })
             })
             .collect()
     }
 
-    pub(super) fn evaluation(&self, pwc: &Pwc) -> Result<Evaluation> {
-        let members = self.outcomes(pwc)?;
+    /// Member i's outcome where the schedule could not be flown (`e` says where and why).
+    fn stranded(&self, i: usize, e: Error) -> MemberOutcome {
+        let aim = self.aims[i].as_slice().to_vec();
+        MemberOutcome {
+            label: self.members[i].label.clone(),
+            final_state: vec![f64::NAN; aim.len()],
+            final_error: vec![f64::NAN; aim.len()],
+            aim,
+            final_error_norm: f64::INFINITY,
+            trajectory: Trajectory::default(),
+            stranded: Some(e.to_string()),
+        }
+    }
+
+    pub(super) fn evaluation(&self, pwc: &Pwc, strand: Strand) -> Result<Evaluation> {
+        let members = self.outcomes(pwc, strand)?;
         let e: Vec<f64> = members.iter().map(|o| o.final_error_norm).collect();
         Ok(Evaluation {
             pwc: pwc.clone(),

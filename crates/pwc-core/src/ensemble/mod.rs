@@ -127,7 +127,9 @@ pub fn quantile(e: &[f64], q: f64) -> f64 {
     s.sort_by(|a, b| a.partial_cmp(b).unwrap_or(std::cmp::Ordering::Equal));
     let pos = q * (s.len() - 1) as f64;
     let (i, f) = (pos.floor() as usize, pos - pos.floor());
-    if i + 1 < s.len() {
+    // f = 0 takes s[i] alone, so that an infinite s[i + 1] (a stranded member) does not give
+    // inf * 0 = NaN.
+    if i + 1 < s.len() && f > 0.0 {
         s[i] * (1.0 - f) + s[i + 1] * f
     } else {
         s[i]
@@ -188,6 +190,24 @@ pub struct MemberOutcome {
     pub final_error_norm: f64,
     #[serde(skip)]
     pub trajectory: Trajectory,
+    /// Set where the schedule could not be flown on this member (the simulation left the
+    /// member's data: below its sea floor, on land, outside its grid or time span): the error's
+    /// message. The member's final state and error are then NaN and +inf, its trajectory empty.
+    /// Only evaluations of schedules that are not the ensemble's own solution tolerate this
+    /// (the nominal member's schedule, `pwc simulate`); the ensemble NLP keeps every member in
+    /// its data.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stranded: Option<String>,
+}
+
+/// What an evaluation does with a member on which the schedule leaves the data (a float
+/// below its sea floor or on land, outside the grid or the time span).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Strand {
+    /// The error, naming the member (the ensemble's own schedules).
+    Fail,
+    /// The member marked [`MemberOutcome::stranded`], error +inf (schedules under comparison).
+    Report,
 }
 
 /// Summary of the members' errors e_i.
@@ -289,7 +309,7 @@ pub fn evaluate_ensemble<S: System>(
     let nom = &members[problem.nominal];
     let on_nominal = evaluate(&nom.model, &member_problem(problem, nom), pwc, settings)
         .map_err(|e| in_member(problem.nominal, &nom.label, e))?;
-    Ok((prep.evaluation(pwc)?, on_nominal))
+    Ok((prep.evaluation(pwc, Strand::Report)?, on_nominal))
 }
 
 /// Solves the ensemble problem: the nominal member alone first (the comparison, and a start),
@@ -367,8 +387,10 @@ pub fn solve_ensemble<S: System>(
     phases.push(("nlp".into(), clock.elapsed().as_secs_f64() - phases[0].1));
     let t_eval = clock.elapsed().as_secs_f64();
     let pwc = outcomes[best].pwc.clone().unwrap();
-    let robust = prep.evaluation(&pwc)?;
-    let nominal = prep.evaluation(&nominal_solution.pwc)?;
+    let robust = prep.evaluation(&pwc, Strand::Fail)?;
+    // The nominal member's schedule keeps only that member's sea floor: on another member it
+    // may strand, which the report then says (instead of failing the whole solve).
+    let nominal = prep.evaluation(&nominal_solution.pwc, Strand::Report)?;
     let on_nominal = evaluate(&nom.model, &nominal_problem, &pwc, settings)
         .map_err(|e| in_member(problem.nominal, &nom.label, e))?;
     phases.push(("evaluation".into(), clock.elapsed().as_secs_f64() - t_eval));
