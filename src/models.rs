@@ -58,6 +58,9 @@ macro_rules! any_model {
             fn control_ceiling(&self, x: &[f64], t: f64) -> Option<Result<Vec<f64>>> {
                 match self { $(AnyModel::$variant(m) => m.control_ceiling(x, t),)* }
             }
+            fn lti_matrices(&self) -> Option<(&nalgebra::DMatrix<f64>, &nalgebra::DMatrix<f64>)> {
+                match self { $(AnyModel::$variant(m) => m.lti_matrices(),)* }
+            }
             fn n_states(&self) -> usize {
                 match self { $(AnyModel::$variant(m) => m.n_states(),)* }
             }

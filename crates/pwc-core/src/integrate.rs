@@ -27,6 +27,7 @@ use crate::signal::{Pwc, Signal};
 use crate::system::{eval, tangents, System};
 use nalgebra::{DMatrix, DVector};
 
+pub mod linear;
 pub mod rate_limited;
 
 /// Integration method (solver settings, kept apart from problem data).
@@ -511,6 +512,9 @@ pub fn final_sensitivities<S: System + ?Sized>(
     }
     if let Some(limits) = sys.rate_limits() {
         return rate_limited::final_sensitivities(sys, x0, pwc, method, &limits);
+    }
+    if let (Some((a, b)), Method::Rk4 { step_s }) = (sys.lti_matrices(), method) {
+        return linear::final_sensitivities(sys, a, b, x0, pwc, step_s);
     }
     let knots = pwc.knots();
     let pieces = pwc.values.len();

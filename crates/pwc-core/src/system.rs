@@ -70,6 +70,12 @@ pub trait System: Sync {
     fn control_ceiling(&self, _x: &[f64], _t: f64) -> Option<Result<Vec<f64>>> {
         None
     }
+    /// The constant matrices (A, B) of a linear time-invariant model x' = A x + B u (A n x n in
+    /// 1/s, B n x m), for the exact sensitivities of [`crate::integrate::linear`] (no dual
+    /// numbers, O(n^2) per step and parameter). None (the default): any other model.
+    fn lti_matrices(&self) -> Option<(&DMatrix<f64>, &DMatrix<f64>)> {
+        None
+    }
 
     /// Number of states n.
     fn n_states(&self) -> usize {

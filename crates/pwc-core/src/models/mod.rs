@@ -110,6 +110,9 @@ impl System for Linear {
     fn interval_exact(&self) -> bool {
         true
     }
+    fn lti_matrices(&self) -> Option<(&DMatrix<f64>, &DMatrix<f64>)> {
+        Some((&self.a, &self.b))
+    }
 }
 
 /// A damped pendulum driven by a torque: theta'' = -(g/l) sin(theta) - c theta' + u.
