@@ -253,6 +253,7 @@ fn step_terms<S: System + ?Sized>(
     r: (&[f64], &[f64]),
     pieces: usize,
     second: bool,
+    lti_jacobian: Option<&[Interval]>,
 ) -> Result<StepTerms> {
     let n = y.0.len();
     let h = t.1 - t.0;
@@ -277,7 +278,10 @@ fn step_terms<S: System + ?Sized>(
                 Interval::point((piece + 1) as f64 / p as f64),
             );
             let b: Vec<Interval> = (0..n).map(|i| at(i, p0).hull(at(i, p1))).collect();
-            let jb = step_jacobian_enclosure(sys, &b, u, t.0, h)?;
+            let jb = match lti_jacobian {
+                Some(j) => j.to_vec(),
+                None => step_jacobian_enclosure(sys, &b, u, t.0, h)?,
+            };
             let len = p1.sub(p0);
             for k in 0..n * n {
                 m[k] = m[k].add(jb[k].mul(len));
@@ -467,9 +471,23 @@ pub fn aposteriori_with<S: System + ?Sized>(
     let n = xr.x[0].len();
     let ts = &xr.t;
     let ys: Vec<Vec<f64>> = ts.iter().map(|&t| xp.sample(t)).collect();
+    // A linear time-invariant model: the step map's Jacobian is the same at every state (the
+    // same enclosure over every box, to the bit), so it is enclosed once per step length and
+    // the refinement cannot shrink it (M_k = J_k: the remainder is rounding only).
+    let lti = sys.lti_matrices().is_some();
+    let lti_jacobians = if lti {
+        lti_step_jacobians(sys, ts, ur)?
+    } else {
+        vec![]
+    };
+    let pieces = if lti { 1 } else { pieces };
     let terms = |k: usize, p: usize, second: bool| {
         let (a, b) = (ts[k], ts[k + 1]);
         let u = ur.value_at(0.5 * (a + b));
+        let fixed = lti_jacobians
+            .iter()
+            .find(|(h, _)| *h == (b - a).to_bits())
+            .map(|(_, j)| j.as_slice());
         step_terms(
             sys,
             (a, b),
@@ -478,6 +496,7 @@ pub fn aposteriori_with<S: System + ?Sized>(
             (&xr.x[k], &xr.x[k + 1]),
             p,
             second,
+            fixed,
         )
     };
     let k_steps = ts.len() - 1;
@@ -517,4 +536,30 @@ pub fn aposteriori_with<S: System + ?Sized>(
         steps: steps.len(),
         evaluations,
     })
+}
+
+/// The enclosed step Jacobians of a linear time-invariant model, one per distinct step length of
+/// the grid `ts` (keyed by the length's bits), at the state 0 (any state gives the same).
+fn lti_step_jacobians<S: System + ?Sized>(
+    sys: &S,
+    ts: &[f64],
+    ur: &Signal,
+) -> Result<Vec<(u64, Vec<Interval>)>> {
+    let n = sys.n_states();
+    let mut lengths: Vec<(u64, usize)> = vec![];
+    for k in 0..ts.len().saturating_sub(1) {
+        let bits = (ts[k + 1] - ts[k]).to_bits();
+        if !lengths.iter().any(|(b, _)| *b == bits) {
+            lengths.push((bits, k));
+        }
+    }
+    lengths
+        .into_par_iter()
+        .map(|(bits, k)| {
+            let (a, b) = (ts[k], ts[k + 1]);
+            let u = ur.value_at(0.5 * (a + b));
+            let zero = vec![Interval::ZERO; n];
+            Ok((bits, step_jacobian_enclosure(sys, &zero, u, a, b - a)?))
+        })
+        .collect()
 }

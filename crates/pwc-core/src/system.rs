@@ -119,6 +119,11 @@ pub fn jacobians<S: System + ?Sized>(
     u: &[f64],
     t: f64,
 ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    if let Some((a, b)) = sys.lti_matrices() {
+        // Linear time-invariant: the Jacobians are the model's matrices.
+        let f = a * DVector::from_column_slice(x) + b * DVector::from_column_slice(u);
+        return Ok((f, a.clone(), b.clone()));
+    }
     let (n, m) = (x.len(), u.len());
     let mut f = DVector::zeros(n);
     let mut a = DMatrix::zeros(n, n);

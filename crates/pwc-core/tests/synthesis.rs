@@ -53,6 +53,7 @@ fn a_pwc_reference_is_recovered() {
     // Recovered from a start that is not the truth: the zero start alone.
     let far = SolveSettings {
         random_starts: 0,
+        only_starts: vec!["zero".into()],
         ..settings
     };
     let sol = solve(&sys, &problem, &far, &quiet).unwrap();

@@ -35,7 +35,7 @@
 //! int_tau^b l <= l-bar_k (b - tau)); on ODIN with 2 switchings it is ~30 times smaller.
 
 use super::e_bar;
-use super::metric::{row_major, Metric};
+use super::metric::{row_major, Metric, Work};
 use super::scaling::{finite_ln, normalised, search, weights_of, ScalingSettings};
 use crate::error::Result;
 use crate::integrate::Trajectory;
@@ -219,7 +219,7 @@ impl Eq16Samples {
 
     fn run(&self, metric: &Metric) -> Eq16 {
         let (n, m) = (self.n, self.m);
-        let mut work = vec![0.0; n.max(m) * n.max(m)];
+        let mut work = Work::new(n.max(m) * n.max(m));
         let mut pieces = vec![];
         // Theorem 1 along the reference with time-varying l and delta (bound_direct).
         let mut gamma = 0.0;

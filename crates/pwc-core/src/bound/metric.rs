@@ -20,8 +20,27 @@ impl<'a> Metric<'a> {
         }
     }
 
-    /// mu of the row-major n x n matrix `a`.
-    pub(super) fn mu(&self, a: &[f64], n: usize, work: &mut [f64]) -> f64 {
+    /// mu of the row-major n x n matrix `a` (the last one's is remembered in `work`: along the
+    /// trajectory of a linear time-invariant model every Jacobian is the same matrix, and its
+    /// eigenvalue problem, O(n^3), is solved once per metric instead of once per sample).
+    pub(super) fn mu(&self, a: &[f64], n: usize, work: &mut Work) -> f64 {
+        let weights: &[f64] = match self {
+            Metric::Diag(d) => d,
+            Metric::General(_) => &[],
+        };
+        let same = work.key.len() == a.len() + weights.len()
+            && work.key[..a.len()] == *a
+            && work.key[a.len()..] == *weights;
+        if !same {
+            work.key.clear();
+            work.key.extend_from_slice(a);
+            work.key.extend_from_slice(weights);
+            work.mu = self.mu_of(a, n, &mut work.buf);
+        }
+        work.mu
+    }
+
+    fn mu_of(&self, a: &[f64], n: usize, work: &mut [f64]) -> f64 {
         match self {
             Metric::Diag(d) => {
                 for i in 0..n {
@@ -57,7 +76,8 @@ impl<'a> Metric<'a> {
     }
 
     /// The induced norm of the row-major n x m matrix `g` (controls -> states).
-    pub(super) fn matrix(&self, g: &[f64], n: usize, m: usize, work: &mut [f64]) -> f64 {
+    pub(super) fn matrix(&self, g: &[f64], n: usize, m: usize, work: &mut Work) -> f64 {
+        let work = &mut work.buf;
         match self {
             Metric::Diag(d) => {
                 // lambda_max((D g)' (D g)), m x m.
@@ -73,6 +93,24 @@ impl<'a> Metric<'a> {
                     .sqrt()
             }
             Metric::General(norm) => norm.matrix(&DMatrix::from_row_slice(n, m, g)),
+        }
+    }
+}
+
+/// Scratch space of [`Metric`] for matrices of up to `len` entries, with the memo of
+/// [`Metric::mu`] (the last matrix and weights, and their mu).
+pub(super) struct Work {
+    buf: Vec<f64>,
+    key: Vec<f64>,
+    mu: f64,
+}
+
+impl Work {
+    pub(super) fn new(len: usize) -> Work {
+        Work {
+            buf: vec![0.0; len],
+            key: vec![],
+            mu: f64::NAN,
         }
     }
 }

@@ -12,7 +12,7 @@
 //! proof; the tests check it against the actual error at every grid time.
 
 use super::e_bar;
-use super::metric::{row_major, Metric};
+use super::metric::{row_major, Metric, Work};
 use super::scaling::{finite_ln, normalised, search, weights_of, ScalingSettings};
 use crate::error::Result;
 use crate::integrate::Trajectory;
@@ -156,7 +156,7 @@ impl Theorem1Samples {
 
     fn run(&self, metric: &Metric) -> Theorem1 {
         let n = self.n;
-        let mut work = vec![0.0; n * n];
+        let mut work = Work::new(n * n);
         let mut gamma = metric.vector(&self.err[0]);
         let mut out = Theorem1 {
             t: vec![0.0],
@@ -192,7 +192,7 @@ impl Theorem1Samples {
     /// ln of the search objective at ln(d) = `y`: the bound propagated over groups of
     /// intervals, each with the mu of one Jacobian (the middle of its middle interval) and the
     /// largest delta of its intervals. Cheap and smooth enough to rank scalings; never reported.
-    fn search_objective(&self, y: &[f64], groups: &[(usize, usize)], work: &mut [f64]) -> f64 {
+    fn search_objective(&self, y: &[f64], groups: &[(usize, usize)], work: &mut Work) -> f64 {
         let n = self.n;
         let d = weights_of(y);
         let metric = Metric::Diag(&d);
@@ -230,7 +230,7 @@ impl Theorem1Samples {
             let per = k.div_ceil(settings.search_intervals.max(1));
             let groups: Vec<(usize, usize)> =
                 (0..k).step_by(per).map(|a| (a, (a + per).min(k))).collect();
-            let mut work = vec![0.0; self.n * self.n];
+            let mut work = Work::new(self.n * self.n);
             let mut f = |y: &[f64]| self.search_objective(y, &groups, &mut work);
             let (y, evals) = search(&mut f, self.n, units, settings);
             evaluations = evals;
