@@ -419,3 +419,69 @@ fn overdetermined_box_least_squares_is_solved() {
         );
     }
 }
+
+/// Two decaying exponentials fitted to data they cannot match (a cosine added): a large,
+/// overdetermined residual (40 residuals, 4 parameters), where the hybrid method takes its
+/// structured quasi-Newton model. At the minimum the gradient J'r vanishes; the hybrid solve
+/// reaches it in tens of iterations and no worse than long plain Gauss-Newton runs.
+#[test]
+fn hybrid_structured_model_converges_on_a_large_residual_fit() {
+    let ts: Vec<f64> = (0..40).map(|k| 0.1 * k as f64).collect();
+    let data: Vec<f64> = ts
+        .iter()
+        .map(|t| 2.0 * (-0.7 * t).exp() + 0.5 * (-3.0 * t).exp() + 0.3 * (2.5 * t).cos())
+        .collect();
+    let f = |p: &[f64]| -> pwc::Result<(DVector<f64>, DMatrix<f64>)> {
+        let r = DVector::from_fn(ts.len(), |k, _| {
+            let t = ts[k];
+            p[0] * (-p[1] * t).exp() + p[2] * (-p[3] * t).exp() - data[k]
+        });
+        let j = DMatrix::from_fn(ts.len(), 4, |k, c| {
+            let t = ts[k];
+            match c {
+                0 => (-p[1] * t).exp(),
+                1 => -p[0] * t * (-p[1] * t).exp(),
+                2 => (-p[3] * t).exp(),
+                _ => -p[2] * t * (-p[3] * t).exp(),
+            }
+        });
+        Ok((r, j))
+    };
+    let b = Bounds {
+        lower: vec![-10.0, 0.0, -10.0, 0.0],
+        upper: vec![10.0, 10.0, 10.0, 10.0],
+        constraints: vec![],
+    };
+    let p0 = [1.0, 0.3, 1.0, 2.0];
+    let hybrid = LsqSettings {
+        hybrid: true,
+        max_iter: 200,
+        ..Default::default()
+    };
+    let h = solve_lsq(f, &p0, &b, &hybrid).unwrap();
+    let gn = solve_lsq(
+        f,
+        &p0,
+        &b,
+        &LsqSettings {
+            max_iter: 2000,
+            ..Default::default()
+        },
+    )
+    .unwrap();
+    let (r, j) = f(&h.p).unwrap();
+    let grad = j.transpose() * &r;
+    assert!(
+        grad.norm() <= 1e-6 * (j.norm() * r.norm()),
+        "gradient {grad} at {:?} after {} iterations",
+        h.p,
+        h.iterations
+    );
+    assert!(h.iterations <= 60, "{} iterations", h.iterations);
+    assert!(
+        h.cost <= gn.cost * (1.0 + 1e-9),
+        "{} vs {}",
+        h.cost,
+        gn.cost
+    );
+}

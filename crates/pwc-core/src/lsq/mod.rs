@@ -24,7 +24,7 @@ pub use steps::box_step_qp;
 
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
-use steps::{dense_step, lm_step};
+use steps::{dense_step, lm_step, StructuredModel};
 
 /// A linear inequality sum_j c_j p_j <= rhs.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +79,13 @@ pub struct LsqSettings {
     /// optimum keeps a residual (a PWC control cannot reach the reference's final state), where
     /// plain Gauss-Newton ignores the curvature that decides the optimum and crawls. The steps are
     /// dense in the parameters: meant for tens, not thousands, of parameters.
+    ///
+    /// With at least as many residuals as parameters (e.g. a linear model of 64 states and 14
+    /// parameters) the quasi-Newton part is instead the structured secant of Dennis, Gay and
+    /// Welsch (NL2SOL): the model is J'J of the current Jacobian plus a secant estimate S of the
+    /// second-order term sum_i r_i Hess(r_i) alone (reset after a 20% cut; Gauss-Newton where
+    /// J'J + S is not positive definite). There the full BFGS matrix keeps a stale J'J and
+    /// crawled into the 300-iteration cap (n = 16: 0.3 s per start for a 5x larger error).
     pub hybrid: bool,
 }
 
@@ -197,6 +204,9 @@ where
     } else {
         DMatrix::zeros(0, 0)
     };
+    // At least as many residuals as parameters: the hybrid's quasi-Newton part is the structured
+    // secant of the second-order term alone (see `LsqSettings::hybrid`).
+    let mut structured = (settings.hybrid && r.len() >= np).then(|| StructuredModel::new(np));
     while iterations < settings.max_iter && cost > 0.0 {
         iterations += 1;
         for c in 0..np {
@@ -205,8 +215,16 @@ where
         if lambda < 0.0 {
             lambda = settings.lambda0 * d2.iter().cloned().fold(0.0, f64::max);
         }
+        let gauss_newton;
+        let model = match &structured {
+            Some(sm) if !sm.usable(&bm, &d2, lambda) => {
+                gauss_newton = j.transpose() * &j;
+                &gauss_newton
+            }
+            _ => &bm,
+        };
         let step = if settings.hybrid {
-            dense_step(&bm, &grad, &d2, lambda, &p, bounds)
+            dense_step(model, &grad, &d2, lambda, &p, bounds)
         } else {
             lm_step(&j, &r, &d2, lambda, &p, bounds)
         };
@@ -227,7 +245,7 @@ where
             }
         };
         let pred = if settings.hybrid {
-            -(grad.dot(&dp) + 0.5 * dp.dot(&(&bm * &dp)))
+            -(grad.dot(&dp) + 0.5 * dp.dot(&(model * &dp)))
         } else {
             cost - 0.5 * (&j * &dp + &r).norm_squared()
         };
@@ -247,7 +265,10 @@ where
                     let rel_actual = (cost - ct) / cost;
                     let rel_pred = pred / cost;
                     let grad_new = jt.transpose() * &rt;
-                    if settings.hybrid {
+                    if let Some(sm) = &mut structured {
+                        let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
+                        bm = sm.update(&sv, &grad, &grad_new, &j, &jt, &rt, rel_actual);
+                    } else if settings.hybrid {
                         if rel_actual >= 0.2 {
                             bm = jt.transpose() * &jt;
                         } else {

@@ -1,6 +1,7 @@
 //! The damped steps of [`super::solve_lsq`]: the Levenberg-Marquardt step with its push-through
-//! form and constrained fall-backs, the lifted QP step (Clarabel) and the hybrid method's dense
-//! step.
+//! form and constrained fall-backs, the lifted QP step (Clarabel), the hybrid method's dense
+//! step and its structured quasi-Newton model ([`StructuredModel`], for problems with at least as
+//! many residuals as parameters).
 
 use super::box_step::{box_step_warm, BoxMethod};
 use super::Bounds;
@@ -180,4 +181,70 @@ pub(super) fn dense_step(
         qp.ineq.push((c.coeffs.clone(), c.rhs - ap));
     }
     Ok(DVector::from_vec(solve_qp(&qp)?))
+}
+
+/// The structured model of the hybrid method when residuals are at least as many as parameters:
+/// B = J'J + S, with S ~ sum_i r_i Hess(r_i) by the secant update of Dennis, Gay and Welsch
+/// (NL2SOL): the secant condition B_new s = y (y = g_new - g_old, the gradient change) is asked
+/// of S alone, S_new s = y# with y# = (J_new - J_old)' r_new, by the symmetric update closest to
+/// S in the norm weighted by y, after sizing S by min(1, |s'y#| / |s'S s|).
+pub(super) struct StructuredModel {
+    s: DMatrix<f64>,
+}
+
+impl StructuredModel {
+    pub(super) fn new(np: usize) -> Self {
+        StructuredModel {
+            s: DMatrix::zeros(np, np),
+        }
+    }
+
+    /// B + lambda D^2 is positive definite (else the step takes the Gauss-Newton model).
+    pub(super) fn usable(&self, bm: &DMatrix<f64>, d2: &[f64], lambda: f64) -> bool {
+        let mut h = bm.clone();
+        for (c, d) in d2.iter().enumerate() {
+            h[(c, c)] += lambda * d;
+        }
+        h.cholesky().is_some()
+    }
+
+    /// After an accepted step `sv` from (J, g) to (J_new, r_new, g_new) that cut the cost by
+    /// `rel_cut` (relative): S updated (reset to 0 after a cut of 20% or more, where
+    /// Gauss-Newton works), and the new model J_new'J_new + S.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn update(
+        &mut self,
+        sv: &DVector<f64>,
+        grad: &DVector<f64>,
+        grad_new: &DVector<f64>,
+        j: &DMatrix<f64>,
+        j_new: &DMatrix<f64>,
+        r_new: &DVector<f64>,
+        rel_cut: f64,
+    ) -> DMatrix<f64> {
+        if rel_cut >= 0.2 {
+            self.s.fill(0.0);
+        } else {
+            let y = grad_new - grad;
+            let y_sharp = grad_new - j.transpose() * r_new;
+            self.secant(sv, &y, &y_sharp);
+        }
+        j_new.transpose() * j_new + &self.s
+    }
+
+    /// The sized Dennis-Gay-Welsch update; skipped unless s'y > 0.
+    fn secant(&mut self, s: &DVector<f64>, y: &DVector<f64>, y_sharp: &DVector<f64>) {
+        let ys = y.dot(s);
+        if !(ys > 1e-12 * y.norm() * s.norm()) {
+            return;
+        }
+        let sss = s.dot(&(&self.s * s)).abs();
+        if sss > 0.0 {
+            self.s *= (s.dot(y_sharp).abs() / sss).min(1.0);
+        }
+        let v = y_sharp - &self.s * s;
+        let vs = v.dot(s);
+        self.s +=
+            (&v * y.transpose() + y * v.transpose()) / ys - (y * y.transpose()) * (vs / (ys * ys));
+    }
 }
