@@ -342,10 +342,11 @@ fn add_product(acc: &mut [Interval], p: &[Interval], v: &[Interval]) {
     }
 }
 
-/// P J for the interval matrix P and the float matrix J (both row-major n x n).
+/// P J for the interval matrix P and the float matrix J (both row-major n x n); rows in
+/// parallel from 32 states on (O(n^3) per step: the bulk of the bound for a large dense model).
 fn times(p: &[Interval], j: &[f64], n: usize) -> Vec<Interval> {
     let mut out = vec![Interval::ZERO; n * n];
-    for i in 0..n {
+    let row = |(i, out): (usize, &mut [Interval])| {
         for k in 0..n {
             let pik = p[i * n + k];
             if pik == Interval::ZERO {
@@ -354,10 +355,15 @@ fn times(p: &[Interval], j: &[f64], n: usize) -> Vec<Interval> {
             for c in 0..n {
                 let jkc = j[k * n + c];
                 if jkc != 0.0 {
-                    out[i * n + c] = out[i * n + c].add(pik.scale(jkc));
+                    out[c] = out[c].add(pik.scale(jkc));
                 }
             }
         }
+    };
+    if n >= 32 {
+        out.par_chunks_mut(n).enumerate().for_each(row);
+    } else {
+        out.chunks_mut(n).enumerate().for_each(row);
     }
     out
 }
