@@ -290,6 +290,48 @@ where
     Ok((tmp, k.pop().unwrap(), err))
 }
 
+/// The RK4 steps (t0, t1) of one segment [a, b]: the global grid k * step_s cut at a and b,
+/// a grid point within 1e-9 step_s after a skipped and one within that before b merged into b.
+pub(crate) struct Rk4Grid {
+    t: f64,
+    b: f64,
+    k: f64,
+    step_s: f64,
+}
+
+impl Rk4Grid {
+    pub(crate) fn new(a: f64, b: f64, step_s: f64) -> Self {
+        Rk4Grid {
+            t: a,
+            b,
+            k: (a / step_s).floor() + 1.0,
+            step_s,
+        }
+    }
+}
+
+impl Iterator for Rk4Grid {
+    type Item = (f64, f64);
+
+    fn next(&mut self) -> Option<(f64, f64)> {
+        let tol = 1e-9 * self.step_s;
+        while self.t < self.b {
+            let mut t1 = (self.k * self.step_s).min(self.b);
+            self.k += 1.0;
+            if t1 <= self.t + tol && t1 < self.b {
+                continue;
+            }
+            if self.b - t1 <= tol {
+                t1 = self.b;
+            }
+            let t0 = self.t;
+            self.t = t1;
+            return Some((t0, t1));
+        }
+        None
+    }
+}
+
 /// Integrates y' = rhs(t, y) over [a, b] (one control segment) with `method`, calling
 /// `record(t, y, f_end_of_step)` after every step. Returns y(b).
 fn integrate_segment<R, C>(
@@ -314,23 +356,11 @@ where
             // the two steps beside it change length continuously (a step shrinking to zero
             // vanishes), so the discrete map is continuous in the switching times; equal steps
             // per segment would jump whenever their count changed.
-            let tol = 1e-9 * step_s;
             let mut work = Rk4Work::new(d);
-            let mut t = a;
-            let mut k = (a / step_s).floor() + 1.0;
-            while t < b {
-                let mut t1 = (k * step_s).min(b);
-                k += 1.0;
-                if t1 <= t + tol && t1 < b {
-                    continue;
-                }
-                if b - t1 <= tol {
-                    t1 = b;
-                }
+            for (t, t1) in Rk4Grid::new(a, b, step_s) {
                 rk4_step(rhs, t, &mut y, &f, t1 - t, &mut work)?;
                 rhs(t1, &y, &mut f)?;
                 record(t1, &y, &f)?;
-                t = t1;
             }
         }
         Method::Dopri {

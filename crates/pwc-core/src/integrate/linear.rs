@@ -21,34 +21,11 @@
 //! A Y). The derivatives are those of the discrete map itself (the general path's time
 //! derivatives are the continuous ones, accurate to the integration error).
 
-use super::{check_finite, state_namer, Sensitivity};
+use super::{check_finite, state_namer, Rk4Grid, Sensitivity};
 use crate::error::Result;
 use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::{DMatrix, DVector};
-
-/// The steps (t0, t1) of the RK4 grid on one segment [a, b]: the global grid k * step_s cut at
-/// a and b, grid points within 1e-9 step_s of a skipped and of b merged into b (exactly as the
-/// general integrator steps a segment).
-pub(super) fn rk4_grid(a: f64, b: f64, step_s: f64) -> Vec<(f64, f64)> {
-    let tol = 1e-9 * step_s;
-    let mut out = vec![];
-    let mut t = a;
-    let mut k = (a / step_s).floor() + 1.0;
-    while t < b {
-        let mut t1 = (k * step_s).min(b);
-        k += 1.0;
-        if t1 <= t + tol && t1 < b {
-            continue;
-        }
-        if b - t1 <= tol {
-            t1 = b;
-        }
-        out.push((t, t1));
-        t = t1;
-    }
-    out
-}
 
 /// R(hA) = 1 + hA + (hA)^2/2 + (hA)^3/6 + (hA)^4/24 and h P(hA) = h (1 + hA/2 + (hA)^2/6 +
 /// (hA)^3/24), by Horner's rule (O(n^3)).
@@ -116,7 +93,7 @@ pub(crate) fn final_sensitivities<S: System + ?Sized>(
         // Columns of the knots at the ends of the piece (None: 0 and T, not parameters).
         let col_a = (i >= 1).then_some(i);
         let col_b = (i < sigma).then_some(i + 1);
-        for (t0, t1) in rk4_grid(ta, tb, step_s) {
+        for (t0, t1) in Rk4Grid::new(ta, tb, step_s) {
             let (starts_at_knot, ends_at_knot) = (t0 == ta, t1 == tb);
             if !starts_at_knot && !ends_at_knot {
                 next.gemm(1.0, &r_full, &y, 0.0);
