@@ -235,7 +235,7 @@ impl StructuredModel {
     /// The sized Dennis-Gay-Welsch update; skipped unless s'y > 0.
     fn secant(&mut self, s: &DVector<f64>, y: &DVector<f64>, y_sharp: &DVector<f64>) {
         let ys = y.dot(s);
-        if !(ys > 1e-12 * y.norm() * s.norm()) {
+        if ys.is_nan() || ys <= 1e-12 * y.norm() * s.norm() {
             return;
         }
         let sss = s.dot(&(&self.s * s)).abs();
