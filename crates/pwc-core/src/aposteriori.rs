@@ -328,6 +328,7 @@ fn step_terms<S: System + ?Sized>(
     r: (&[f64], &[f64]),
     pieces: usize,
     second: bool,
+    lti_jacobian: Option<&[Interval]>,
 ) -> Result<StepTerms> {
     let n = y.0.len();
     let h = t.1 - t.0;
@@ -352,7 +353,10 @@ fn step_terms<S: System + ?Sized>(
                 Interval::point((piece + 1) as f64 / p as f64),
             );
             let b: Vec<Interval> = (0..n).map(|i| at(i, p0).hull(at(i, p1))).collect();
-            let jb = step_jacobian_enclosure(sys, &b, u, t.0, h)?;
+            let jb = match lti_jacobian {
+                Some(j) => j.to_vec(),
+                None => step_jacobian_enclosure(sys, &b, u, t.0, h)?,
+            };
             let len = p1.sub(p0);
             for k in 0..n * n {
                 m[k] = m[k].add(jb[k].mul(len));
@@ -413,10 +417,11 @@ fn add_product(acc: &mut [Interval], p: &[Interval], v: &[Interval]) {
     }
 }
 
-/// P J for the interval matrix P and the float matrix J (both row-major n x n).
+/// P J for the interval matrix P and the float matrix J (both row-major n x n); rows in
+/// parallel from 32 states on (O(n^3) per step: the bulk of the bound for a large dense model).
 fn times(p: &[Interval], j: &[f64], n: usize) -> Vec<Interval> {
     let mut out = vec![Interval::ZERO; n * n];
-    for i in 0..n {
+    let row = |(i, out): (usize, &mut [Interval])| {
         for k in 0..n {
             let pik = p[i * n + k];
             if pik == Interval::ZERO {
@@ -425,10 +430,15 @@ fn times(p: &[Interval], j: &[f64], n: usize) -> Vec<Interval> {
             for c in 0..n {
                 let jkc = j[k * n + c];
                 if jkc != 0.0 {
-                    out[i * n + c] = out[i * n + c].add(pik.scale(jkc));
+                    out[c] = out[c].add(pik.scale(jkc));
                 }
             }
         }
+    };
+    if n >= 32 {
+        out.par_chunks_mut(n).enumerate().for_each(row);
+    } else {
+        out.chunks_mut(n).enumerate().for_each(row);
     }
     out
 }
@@ -543,9 +553,23 @@ pub fn aposteriori_with<S: System + ?Sized>(
     let ts = &xr.t;
     let ys: Vec<Vec<f64>> = ts.iter().map(|&t| xp.sample(t)).collect();
     let controls = reference_controls(sys, ur, ts);
+    // A linear time-invariant model: the step map's Jacobian is the same at every state (the
+    // same enclosure over every box, to the bit), so it is enclosed once per step length and
+    // the refinement cannot shrink it (M_k = J_k: the remainder is rounding only).
+    let lti = sys.lti_matrices().is_some();
+    let lti_jacobians = if lti {
+        lti_step_jacobians(sys, ts, &controls)?
+    } else {
+        vec![]
+    };
+    let pieces = if lti { 1 } else { pieces };
     let terms = |k: usize, p: usize, second: bool| {
         let (a, b) = (ts[k], ts[k + 1]);
         let u = &controls[k];
+        let fixed = lti_jacobians
+            .iter()
+            .find(|(h, _)| *h == (b - a).to_bits())
+            .map(|(_, j)| j.as_slice());
         step_terms(
             sys,
             (a, b),
@@ -554,6 +578,7 @@ pub fn aposteriori_with<S: System + ?Sized>(
             (&xr.x[k], &xr.x[k + 1]),
             p,
             second,
+            fixed,
         )
     };
     let k_steps = ts.len() - 1;
@@ -601,4 +626,31 @@ pub fn aposteriori_with<S: System + ?Sized>(
         steps: steps.len(),
         evaluations,
     })
+}
+
+/// The enclosed step Jacobians of a linear time-invariant model, one per distinct step length of
+/// the grid `ts` (keyed by the length's bits), at the state 0 (any state gives the same).
+fn lti_step_jacobians<S: System + ?Sized>(
+    sys: &S,
+    ts: &[f64],
+    controls: &[[Vec<f64>; 3]],
+) -> Result<Vec<(u64, Vec<Interval>)>> {
+    let n = sys.n_states();
+    let mut lengths: Vec<(u64, usize)> = vec![];
+    for k in 0..ts.len().saturating_sub(1) {
+        let bits = (ts[k + 1] - ts[k]).to_bits();
+        if !lengths.iter().any(|(b, _)| *b == bits) {
+            lengths.push((bits, k));
+        }
+    }
+    lengths
+        .into_par_iter()
+        .map(|(bits, k)| {
+            let (a, b) = (ts[k], ts[k + 1]);
+            let u = &controls[k];
+            let zero = vec![Interval::ZERO; n];
+            let jac = step_jacobian_enclosure(sys, &zero, [&u[0], &u[1], &u[2]], a, b - a)?;
+            Ok((bits, jac))
+        })
+        .collect()
 }
