@@ -7,9 +7,11 @@
 //! every u, which is what eqs. (14)-(19) use ([`input_matrix`]).
 
 use crate::error::{Error, Result};
-use nalgebra::SVector;
 use nalgebra::{DMatrix, DVector};
-use num_dual::{Derivative, DualNum, DualSVec64};
+use num_dual::DualNum;
+
+pub mod lanes;
+use lanes::{Lanes8, Tangent, LANES};
 
 /// The scalar types a model is evaluated with: `f64` and the dual numbers used for Jacobians.
 pub trait Scalar: DualNum<Primitive = f64> + Copy + Send + Sync {}
@@ -100,9 +102,8 @@ pub fn eval<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result
     Ok(DVector::from_vec(dx))
 }
 
-/// Directions differentiated at once by [`jacobians`] (the lanes of one vector dual number).
-const LANES: usize = 8;
-type Lanes = DualSVec64<LANES>;
+/// The dual number of [`jacobians`] and [`tangents`]: [`LANES`] directions at once.
+type Lanes = Lanes8<f64>;
 
 /// F(x, u, t) and its exact Jacobians A = dF/dx (n x n) and B = dF/du (n x m), by forward-mode
 /// vector dual numbers: one evaluation per 8 input directions (ceil((n + m) / 8) evaluations,
@@ -122,40 +123,24 @@ pub fn jacobians<S: System + ?Sized>(
     let mut out = vec![Lanes::from_re(0.0); n];
     let chunks = (n + m).div_ceil(LANES).max(1);
     for c in 0..chunks {
-        let seed = |k: usize| {
-            Derivative::some(SVector::<f64, LANES>::from_fn(|i, _| {
-                if i == k {
-                    1.0
-                } else {
-                    0.0
-                }
-            }))
-        };
+        // Input j is lane j % LANES of chunk j / LANES.
+        let seed = |j: usize| Tangent(std::array::from_fn(|l| f64::from(j == c * LANES + l)));
         for (j, v) in xd.iter_mut().enumerate() {
-            v.eps = if j / LANES == c {
-                seed(j % LANES)
-            } else {
-                Derivative::none()
-            };
+            v.eps = seed(j);
         }
         for (j, v) in ud.iter_mut().enumerate() {
-            v.eps = if (n + j) / LANES == c {
-                seed((n + j) % LANES)
-            } else {
-                Derivative::none()
-            };
+            v.eps = seed(n + j);
         }
         sys.rhs(&xd, &ud, t, &mut out)?;
         for i in 0..n {
             f[i] = out[i].re;
-            if let Some(d) = &out[i].eps.0 {
-                for k in 0..LANES {
-                    let j = c * LANES + k;
-                    if j < n {
-                        a[(i, j)] = d[k];
-                    } else if j < n + m {
-                        b[(i, j - n)] = d[k];
-                    }
+            let d = &out[i].eps.0;
+            for (k, dk) in d.iter().enumerate() {
+                let j = c * LANES + k;
+                if j < n {
+                    a[(i, j)] = *dk;
+                } else if j < n + m {
+                    b[(i, j - n)] = *dk;
                 }
             }
         }
@@ -186,7 +171,7 @@ pub fn tangents<S: System + ?Sized>(
     for c in 0..k.div_ceil(LANES).max(1) {
         let lanes = (k - (c * LANES).min(k)).min(LANES);
         for i in 0..n {
-            xd[i].eps = Derivative::some(SVector::from_fn(|l, _| {
+            xd[i].eps = Tangent(std::array::from_fn(|l| {
                 if l < lanes {
                     dx[(c * LANES + l) * n + i]
                 } else {
@@ -195,7 +180,7 @@ pub fn tangents<S: System + ?Sized>(
             }));
         }
         for j in 0..m {
-            ud[j].eps = Derivative::some(SVector::from_fn(|l, _| {
+            ud[j].eps = Tangent(std::array::from_fn(|l| {
                 if l < lanes {
                     du[(c * LANES + l) * m + j]
                 } else {
@@ -207,7 +192,7 @@ pub fn tangents<S: System + ?Sized>(
         for i in 0..n {
             f[i] = res[i].re;
             for l in 0..lanes {
-                out[(c * LANES + l) * n + i] = res[i].eps.0.as_ref().map_or(0.0, |d| d[l]);
+                out[(c * LANES + l) * n + i] = res[i].eps.0[l];
             }
         }
     }
