@@ -1,10 +1,15 @@
-//! Small convex quadratic programs, solved by the interior-point solver Clarabel.
+//! Small convex quadratic programs, solved by the interior-point solver Clarabel, and dense
+//! strictly convex ones with a box and a few rows by an exact active-set method ([`dense_qp`]).
 //!
 //! Used for the box-constrained weighted least squares of the initial guess (eq. 19) and for the
 //! constrained Gauss-Newton/Levenberg-Marquardt steps of the NLP ([`crate::lsq`]).
 //! Problem: min 0.5 z' P z + q' z  s.t.  E z = e,  G z <= h,  lower <= z <= upper, and
 //! second-order cones ||(a_k' z + c_k)_{k >= 1}||_2 <= a_0' z + c_0 (the epigraph steps of the
 //! robust ensemble objectives, [`crate::ensemble`]).
+
+mod active_set;
+
+pub use active_set::dense_qp;
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -145,97 +150,15 @@ pub fn solve_qp_duals(qp: &Qp) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
     }
 }
 
-/// min 0.5 x' H x + g' x  s.t.  lo <= x <= hi, for a dense symmetric positive definite H, by the
-/// primal active-set method (Nocedal and Wright, Alg. 16.3) on bound constraints: each iteration
-/// solves the free variables' Newton system by Cholesky, steps to the first blocking bound or
-/// frees the bound with the most wrong-signed multiplier. Exact and finite; much faster than an
-/// interior-point solve for the tens-to-hundreds of variables of the PWC NLP's steps.
-/// Returns None if H is not positive definite on a free set or the iteration limit is reached.
+/// min 0.5 x' H x + g' x  s.t.  lo <= x <= hi, for a dense symmetric positive definite H:
+/// [`dense_qp`] without rows, from the origin clamped to the box. Returns None if H is not
+/// positive definite on a free set or the iteration limit is reached.
 pub fn box_qp(
     h: &nalgebra::DMatrix<f64>,
     g: &nalgebra::DVector<f64>,
     lo: &[f64],
     hi: &[f64],
 ) -> Option<Vec<f64>> {
-    let n = g.len();
-    // 0 free, -1 at lower, +1 at upper.
-    let mut w = vec![0i8; n];
-    let mut x: Vec<f64> = (0..n).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
-    for i in 0..n {
-        if x[i] <= lo[i] {
-            w[i] = -1;
-        } else if x[i] >= hi[i] {
-            w[i] = 1;
-        }
-    }
-    let scale = (0..n)
-        .map(|i| h[(i, i)].abs())
-        .fold(0.0, f64::max)
-        .max(1e-300);
-    let gscale = g.amax().max(1e-300);
-    for _ in 0..(10 * n + 50) {
-        let free: Vec<usize> = (0..n).filter(|&i| w[i] == 0).collect();
-        // Newton point of the free variables with the others fixed.
-        let mut target = vec![0.0; free.len()];
-        if !free.is_empty() {
-            let hff =
-                nalgebra::DMatrix::from_fn(free.len(), free.len(), |a, b| h[(free[a], free[b])]);
-            let rhs = nalgebra::DVector::from_fn(free.len(), |a, _| {
-                let i = free[a];
-                -(g[i]
-                    + (0..n)
-                        .filter(|&j| w[j] != 0)
-                        .map(|j| h[(i, j)] * x[j])
-                        .sum::<f64>())
-            });
-            let sol = hff.cholesky()?.solve(&rhs);
-            target.copy_from_slice(sol.as_slice());
-        }
-        // Step towards it, stopping at the first bound.
-        let mut alpha = 1.0;
-        let mut block: Option<(usize, i8)> = None;
-        for (a, &i) in free.iter().enumerate() {
-            let d = target[a] - x[i];
-            if d < 0.0 && x[i] + d < lo[i] {
-                let s = (lo[i] - x[i]) / d;
-                if s < alpha {
-                    alpha = s;
-                    block = Some((i, -1));
-                }
-            } else if d > 0.0 && x[i] + d > hi[i] {
-                let s = (hi[i] - x[i]) / d;
-                if s < alpha {
-                    alpha = s;
-                    block = Some((i, 1));
-                }
-            }
-        }
-        for (a, &i) in free.iter().enumerate() {
-            x[i] += alpha * (target[a] - x[i]);
-        }
-        if let Some((i, side)) = block {
-            x[i] = if side < 0 { lo[i] } else { hi[i] };
-            w[i] = side;
-            continue;
-        }
-        // At the subspace minimum: check the multipliers of the bounds held.
-        let mut worst: Option<(usize, f64)> = None;
-        for i in 0..n {
-            if w[i] == 0 {
-                continue;
-            }
-            let grad = g[i] + (0..n).map(|j| h[(i, j)] * x[j]).sum::<f64>();
-            // At a lower bound the gradient must be >= 0, at an upper bound <= 0.
-            let wrong = if w[i] < 0 { -grad } else { grad };
-            if wrong > 1e-13 * (gscale + scale * x[i].abs()) && worst.is_none_or(|(_, v)| wrong > v)
-            {
-                worst = Some((i, wrong));
-            }
-        }
-        match worst {
-            Some((i, _)) => w[i] = 0,
-            None => return Some(x),
-        }
-    }
-    None
+    let x0: Vec<f64> = (0..g.len()).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
+    dense_qp(h, g, lo, hi, &[], &x0)
 }

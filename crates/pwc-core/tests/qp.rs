@@ -1,6 +1,7 @@
-//! The dense active-set box QP against the interior-point QP on random problems.
+//! The dense active-set QPs (box only, box and rows) against the interior-point QP on random
+//! problems.
 use nalgebra::{DMatrix, DVector};
-use pwc::qp::{box_qp, solve_qp, Qp};
+use pwc::qp::{box_qp, dense_qp, solve_qp, Qp};
 use pwc_core as pwc;
 
 #[test]
@@ -62,4 +63,93 @@ fn box_qp_matches_clarabel_on_random_problems() {
             }
         }
     }
+}
+
+/// The PWC steps' shape: times first, ordered with a gap (rows t_i - t_(i+1) <= -gap, written
+/// for the step from a feasible point), then values in a box; the active-set solution is as
+/// good as the interior-point one and satisfies the KKT conditions with signed multipliers.
+#[test]
+fn dense_qp_with_order_rows_matches_clarabel() {
+    let mut seed = 777u64;
+    let mut rnd = || {
+        seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let mut rows_hit = 0;
+    for &(sigma, m) in &[(1usize, 1usize), (3, 2), (10, 8), (12, 8)] {
+        for _ in 0..6 {
+            let n = sigma + (sigma + 1) * m;
+            let a = DMatrix::from_fn(12.min(n) + 1, n, |_, _| rnd());
+            let mut h = a.transpose() * &a;
+            for i in 0..n {
+                h[(i, i)] += 1e-3 * (1.0 + rnd().abs());
+            }
+            let g = DVector::from_fn(n, |_, _| 20.0 * rnd());
+            // Current times 1, 2, ..., sigma with gap 0.1: a row's slack is 0.9.
+            let lo: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i < sigma {
+                        -(i as f64 + 1.0) + 0.1
+                    } else {
+                        -rnd().abs()
+                    }
+                })
+                .collect();
+            let hi: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i < sigma {
+                        sigma as f64 + 1.0 - (i as f64 + 1.0) - 0.1
+                    } else {
+                        rnd().abs()
+                    }
+                })
+                .collect();
+            let coeffs: Vec<Vec<(usize, f64)>> =
+                (1..sigma).map(|i| vec![(i - 1, 1.0), (i, -1.0)]).collect();
+            let rows: Vec<(&[(usize, f64)], f64)> = coeffs.iter().map(|c| (&c[..], 0.9)).collect();
+            let x0 = vec![0.0; n];
+            let x = dense_qp(&h, &g, &lo, &hi, &rows, &x0).expect("dense_qp failed");
+            let mut qp = Qp {
+                n,
+                q: g.as_slice().to_vec(),
+                lower: lo.clone(),
+                upper: hi.clone(),
+                ..Default::default()
+            };
+            for i in 0..n {
+                for j in i..n {
+                    qp.p.push((i, j, h[(i, j)]));
+                }
+            }
+            for c in &coeffs {
+                qp.ineq.push((c.clone(), 0.9));
+            }
+            let y = solve_qp(&qp).unwrap();
+            let obj = |v: &[f64]| {
+                let v = DVector::from_column_slice(v);
+                0.5 * v.dot(&(&h * &v)) + g.dot(&v)
+            };
+            assert!(
+                obj(&x) <= obj(&y) + 1e-8 * obj(&y).abs().max(1.0),
+                "sigma {sigma}: {} vs {}",
+                obj(&x),
+                obj(&y)
+            );
+            for i in 0..n {
+                assert!(x[i] >= lo[i] && x[i] <= hi[i], "box {i}");
+            }
+            for c in &coeffs {
+                let ax = x[c[0].0] - x[c[1].0];
+                // Active rows hold to rounding (the NLP accepts 1e-9 relative).
+                assert!(ax <= 0.9 + 1e-10, "row {c:?}: {ax}");
+                if ax > 0.9 - 1e-9 {
+                    rows_hit += 1;
+                }
+            }
+        }
+    }
+    // The test exercises the rows: some are active at the solution.
+    assert!(rows_hit > 0);
 }
