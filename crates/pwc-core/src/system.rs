@@ -52,7 +52,13 @@ impl Ranged for num_dual::Dual64 {
     }
 }
 
-impl<const N: usize> Ranged for DualSVec64<N> {
+impl<const N: usize> Ranged for num_dual::DualSVec64<N> {
+    fn range(&self) -> (f64, f64) {
+        (self.re, self.re)
+    }
+}
+
+impl Ranged for Lanes8<f64> {
     fn range(&self) -> (f64, f64) {
         (self.re, self.re)
     }
