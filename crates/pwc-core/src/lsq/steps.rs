@@ -5,7 +5,7 @@
 use super::box_step::{box_step_warm, BoxMethod};
 use super::Bounds;
 use crate::error::Result;
-use crate::qp::{box_qp, dense_qp, solve_qp, Qp, Row};
+use crate::qp::{box_qp, solve_qp, Qp, Row};
 use nalgebra::{DMatrix, DVector};
 
 /// The constrained LM step (see the module doc).
@@ -155,23 +155,6 @@ pub(super) fn dense_step(
             return Ok(DVector::from_vec(dp));
         }
     }
-    // The rows too, exactly by the active-set method from dp = 0 (feasible: p is, to rounding).
-    let rows: Vec<(&[(usize, f64)], f64)> = b
-        .constraints
-        .iter()
-        .map(|c| {
-            let ap: f64 = c.coeffs.iter().map(|&(jj, a)| a * p[jj]).sum();
-            (&c.coeffs[..], (c.rhs - ap).max(0.0))
-        })
-        .collect();
-    let x0: Vec<f64> = (0..np).map(|c| 0.0f64.clamp(lo[c], hi[c])).collect();
-    if let Some(dp) = dense_qp(&h, g, &lo, &hi, &rows, &x0) {
-        let trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
-        if b.feasible(&trial, 1e-9) {
-            return Ok(DVector::from_vec(dp));
-        }
-    }
-    // Should that fail (H not positive definite on a free block): the interior-point QP.
     let scale = (0..np)
         .map(|c| h[(c, c)].abs())
         .fold(0.0, f64::max)

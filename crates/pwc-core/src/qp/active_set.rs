@@ -1,9 +1,12 @@
 //! Dense strictly convex QPs with a box and a few sparse inequality rows,
 //!   min 0.5 x' H x + g' x  s.t.  lo <= x <= hi,  a_k' x <= b_k,
-//! by the primal active-set method (Nocedal and Wright, Alg. 16.3): the damped steps of the
-//! hybrid NLP method ([`crate::lsq`]; the rows are the switching times' order with the dwell),
-//! where the interior-point solve took ~5 ms for 98 variables and this takes a few Cholesky
-//! factorisations of the free block.
+//! by the primal active-set method (Nocedal and Wright, Alg. 16.3). [`super::box_qp`] (the box
+//! alone) is the hybrid NLP step's QP ([`crate::lsq`]). With the rows (the switching times' order
+//! with the dwell) it is exact where the interior-point solve of that step is approximate and
+//! ~3x faster on ODIN with 10 switchings (98 variables), but the step it gives differs from the
+//! interior-point one in the last digits, which sends the multi-start NLP to other local minima:
+//! on the ODIN sweep 1..12 five counts ended 1-7% worse (and 10 switchings alone 5% better), so
+//! the NLP does not use it yet.
 //!
 //! Each iteration solves the equality-constrained QP of the working set (bounds held fix their
 //! variables; active rows by the Schur complement S = A_F H_FF^-1 A_F' of the free block), steps
