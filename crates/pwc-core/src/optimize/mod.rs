@@ -86,6 +86,15 @@ fn nlp<S: System + ?Sized>(
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Vec<StartOutcome>, usize)> {
     let mut list = starts(sys, problem, settings, xr);
+    let coarsened = |above: Option<Pwc>| -> Vec<(String, Result<Pwc>)> {
+        above.map_or(vec![], |a| {
+            coarsen(&a)
+                .into_iter()
+                .enumerate()
+                .map(|(k, c)| (format!("coarsened-{}", k + 1), Ok(c)))
+                .collect()
+        })
+    };
     if !settings.only_starts.is_empty() {
         list.retain(|(label, _)| settings.only_starts.contains(label));
         if list.is_empty() {
@@ -97,17 +106,26 @@ fn nlp<S: System + ?Sized>(
     } else if settings.coarsen_levels > 0
         && (problem.sigma + 2) as f64 * problem.min_dwell_s <= problem.horizon_s
     {
-        let best_above = match nested {
-            Some(p) => Some(p.clone()),
-            None => nested_best(sys, problem, settings, xr, x_ref_t, method),
-        };
-        if let Some(above) = best_above {
-            for (k, c) in coarsen(&above).into_iter().enumerate() {
-                list.push((format!("coarsened-{}", k + 1), Ok(c)));
-            }
+        if let Some(p) = nested {
+            list.extend(coarsened(Some(p.clone())));
+        } else {
+            // The nested solve runs while the starts of the list are screened.
+            let extra = || coarsened(nested_best(sys, problem, settings, xr, x_ref_t, method));
+            return run_starts(
+                sys,
+                problem,
+                settings,
+                x_ref_t,
+                method,
+                &list,
+                Some(&extra),
+                progress,
+            );
         }
     }
-    run_starts(sys, problem, settings, x_ref_t, method, &list, progress)
+    run_starts(
+        sys, problem, settings, x_ref_t, method, &list, None, progress,
+    )
 }
 
 /// The nested solve of [`nlp`]: the best control for sigma + 1 switchings, found with one

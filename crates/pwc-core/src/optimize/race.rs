@@ -11,6 +11,7 @@ use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
 /// Packs a PWC control as NLP parameters p = (t_1..t_sigma, u_0, ..., u_sigma).
@@ -130,7 +131,9 @@ pub(super) fn error_norm<S: System + ?Sized>(
 }
 
 /// Runs the labelled starts (screening, then the best `keep` to the end) and returns every
-/// outcome with the index of the best.
+/// outcome with the index of the best. `extra`: more starts to compute (a nested solve) while
+/// the list is screened, screened after it.
+#[allow(clippy::too_many_arguments)]
 pub(super) fn run_starts<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
@@ -138,6 +141,7 @@ pub(super) fn run_starts<S: System + ?Sized>(
     x_ref_t: &DVector<f64>,
     method: Method,
     list: &[(String, Result<Pwc>)],
+    extra: Option<&(dyn Fn() -> Vec<(String, Result<Pwc>)> + Sync)>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Vec<StartOutcome>, usize)> {
     let x_ref_t = x_ref_t.clone();
@@ -166,7 +170,21 @@ pub(super) fn run_starts<S: System + ?Sized>(
         what: "error".into(),
         own: Some(is_own),
     };
-    race.run(list, &initial, &run, progress)
+    let Some(extra) = extra else {
+        return race.run(list, &initial, &run, progress);
+    };
+    // The extra starts (a nested solve's coarsenings) are found while the list is screened: no
+    // core idles through the nested solve's last start.
+    let done = AtomicUsize::new(0);
+    let screen_list = || race.screen(list, &initial, &run, (&done, list.len()), progress);
+    let (more, mut outcomes) = if race.parallel {
+        rayon::join(extra, screen_list)
+    } else {
+        (extra(), screen_list())
+    };
+    let total = list.len() + more.len();
+    outcomes.extend(race.screen(&more, &initial, &run, (&done, total), progress));
+    race.finish(outcomes, &run, progress)
 }
 
 /// A start of the problem itself, not one added from another count (coarsened) or by the caller
@@ -201,8 +219,21 @@ impl Race {
         phase: &(dyn Fn(&mut StartOutcome, &Pwc, usize) + Sync),
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<(Vec<StartOutcome>, usize)> {
-        let total = list.len();
-        let done = std::sync::atomic::AtomicUsize::new(0);
+        let done = AtomicUsize::new(0);
+        let outcomes = self.screen(list, initial, phase, (&done, list.len()), progress);
+        self.finish(outcomes, phase, progress)
+    }
+
+    /// The screening of [`Race::run`]: every start of `list` for `screen` iterations (in
+    /// parallel if set); `done` counts the starts screened of `total`, for the progress messages.
+    pub fn screen(
+        &self,
+        list: &[(String, Result<Pwc>)],
+        initial: &(dyn Fn(&Pwc) -> f64 + Sync),
+        phase: &(dyn Fn(&mut StartOutcome, &Pwc, usize) + Sync),
+        (done, total): (&AtomicUsize, usize),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Vec<StartOutcome> {
         let what = &self.what;
         let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
             let mut o = StartOutcome {
@@ -225,7 +256,7 @@ impl Race {
                 Err(e) => o.error = Some(e.to_string()),
             }
             o.screened_cost = o.cost;
-            let k = done.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
+            let k = done.fetch_add(1, Ordering::SeqCst) + 1;
             progress(Progress {
                 done: k,
                 total,
@@ -233,11 +264,22 @@ impl Race {
             });
             o
         };
-        let mut outcomes: Vec<StartOutcome> = if self.parallel {
+        if self.parallel {
             list.par_iter().map(screened).collect()
         } else {
             list.iter().map(screened).collect()
-        };
+        }
+    }
+
+    /// The racing of [`Race::run`] after screening: the best `keep` (and the best own) go on to
+    /// `max_iter`; every outcome and the index of the best.
+    pub fn finish(
+        &self,
+        mut outcomes: Vec<StartOutcome>,
+        phase: &(dyn Fn(&mut StartOutcome, &Pwc, usize) + Sync),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<(Vec<StartOutcome>, usize)> {
+        let (what, total) = (&self.what, outcomes.len());
         // The best `keep` go on.
         let mut order: Vec<usize> = (0..outcomes.len())
             .filter(|&i| outcomes[i].cost.is_finite())
