@@ -24,7 +24,7 @@
 
 use crate::error::{Error, Result};
 use crate::signal::{Pwc, Signal};
-use crate::system::{eval, tangents, System};
+use crate::system::{eval, tangents_in, System, TangentWork};
 use nalgebra::{DMatrix, DVector};
 
 pub mod rate_limited;
@@ -523,6 +523,7 @@ pub fn final_sensitivities<S: System + ?Sized>(
     let mut psis = Vec::with_capacity(pieces);
     let mut jumps = Vec::with_capacity(pieces.saturating_sub(1));
     let mut f_prev_end: Option<DVector<f64>> = None;
+    let mut work = TangentWork::default();
     for i in 0..pieces {
         let (a, b) = (knots[i], knots[i + 1]);
         let ui = &pwc.values[i];
@@ -544,7 +545,7 @@ pub fn final_sensitivities<S: System + ?Sized>(
         }
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
             let (head, tail) = dy.split_at_mut(n);
-            tangents(sys, &y[..n], ui, t, &y[n..], &du, head, tail)
+            tangents_in(&mut work, sys, &y[..n], ui, t, &y[n..], &du, head, tail)
         };
         let mut previous = y0.clone();
         let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {

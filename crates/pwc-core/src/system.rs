@@ -210,11 +210,40 @@ pub fn tangents<S: System + ?Sized>(
     f: &mut [f64],
     out: &mut [f64],
 ) -> Result<()> {
+    tangents_in(&mut TangentWork::default(), sys, x, u, t, dx, du, f, out)
+}
+
+/// The dual-number buffers of [`tangents_in`], allocated on first use and reused by every call
+/// (the integrators' stages call it four times per step).
+#[derive(Default)]
+pub struct TangentWork {
+    xd: Vec<Lanes>,
+    ud: Vec<Lanes>,
+    res: Vec<Lanes>,
+}
+
+/// [`tangents`] with the buffers of `work`: no allocation once they have the model's sizes.
+#[allow(clippy::too_many_arguments)]
+pub fn tangents_in<S: System + ?Sized>(
+    work: &mut TangentWork,
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+    dx: &[f64],
+    du: &[f64],
+    f: &mut [f64],
+    out: &mut [f64],
+) -> Result<()> {
     let (n, m) = (x.len(), u.len());
     let k = dx.len().checked_div(n).unwrap_or(0);
-    let mut xd: Vec<Lanes> = x.iter().map(|&v| Lanes::from_re(v)).collect();
-    let mut ud: Vec<Lanes> = u.iter().map(|&v| Lanes::from_re(v)).collect();
-    let mut res = vec![Lanes::from_re(0.0); n];
+    let TangentWork { xd, ud, res } = work;
+    xd.clear();
+    xd.extend(x.iter().map(|&v| Lanes::from_re(v)));
+    ud.clear();
+    ud.extend(u.iter().map(|&v| Lanes::from_re(v)));
+    res.clear();
+    res.resize(n, Lanes::from_re(0.0));
     for c in 0..k.div_ceil(LANES).max(1) {
         let lanes = (k - (c * LANES).min(k)).min(LANES);
         for i in 0..n {
@@ -235,7 +264,7 @@ pub fn tangents<S: System + ?Sized>(
                 }
             }));
         }
-        sys.rhs(&xd, &ud, t, &mut res)?;
+        sys.rhs(xd, ud, t, res)?;
         for i in 0..n {
             f[i] = res[i].re;
             for l in 0..lanes {

@@ -37,7 +37,7 @@
 use super::{check_finite, integrate_segment, state_namer, Method, Sensitivity};
 use crate::error::Result;
 use crate::signal::Pwc;
-use crate::system::{tangents, RateLimits, System};
+use crate::system::{tangents_in, RateLimits, System, TangentWork};
 use nalgebra::{DMatrix, DVector};
 
 /// A stretch [a, b] of the applied control inside commanded piece `piece`, on which every
@@ -217,6 +217,7 @@ pub fn final_sensitivities<S: System + ?Sized>(
     let mut steps = vec![(0.0, x.clone())];
     let mut transfer = Vec::with_capacity(pieces);
     let mut stretches = ap.stretches.iter().peekable();
+    let mut work = TangentWork::default();
     for _ in 0..pieces {
         // Augmented state y = (x, Phi, Psiz, Psiu), column-major, restarted at each piece.
         let mut y = vec![0.0; d];
@@ -236,7 +237,7 @@ pub fn final_sensitivities<S: System + ?Sized>(
             let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
                 st.at(t, &mut u);
                 let (head, tail) = dy.split_at_mut(n);
-                tangents(sys, &y[..n], &u, t, &y[n..], &du, head, tail)
+                tangents_in(&mut work, sys, &y[..n], &u, t, &y[n..], &du, head, tail)
             };
             let mut previous = y.clone();
             y = integrate_segment(&mut rhs, st.a, st.b, y, method, |t, y, _| {

@@ -12,7 +12,8 @@
 //! therefore has the same starts as a solve of its own. Then every count is also tried from the
 //! result of the count below, refined (its longest piece split), and, in increasing sigma, a
 //! count still worse than the one below is re-solved from that one refined, so that the best
-//! error never increases with sigma. Within a count the starts run in parallel; the bounds of
+//! error never increases with sigma. Within a count the starts run in parallel; each refined try
+//! starts as soon as the count below is solved (while the counts under it are); the bounds of
 //! all counts run in parallel at the end.
 
 use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved};
@@ -21,6 +22,7 @@ use crate::guess::enforce_dwell;
 use crate::signal::Pwc;
 use crate::system::System;
 use rayon::prelude::*;
+use std::sync::Mutex;
 
 /// One count's result.
 type Counted = (usize, Result<Solution>);
@@ -30,6 +32,8 @@ type Counted = (usize, Result<Solution>);
 type Below = (usize, Pwc, Pwc, f64);
 
 /// The NLP of every count of `counts` (sorted), downward; `done` counts reported before.
+/// `solved(k, sigma, best)` is called as each count's NLP is done (index k in `counts`, its
+/// best control), so that work on it can start while the counts below are solved.
 fn nlps_downward<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
@@ -37,11 +41,12 @@ fn nlps_downward<S: System + ?Sized>(
     settings: &SolveSettings,
     (done, total): (usize, usize),
     progress: &(dyn Fn(Progress) + Sync),
+    solved_one: &mut dyn FnMut(usize, usize, &Pwc),
 ) -> Vec<(usize, PwcProblem, Result<Solved>)> {
     let mut solved = Vec::with_capacity(counts.len());
     // The best own control of the count just solved (sigma + 1 of the next one).
     let mut above: Option<(usize, Pwc)> = None;
-    for (k, &s) in counts.iter().rev().enumerate() {
+    for (k, &s) in counts.iter().enumerate().rev() {
         let p = PwcProblem {
             sigma: s,
             ..problem.clone()
@@ -57,8 +62,11 @@ fn nlps_downward<S: System + ?Sized>(
             .ok()
             .and_then(|x| x.best_own())
             .map(|pwc| (s, pwc));
+        if let Ok(x) = &r {
+            solved_one(k, s, x.best_pwc());
+        }
         progress(Progress {
-            done: done + k + 1,
+            done: done + counts.len() - k,
             total,
             message: format!(
                 "sigma = {s}: {}",
@@ -84,24 +92,45 @@ fn pass<S: System + ?Sized>(
     done: (usize, usize),
     progress: &(dyn Fn(Progress) + Sync),
 ) -> (Vec<Counted>, Option<Below>) {
-    let mut solved = nlps_downward(sys, problem, counts, settings, done, progress);
-    let nlp_best: Vec<Option<(usize, Pwc)>> = solved
-        .iter()
-        .map(|(s, _, r)| r.as_ref().ok().map(|x| (*s, x.best_pwc().clone())))
-        .collect();
-    // Every count also from its lower neighbour's NLP result, refined (in parallel).
-    let tries: Vec<Option<(usize, Solved)>> = (0..solved.len())
-        .into_par_iter()
-        .map(|k| {
-            let (b, start) = match k.checked_sub(1) {
-                Some(j) => nlp_best[j].clone()?,
-                None => below.as_ref().map(|b| (b.0, b.1.clone()))?,
-            };
-            let (s, p, _) = &solved[k];
-            Some((b, refined(sys, p, settings, &start, b, *s)?))
-        })
-        .collect();
-    for (k, t) in tries.into_iter().enumerate() {
+    // Every count also from its lower neighbour's NLP result, refined: each try starts as soon as
+    // that result exists, while the counts below are still solved.
+    let tries: Vec<Mutex<Option<(usize, Solved)>>> =
+        counts.iter().map(|_| Mutex::new(None)).collect();
+    let try_from = &|k: usize, b: usize, start: Pwc| {
+        let p = PwcProblem {
+            sigma: counts[k],
+            ..problem.clone()
+        };
+        let t = refined(sys, &p, settings, &start, b, counts[k]).map(|t| (b, t));
+        *tries[k].lock().unwrap() = t;
+    };
+    let mut nlp_best: Vec<Option<(usize, Pwc)>> = vec![None; counts.len()];
+    let mut solved = rayon::scope(|sc| {
+        if let (Some(b), false) = (&below, counts.is_empty()) {
+            let (b, start) = (b.0, b.1.clone());
+            sc.spawn(move |_| try_from(0, b, start));
+        }
+        nlps_downward(
+            sys,
+            problem,
+            counts,
+            settings,
+            done,
+            progress,
+            &mut |k, s, best| {
+                nlp_best[k] = Some((s, best.clone()));
+                if k + 1 < counts.len() {
+                    let start = best.clone();
+                    sc.spawn(move |_| try_from(k + 1, s, start));
+                }
+            },
+        )
+    });
+    for (k, t) in tries
+        .into_iter()
+        .map(|m| m.into_inner().unwrap())
+        .enumerate()
+    {
         if let (Some((b, t)), Ok(cur)) = (t, &mut solved[k].2) {
             cur.absorb(t, &format!("refined-from-{b}"));
         }

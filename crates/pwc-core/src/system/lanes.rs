@@ -9,6 +9,9 @@
 //! that the compiler vectorises, and num-dual's exported macros supply the `DualNum` interface
 //! (the same chain rules as its own duals), so models need no change.
 
+// The product and quotient rules use + and * inside Mul and Div: that is the arithmetic of duals.
+#![allow(clippy::suspicious_arithmetic_impl)]
+
 // The glob brings num-dual's macros, which name each other and these traits unqualified.
 #[allow(unused_imports)]
 use num_dual::*;
