@@ -3,6 +3,9 @@
 //! `$PWC_BOUNDS_CACHE` (default `pwc-bounds-cache` in the system's temporary folder) so that re-runs only time the bounds.
 //!
 //!     cargo run --release --example bounds [odin|float]
+//!
+//! `PWC_CPU=reps` prints the CPU time (all threads, median of reps runs) of each part instead;
+//! `PWC_SEARCH_INTERVALS`, `PWC_MAX_EVALS` and `PWC_ROUNDS` override the scaling search's settings.
 
 use pwc::assets::build_default;
 use pwc::bound::{bounds, eq16, theorem1, BoundFigures, ScalingSettings};
@@ -60,6 +63,18 @@ fn cached<S: System>(
     (r, t, x0, sol.pwc)
 }
 
+/// CPU nanoseconds of all threads of this process so far (Linux: /proc/self/task/*/schedstat).
+fn cpu_ns() -> u64 {
+    std::fs::read_dir("/proc/self/task")
+        .map(|d| {
+            d.filter_map(|e| e.ok())
+                .filter_map(|e| std::fs::read_to_string(e.path().join("schedstat")).ok())
+                .filter_map(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+                .sum()
+        })
+        .unwrap_or(0)
+}
+
 fn final_error(xr: &pwc::integrate::Trajectory, xp: &pwc::integrate::Trajectory) -> Vec<f64> {
     xp.final_state()
         .iter()
@@ -108,7 +123,98 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         "  unscaled: theorem1 = {:.4e} ({t_th:.3} s), eq16 = {b16:.4e} ({t_16:.3} s)",
         th.final_bound()
     );
-    let scaling = ScalingSettings::default();
+    let env = |k: &str, d: usize| {
+        std::env::var(k)
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(d)
+    };
+    let d = ScalingSettings::default();
+    let scaling = ScalingSettings {
+        search_intervals: env("PWC_SEARCH_INTERVALS", d.search_intervals),
+        max_evals: env("PWC_MAX_EVALS", d.max_evals),
+        rounds: env("PWC_ROUNDS", d.rounds),
+        ..d
+    };
+    if let Ok(reps) = std::env::var("PWC_CPU") {
+        // CPU milliseconds of each part (all threads, median of `reps` runs).
+        let reps: usize = reps.parse().unwrap_or(5);
+        let units: Vec<String> = sys.states().into_iter().map(|q| q.unit).collect();
+        let th = pwc::bound::Theorem1Samples::new(sys, &xr, r, &xp, &up, t, grid).unwrap();
+        let e =
+            pwc::bound::Eq16Samples::new(sys, &xr, r, &pwc.switching_times, t, samples).unwrap();
+        let parts: Vec<(&str, Box<dyn Fn()>)> = vec![
+            (
+                "theorem1 samples",
+                Box::new(|| {
+                    pwc::bound::Theorem1Samples::new(sys, &xr, r, &xp, &up, t, grid).unwrap();
+                }),
+            ),
+            (
+                "theorem1 scaling search",
+                Box::new(|| {
+                    th.optimal(&units, &scaling);
+                }),
+            ),
+            (
+                "eq16 samples",
+                Box::new(|| {
+                    pwc::bound::Eq16Samples::new(sys, &xr, r, &pwc.switching_times, t, samples)
+                        .unwrap();
+                }),
+            ),
+            (
+                "eq16 scaling search",
+                Box::new(|| {
+                    e.optimal(&units, &scaling);
+                }),
+            ),
+            (
+                "aposteriori",
+                Box::new(|| {
+                    pwc::aposteriori::aposteriori(sys, &Norm::Two, &xr, r, &xp).unwrap();
+                }),
+            ),
+            (
+                "bounds() total",
+                Box::new(|| {
+                    bounds(
+                        sys,
+                        &Norm::Two,
+                        &xr,
+                        r,
+                        &xp,
+                        &up,
+                        &pwc.switching_times,
+                        t,
+                        grid,
+                        samples,
+                        &scaling,
+                    )
+                    .unwrap();
+                }),
+            ),
+        ];
+        for (name, f) in parts {
+            let mut cpu = vec![];
+            let mut wall = vec![];
+            for _ in 0..reps {
+                let (c0, w0) = (cpu_ns(), Instant::now());
+                f();
+                cpu.push((cpu_ns() - c0) as f64 * 1e-6);
+                wall.push(w0.elapsed().as_secs_f64() * 1e3);
+            }
+            cpu.sort_by(f64::total_cmp);
+            wall.sort_by(f64::total_cmp);
+            println!(
+                "  {name:<26} CPU {:8.2} ms (min {:8.2}), wall {:8.2} ms",
+                cpu[reps / 2],
+                cpu[0],
+                wall[reps / 2]
+            );
+        }
+        return;
+    }
     if std::env::var("PWC_AP_ONLY").is_ok() {
         let c = Instant::now();
         let a = pwc::aposteriori::aposteriori(sys, &Norm::Two, &xr, r, &xp).unwrap();

@@ -339,5 +339,8 @@ proptest! {
         // Tight: within an ulp or two of the exact hull of the end products.
         let hull_lo = [a * b, a * (b + wb), (a + wa) * b, (a + wa) * (b + wb)].iter().cloned().fold(f64::INFINITY, f64::min);
         prop_assert!(p.lo >= hull_lo.next_down().next_down());
+        // The product by a float is the product by its point interval, and holds u * b.
+        prop_assert_eq!(x.scale(b), x.mul(Interval::point(b)));
+        prop_assert!(x.scale(b).contains(u * b));
     }
 }

@@ -45,7 +45,9 @@ pub struct ScalingSettings {
     pub step: f64,
     /// The weights stay within [1, max_ratio] (after normalising min d = 1).
     pub max_ratio: f64,
-    /// The Theorem-1 search objective groups the grid intervals into at most this many.
+    /// The search objectives group the grid intervals (Theorem 1) or thin the samples (eq. 16)
+    /// into at most this many (40: on ODIN with 2 switchings the same weights as 80 at half the
+    /// cost; 20 gives a Theorem-1 bound 13% higher).
     pub search_intervals: usize,
 }
 
@@ -59,7 +61,7 @@ impl Default for ScalingSettings {
             tol: 0.1,
             step: 2.0,
             max_ratio: 1e6,
-            search_intervals: 80,
+            search_intervals: 40,
         }
     }
 }

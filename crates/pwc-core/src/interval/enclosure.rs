@@ -75,7 +75,8 @@ impl<const N: usize, const S: usize> Enclosure<N, S> {
         out
     }
 
-    fn lanewise(&self, o: &Self, v: Interval, op: fn(Interval, Interval) -> Interval) -> Self {
+    #[inline]
+    fn lanewise(&self, o: &Self, v: Interval, op: impl Fn(Interval, Interval) -> Interval) -> Self {
         let mut out = Self::constant(v);
         for k in 0..N {
             out.d[k] = op(self.d[k], o.d[k]);
@@ -202,7 +203,7 @@ impl<const N: usize, const S: usize> From<f64> for Enclosure<N, S> {
 }
 
 macro_rules! binary_ops {
-    ($tr:ident, $f:ident, $atr:ident, $af:ident, $op:ident) => {
+    ($tr:ident, $f:ident, $atr:ident, $af:ident, $op:ident, $opf:ident) => {
         impl<const N: usize, const S: usize> $tr for Enclosure<N, S> {
             type Output = Self;
             fn $f(self, o: Self) -> Self {
@@ -218,7 +219,7 @@ macro_rules! binary_ops {
         impl<const N: usize, const S: usize> $tr<f64> for Enclosure<N, S> {
             type Output = Self;
             fn $f(self, o: f64) -> Self {
-                self.$op(&Enclosure::from(o))
+                self.$opf(o)
             }
         }
         impl<const N: usize, const S: usize> $atr for Enclosure<N, S> {
@@ -228,16 +229,62 @@ macro_rules! binary_ops {
         }
         impl<const N: usize, const S: usize> $atr<f64> for Enclosure<N, S> {
             fn $af(&mut self, o: f64) {
-                *self = self.$op(&Enclosure::from(o));
+                *self = self.$opf(o);
             }
         }
     };
 }
 
-binary_ops!(Add, add, AddAssign, add_assign, add_e);
-binary_ops!(Sub, sub, SubAssign, sub_assign, sub_e);
-binary_ops!(Mul, mul, MulAssign, mul_assign, mul_e);
-binary_ops!(Div, div, DivAssign, div_assign, div_e);
+binary_ops!(Add, add, AddAssign, add_assign, add_e, add_f);
+binary_ops!(Sub, sub, SubAssign, sub_assign, sub_e, sub_f);
+binary_ops!(Mul, mul, MulAssign, mul_assign, mul_e, mul_f);
+binary_ops!(Div, div, DivAssign, div_assign, div_e, div_f);
+
+// With a float operand only the value moves (+, -) or every lane is scaled by the same float
+// (*, /): the same enclosures as with `Enclosure::from(c)`, without the products by its zero
+// lanes (the models' constants are floats).
+impl<const N: usize, const S: usize> Enclosure<N, S> {
+    fn add_f(&self, c: f64) -> Self {
+        Enclosure {
+            v: self.v.add(Interval::point(c)),
+            ..*self
+        }
+    }
+
+    fn sub_f(&self, c: f64) -> Self {
+        Enclosure {
+            v: self.v.sub(Interval::point(c)),
+            ..*self
+        }
+    }
+
+    fn lanes_by(&self, f: impl Fn(Interval) -> Interval) -> Self {
+        let mut out = Self::constant(f(self.v));
+        for k in 0..N {
+            out.d[k] = f(self.d[k]);
+        }
+        for q in 0..S {
+            out.s[q] = f(self.s[q]);
+            for k in 0..N {
+                out.ds[q][k] = f(self.ds[q][k]);
+            }
+        }
+        out
+    }
+
+    fn mul_f(&self, c: f64) -> Self {
+        self.lanes_by(|x| x.scale(c))
+    }
+
+    fn div_f(&self, c: f64) -> Self {
+        let c = Interval::point(c);
+        self.lanes_by(|x| x.div(c))
+    }
+
+    fn rem_f(&self, c: f64) -> Self {
+        self.rem_e(&Enclosure::from(c))
+    }
+}
 
 impl<const N: usize, const S: usize> Enclosure<N, S> {
     /// Remainder: not used by any model; enclosed as the whole line (and flagged).
@@ -247,7 +294,7 @@ impl<const N: usize, const S: usize> Enclosure<N, S> {
     }
 }
 
-binary_ops!(Rem, rem, RemAssign, rem_assign, rem_e);
+binary_ops!(Rem, rem, RemAssign, rem_assign, rem_e, rem_f);
 
 impl<const N: usize, const S: usize> Neg for Enclosure<N, S> {
     type Output = Self;

@@ -2,6 +2,26 @@
 
 use super::{down, down_n, up, up_n, LIBM_ULPS};
 
+/// min of two non-NaN floats (compiles to one instruction, unlike `f64::min`).
+#[inline]
+fn min(x: f64, y: f64) -> f64 {
+    if x < y {
+        x
+    } else {
+        y
+    }
+}
+
+/// max of two non-NaN floats.
+#[inline]
+fn max(x: f64, y: f64) -> f64 {
+    if x > y {
+        x
+    } else {
+        y
+    }
+}
+
 /// A closed interval [lo, hi] of reals (lo <= hi; infinite ends allowed).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Interval {
@@ -148,7 +168,22 @@ impl Interval {
         if a == 1.0 && b == 1.0 {
             return o;
         }
-        // The end products by the signs of the operands (one case needs all four).
+        // The four end products, branch-free (the signs of the operands vary from lane to
+        // lane, which a sign-case split mispredicts); min and max of them are the product's ends.
+        let (p, q, r, s) = (a * c, a * d, b * c, b * d);
+        // 0 * inf (an unbounded operand with a zero end): the sign cases give the tight result.
+        if p.is_nan() || q.is_nan() || r.is_nan() || s.is_nan() {
+            return self.mul_by_signs(o);
+        }
+        let lo = min(min(p, q), min(r, s));
+        let hi = max(max(p, q), max(r, s));
+        Interval::from_rounded(lo, hi)
+    }
+
+    /// The product by the signs of the operands (one case needs all four end products): exact
+    /// where an operand is unbounded with a zero end, where the four products meet 0 * inf.
+    fn mul_by_signs(self, o: Interval) -> Interval {
+        let (a, b, c, d) = (self.lo, self.hi, o.lo, o.hi);
         let (lo, hi) = if a >= 0.0 {
             if c >= 0.0 {
                 (a * c, b * d)
@@ -172,17 +207,30 @@ impl Interval {
         } else {
             ((a * d).min(b * c), (a * c).max(b * d))
         };
-        // 0 * inf (an unbounded operand with a zero end): no enclosure formed, the whole line.
         if lo.is_nan() || hi.is_nan() {
             return Interval::ENTIRE;
         }
         Interval::from_rounded(lo, hi)
     }
 
-    /// x * c for a float c.
+    /// x * c for a float c (one sign case: the same ends as [`Interval::mul`] by [c, c]).
     #[inline]
     pub fn scale(self, c: f64) -> Interval {
-        self.mul(Interval::point(c))
+        if c == 0.0 || self == Interval::ZERO {
+            return Interval::ZERO;
+        }
+        if c == 1.0 {
+            return self;
+        }
+        let (lo, hi) = if c > 0.0 {
+            (self.lo * c, self.hi * c)
+        } else {
+            (self.hi * c, self.lo * c)
+        };
+        if lo.is_nan() || hi.is_nan() {
+            return self.mul_by_signs(Interval::point(c));
+        }
+        Interval::from_rounded(lo, hi)
     }
 
     #[inline]
