@@ -31,6 +31,9 @@ pub struct SweepRow {
     pub miss_m: Option<f64>,
     pub bound_theorem1: f64,
     pub bound_eq16: f64,
+    /// Eq. (16) from the reference alone, before solving ([`crate::bound::apriori`]; NaN if it
+    /// failed).
+    pub bound_eq16_apriori: f64,
     pub solve_seconds: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub error: Option<String>,
@@ -44,6 +47,14 @@ fn sweep_rows<S: crate::system::System + ?Sized>(
     miss: &dyn Fn(&Solution) -> Option<f64>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Vec<(SweepRow, Option<Solution>)> {
+    let apriori = crate::optimize::sweep_apriori(sys, problem, sigmas, settings).ok();
+    let apriori_of = |s: usize| {
+        apriori
+            .iter()
+            .flatten()
+            .find(|a| a.switchings == s)
+            .map_or(f64::NAN, |a| a.bound)
+    };
     sweep(sys, problem, sigmas, settings, progress)
         .into_iter()
         .map(|(s, r)| match r {
@@ -54,6 +65,7 @@ fn sweep_rows<S: crate::system::System + ?Sized>(
                     miss_m: miss(&sol),
                     bound_theorem1: sol.bounds.bound_theorem1,
                     bound_eq16: sol.bounds.bound_eq16,
+                    bound_eq16_apriori: apriori_of(s),
                     solve_seconds: sol.solve_seconds,
                     error: None,
                 },
@@ -66,6 +78,7 @@ fn sweep_rows<S: crate::system::System + ?Sized>(
                     miss_m: None,
                     bound_theorem1: f64::NAN,
                     bound_eq16: f64::NAN,
+                    bound_eq16_apriori: apriori_of(s),
                     solve_seconds: 0.0,
                     error: Some(e.to_string()),
                 },

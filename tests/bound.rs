@@ -6,7 +6,7 @@ use pwc::bound::{bounds, Eq16Samples, ScalingSettings, Theorem1Samples};
 use pwc::integrate::{simulate, Method, Trajectory};
 use pwc::lognorm::{symmetric_max_eigenvalue, Norm};
 use pwc::models::{Linear, Pendulum};
-use pwc::optimize::{solve, PwcProblem, SolveSettings};
+use pwc::optimize::{solve, sweep, sweep_apriori, PwcProblem, SolveSettings};
 use pwc::signal::{Pwc, Signal};
 use pwc::system::System;
 
@@ -249,6 +249,54 @@ fn eq16_bounds_the_midrange_control() {
     let sys = skewed_linear();
     let reference = chattering_reference(3.0, 90, 1.0);
     check_eq16_midrange(&sys, &reference, &[0.0, 0.0], 3.0);
+}
+
+#[test]
+fn eq16_a_priori_bounds_its_own_control_and_the_sweep_errors() {
+    // Eq. (16) from the reference alone, for each count of a sweep: it bounds the error of the
+    // midrange control at its own switching times (what it claims), and therefore, since the
+    // NLP does at least as well, the sweep's errors; it is the smaller of its two placements.
+    let sys = Pendulum::default();
+    let t_end = 3.0;
+    let reference = chattering_reference(t_end, 90, 2.0);
+    let x0 = vec![0.3, 0.0];
+    let problem = PwcProblem::new(&sys, x0.clone(), t_end, reference.clone(), 0);
+    let settings = SolveSettings::default();
+    let counts = [0, 1, 2, 3];
+    let apriori = sweep_apriori(&sys, &problem, &counts, &settings).unwrap();
+    let solved = sweep(&sys, &problem, &counts, &settings, &|_| {});
+    let m = settings.method_for(t_end);
+    let xr = simulate(&sys, &x0, &reference, t_end, m).unwrap();
+    for (a, (s, r)) in apriori.iter().zip(&solved) {
+        assert_eq!(a.switchings, *s);
+        assert_eq!(a.switching_times_s.len(), *s);
+        let sol = r.as_ref().unwrap();
+        assert!(
+            a.bound.is_finite() && a.bound >= sol.final_error_norm,
+            "sigma {s}: a priori {} < solved error {}",
+            a.bound,
+            sol.final_error_norm
+        );
+        assert!(a.bound_direct <= a.bound * (1.0 + 1e-12));
+        let pwc = midrange(&reference, &a.switching_times_s, t_end);
+        let xp = simulate(&sys, &x0, &pwc.to_signal(&reference.names), t_end, m).unwrap();
+        let own = euclid(xp.final_state(), xr.final_state());
+        assert!(a.bound >= own, "sigma {s}: a priori {} < {own}", a.bound);
+        // Never above eq. (16) at evenly spaced times (one of the two placements tried).
+        let even: Vec<f64> = (1..=*s)
+            .map(|i| t_end * i as f64 / (*s + 1) as f64)
+            .collect();
+        let per_piece = settings.guess_samples.max(settings.bound_grid / (s + 1));
+        let e = Eq16Samples::new(&sys, &xr, &reference, &even, t_end, per_piece)
+            .unwrap()
+            .optimal(&units(&sys), &ScalingSettings::default());
+        assert!(
+            a.bound <= e.eq16.bound,
+            "sigma {s}: {} > {}",
+            a.bound,
+            e.eq16.bound
+        );
+    }
 }
 
 #[test]

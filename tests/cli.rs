@@ -274,6 +274,14 @@ fn sweep_command() {
         .collect();
     // sigma = 0 (one constant value, 1 unknown for 2 states) cannot reach the final state; sigma = 2 does.
     assert!(errs[0] > 0.1 && errs[2] < 1e-6, "{errs:?}");
+    // Eq. (16) a priori (from the reference alone) for every count, above the errors reached.
+    for (x, e) in results.iter().zip(&errs) {
+        let a = x["bound_eq16_apriori"].as_f64().unwrap();
+        assert!(a.is_finite() && a >= *e, "a priori {a} < error {e}");
+    }
+    assert_eq!(r["apriori"].as_array().unwrap().len(), 3);
+    let csv = std::fs::read_to_string(out.join("sweep.csv")).unwrap();
+    assert!(csv.lines().next().unwrap().ends_with(",bound_eq16_apriori"));
     for f in ["sweep.csv", "sweep.svg", "sweep.png"] {
         assert!(out.join(f).exists(), "{f} missing");
     }

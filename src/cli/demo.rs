@@ -126,6 +126,7 @@ pub(super) fn run_demo(
                 .map(|r| r.miss_m.unwrap_or(r.final_error_norm))
                 .collect();
             let b1: Vec<f64> = sweep_rows.iter().map(|r| r.bound_theorem1).collect();
+            let a16: Vec<f64> = sweep_rows.iter().map(|r| r.bound_eq16_apriori).collect();
             let label = if name == "float" {
                 "miss to the goal [m]"
             } else {
@@ -137,7 +138,11 @@ pub(super) fn run_demo(
                 &format!("{name}: final error against the number of switchings"),
                 label,
                 &sigmas,
-                &[(label, &err), ("bound eq. (3)", &b1)],
+                &[
+                    (label, &err),
+                    ("bound eq. (3)", &b1),
+                    ("eq. (16) a priori", &a16),
+                ],
             )?;
         }
     }

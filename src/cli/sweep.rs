@@ -32,10 +32,15 @@ pub(super) fn run_sweep(
             .map(|(s, r)| (s, r.map_err(|e| blame_expr(p, e))))
             .collect();
     pb.finish_and_clear();
+    // Eq. (16) for every count from the reference alone (what the sweep could be planned with).
+    let apriori = optimize::sweep_apriori(&p.model, &problem, sigmas, &settings)
+        .map_err(|e| blame_expr(p, e))
+        .context("sweep: eq. (16) a priori")?;
+    let apriori_of = |s: usize| apriori.iter().find(|a| a.switchings == s);
 
     let mut table = format!(
-        "{:>6} {:>14} {:>14} {:>14} {:>10}\n",
-        "sigma", "final error", "bound (3)", "bound (16)", "seconds"
+        "{:>6} {:>14} {:>14} {:>14} {:>14} {:>10}\n",
+        "sigma", "final error", "bound (3)", "bound (16)", "a priori (16)", "seconds"
     );
     let csv_header: Vec<String> = [
         "sigma",
@@ -45,21 +50,30 @@ pub(super) fn run_sweep(
         "solve_seconds",
         "iterations",
         "error",
+        "bound_eq16_apriori",
     ]
     .map(String::from)
     .to_vec();
     let mut csv_rows: Vec<Vec<String>> = vec![];
     let mut reports = vec![];
     let (mut ok_s, mut err_v, mut b1, mut b16) = (vec![], vec![], vec![], vec![]);
+    let a16: Vec<f64> = results
+        .iter()
+        .filter(|(_, r)| r.is_ok())
+        .map(|(s, _)| apriori_of(*s).map_or(f64::NAN, |a| a.bound))
+        .collect();
     let mut failed = vec![];
     for (s, r) in &results {
+        let a = apriori_of(*s);
+        let a_bound = a.map_or(f64::NAN, |a| a.bound);
         match r {
             Ok(sol) => {
                 table.push_str(&format!(
-                    "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
+                    "{s:>6} {:>14.6e} {:>14.6e} {:>14.6e} {:>14.6e} {:>10.2}\n",
                     sol.final_error_norm,
                     sol.bounds.bound_theorem1,
                     sol.bounds.bound_eq16,
+                    a_bound,
                     sol.solve_seconds
                 ));
                 csv_rows.push(vec![
@@ -70,6 +84,7 @@ pub(super) fn run_sweep(
                     format!("{:?}", sol.solve_seconds),
                     sol.iterations.to_string(),
                     String::new(),
+                    format!("{a_bound:?}"),
                 ]);
                 let pr = PwcProblem {
                     sigma: *s,
@@ -77,7 +92,17 @@ pub(super) fn run_sweep(
                 };
                 let mut report = build_report(&p.model, &pr, sol);
                 model_extras(files, p, &reference, &pr, sol, &mut report, None)?;
-                reports.push(serde_json::to_value(&report).context("serialising a report")?);
+                let mut value = serde_json::to_value(&report).context("serialising a report")?;
+                if let (Some(a), Some(obj)) = (a, value.as_object_mut()) {
+                    obj.insert("bound_eq16_apriori".into(), json!(a.bound));
+                    obj.insert("bound_eq16_apriori_direct".into(), json!(a.bound_direct));
+                    obj.insert(
+                        "bound_eq16_apriori_switching_times_s".into(),
+                        json!(a.switching_times_s),
+                    );
+                    obj.insert("bound_eq16_apriori_times".into(), json!(a.times_kind));
+                }
+                reports.push(value);
                 ok_s.push(*s);
                 err_v.push(sol.final_error_norm);
                 b1.push(sol.bounds.bound_theorem1);
@@ -85,9 +110,10 @@ pub(super) fn run_sweep(
             }
             Err(e) => {
                 table.push_str(&format!("{s:>6}  failed: {e}\n"));
-                let mut row = vec![String::new(); 7];
+                let mut row = vec![String::new(); 8];
                 row[0] = s.to_string();
                 row[6] = e.to_string();
+                row[7] = format!("{a_bound:?}");
                 csv_rows.push(row);
                 failed.push((*s, e.clone()));
             }
@@ -98,6 +124,7 @@ pub(super) fn run_sweep(
         "horizon_s": p.horizon_s,
         "switchings": results.iter().map(|(s, _)| *s).collect::<Vec<_>>(),
         "results": reports,
+        "apriori": apriori,
         "failed": failed.iter().map(|(s, e)| json!({"switchings": s, "error": e.to_string()})).collect::<Vec<_>>(),
     });
     if let Some(dir) = out {
@@ -118,6 +145,7 @@ pub(super) fn run_sweep(
                     ("final error", &err_v),
                     ("bound eq. (3)", &b1),
                     ("bound eq. (16)", &b16),
+                    ("eq. (16) a priori", &a16),
                 ],
             )?;
         }

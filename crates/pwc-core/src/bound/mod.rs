@@ -7,15 +7,18 @@
 //! control's error and `bound_rigorous` says whether it is proven.
 //!
 //! One file per concept: [`mod@theorem1`] (eq. 3 along the two trajectories), [`mod@eq16`] (the a-priori
-//! bound for given switching times), [`scaling`] (the diagonal weighting searched for the 2-norm
+//! bound for given switching times), [`apriori`] (eq. 16 for a number of switchings from the
+//! reference alone, before solving: the sweep's a-priori curve), [`scaling`] (the diagonal weighting searched for the 2-norm
 //! bounds), [`metric`] (mu, delta and k_g in one norm), and here what a solve computes and
 //! reports of them all ([`bounds`], [`BoundFigures`]).
 
+pub mod apriori;
 pub mod eq16;
 pub mod metric;
 pub mod scaling;
 pub mod theorem1;
 
+pub use apriori::{eq16_apriori, Eq16Apriori};
 pub use eq16::{eq16, Eq16, Eq16Piece, Eq16Samples, ScaledEq16};
 pub use scaling::ScalingSettings;
 pub use theorem1::{theorem1, ScaledTheorem1, Theorem1, Theorem1Samples};

@@ -24,7 +24,7 @@ pub(crate) use race::Race;
 pub use race::{nlp_bounds, pack, unpack};
 pub use settings::{Progress, SolveSettings, StartOutcome};
 pub use starts::{coarsen, refine, starts, SplitMix};
-pub use sweep::{sweep, sweep_until};
+pub use sweep::{sweep, sweep_apriori, sweep_until};
 
 use crate::bound::{bounds, BoundFigures, Eq16, ScalingSettings, Theorem1};
 use crate::error::{Error, Result};

@@ -13,11 +13,14 @@
 //! result of the count below, refined (its longest piece split), and, in increasing sigma, a
 //! count still worse than the one below is re-solved from that one refined, so that the best
 //! error never increases with sigma. Within a count the starts run in parallel; the bounds of
-//! all counts run in parallel at the end.
+//! all counts run in parallel at the end. [`sweep_apriori`] gives every count eq. (16) before
+//! solving, from the reference alone ([`crate::bound::apriori`]).
 
 use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved};
+use crate::bound::{eq16_apriori, Eq16Apriori, ScalingSettings};
 use crate::error::Result;
 use crate::guess::enforce_dwell;
+use crate::integrate::simulate;
 use crate::signal::Pwc;
 use crate::system::System;
 use rayon::prelude::*;
@@ -179,6 +182,43 @@ pub fn sweep<S: System + ?Sized>(
     sorted.dedup();
     let total = sorted.len();
     pass(sys, problem, &sorted, settings, None, (0, total), progress).0
+}
+
+/// Eq. (16) a priori ([`crate::bound::apriori`]) for every count of `sigmas`, from the reference
+/// alone (nothing is solved): the sweep's a-priori curve, in the order of `sigmas`, counts in
+/// parallel. Sampled like a solve's `bound_eq16` (at least `guess_samples` per piece, as dense
+/// as the Theorem-1 grid).
+pub fn sweep_apriori<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    sigmas: &[usize],
+    settings: &SolveSettings,
+) -> Result<Vec<Eq16Apriori>> {
+    let t = problem.horizon_s;
+    let xr = simulate(
+        sys,
+        &problem.x0,
+        &problem.reference,
+        t,
+        settings.method_for(t),
+    )?;
+    sigmas
+        .par_iter()
+        .map(|&s| {
+            let per_piece = settings.guess_samples.max(settings.bound_grid / (s + 1));
+            eq16_apriori(
+                sys,
+                &problem.norm,
+                &xr,
+                &problem.reference,
+                s,
+                t,
+                problem.min_dwell_s,
+                per_piece,
+                &ScalingSettings::default(),
+            )
+        })
+        .collect()
 }
 
 /// The counts of `sigmas` in increasing order, `chunk` counts at a time (one pass each), each with
