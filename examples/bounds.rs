@@ -5,7 +5,8 @@
 //!     cargo run --release --example bounds [odin|float]
 //!
 //! `PWC_CPU=reps` prints the CPU time (all threads, median of reps runs) of each part instead;
-//! `PWC_SEARCH_INTERVALS`, `PWC_MAX_EVALS` and `PWC_ROUNDS` override the scaling search's settings.
+//! `PWC_SEARCH_INTERVALS`, `PWC_MAX_EVALS` and `PWC_ROUNDS` override the scaling search's settings,
+//! `PWC_FULL_MATRIX=segments` adds the full-matrix Theorem 1 (`bound::sdp`).
 
 use pwc::assets::build_default;
 use pwc::bound::{bounds, eq16, theorem1, BoundFigures, ScalingSettings};
@@ -134,6 +135,7 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         search_intervals: env("PWC_SEARCH_INTERVALS", d.search_intervals),
         max_evals: env("PWC_MAX_EVALS", d.max_evals),
         rounds: env("PWC_ROUNDS", d.rounds),
+        full_matrix_segments: env("PWC_FULL_MATRIX", d.full_matrix_segments),
         ..d
     };
     if let Ok(reps) = std::env::var("PWC_CPU") {
@@ -247,9 +249,9 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
     if std::env::var("PWC_BOUNDS_ONLY").is_ok() {
         let f = BoundFigures::new(&b, &Norm::Two, &final_error(&xr, &xp));
         println!(
-            "  best {:.4e} ({}, rigorous {}), theorem1 {:.4e}, eq16 {:.4e} (direct {:.4e}), aposteriori {:.4e}",
+            "  best {:.4e} ({}, rigorous {}), theorem1 {:.4e}, eq16 {:.4e} (direct {:.4e}), aposteriori {:.4e}, theorem1 sdp {:?} ({:?} segments)",
             f.bound_best, f.bound_best_kind, f.bound_rigorous, f.bound_theorem1, f.bound_eq16,
-            f.bound_eq16_direct, f.bound_aposteriori
+            f.bound_eq16_direct, f.bound_aposteriori, f.bound_theorem1_sdp, f.bound_theorem1_sdp_segments
         );
         return;
     }

@@ -151,6 +151,9 @@ pub fn settings_of(p: &Problem) -> SolveSettings {
     if let Some(n) = p.solver.seed {
         s.seed = n;
     }
+    if let Some(n) = p.solver.bound_full_matrix {
+        s.bound_full_matrix = n;
+    }
     s
 }
 

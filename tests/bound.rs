@@ -2,7 +2,10 @@
 //! eq. (16) bound against the midrange PWC control it is about, and the fast largest eigenvalue.
 
 use nalgebra::DMatrix;
-use pwc::bound::{bounds, Eq16Samples, ScalingSettings, Theorem1Samples};
+use pwc::bound::{
+    bounds, full_matrix_weighting, theorem1_full_matrix, Eq16Samples, ScalingSettings,
+    Theorem1Samples,
+};
 use pwc::integrate::{simulate, Method, Trajectory};
 use pwc::lognorm::{symmetric_max_eigenvalue, Norm};
 use pwc::models::{Linear, Pendulum};
@@ -465,4 +468,72 @@ fn solve_reports_scaled_and_unscaled_bounds() {
     .unwrap();
     assert_eq!(b0.theorem1.final_bound(), b0.theorem1_unscaled);
     assert_eq!(b0.eq16.bound, b0.eq16_unscaled.bound);
+}
+
+/// mu_P(A) = lambda_max of the symmetric part of L A L^-1, P = L'L.
+fn mu_full(l: &DMatrix<f64>, a: &DMatrix<f64>) -> f64 {
+    let m = l * a * l.clone().try_inverse().unwrap();
+    ((&m + m.transpose()) * 0.5).symmetric_eigenvalues().max()
+}
+
+#[test]
+fn the_full_matrix_weighting_finds_the_spectral_abscissa_of_a_non_normal_matrix() {
+    // A = V B V^-1 with V far from orthogonal: mu_2(A) is large and positive, but in the norm
+    // ||V^-1 x|| mu is the spectral abscissa of A (the smallest mu in any norm): -1 for real
+    // eigenvalues -1, -3, and for the rotation block [[-1, 2], [-2, -1]] (eigenvalues -1 +- 2i).
+    let v = DMatrix::from_row_slice(3, 3, &[1.0, 4.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0, 0.2]);
+    let vinv = v.clone().try_inverse().unwrap();
+    for b in [
+        DMatrix::from_row_slice(3, 3, &[-1.0, 0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0, -2.0]),
+        DMatrix::from_row_slice(3, 3, &[-1.0, 2.0, 0.0, -2.0, -1.0, 0.0, 0.0, 0.0, -4.0]),
+    ] {
+        let a = &v * &b * &vinv;
+        let mu2 = Norm::Two.log_norm(&a);
+        assert!(mu2 > 1.0, "{mu2}");
+        let (l, mu) = full_matrix_weighting(&[a.clone()], &DMatrix::identity(3, 3), 400);
+        // The optimum is -1 (the known P = V^-T V^-1 attains it, no norm does better).
+        assert!((mu_full(&vinv, &a) + 1.0).abs() < 1e-9);
+        assert!(mu >= -1.0 - 1e-9 && mu < -1.0 + 2e-2, "{mu} (mu_2 {mu2})");
+        assert!((mu_full(&l, &a) - mu).abs() < 1e-9);
+        // Normalised: the smallest singular value of L is 1, so ||e||_2 <= ||L e||_2.
+        assert!((l.singular_values().min() - 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn the_full_matrix_theorem1_bound_holds_and_beats_the_diagonal_one() {
+    // x' = A x + B u with A = V R V^-1, R = [[-1, 2], [-2, -1]], V = [[1, 2], [0, 1]]:
+    // A = [[-5, 10], [-2, 3]]. A diagonal scaling at best cancels the off-diagonal part of the
+    // symmetric part, mu = max(a_11, a_22) = 3 > 0; the full P = V^-T V^-1 gives -1 < 0.
+    let a = DMatrix::from_row_slice(2, 2, &[-5.0, 10.0, -2.0, 3.0]);
+    let sys = Linear::new(a, DMatrix::from_row_slice(2, 1, &[0.0, 1.0])).unwrap();
+    let t_end = 3.0;
+    let reference = chattering_reference(t_end, 60, 1.0);
+    let m = Method::Rk4 {
+        step_s: t_end / 600.0,
+    };
+    let xr = simulate(&sys, &[0.0, 0.0], &reference, t_end, m).unwrap();
+    for times in [vec![1.0, 2.0], vec![0.7]] {
+        let pwc = midrange(&reference, &times, t_end);
+        let up = pwc.to_signal(&reference.names);
+        let xp = simulate(&sys, &[0.0, 0.0], &up, t_end, m).unwrap();
+        let err = euclid(xp.final_state(), xr.final_state());
+        let th = Theorem1Samples::new(&sys, &xr, &reference, &xp, &up, t_end, 200).unwrap();
+        let diag = th
+            .optimal(&units(&sys), &ScalingSettings::default())
+            .theorem1;
+        let w = diag.weights.clone().unwrap();
+        for segments in [1, 4] {
+            let full = theorem1_full_matrix(&th, &w, segments, 200);
+            assert!(full.bound >= err, "{segments}: {} < {err}", full.bound);
+            assert!(
+                full.bound < 0.5 * diag.final_bound(),
+                "{segments}: full {} vs diagonal {}",
+                full.bound,
+                diag.final_bound()
+            );
+            assert_eq!(full.changes.len() + 1, full.segments);
+            assert!(full.changes.iter().all(|c| *c >= 1.0 - 1e-12));
+        }
+    }
 }

@@ -24,6 +24,7 @@
 //! starts = 2                          # random starts added to the fixed ones (default 2)
 //! max_iter = 300                      # Levenberg-Marquardt iterations per start (default)
 //! seed = 1
+//! bound_full_matrix = 4                # Theorem 1 also with a full weighting P on 4 segments
 //! ```
 //!
 //! [`Problem::load`] reads, checks and resolves a file: unknown keys are errors with a

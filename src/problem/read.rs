@@ -16,6 +16,8 @@ pub struct SolverSection {
     pub max_iter: Option<usize>,
     /// Seed of the random starts.
     pub seed: Option<u64>,
+    /// Full-matrix weightings of Theorem 1 on this many time segments (0 or absent: none).
+    pub bound_full_matrix: Option<usize>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

@@ -9,18 +9,20 @@
 //! One file per concept: [`mod@theorem1`] (eq. 3 along the two trajectories), [`mod@eq16`] (the a-priori
 //! bound for given switching times), [`apriori`] (eq. 16 for a number of switchings from the
 //! reference alone, before solving: the sweep's a-priori curve), [`scaling`] (the diagonal weighting searched for the 2-norm
-//! bounds), [`metric`] (mu, delta and k_g in one norm), and here what a solve computes and
+//! bounds), [`sdp`] (full-matrix weightings per time segment, opt-in), [`metric`] (mu, delta and k_g in one norm), and here what a solve computes and
 //! reports of them all ([`bounds`], [`BoundFigures`]).
 
 pub mod apriori;
 pub mod eq16;
 pub mod metric;
 pub mod scaling;
+pub mod sdp;
 pub mod theorem1;
 
 pub use apriori::{eq16_apriori, Eq16Apriori};
 pub use eq16::{eq16, Eq16, Eq16Piece, Eq16Samples, ScaledEq16};
 pub use scaling::ScalingSettings;
+pub use sdp::{full_matrix_weighting, theorem1_full_matrix, FullMatrixTheorem1};
 pub use theorem1::{theorem1, ScaledTheorem1, Theorem1, Theorem1Samples};
 
 use crate::aposteriori::{aposteriori, Aposteriori};
@@ -52,6 +54,8 @@ pub struct Bounds {
     pub eq16_unscaled: Eq16,
     /// The a-posteriori bound of [`crate::aposteriori`] in the problem's norm.
     pub aposteriori: Aposteriori,
+    /// Theorem 1 with full-matrix weightings ([`sdp`]), when asked for (2-norm only).
+    pub theorem1_full_matrix: Option<FullMatrixTheorem1>,
     /// Wall-clock time of all three (s).
     pub seconds: f64,
 }
@@ -83,22 +87,32 @@ pub fn bounds<S: System + ?Sized>(
                 || th.optimal(&units, scaling),
                 || e16.optimal(&units, scaling),
             );
-            (a.theorem1, a.unscaled_bound, b.eq16, b.unscaled)
+            let full = (scaling.full_matrix_segments > 0).then(|| {
+                let w = a.theorem1.weights.clone().unwrap_or(vec![1.0; units.len()]);
+                sdp::theorem1_full_matrix(
+                    &th,
+                    &w,
+                    scaling.full_matrix_segments,
+                    scaling.full_matrix_iterations,
+                )
+            });
+            (a.theorem1, a.unscaled_bound, b.eq16, b.unscaled, full)
         } else {
             let t = th.evaluate(norm);
             let u = t.final_bound();
             let e = e16.evaluate(norm);
-            (t, u, e.clone(), e)
+            (t, u, e.clone(), e, None)
         })
     };
     let (s, a) = rayon::join(sampled, || aposteriori(sys, norm, xr, ur, xp));
-    let (theorem1, theorem1_unscaled, eq16, eq16_unscaled) = s?;
+    let (theorem1, theorem1_unscaled, eq16, eq16_unscaled, theorem1_full_matrix) = s?;
     Ok(Bounds {
         theorem1,
         theorem1_unscaled,
         eq16,
         eq16_unscaled,
         aposteriori: a?,
+        theorem1_full_matrix,
         seconds: clock.elapsed().as_secs_f64(),
     })
 }
@@ -134,10 +148,16 @@ pub struct BoundFigures {
     pub bound_aposteriori: f64,
     pub bound_aposteriori_first_order: f64,
     pub bound_aposteriori_rigorous: bool,
+    /// Theorem 1 on the Euclidean error with a full weighting matrix P per time segment
+    /// ([`sdp`]), never above `bound_theorem1`; null unless asked for (the solver setting
+    /// `bound_full_matrix`) and for norms other than "2". Sampled, like `bound_theorem1`.
+    pub bound_theorem1_sdp: Option<f64>,
+    /// Its number of segments (1: one constant P).
+    pub bound_theorem1_sdp_segments: Option<usize>,
     /// The smallest of the bounds on the returned control's error (a-posteriori, Theorem 1
     /// scaled and unscaled; eq. 16 is about the midrange control, so it is not a candidate).
     pub bound_best: f64,
-    /// Which: "aposteriori", "theorem1" or "theorem1_unscaled".
+    /// Which: "aposteriori", "theorem1", "theorem1_unscaled" or "theorem1_sdp".
     pub bound_best_kind: String,
     /// True only if `bound_best` provably holds for the model as integrated.
     pub bound_rigorous: bool,
@@ -162,10 +182,12 @@ impl BoundFigures {
             }
         };
         let a = &b.aposteriori;
+        let full = b.theorem1_full_matrix.as_ref();
         let candidates = [
             ("aposteriori", a.bound, a.rigorous),
             ("theorem1", b.theorem1.final_bound(), false),
             ("theorem1_unscaled", b.theorem1_unscaled, false),
+            ("theorem1_sdp", full.map_or(f64::NAN, |f| f.bound), false),
         ];
         // The smallest; on a tie the rigorous one (it comes first).
         let best = candidates
@@ -190,6 +212,8 @@ impl BoundFigures {
             bound_aposteriori: a.bound,
             bound_aposteriori_first_order: a.first_order,
             bound_aposteriori_rigorous: a.rigorous,
+            bound_theorem1_sdp: full.map(|f| f.bound),
+            bound_theorem1_sdp_segments: full.map(|f| f.segments),
             bound_best: best.1,
             bound_best_kind: best.0.into(),
             bound_rigorous: best.2,

@@ -49,6 +49,11 @@ pub struct ScalingSettings {
     /// into at most this many (40: on ODIN with 2 switchings the same weights as 80 at half the
     /// cost; 20 gives a Theorem-1 bound 13% higher).
     pub search_intervals: usize,
+    /// Full-matrix weightings of Theorem 1 ([`super::sdp`], 2-norm only): on this many time
+    /// segments (and on one); 0: not computed (the default: it costs ~10x the other bounds).
+    pub full_matrix_segments: usize,
+    /// Descent steps per segment of the full-matrix weighting.
+    pub full_matrix_iterations: usize,
 }
 
 impl Default for ScalingSettings {
@@ -62,6 +67,8 @@ impl Default for ScalingSettings {
             step: 2.0,
             max_ratio: 1e6,
             search_intervals: 40,
+            full_matrix_segments: 0,
+            full_matrix_iterations: 100,
         }
     }
 }

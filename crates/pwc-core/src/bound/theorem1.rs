@@ -67,22 +67,22 @@ const SEGMENT: [f64; 5] = [0.0, 0.25, 0.5, 0.75, 1.0];
 /// Per grid interval: 3 times (start, middle, end) x 5 segment points.
 const PER_INTERVAL: usize = 3 * SEGMENT.len();
 /// The Jacobian at the middle time and the middle of the segment (the search's sample).
-const MIDDLE: usize = SEGMENT.len() + SEGMENT.len() / 2;
+pub(super) const MIDDLE: usize = SEGMENT.len() + SEGMENT.len() / 2;
 
 /// Everything Theorem 1 needs along a pair of trajectories, independent of the norm: the
 /// Jacobians dF/dx on the segments and the control differences F(x~, u*) - F(x~, u~), sampled on
 /// the grid. Evaluating the bound in a norm is then a loop of small eigenvalue problems.
 #[derive(Debug, Clone)]
 pub struct Theorem1Samples {
-    n: usize,
+    pub(super) n: usize,
     /// Grid times.
-    t: Vec<f64>,
+    pub(super) t: Vec<f64>,
     /// Per grid interval: PER_INTERVAL row-major n x n Jacobians.
-    jac: Vec<Vec<f64>>,
+    pub(super) jac: Vec<Vec<f64>>,
     /// Per grid interval: 3 vectors F(x~, u*) - F(x~, u~) (start, middle, end).
-    dvec: Vec<Vec<f64>>,
+    pub(super) dvec: Vec<Vec<f64>>,
     /// x*(t) - x~(t) at the grid times.
-    err: Vec<Vec<f64>>,
+    pub(super) err: Vec<Vec<f64>>,
 }
 
 impl Theorem1Samples {

@@ -383,7 +383,10 @@ fn finish<S: System + ?Sized>(
         problem.horizon_s,
         settings.bound_grid,
         per_piece,
-        &ScalingSettings::default(),
+        &ScalingSettings {
+            full_matrix_segments: settings.bound_full_matrix,
+            ..ScalingSettings::default()
+        },
     )?;
     let final_state = xp.final_state().to_vec();
     let reference_final_state = xr.final_state().to_vec();

@@ -29,6 +29,9 @@ pub struct SolveSettings {
     pub guess_samples: usize,
     /// Uniform grid steps for the Theorem-1 bound (plus every knot).
     pub bound_grid: usize,
+    /// Theorem 1 also with full-matrix weightings on this many time segments
+    /// ([`crate::bound::sdp`]; 0: not computed, the default).
+    pub bound_full_matrix: usize,
     /// Run the starts in parallel.
     pub parallel: bool,
     /// Only the starts with these labels (empty: all), e.g. `["sampled-reference"]` for the
@@ -52,6 +55,7 @@ impl Default for SolveSettings {
             warm_start: None,
             guess_samples: 40,
             bound_grid: 400,
+            bound_full_matrix: 0,
             parallel: true,
             only_starts: vec![],
             nlp: LevenbergMarquardt(LsqSettings {
