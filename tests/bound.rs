@@ -2,11 +2,14 @@
 //! eq. (16) bound against the midrange PWC control it is about, and the fast largest eigenvalue.
 
 use nalgebra::DMatrix;
-use pwc::bound::{bounds, Eq16Samples, ScalingSettings, Theorem1Samples};
+use pwc::bound::{
+    bounds, full_matrix_weighting, theorem1_full_matrix, Eq16Samples, ScalingSettings,
+    Theorem1Samples,
+};
 use pwc::integrate::{simulate, Method, Trajectory};
 use pwc::lognorm::{symmetric_max_eigenvalue, Norm};
 use pwc::models::{Linear, Pendulum};
-use pwc::optimize::{solve, PwcProblem, SolveSettings};
+use pwc::optimize::{solve, sweep, sweep_apriori, PwcProblem, SolveSettings};
 use pwc::signal::{Pwc, Signal};
 use pwc::system::System;
 
@@ -252,6 +255,54 @@ fn eq16_bounds_the_midrange_control() {
 }
 
 #[test]
+fn eq16_a_priori_bounds_its_own_control_and_the_sweep_errors() {
+    // Eq. (16) from the reference alone, for each count of a sweep: it bounds the error of the
+    // midrange control at its own switching times (what it claims), and therefore, since the
+    // NLP does at least as well, the sweep's errors; it is the smaller of its two placements.
+    let sys = Pendulum::default();
+    let t_end = 3.0;
+    let reference = chattering_reference(t_end, 90, 2.0);
+    let x0 = vec![0.3, 0.0];
+    let problem = PwcProblem::new(&sys, x0.clone(), t_end, reference.clone(), 0);
+    let settings = SolveSettings::default();
+    let counts = [0, 1, 2, 3];
+    let apriori = sweep_apriori(&sys, &problem, &counts, &settings).unwrap();
+    let solved = sweep(&sys, &problem, &counts, &settings, &|_| {});
+    let m = settings.method_for(t_end);
+    let xr = simulate(&sys, &x0, &reference, t_end, m).unwrap();
+    for (a, (s, r)) in apriori.iter().zip(&solved) {
+        assert_eq!(a.switchings, *s);
+        assert_eq!(a.switching_times_s.len(), *s);
+        let sol = r.as_ref().unwrap();
+        assert!(
+            a.bound.is_finite() && a.bound >= sol.final_error_norm,
+            "sigma {s}: a priori {} < solved error {}",
+            a.bound,
+            sol.final_error_norm
+        );
+        assert!(a.bound_direct <= a.bound * (1.0 + 1e-12));
+        let pwc = midrange(&reference, &a.switching_times_s, t_end);
+        let xp = simulate(&sys, &x0, &pwc.to_signal(&reference.names), t_end, m).unwrap();
+        let own = euclid(xp.final_state(), xr.final_state());
+        assert!(a.bound >= own, "sigma {s}: a priori {} < {own}", a.bound);
+        // Never above eq. (16) at evenly spaced times (one of the two placements tried).
+        let even: Vec<f64> = (1..=*s)
+            .map(|i| t_end * i as f64 / (*s + 1) as f64)
+            .collect();
+        let per_piece = settings.guess_samples.max(settings.bound_grid / (s + 1));
+        let e = Eq16Samples::new(&sys, &xr, &reference, &even, t_end, per_piece)
+            .unwrap()
+            .optimal(&units(&sys), &ScalingSettings::default());
+        assert!(
+            a.bound <= e.eq16.bound,
+            "sigma {s}: {} > {}",
+            a.bound,
+            e.eq16.bound
+        );
+    }
+}
+
+#[test]
 fn eq16_lbar_is_the_mean_of_a_constant_l_and_factors_are_exponential() {
     // Linear: dF/dx = A everywhere, so l-bar = int l / Delta = mu(A) on every piece, k_g = ||B||.
     let sys = skewed_linear();
@@ -417,4 +468,72 @@ fn solve_reports_scaled_and_unscaled_bounds() {
     .unwrap();
     assert_eq!(b0.theorem1.final_bound(), b0.theorem1_unscaled);
     assert_eq!(b0.eq16.bound, b0.eq16_unscaled.bound);
+}
+
+/// mu_P(A) = lambda_max of the symmetric part of L A L^-1, P = L'L.
+fn mu_full(l: &DMatrix<f64>, a: &DMatrix<f64>) -> f64 {
+    let m = l * a * l.clone().try_inverse().unwrap();
+    ((&m + m.transpose()) * 0.5).symmetric_eigenvalues().max()
+}
+
+#[test]
+fn the_full_matrix_weighting_finds_the_spectral_abscissa_of_a_non_normal_matrix() {
+    // A = V B V^-1 with V far from orthogonal: mu_2(A) is large and positive, but in the norm
+    // ||V^-1 x|| mu is the spectral abscissa of A (the smallest mu in any norm): -1 for real
+    // eigenvalues -1, -3, and for the rotation block [[-1, 2], [-2, -1]] (eigenvalues -1 +- 2i).
+    let v = DMatrix::from_row_slice(3, 3, &[1.0, 4.0, 0.0, 0.0, 1.0, 3.0, 0.0, 0.0, 0.2]);
+    let vinv = v.clone().try_inverse().unwrap();
+    for b in [
+        DMatrix::from_row_slice(3, 3, &[-1.0, 0.0, 0.0, 0.0, -3.0, 0.0, 0.0, 0.0, -2.0]),
+        DMatrix::from_row_slice(3, 3, &[-1.0, 2.0, 0.0, -2.0, -1.0, 0.0, 0.0, 0.0, -4.0]),
+    ] {
+        let a = &v * &b * &vinv;
+        let mu2 = Norm::Two.log_norm(&a);
+        assert!(mu2 > 1.0, "{mu2}");
+        let (l, mu) = full_matrix_weighting(&[a.clone()], &DMatrix::identity(3, 3), 400);
+        // The optimum is -1 (the known P = V^-T V^-1 attains it, no norm does better).
+        assert!((mu_full(&vinv, &a) + 1.0).abs() < 1e-9);
+        assert!(mu >= -1.0 - 1e-9 && mu < -1.0 + 2e-2, "{mu} (mu_2 {mu2})");
+        assert!((mu_full(&l, &a) - mu).abs() < 1e-9);
+        // Normalised: the smallest singular value of L is 1, so ||e||_2 <= ||L e||_2.
+        assert!((l.singular_values().min() - 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn the_full_matrix_theorem1_bound_holds_and_beats_the_diagonal_one() {
+    // x' = A x + B u with A = V R V^-1, R = [[-1, 2], [-2, -1]], V = [[1, 2], [0, 1]]:
+    // A = [[-5, 10], [-2, 3]]. A diagonal scaling at best cancels the off-diagonal part of the
+    // symmetric part, mu = max(a_11, a_22) = 3 > 0; the full P = V^-T V^-1 gives -1 < 0.
+    let a = DMatrix::from_row_slice(2, 2, &[-5.0, 10.0, -2.0, 3.0]);
+    let sys = Linear::new(a, DMatrix::from_row_slice(2, 1, &[0.0, 1.0])).unwrap();
+    let t_end = 3.0;
+    let reference = chattering_reference(t_end, 60, 1.0);
+    let m = Method::Rk4 {
+        step_s: t_end / 600.0,
+    };
+    let xr = simulate(&sys, &[0.0, 0.0], &reference, t_end, m).unwrap();
+    for times in [vec![1.0, 2.0], vec![0.7]] {
+        let pwc = midrange(&reference, &times, t_end);
+        let up = pwc.to_signal(&reference.names);
+        let xp = simulate(&sys, &[0.0, 0.0], &up, t_end, m).unwrap();
+        let err = euclid(xp.final_state(), xr.final_state());
+        let th = Theorem1Samples::new(&sys, &xr, &reference, &xp, &up, t_end, 200).unwrap();
+        let diag = th
+            .optimal(&units(&sys), &ScalingSettings::default())
+            .theorem1;
+        let w = diag.weights.clone().unwrap();
+        for segments in [1, 4] {
+            let full = theorem1_full_matrix(&th, &w, segments, 200);
+            assert!(full.bound >= err, "{segments}: {} < {err}", full.bound);
+            assert!(
+                full.bound < 0.5 * diag.final_bound(),
+                "{segments}: full {} vs diagonal {}",
+                full.bound,
+                diag.final_bound()
+            );
+            assert_eq!(full.changes.len() + 1, full.segments);
+            assert!(full.changes.iter().all(|c| *c >= 1.0 - 1e-12));
+        }
+    }
 }

@@ -24,7 +24,7 @@ pub(crate) use race::Race;
 pub use race::{nlp_bounds, pack, unpack};
 pub use settings::{Progress, SolveSettings, StartOutcome};
 pub use starts::{coarsen, refine, starts, SplitMix};
-pub use sweep::{sweep, sweep_until};
+pub use sweep::{sweep, sweep_apriori, sweep_until};
 
 use crate::bound::{bounds, BoundFigures, Eq16, ScalingSettings, Theorem1};
 use crate::error::{Error, Result};
@@ -401,7 +401,10 @@ fn finish<S: System + ?Sized>(
         problem.horizon_s,
         settings.bound_grid,
         per_piece,
-        &ScalingSettings::default(),
+        &ScalingSettings {
+            full_matrix_segments: settings.bound_full_matrix,
+            ..ScalingSettings::default()
+        },
     )?;
     let final_state = xp.final_state().to_vec();
     let reference_final_state = xr.final_state().to_vec();
