@@ -337,3 +337,51 @@ fn two_ocean_models_share_one_schedule_that_lowers_the_worst_miss() {
     assert!(miss.iter().all(|v| *v > 400.0));
     assert!((miss[0] - miss[1]).abs() < 0.05 * robust, "{miss:?}");
 }
+
+/// The library's ensemble solve (what `pwc batch` and Python call): its typed result carries
+/// the report's block, every member's trajectory under both schedules, each equal to a separate
+/// simulation of that schedule on that member, and the errors the statistics count.
+#[test]
+fn the_library_solve_returns_every_member_and_its_trajectory() {
+    use pwc::system::System;
+    let p =
+        pwc::problem::Problem::load(&common::examples().join("integrator_ensemble.toml")).unwrap();
+    let s = pwc::run::solve_problem(&p, None, &|_| {}, &|_| {}).unwrap();
+    let e = s.ensemble.as_ref().expect("an ensemble result");
+    let report = s.report_json();
+    assert_eq!(e.block, report["ensemble"]);
+    assert_eq!((e.members.len(), e.nominal), (3, 0));
+    let method = pwc::run::settings_of(&p).method_for(p.horizon_s);
+    let nominal = e
+        .nominal_schedule
+        .as_ref()
+        .expect("a solve has the nominal schedule");
+    for ev in [&e.robust, nominal] {
+        let u = ev.pwc.to_signal(&e.members[0].model.control_names());
+        for (mb, o) in e.members.iter().zip(&ev.members) {
+            let alone =
+                pwc::integrate::simulate(&mb.model, &p.x0, &u, p.horizon_s, method).unwrap();
+            assert_eq!(o.trajectory.final_state(), o.final_state.as_slice());
+            assert!(
+                (alone.final_state()[0] - o.final_state[0]).abs() < 1e-12,
+                "{}",
+                mb.label
+            );
+        }
+    }
+    // x(T) = b U for b = 1, 0.5, 2: the minimax schedule has U = 0.8, the nominal one U = 1.
+    let errors = e.robust_errors();
+    for (got, want) in errors.iter().zip([0.2, 0.6, 0.6]) {
+        assert!((got - want).abs() < 1e-6, "{errors:?}");
+    }
+    let ne = e.nominal_errors().unwrap();
+    for (got, want) in ne.iter().zip([0.0, 0.5, 1.0]) {
+        assert!((got - want).abs() < 1e-6, "{ne:?}");
+    }
+    assert_eq!(
+        e.robust_stats.worst_error,
+        report["ensemble"]["worst_error"]
+    );
+    // The top level is the nominal member under the ensemble schedule.
+    assert_eq!(s.solution.final_state, e.robust.members[0].final_state);
+}

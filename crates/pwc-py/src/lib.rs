@@ -2,7 +2,8 @@
 //! the public classes, pickling and the Dask batch). Problems are parsed by the same
 //! [`pwc::problem::Problem`] parser as the command line (so errors are the CLI's, raised as
 //! `ValueError`), solved by [`pwc::run`] (so reports equal report.json) with the GIL released,
-//! and returned as NumPy arrays (float64) and report JSON text.
+//! and returned as NumPy arrays (float64) and report JSON text; with an `[ensemble]` also every
+//! member's trajectory (the figures per member are in the report's `ensemble` block).
 
 use numpy::{PyArray1, PyArray2};
 use pwc::kinds::{Float, Registry};
@@ -159,6 +160,9 @@ fn toml_text(table: &Bound<'_, PyDict>) -> PyResult<String> {
     }
 }
 
+/// A trajectory's step points (s) and states.
+type Track = (Vec<f64>, Vec<Vec<f64>>);
+
 /// What a result carries to Python, computed without the GIL.
 struct Payload {
     report: String,
@@ -167,6 +171,17 @@ struct Payload {
     final_state: Vec<f64>,
     t: Vec<f64>,
     x: Vec<Vec<f64>>,
+    /// With an `[ensemble]`: every member's trajectory under the ensemble schedule (or the given
+    /// one) and, for a solve, under the nominal member's schedule.
+    ensemble: Option<(Vec<Track>, Option<Vec<Track>>)>,
+}
+
+/// Every member's trajectory under one schedule.
+fn tracks(ev: &pwc::ensemble::Evaluation) -> Vec<Track> {
+    ev.members
+        .iter()
+        .map(|o| (o.trajectory.t.clone(), o.trajectory.x.clone()))
+        .collect()
 }
 
 impl Payload {
@@ -179,6 +194,10 @@ impl Payload {
             final_state: sol.final_state.clone(),
             t: sol.trajectory.t.clone(),
             x: sol.trajectory.x.clone(),
+            ensemble: s
+                .ensemble
+                .as_ref()
+                .map(|e| (tracks(&e.robust), e.nominal_schedule.as_ref().map(tracks))),
         }
     }
 
@@ -201,6 +220,20 @@ impl Payload {
         d.set_item("final_state", PyArray1::from_vec(py, self.final_state))?;
         d.set_item("t", PyArray1::from_vec(py, self.t))?;
         d.set_item("x", arr2(&self.x, n)?)?;
+        if let Some((robust, nominal)) = self.ensemble {
+            let list = |ts: Vec<Track>| -> PyResult<Bound<'_, PyList>> {
+                let items = ts
+                    .into_iter()
+                    .map(|(t, x)| Ok((PyArray1::from_vec(py, t), arr2(&x, n)?)))
+                    .collect::<PyResult<Vec<_>>>()?;
+                PyList::new(py, items)
+            };
+            d.set_item("ensemble_trajectories", list(robust)?)?;
+            d.set_item(
+                "nominal_ensemble_trajectories",
+                nominal.map(list).transpose()?,
+            )?;
+        }
         Ok(d.unbind())
     }
 }
@@ -249,6 +282,7 @@ fn simulate(
                 final_state: s.trajectory.final_state().to_vec(),
                 t: s.trajectory.t.clone(),
                 x: s.trajectory.x.clone(),
+                ensemble: None,
             },
         })
     });
@@ -278,6 +312,7 @@ fn sweep(
                     final_state: sol.final_state.clone(),
                     t: sol.trajectory.t.clone(),
                     x: sol.trajectory.x.clone(),
+                    ensemble: None,
                 };
                 payload.into_py(py)?.into_any()
             }

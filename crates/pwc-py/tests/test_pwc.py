@@ -52,16 +52,22 @@ def test_examples_equal_cli_report(path, tmp_path):
         pytest.skip("no pwc binary: cargo build --release")
     if os.path.basename(path) == "odin.toml" and os.environ.get("PWC_FAST"):
         pytest.skip("PWC_FAST")
-    if "[ensemble]" in open(path).read():
-        # Ensembles are solved by the command line only (for now): a clear ValueError here.
-        with pytest.raises(ValueError, match="ensemble"):
-            pwc.solve(pwc.Problem.from_toml(path))
-        return
+    if os.path.basename(path) == "odin_ensemble.toml" and os.environ.get("PWC_FAST"):
+        pytest.skip("PWC_FAST")
     r = pwc.solve(pwc.Problem.from_toml(path))
     assert numbers(r.report) == numbers(cli_report(path, tmp_path))
     np.testing.assert_array_equal(r.switching_times, r.report["switching_times_s"])
     np.testing.assert_array_equal(r.values, np.array(r.report["values"]))
     np.testing.assert_array_equal(r.final_state, r.report["final_state"])
+    if "[ensemble]" in open(path).read():
+        # The ensemble's figures as arrays and floats, the report's numbers.
+        e, block = r.ensemble, r.report["ensemble"]
+        assert len(e) == block["member_count"] == len(e.trajectories)
+        assert e.worst_error == block["worst_error"] and e.nominal.worst_error == block["nominal"]["worst_error"]
+        np.testing.assert_array_equal(e.final_states, [m["final_state"] for m in block["members"]])
+        assert e.errors.max() == e.worst_error and int(np.argmax(e.errors)) == e.worst_member
+    else:
+        assert r.ensemble is None
 
 
 DI = os.path.join(ROOT, "examples", "double_integrator.toml")
@@ -234,3 +240,57 @@ def test_load_manifest(tmp_path):
     with pytest.raises(ValueError, match="grid.problem"):
         (tmp_path / "bad.toml").write_text('[grid]\nswitchings = [1]\n')
         pwc.load_manifest(str(tmp_path / "bad.toml"))
+
+
+ENS = os.path.join(ROOT, "examples", "integrator_ensemble.toml")
+
+
+def test_ensemble_solve_and_simulate_as_arrays(tmp_path):
+    """x' = b u with b = 1, 0.5, 2 and one schedule aiming all at x(T) = 1: the minimax optimum
+    0.6 (closed form), the nominal schedule's worst 1.0; per-member arrays agree with the
+    trajectories, the CLI's report, a simulation of the same schedule, a pickle round trip and
+    the same problem built from Python values."""
+    p = pwc.Problem.from_toml(ENS)
+    r = pwc.solve(p)
+    e = r.ensemble
+    assert isinstance(e, pwc.Ensemble) and len(e) == 3 and e.objective == "worst"
+    assert e.labels[0] == "nominal"
+    assert e.errors.dtype == np.float64 and e.errors.shape == (3,)
+    assert e.final_states.shape == (3, 1)
+    assert e.worst_error == pytest.approx(0.6, abs=1e-6)
+    assert e.nominal.worst_error == pytest.approx(1.0, abs=1e-6)
+    assert e.worst_error_reduction == pytest.approx(e.nominal.worst_error - e.worst_error)
+    assert e.nominal.nominal is None and e.miss_m is None and e.final_lonlat is None
+    np.testing.assert_array_equal(e.switching_times, r.switching_times)
+    for traj, xf in zip(e.trajectories, e.final_states):
+        assert traj.t[0] == 0.0 and traj.t[-1] == pytest.approx(1.0)
+        np.testing.assert_array_equal(traj.x[-1], xf)
+    assert len(e.nominal.trajectories) == 3
+    # Member 0 is the nominal one: the top-level final state is its.
+    np.testing.assert_array_equal(r.final_state, e.final_states[0])
+    if os.path.exists(PWC_BIN):
+        assert numbers(r.report) == numbers(cli_report(ENS, tmp_path))
+    # The schedule simulated on the ensemble: the same figures, no nominal schedule.
+    s = pwc.simulate(p, r.switching_times, r.values)
+    assert s.ensemble.nominal is None
+    np.testing.assert_allclose(s.ensemble.errors, e.errors, rtol=0, atol=1e-12)
+    q = pickle.loads(pickle.dumps(r))
+    np.testing.assert_array_equal(q.ensemble.trajectories[2].x, e.trajectories[2].x)
+    b = pwc.Problem(
+        model={"kind": "linear", "a": [[0.0]], "b": [[1.0]], "lower": [0.0], "upper": [2.0]},
+        x0=[0.0], horizon=1.0, reference=([0.0, 1.0], [1.0]), switchings=1, step_s=0.01,
+        target=[1.0], ensemble_objective="worst",
+        ensemble={"members": [{"b[0][0]": 0.5}, {"b[0][0]": 2.0}]},
+    )
+    assert numbers(pwc.solve(b).report) == numbers(r.report)
+    # A batch: the ensemble problem and a plain one.
+    out = pwc.batch([p, pwc.Problem.from_toml(DI)])
+    assert out[0].ensemble.worst_error == e.worst_error and out[1].ensemble is None
+
+
+def test_ensemble_bad_input_is_value_error():
+    text = open(ENS).read()
+    with pytest.raises(ValueError, match="ensemble.members"):
+        pwc.solve(pwc.Problem.from_text(text.replace('members = [ { "b[0][0]" = 0.5 }, { "b[0][0]" = 2.0 } ]', "members = []")))
+    with pytest.raises(ValueError, match="problem.switchings"):
+        pwc.solve(pwc.Problem.from_text(text.replace("switchings = 1", 'switchings = "auto"')))

@@ -33,6 +33,7 @@ from ._pwc import SolveError
 __all__ = [
     "Problem",
     "Result",
+    "Ensemble",
     "Failure",
     "Trajectory",
     "SolveError",
@@ -88,7 +89,12 @@ class Problem:
     (float) is a path, a list of paths or an ``xarray.Dataset`` with CF names (kept in memory,
     no temporary file). Other ``[problem]`` keys (``start``, ``goal``, ``start_time``,
     ``tolerance_m``, ``switchings``), ``min_dwell`` (s), ``weights``, ``norm`` and the solver
-    settings (``step_s``, ``starts``, ``max_iter``, ``seed``) are keywords too.
+    settings (``step_s``, ``starts``, ``max_iter``, ``seed``) are keywords too. ``target`` is
+    ``[objective] target`` (a state vector, ``"goal"``, ``"reference"``); ``ensemble`` the
+    ``[ensemble]`` table as a dict (``{"members": [{"mass": 190.0}], "perturb": {"mass": 0.1},
+    "count": 16, "seed": 1, "currents": [...], "current_error": {...}, "nominal": 0}``, the keys of
+    docs/problem-file.md) with ``ensemble_objective`` (``"mean"``, ``"worst"``, ``"cvar"``) and
+    ``cvar_level``: then ``solve``/``simulate`` return the ensemble in ``Result.ensemble``.
     """
 
     def __init__(
@@ -113,6 +119,10 @@ class Problem:
         starts: Optional[int] = None,
         max_iter: Optional[int] = None,
         seed: Optional[int] = None,
+        target: Union[str, Sequence[float], None] = None,
+        ensemble: Optional[dict] = None,
+        ensemble_objective: Optional[str] = None,
+        cvar_level: Optional[float] = None,
         dir: Union[str, os.PathLike, None] = None,
     ) -> None:
         model_table = {"kind": model} if isinstance(model, str) else dict(model)
@@ -145,7 +155,15 @@ class Problem:
                 t, u = reference
                 u = np.asarray(u, dtype=float)
                 table["reference"] = {"t": np.asarray(t, dtype=float), "u": u}
-        table["objective"] = {"weights": weights, "norm": norm}
+        table["objective"] = {
+            "weights": weights,
+            "norm": norm,
+            "target": target,
+            "ensemble": ensemble_objective,
+            "cvar_level": cvar_level,
+        }
+        if ensemble is not None:
+            table["ensemble"] = dict(ensemble)
         table["solver"] = {"step_s": step_s, "starts": starts, "max_iter": max_iter, "seed": seed}
         table = {k: {kk: vv for kk, vv in v.items() if vv is not None} for k, v in table.items()}
         table = {k: v for k, v in table.items() if v or k in ("model", "problem")}
@@ -230,11 +248,85 @@ class Problem:
         return f"pwc.Problem(kind={self.kind!r}, horizon_s={self.horizon_s}, file={self._file!r})"
 
 
+class Ensemble:
+    """One schedule on every member of an ``[ensemble]`` (the report's ``ensemble`` block as
+    NumPy arrays and floats; docs/report.md).
+
+    Per member (M members, n states): ``labels`` (list of str), ``final_states`` (M, n),
+    ``final_error_norms`` (M,), ``errors`` (M,: the errors the statistics count, the misses in m
+    for a float aimed at its goal), ``miss_m`` and ``final_lonlat`` (M,) and (M, 2) for the float
+    (else None), ``trajectories`` (list of ``Trajectory``, one per member), ``members`` (the
+    report's rows, dicts). Summaries: ``mean_error``, ``rms_error``, ``worst_error``,
+    ``p90_error`` (floats), ``worst_member`` (int), ``worst_member_label``, ``objective_value``.
+    ``switching_times``/``values``: the schedule. ``nominal``: for a solve, the nominal member's
+    own schedule on every member (an ``Ensemble``; its ``nominal`` is None), with
+    ``worst_error_reduction`` (float, the nominal's worst error minus this one's).
+    """
+
+    def __init__(
+        self,
+        block: dict,
+        switching_times: np.ndarray,
+        values: np.ndarray,
+        trajectories: Optional[list],
+        nominal_trajectories: Optional[list] = None,
+        top: Optional[dict] = None,
+    ) -> None:
+        top = block if top is None else top
+        rows = block["members"]
+        self.members: list = rows
+        self.objective: str = top["objective"]
+        self.target: str = top["target"]
+        self.error_unit: str = top["error_unit"]
+        self.labels: list = [r["label"] for r in rows]
+        self.final_states = np.array([r["final_state"] for r in rows], dtype=float)
+        self.final_error_norms = np.array([r["final_error_norm"] for r in rows], dtype=float)
+        has_miss = all("miss_m" in r for r in rows)
+        self.miss_m = np.array([r["miss_m"] for r in rows], dtype=float) if has_miss else None
+        has_ll = all("final_lonlat" in r for r in rows)
+        self.final_lonlat = (
+            np.array([r["final_lonlat"] for r in rows], dtype=float) if has_ll else None
+        )
+        goal = top["target"] == "goal" and has_miss
+        self.errors = self.miss_m if goal else self.final_error_norms
+        for k in ("mean_error", "rms_error", "worst_error", "p90_error", "objective_value"):
+            setattr(self, k, float(block[k]))
+        self.worst_member: int = int(block["worst_member"])
+        self.worst_member_label: str = block["worst_member_label"]
+        self.switching_times = np.asarray(switching_times, dtype=float)
+        self.values = np.asarray(values, dtype=float)
+        self.trajectories: Optional[list] = (
+            None if trajectories is None else [Trajectory(t, x) for t, x in trajectories]
+        )
+        self.nominal: Optional[Ensemble] = None
+        self.worst_error_reduction: Optional[float] = None
+        if "nominal" in block:
+            nb = block["nominal"]
+            self.nominal = Ensemble(
+                nb, np.array(nb["switching_times_s"]), np.array(nb["values"]),
+                nominal_trajectories, top=top,
+            )
+            self.worst_error_reduction = float(block["worst_error_reduction"])
+
+    def __len__(self) -> int:
+        return len(self.labels)
+
+    def __repr__(self) -> str:
+        return (
+            f"pwc.Ensemble(members={len(self)}, objective={self.objective!r}, "
+            f"worst_error={self.worst_error:.4g}, mean_error={self.mean_error:.4g})"
+        )
+
+
 class Result:
     """A solve's (or a simulation's) result: NumPy arrays and the report.
 
     ``switching_times`` (s, shape (sigma,)), ``values`` (shape (sigma + 1, m)), ``final_state``
     (shape (n,)), ``trajectory`` (``t`` (K,), ``x`` (K, n)), ``report`` (dict, = report.json).
+    With an ``[ensemble]``, ``ensemble`` is an :class:`Ensemble` (every member under the
+    schedule, and for a solve under the nominal member's own schedule), else None; the arrays
+    above are then the nominal member's, under the ensemble schedule (as the report's top-level
+    keys).
     """
 
     ok = True
@@ -246,8 +338,24 @@ class Result:
         self.final_state: np.ndarray = d["final_state"]
         self.trajectory = Trajectory(d["t"], d["x"])
         self._report: Optional[dict] = None
+        self._ensemble_trajectories = d.get("ensemble_trajectories")
+        self._nominal_ensemble_trajectories = d.get("nominal_ensemble_trajectories")
+        self._ensemble: Optional[Ensemble] = None
         # Time spent in Rust for this solve (s), when it was solved in this process.
         self.rust_seconds: Optional[float] = d.get("rust_seconds")
+
+    @property
+    def ensemble(self) -> Optional[Ensemble]:
+        """The ensemble's figures (an :class:`Ensemble`), or None without an ``[ensemble]``."""
+        block = self.report.get("ensemble")
+        if block is None:
+            return None
+        if self._ensemble is None:
+            self._ensemble = Ensemble(
+                block, self.switching_times, self.values,
+                self._ensemble_trajectories, self._nominal_ensemble_trajectories,
+            )
+        return self._ensemble
 
     @property
     def report(self) -> dict:
@@ -268,6 +376,8 @@ class Result:
             "final_state": self.final_state,
             "t": self.trajectory.t,
             "x": self.trajectory.x,
+            "ensemble_trajectories": self._ensemble_trajectories,
+            "nominal_ensemble_trajectories": self._nominal_ensemble_trajectories,
         }
 
     def __setstate__(self, d: dict) -> None:
