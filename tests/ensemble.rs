@@ -343,7 +343,6 @@ fn two_ocean_models_share_one_schedule_that_lowers_the_worst_miss() {
 /// simulation of that schedule on that member, and the errors the statistics count.
 #[test]
 fn the_library_solve_returns_every_member_and_its_trajectory() {
-    use pwc::system::System;
     let p =
         pwc::problem::Problem::load(&common::examples().join("integrator_ensemble.toml")).unwrap();
     let s = pwc::run::solve_problem(&p, None, &|_| {}, &|_| {}).unwrap();
@@ -357,7 +356,7 @@ fn the_library_solve_returns_every_member_and_its_trajectory() {
         .as_ref()
         .expect("a solve has the nominal schedule");
     for ev in [&e.robust, nominal] {
-        let u = ev.pwc.to_signal(&e.members[0].model.control_names());
+        let u = ev.pwc.to_signal(&p.control_names());
         for (mb, o) in e.members.iter().zip(&ev.members) {
             let alone =
                 pwc::integrate::simulate(&mb.model, &p.x0, &u, p.horizon_s, method).unwrap();
