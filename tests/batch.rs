@@ -142,8 +142,7 @@ fn four_shards_merged_equal_one_run() {
     let solo = d.join("solo.json");
     let text = std::fs::read_to_string(d.join("di.toml"))
         .unwrap()
-        .replace("x0 = [0.0, 0.0]", "x0 = [0.1, 0.0]")
-        .replace("switchings = 2", "switchings = 2");
+        .replace("x0 = [0.0, 0.0]", "x0 = [0.1, 0.0]");
     std::fs::write(d.join("solo.toml"), text).unwrap();
     ok(&run(
         &[

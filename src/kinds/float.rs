@@ -181,7 +181,10 @@ impl ModelKind for Float {
         };
         let currents = match specs {
             None => match &self.in_memory {
-                Some((bytes, label)) => OceanModel::from_bytes(bytes, label, &raw.names)?,
+                // Read in the scenario's window, as a file is.
+                Some((bytes, label)) => {
+                    OceanModel::from_bytes_in(bytes, label, &raw.names, &read_window(ctx))?
+                }
                 None => crate::assets::arctic20_named(&raw.names)?,
             },
             Some(specs) if specs.len() == 1 && crate::assets::builtin(&specs[0]).is_some() => {

@@ -267,11 +267,22 @@ impl OceanModel {
         )
     }
 
-    /// Reads a currents file held in memory; `label` names it in messages.
+    /// Reads a currents file held in memory, all of it; `label` names it in messages.
     pub fn from_bytes(bytes: &[u8], label: &str, names: &VariableNames) -> Result<Self> {
+        Self::from_bytes_in(bytes, label, names, &ReadWindow::default())
+    }
+
+    /// Reads the `window` of a currents file held in memory, as [`OceanModel::open_files`]
+    /// reads a file's (so the same data in memory and on disk give the same model).
+    pub fn from_bytes_in(
+        bytes: &[u8],
+        label: &str,
+        names: &VariableNames,
+        window: &ReadWindow,
+    ) -> Result<Self> {
         guarded(label, || {
             let nc = ncfile::Nc::from_bytes(bytes, label)?;
-            Self::read(&nc, None, names, &ReadWindow::default())
+            Self::read(&nc, None, names, window)
         })
     }
 

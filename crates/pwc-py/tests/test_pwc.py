@@ -177,24 +177,16 @@ def test_xarray_dataset_equals_file():
     ds = xr.open_dataset(path, decode_times=False, mask_and_scale=False)
     a = pwc.solve(float_problem(currents=path)).report
     b = pwc.solve(float_problem(currents=ds)).report
-    # The currents' description names its source (the file, or "xarray.Dataset") and what was read:
-    # a file is read in the scenario's window of time and space (docs/problem-file.md), a Dataset
-    # in memory whole; the grid and its georeferencing are one.
+    # The currents' description names its source (the file, or "xarray.Dataset"); both are read
+    # in the scenario's window of time and space (docs/problem-file.md), so the grid read, the
+    # land search (no land within reach: None) and every number are the same.
     da, db = a.pop("currents").split(": ", 1)[1], b.pop("currents").split(": ", 1)[1]
-    assert da.split(" grid ")[0] == db.split(" grid ")[0]
-    assert "17 depths 0..3000 m" in da and "17 depths 0..3000 m" in db
-    assert "grid 91 x 51" in db and "grid 91 x 51" not in da
-    # The land search covers the data read: land ~140 km off is outside the file's window.
-    land_b = b.pop("min_distance_to_land_m")
-    assert a.pop("min_distance_to_land_m") is None and land_b > 1e5
-    # The same field on the window's nodes, whose projected coordinates are taken from another
-    # origin: values agree to rounding (relative 1e-6; absolute 1e-8 in m and deg, where the final
-    # errors are themselves ~1e-9 m as the PWC lands on the reference).
-    assert close(numbers(a), numbers(b), rel=1e-6, abs_=1e-8)
+    assert da == db and "grid 11 x 11" in da and "17 depths 0..3000 m" in da
+    assert a["min_distance_to_land_m"] is None and b["min_distance_to_land_m"] is None
+    assert numbers(a) == numbers(b)
     # The pickled problem carries the Dataset's bytes.
     c = pwc.solve(pickle.loads(pickle.dumps(float_problem(currents=ds)))).report
     c.pop("currents")
-    assert c.pop("min_distance_to_land_m") == land_b
     assert numbers(c) == numbers(b)
 
 

@@ -87,7 +87,7 @@ class Problem:
     ``(t, u)`` (knots in s, one row of u per piece, or one per knot as in a CSV), a CSV path, or
     a dict (``{"kind": "time-optimal", "target": [...]}``, ``{"kind": "planner"}``); ``currents``
     (float) is a path, a list of paths or an ``xarray.Dataset`` with CF names (kept in memory,
-    no temporary file). Other ``[problem]`` keys (``start``, ``goal``, ``start_time``,
+    no temporary file; read in the scenario's window of time and space, as a file is). Other ``[problem]`` keys (``start``, ``goal``, ``start_time``,
     ``tolerance_m``, ``switchings``), ``min_dwell`` (s), ``weights``, ``norm`` and the solver
     settings (``step_s``, ``starts``, ``max_iter``, ``seed``) are keywords too. ``target`` is
     ``[objective] target`` (a state vector, ``"goal"``, ``"reference"``); ``ensemble`` the
