@@ -254,7 +254,11 @@ pub fn step_second_order<S: System + ?Sized>(
 /// at t, t + h / 2 and t + h, evaluated as the integrator evaluates it (the stretch holding
 /// the step: the steps are cut at the stretches' ends), so that the step map Psi_k is the
 /// reference's own step and c_k's second bracket is its rounding only.
-fn reference_controls<S: System + ?Sized>(sys: &S, ur: &Signal, ts: &[f64]) -> Vec<[Vec<f64>; 3]> {
+pub fn reference_controls<S: System + ?Sized>(
+    sys: &S,
+    ur: &Signal,
+    ts: &[f64],
+) -> Vec<[Vec<f64>; 3]> {
     let t_end = *ts.last().unwrap_or(&0.0);
     let applied = sys.rate_limits().map(|limits| {
         let (k, v) = cut(&ur.knots, &ur.values, t_end);

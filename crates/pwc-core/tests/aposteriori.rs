@@ -4,7 +4,9 @@
 //! randomised linear and nonlinear systems (proptest).
 use nalgebra::DMatrix;
 use proptest::prelude::*;
-use pwc_core::aposteriori::{allocate, aposteriori, aposteriori_with};
+use pwc_core::aposteriori::{
+    allocate, aposteriori, aposteriori_with, reference_controls, step_enclosure,
+};
 use pwc_core::integrate::{simulate, Method};
 use pwc_core::interval::{Enclosure, Interval};
 use pwc_core::lognorm::Norm;
@@ -339,5 +341,87 @@ proptest! {
         // Tight: within an ulp or two of the exact hull of the end products.
         let hull_lo = [a * b, a * (b + wb), (a + wa) * b, (a + wa) * (b + wb)].iter().cloned().fold(f64::INFINITY, f64::min);
         prop_assert!(p.lo >= hull_lo.next_down().next_down());
+    }
+}
+
+/// The pendulum with a rate-limited torque (`rate` N m/s, ramps from the first value): a
+/// rate-limited model like the float with w_max.
+struct RampedPendulum {
+    p: Pendulum,
+    rate: f64,
+}
+
+impl System for RampedPendulum {
+    fn name(&self) -> String {
+        "ramped pendulum".into()
+    }
+    fn states(&self) -> Vec<pwc_core::system::Quantity> {
+        self.p.states()
+    }
+    fn controls(&self) -> Vec<pwc_core::system::Quantity> {
+        self.p.controls()
+    }
+    fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.p.control_bounds()
+    }
+    fn rhs<D: pwc_core::system::Scalar>(
+        &self,
+        x: &[D],
+        u: &[D],
+        t: f64,
+        dx: &mut [D],
+    ) -> pwc_core::error::Result<()> {
+        self.p.rhs(x, u, t, dx)
+    }
+    fn interval_exact(&self) -> bool {
+        self.p.interval_exact()
+    }
+    fn rate_limits(&self) -> Option<pwc_core::system::RateLimits> {
+        Some(pwc_core::system::RateLimits {
+            rates: vec![self.rate],
+            start: None,
+            breakpoints: vec![vec![]],
+        })
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 40, .. ProptestConfig::default() })]
+
+    /// With rate limits both trajectories fly the ramps; the step map of the bound is the
+    /// reference's own step (the ramp at the RK4 stage times): its enclosure at x*_k holds
+    /// x*_{k+1} to a few ulps on every step, and any other control's error is bounded, rigorously.
+    #[test]
+    fn with_rate_limits_the_bound_compares_the_ramps_flown(
+        rate in 0.5f64..6.0,
+        r in proptest::collection::vec(-3.0f64..3.0, 2..8),
+        p in proptest::collection::vec(-3.0f64..3.0, 1..4),
+        x0 in proptest::collection::vec(-1.0f64..1.0, 2),
+    ) {
+        let sys = RampedPendulum { p: Pendulum { g_over_l: 9.81, damping: 0.2, umax: 3.0 }, rate };
+        let horizon = 3.0;
+        let names = vec!["u".to_string()];
+        let method = Method::Rk4 { step_s: 0.03 };
+        let (ur, up) = (zoh(&r, 1, horizon, &names), zoh(&p, 1, horizon, &names));
+        let xr = simulate(&sys, &x0, &ur, horizon, method).unwrap();
+        let controls = reference_controls(&sys, &ur, &xr.t);
+        for k in 0..xr.t.len() - 1 {
+            let u = &controls[k];
+            let h = xr.t[k + 1] - xr.t[k];
+            let e = step_enclosure(&sys, &xr.x[k], [&u[0], &u[1], &u[2]], xr.t[k], h).unwrap();
+            for (i, v) in e.iter().enumerate() {
+                let x = xr.x[k + 1][i];
+                let slack = 1e-14 * (1.0 + x.abs());
+                prop_assert!(
+                    v.lo - slack <= x && x <= v.hi + slack,
+                    "step {k}: x*_{{k+1}} = {x} outside {v:?}"
+                );
+            }
+        }
+        let xp = simulate(&sys, &x0, &up, horizon, method).unwrap();
+        let actual = error(xp.final_state(), xr.final_state(), &Norm::Two);
+        let ap = aposteriori(&sys, &Norm::Two, &xr, &ur, &xp).unwrap();
+        prop_assert!(ap.rigorous || !ap.bound.is_finite());
+        prop_assert!(ap.bound >= actual, "{} < {actual}", ap.bound);
     }
 }
