@@ -405,8 +405,7 @@ proptest! {
         let (ur, up) = (zoh(&r, 1, horizon, &names), zoh(&p, 1, horizon, &names));
         let xr = simulate(&sys, &x0, &ur, horizon, method).unwrap();
         let controls = reference_controls(&sys, &ur, &xr.t);
-        for k in 0..xr.t.len() - 1 {
-            let u = &controls[k];
+        for (k, u) in controls.iter().enumerate() {
             let h = xr.t[k + 1] - xr.t[k];
             let e = step_enclosure(&sys, &xr.x[k], [&u[0], &u[1], &u[2]], xr.t[k], h).unwrap();
             for (i, v) in e.iter().enumerate() {

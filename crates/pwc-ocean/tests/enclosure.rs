@@ -3,6 +3,9 @@
 //! extremum of a narrow spike (one grid node) that the samples step over; on a box inside one
 //! cell it is close to the sampled range; a box touching land has no enclosure.
 
+// Lanes, components and axes are indices into several arrays at once.
+#![allow(clippy::needless_range_loop)]
+
 use num_dual::Dual64;
 use pwc_core::aposteriori::{rk4_step, step_jacobian_enclosure};
 use pwc_core::interval::{Enclosure, Interval};
