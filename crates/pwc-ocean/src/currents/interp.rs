@@ -256,30 +256,57 @@ impl ZLevelModel {
         let wx = (p[0] - self.x[ix]) / (self.x[ix + 1] - self.x[ix]);
         let wy = (p[1] - self.y[iy]) / (self.y[iy + 1] - self.y[iy]);
         let wz = (depth - self.depths[iz]) / (self.depths[iz + 1] - self.depths[iz]);
+        let point = |s: &D| s.range().0 == s.range().1;
+        let over_box = !(point(&p[0]) && point(&p[1]) && point(&depth));
         let mut out = [D::from(0.0); 2];
         for (k, out_k) in out.iter_mut().enumerate() {
-            *out_k = trilinear(&c.map(|w| w[k]), wx, wy, wz);
+            let ck = c.map(|w| w[k]);
+            *out_k = if over_box {
+                trilinear_over_box(&ck, wx, wy, wz)
+            } else {
+                trilinear(&ck, wx, wy, wz)
+            };
         }
         Ok(out)
     }
 }
 
 /// The trilinear interpolant of the corner values `c` (index z * 4 + y * 2 + x) at the cell
-/// weights (wx, wy, wz) in [0, 1], as the polynomial
-///   c000 + wx dx + wy (dy + wx dxy) + wz (dz + wx dxz + wy (dyz + wx dxyz))
-/// with its coefficients (differences of the corners) computed first: each weight multiplies
-/// differences of the data, not the data, so over a box of weights the interval evaluation
-/// overestimates by the box times the field's second differences (small for smooth currents)
-/// rather than by the box times the speed itself, as the nested form a (1 - w) + b w does.
+/// weights (wx, wy, wz) in [0, 1]: nested linear interpolations, x first (the float model's
+/// own arithmetic, for floats and dual numbers).
 fn trilinear<D: Scalar>(c: &[f64; 8], wx: D, wy: D, wz: D) -> D {
-    let dx = c[1] - c[0];
-    let dy = c[2] - c[0];
-    let dxy = (c[3] - c[2]) - (c[1] - c[0]);
-    let dz = c[4] - c[0];
-    let dxz = (c[5] - c[4]) - (c[1] - c[0]);
-    let dyz = (c[6] - c[4]) - (c[2] - c[0]);
-    let dxyz = ((c[7] - c[6]) - (c[5] - c[4])) - ((c[3] - c[2]) - (c[1] - c[0]));
-    let xy = wx * dx + wy * (wx * dxy + dy);
-    let z = wz * (wx * dxz + wy * (wx * dxyz + dyz) + dz);
-    xy + z + c[0]
+    let one = D::from(1.0);
+    let lerp = |a: f64, b: f64, w: D| (w * (b - a)) + a;
+    let mut zs = [D::from(0.0); 2];
+    for (dz, z) in zs.iter_mut().enumerate() {
+        let b = dz * 4;
+        let y0 = lerp(c[b], c[b + 1], wx);
+        let y1 = lerp(c[b + 2], c[b + 3], wx);
+        *z = y0 * (one - wy) + y1 * wy;
+    }
+    zs[0] * (one - wz) + zs[1] * wz
+}
+
+/// The same real function as [`trilinear`] (its float constants, the differences b - a of
+/// each `lerp`, kept), written as the polynomial
+///   z0 + wz (zs1 - z0),  zs = c0 + wx a1 + wy (dy + wx dxy) on each depth level,
+/// whose other coefficients (real differences of corners and of those constants) are enclosed
+/// as interval constants: each weight multiplies differences of the data, not the data, so over
+/// a box of weights the interval evaluation overestimates by the box times the field's second
+/// differences (small for smooth currents) rather than by the box times the speed itself, as
+/// the nested form does. For boxes (interval scalars whose range is not a point).
+fn trilinear_over_box<D: Scalar>(c: &[f64; 8], wx: D, wy: D, wz: D) -> D {
+    // Level at corner offset b: the float a1 = c1 - c0 of the lerp, and the reals
+    // dy = c2 - c0 and dxy = (c3 - c2)_float - a1, enclosed.
+    let level = |b: usize| -> (f64, D, D) {
+        let a1 = c[b + 1] - c[b];
+        let a2 = c[b + 3] - c[b + 2];
+        (a1, D::from(c[b + 2]) - c[b], D::from(a2) - a1)
+    };
+    let (a1, dy, dxy) = level(0);
+    let (b1, ey, exy) = level(4);
+    let z0 = wx * a1 + wy * (wx * dxy + dy) + c[0];
+    let step =
+        wx * (D::from(b1) - a1) + wy * (wx * (exy - dxy) + (ey - dy)) + (D::from(c[4]) - c[0]);
+    z0 + wz * step
 }
