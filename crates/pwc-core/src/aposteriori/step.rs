@@ -1,0 +1,180 @@
+//! The step map Psi_k of the a-posteriori bound ([`super`]): one RK4 step of the reference in
+//! any scalar (floats, dual numbers, interval enclosures), with the reference's control at the
+//! stage times (held, or the applied ramp under rate limits), and its enclosures at a point,
+//! of its Jacobian over a box, and of its second derivative along a segment.
+
+use crate::error::Result;
+use crate::integrate::rate_limited::{applied, cut};
+use crate::interval::{Enclosure, Enclosure2, Interval};
+use crate::signal::Signal;
+use crate::system::{Scalar, System};
+
+/// Derivative lanes per evaluation of the interval Jacobian (ODIN's 12 states in one pass).
+const LANES: usize = 12;
+
+/// The control at the three stage times t, t + h / 2, t + h of an RK4 step: one value for a
+/// held control, the applied ramp's values for a rate-limited one ([`reference_controls`]).
+pub type StageControls<'a> = [&'a [f64]; 3];
+
+/// One classical RK4 step of x' = F(x, u(t), t) from (t, x) with step h, in any scalar (the same
+/// stages and float constants as [`crate::integrate`]'s step), the control at the stage times
+/// given by `u`.
+pub fn rk4_step<S: System + ?Sized, D: Scalar>(
+    sys: &S,
+    x: &[D],
+    u: StageControls,
+    t: f64,
+    h: f64,
+) -> Result<Vec<D>> {
+    let lift = |v: &[f64]| -> Vec<D> { v.iter().map(|&c| D::from(c)).collect() };
+    let (u0, u1, u2) = (lift(u[0]), lift(u[1]), lift(u[2]));
+    let n = x.len();
+    let zero = D::from(0.0);
+    let (mut k1, mut k2, mut k3, mut k4) =
+        (vec![zero; n], vec![zero; n], vec![zero; n], vec![zero; n]);
+    sys.rhs(x, &u0, t, &mut k1)?;
+    let half = 0.5 * h;
+    let mut tmp: Vec<D> = (0..n).map(|i| x[i] + k1[i] * half).collect();
+    sys.rhs(&tmp, &u1, t + half, &mut k2)?;
+    for i in 0..n {
+        tmp[i] = x[i] + k2[i] * half;
+    }
+    sys.rhs(&tmp, &u1, t + half, &mut k3)?;
+    for i in 0..n {
+        tmp[i] = x[i] + k3[i] * h;
+    }
+    sys.rhs(&tmp, &u2, t + h, &mut k4)?;
+    let sixth = h / 6.0;
+    Ok((0..n)
+        .map(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * sixth)
+        .collect())
+}
+
+/// An enclosure of the RK4 step map at the point `x` (exact arithmetic, float constants).
+pub fn step_enclosure<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: StageControls,
+    t: f64,
+    h: f64,
+) -> Result<Vec<Interval>> {
+    let xe: Vec<Enclosure<0>> = x.iter().map(|&v| Enclosure::from(v)).collect();
+    Ok(rk4_step(sys, &xe, u, t, h)?
+        .into_iter()
+        .map(|e| e.v)
+        .collect())
+}
+
+/// An enclosure of the Jacobian of the RK4 step map over the box `b` (row-major n x n): every
+/// entry contains dPsi_i/dx_j at every point of the box.
+pub fn step_jacobian_enclosure<S: System + ?Sized>(
+    sys: &S,
+    b: &[Interval],
+    u: StageControls,
+    t: f64,
+    h: f64,
+) -> Result<Vec<Interval>> {
+    let n = b.len();
+    let mut jac = vec![Interval::ZERO; n * n];
+    for c in 0..n.div_ceil(LANES) {
+        let xe: Vec<Enclosure<LANES>> = (0..n)
+            .map(|j| {
+                if j / LANES == c {
+                    Enclosure::variable(b[j], j % LANES, Interval::ZERO)
+                } else {
+                    Enclosure::constant(b[j])
+                }
+            })
+            .collect();
+        let out = rk4_step(sys, &xe, u, t, h)?;
+        for i in 0..n {
+            for l in 0..LANES {
+                let j = c * LANES + l;
+                if j < n {
+                    jac[i * n + j] = out[i].d[l];
+                }
+            }
+        }
+    }
+    Ok(jac)
+}
+
+/// Over the box `b` and along the direction `dir` (the segment x(s) = x* + s e, dir = e):
+/// enclosures of the step's Jacobian [DPsi(b)] and of its derivative along the segment,
+/// `[G] = [d/ds DPsi(x(s))] = [D^2 Psi(b)[e, .]]` (both row-major n x n).
+pub fn step_second_order<S: System + ?Sized>(
+    sys: &S,
+    b: &[Interval],
+    dir: &[Interval],
+    u: StageControls,
+    t: f64,
+    h: f64,
+) -> Result<(Vec<Interval>, Vec<Interval>)> {
+    let n = b.len();
+    let mut jac = vec![Interval::ZERO; n * n];
+    let mut g = vec![Interval::ZERO; n * n];
+    for c in 0..n.div_ceil(LANES) {
+        let xe: Vec<Enclosure2<LANES>> = (0..n)
+            .map(|j| {
+                if j / LANES == c {
+                    Enclosure2::variable(b[j], j % LANES, dir[j])
+                } else {
+                    Enclosure2::along(b[j], dir[j])
+                }
+            })
+            .collect();
+        let out = rk4_step(sys, &xe, u, t, h)?;
+        for i in 0..n {
+            for l in 0..LANES {
+                let j = c * LANES + l;
+                if j < n {
+                    jac[i * n + j] = out[i].d[l];
+                    g[i * n + j] = out[i].ds[0][l];
+                }
+            }
+        }
+    }
+    Ok((jac, g))
+}
+
+/// The reference's control at the stage times of each of its steps `ts` (s): the held value of
+/// `ur` in the step, or with rate limits the applied ramp of [`crate::integrate::rate_limited`]
+/// at t, t + h / 2 and t + h, evaluated as the integrator evaluates it (the stretch holding
+/// the step: the steps are cut at the stretches' ends), so that the step map Psi_k is the
+/// reference's own step and c_k's second bracket is its rounding only.
+pub fn reference_controls<S: System + ?Sized>(
+    sys: &S,
+    ur: &Signal,
+    ts: &[f64],
+) -> Vec<[Vec<f64>; 3]> {
+    let t_end = *ts.last().unwrap_or(&0.0);
+    let applied = sys.rate_limits().map(|limits| {
+        let (k, v) = cut(&ur.knots, &ur.values, t_end);
+        applied(&k, &v, &limits)
+    });
+    ts.windows(2)
+        .map(|w| {
+            let (a, h) = (w[0], w[1] - w[0]);
+            let mid = 0.5 * (w[0] + w[1]);
+            match &applied {
+                None => {
+                    let u = ur.value_at(mid).to_vec();
+                    [u.clone(), u.clone(), u]
+                }
+                Some(ap) => {
+                    let k = ap
+                        .stretches
+                        .partition_point(|s| s.b < mid)
+                        .min(ap.stretches.len() - 1);
+                    let s = &ap.stretches[k];
+                    let at = |t: f64| {
+                        let mut u = vec![0.0; s.value.len()];
+                        s.at(t, &mut u);
+                        u
+                    };
+                    [at(a), at(a + 0.5 * h), at(a + h)]
+                }
+            }
+        })
+        .collect()
+}
