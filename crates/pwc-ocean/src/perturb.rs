@@ -302,10 +302,10 @@ impl<C: CurrentField> CurrentField for Perturbed<C> {
     fn is_land(&self, p: [f64; 2]) -> Result<bool> {
         self.base.is_land(p)
     }
-    /// The perturbation is a sum of cosines of the position, depth and time: exact when the
-    /// base field is.
+    /// The perturbation is evaluated at the midpoint of a box (its value and gradient there,
+    /// [`Perturbed::perturbation`]): not an enclosure over the box.
     fn interval_exact(&self) -> bool {
-        self.base.interval_exact()
+        false
     }
     fn describe(&self) -> String {
         format!(
