@@ -23,7 +23,9 @@ use std::time::Instant;
 mod auto;
 mod ensemble;
 pub use auto::{auto_cap, auto_criterion, solve_auto, AutoCriterion, AUTO_MAX_SWITCHINGS};
-pub use ensemble::{evaluate_ensemble, no_auto_ensemble, solve_ensemble, EnsembleRun};
+pub use ensemble::{
+    evaluate_ensemble, no_auto_ensemble, no_ensemble_sweep, solve_ensemble, EnsembleRun,
+};
 
 /// A solve or an evaluation with everything its outputs need.
 #[derive(Debug, Clone)]
@@ -442,6 +444,7 @@ pub fn sweep_problem(
             "give at least one switching count",
         ));
     }
+    ensemble::no_ensemble_sweep(p)?;
     for &s in sigmas {
         p.sigma(Some(s))?;
     }

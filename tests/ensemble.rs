@@ -204,6 +204,24 @@ fn bad_ensembles_exit_2_naming_the_field() {
     );
 }
 
+#[test]
+fn a_sweep_of_an_ensemble_is_refused_not_run_on_the_nominal_member_alone() {
+    let p = common::examples().join("integrator_ensemble.toml");
+    let o = run(&[
+        "sweep",
+        p.to_str().unwrap(),
+        "--switchings",
+        "0..2",
+        "--quiet",
+    ]);
+    let msg = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    assert!(
+        msg.contains("[ensemble]") && msg.contains("pwc solve"),
+        "{msg}"
+    );
+}
+
 fn float_file(dir: &Path, current_error: &str) -> PathBuf {
     let text = include_str!("../examples/float_ensemble.toml").replace(
         "current_error = { std_m_s = 0.05, length_km = 20, time_h = 24, depth_m = 300, count = 15, seed = 1 }",

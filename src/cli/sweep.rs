@@ -10,6 +10,7 @@ pub(super) fn run_sweep(
     json_out: Option<&Path>,
     quiet: bool,
 ) -> Result<()> {
+    pwc::run::no_ensemble_sweep(p)?;
     for &s in sigmas {
         p.sigma(Some(s))?;
     }

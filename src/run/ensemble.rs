@@ -105,6 +105,18 @@ pub fn no_auto_ensemble(p: &Problem, switchings: Option<usize>) -> Result<()> {
     }
 }
 
+/// `pwc sweep` solves one model: with an `[ensemble]` it would quietly sweep the nominal member
+/// alone, so it is refused, naming the section and what to do instead.
+pub fn no_ensemble_sweep(p: &Problem) -> Result<()> {
+    match &p.ensemble {
+        Some(_) => Err(Error::input(
+            "ensemble",
+            "`pwc sweep` is not available with [ensemble] yet: run `pwc solve --switchings N` per count (each an ensemble solve), or remove [ensemble] to sweep the nominal model",
+        )),
+        None => Ok(()),
+    }
+}
+
 /// The problem as the nominal member sees it (its x0, aim and weights) and a `Problem` whose
 /// model is that member (for the kind's report keys and plots).
 fn nominal_view(p: &Problem, problem: &PwcProblem, mb: &Member<AnyModel>) -> (Problem, PwcProblem) {

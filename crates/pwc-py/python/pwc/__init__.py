@@ -260,7 +260,9 @@ class Ensemble:
     ``p90_error`` (floats), ``worst_member`` (int), ``worst_member_label``, ``objective_value``.
     ``switching_times``/``values``: the schedule. ``nominal``: for a solve, the nominal member's
     own schedule on every member (an ``Ensemble``; its ``nominal`` is None), with
-    ``worst_error_reduction`` (float, the nominal's worst error minus this one's).
+    ``worst_error_reduction`` (float, the nominal's worst error minus this one's; inf where the
+    nominal schedule strands). ``stranded``: indices of members on which the schedule could not be
+    flown to the end (their ``errors`` are inf, ``miss_m``/``final_lonlat`` NaN).
     """
 
     def __init__(
@@ -281,16 +283,26 @@ class Ensemble:
         self.labels: list = [r["label"] for r in rows]
         self.final_states = np.array([r["final_state"] for r in rows], dtype=float)
         self.final_error_norms = np.array([r["final_error_norm"] for r in rows], dtype=float)
-        has_miss = all("miss_m" in r for r in rows)
-        self.miss_m = np.array([r["miss_m"] for r in rows], dtype=float) if has_miss else None
-        has_ll = all("final_lonlat" in r for r in rows)
+        # Members on which the schedule could not be flown to the end (the report's
+        # ``stranded``): no final position or miss (NaN), error +inf.
+        self.stranded: list = [i for i, r in enumerate(rows) if "stranded" in r]
+        flown = [r for r in rows if "stranded" not in r]
+        has_miss = bool(flown) and all("miss_m" in r for r in flown)
+        nan2 = [float("nan")] * 2
+        self.miss_m = (
+            np.array([r.get("miss_m", float("nan")) for r in rows], dtype=float)
+            if has_miss else None
+        )
+        has_ll = bool(flown) and all("final_lonlat" in r for r in flown)
         self.final_lonlat = (
-            np.array([r["final_lonlat"] for r in rows], dtype=float) if has_ll else None
+            np.array([r.get("final_lonlat", nan2) for r in rows], dtype=float) if has_ll else None
         )
         goal = top["target"] == "goal" and has_miss
-        self.errors = self.miss_m if goal else self.final_error_norms
+        self.errors = (self.miss_m if goal else self.final_error_norms).copy()
+        self.errors[self.stranded] = np.inf
+        # Statistics over stranded members are +inf (null in the report).
         for k in ("mean_error", "rms_error", "worst_error", "p90_error", "objective_value"):
-            setattr(self, k, float(block[k]))
+            setattr(self, k, float("inf") if block[k] is None else float(block[k]))
         self.worst_member: int = int(block["worst_member"])
         self.worst_member_label: str = block["worst_member_label"]
         self.switching_times = np.asarray(switching_times, dtype=float)
@@ -306,7 +318,8 @@ class Ensemble:
                 nb, np.array(nb["switching_times_s"]), np.array(nb["values"]),
                 nominal_trajectories, top=top,
             )
-            self.worst_error_reduction = float(block["worst_error_reduction"])
+            r = block["worst_error_reduction"]
+            self.worst_error_reduction = float("inf") if r is None else float(r)
 
     def __len__(self) -> int:
         return len(self.labels)
