@@ -27,8 +27,11 @@ use crate::signal::{Pwc, Signal};
 use crate::system::{eval, tangents, System};
 use nalgebra::{DMatrix, DVector};
 
+mod grid;
 pub mod linear;
 pub mod rate_limited;
+
+pub(crate) use grid::Rk4Grid;
 
 /// Integration method (solver settings, kept apart from problem data).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -288,48 +291,6 @@ where
     }
     let err = (err / d as f64).sqrt();
     Ok((tmp, k.pop().unwrap(), err))
-}
-
-/// The RK4 steps (t0, t1) of one segment [a, b]: the global grid k * step_s cut at a and b,
-/// a grid point within 1e-9 step_s after a skipped and one within that before b merged into b.
-pub(crate) struct Rk4Grid {
-    t: f64,
-    b: f64,
-    k: f64,
-    step_s: f64,
-}
-
-impl Rk4Grid {
-    pub(crate) fn new(a: f64, b: f64, step_s: f64) -> Self {
-        Rk4Grid {
-            t: a,
-            b,
-            k: (a / step_s).floor() + 1.0,
-            step_s,
-        }
-    }
-}
-
-impl Iterator for Rk4Grid {
-    type Item = (f64, f64);
-
-    fn next(&mut self) -> Option<(f64, f64)> {
-        let tol = 1e-9 * self.step_s;
-        while self.t < self.b {
-            let mut t1 = (self.k * self.step_s).min(self.b);
-            self.k += 1.0;
-            if t1 <= self.t + tol && t1 < self.b {
-                continue;
-            }
-            if self.b - t1 <= tol {
-                t1 = self.b;
-            }
-            let t0 = self.t;
-            self.t = t1;
-            return Some((t0, t1));
-        }
-        None
-    }
 }
 
 /// Integrates y' = rhs(t, y) over [a, b] (one control segment) with `method`, calling
