@@ -45,8 +45,15 @@ pub struct ScalingSettings {
     pub step: f64,
     /// The weights stay within [1, max_ratio] (after normalising min d = 1).
     pub max_ratio: f64,
-    /// The Theorem-1 search objective groups the grid intervals into at most this many.
+    /// The search objectives group the grid intervals (Theorem 1) or thin the samples (eq. 16)
+    /// into at most this many (40: on ODIN with 2 switchings the same weights as 80 at half the
+    /// cost; 20 gives a Theorem-1 bound 13% higher).
     pub search_intervals: usize,
+    /// Full-matrix weightings of Theorem 1 ([`super::sdp`], 2-norm only): on this many time
+    /// segments (and on one); 0: not computed (the default: it costs ~10x the other bounds).
+    pub full_matrix_segments: usize,
+    /// Descent steps per segment of the full-matrix weighting.
+    pub full_matrix_iterations: usize,
 }
 
 impl Default for ScalingSettings {
@@ -59,7 +66,9 @@ impl Default for ScalingSettings {
             tol: 0.1,
             step: 2.0,
             max_ratio: 1e6,
-            search_intervals: 80,
+            search_intervals: 40,
+            full_matrix_segments: 0,
+            full_matrix_iterations: 100,
         }
     }
 }
