@@ -50,6 +50,34 @@ pub fn rk4_step<S: System + ?Sized, D: Scalar>(
         .collect())
 }
 
+/// The RK4 step in derivative lanes, LANES states at a time: state j is `seed(j, Some(lane))`
+/// when it is a variable of the current chunk (`seed(j, None)` otherwise), and `take(i, j,
+/// out_i, lane)` reads output i's derivative lane for column j. One loop for the Jacobian
+/// enclosures of first and second order.
+fn by_lane_chunks<S: System + ?Sized, D: Scalar>(
+    sys: &S,
+    n: usize,
+    (u, t, h): (StageControls, f64, f64),
+    seed: impl Fn(usize, Option<usize>) -> D,
+    mut take: impl FnMut(usize, usize, &D, usize),
+) -> Result<()> {
+    for c in 0..n.div_ceil(LANES) {
+        let xe: Vec<D> = (0..n)
+            .map(|j| seed(j, (j / LANES == c).then_some(j % LANES)))
+            .collect();
+        let out = rk4_step(sys, &xe, u, t, h)?;
+        for (i, o) in out.iter().enumerate() {
+            for l in 0..LANES {
+                let j = c * LANES + l;
+                if j < n {
+                    take(i, j, o, l);
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
 /// An enclosure of the RK4 step map at the point `x` (exact arithmetic, float constants).
 pub fn step_enclosure<S: System + ?Sized>(
     sys: &S,
@@ -76,26 +104,16 @@ pub fn step_jacobian_enclosure<S: System + ?Sized>(
 ) -> Result<Vec<Interval>> {
     let n = b.len();
     let mut jac = vec![Interval::ZERO; n * n];
-    for c in 0..n.div_ceil(LANES) {
-        let xe: Vec<Enclosure<LANES>> = (0..n)
-            .map(|j| {
-                if j / LANES == c {
-                    Enclosure::variable(b[j], j % LANES, Interval::ZERO)
-                } else {
-                    Enclosure::constant(b[j])
-                }
-            })
-            .collect();
-        let out = rk4_step(sys, &xe, u, t, h)?;
-        for i in 0..n {
-            for l in 0..LANES {
-                let j = c * LANES + l;
-                if j < n {
-                    jac[i * n + j] = out[i].d[l];
-                }
-            }
-        }
-    }
+    by_lane_chunks(
+        sys,
+        n,
+        (u, t, h),
+        |j, lane| match lane {
+            Some(l) => Enclosure::<LANES>::variable(b[j], l, Interval::ZERO),
+            None => Enclosure::constant(b[j]),
+        },
+        |i, j, o, l| jac[i * n + j] = o.d[l],
+    )?;
     Ok(jac)
 }
 
@@ -113,27 +131,19 @@ pub fn step_second_order<S: System + ?Sized>(
     let n = b.len();
     let mut jac = vec![Interval::ZERO; n * n];
     let mut g = vec![Interval::ZERO; n * n];
-    for c in 0..n.div_ceil(LANES) {
-        let xe: Vec<Enclosure2<LANES>> = (0..n)
-            .map(|j| {
-                if j / LANES == c {
-                    Enclosure2::variable(b[j], j % LANES, dir[j])
-                } else {
-                    Enclosure2::along(b[j], dir[j])
-                }
-            })
-            .collect();
-        let out = rk4_step(sys, &xe, u, t, h)?;
-        for i in 0..n {
-            for l in 0..LANES {
-                let j = c * LANES + l;
-                if j < n {
-                    jac[i * n + j] = out[i].d[l];
-                    g[i * n + j] = out[i].ds[0][l];
-                }
-            }
-        }
-    }
+    by_lane_chunks(
+        sys,
+        n,
+        (u, t, h),
+        |j, lane| match lane {
+            Some(l) => Enclosure2::<LANES>::variable(b[j], l, dir[j]),
+            None => Enclosure2::along(b[j], dir[j]),
+        },
+        |i, j, o, l| {
+            jac[i * n + j] = o.d[l];
+            g[i * n + j] = o.ds[0][l];
+        },
+    )?;
     Ok((jac, g))
 }
 
