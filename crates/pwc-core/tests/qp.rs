@@ -4,6 +4,25 @@ use nalgebra::{DMatrix, DVector};
 use pwc::qp::{box_qp, dense_qp, solve_qp, Qp};
 use pwc_core as pwc;
 
+/// min 0.5 x' H x + g' x over lo <= x <= hi as Clarabel's [`Qp`] (the upper triangle of H):
+/// the reference the dense methods are compared with.
+fn clarabel_box_qp(h: &DMatrix<f64>, g: &DVector<f64>, lo: &[f64], hi: &[f64]) -> Qp {
+    let n = g.len();
+    let mut qp = Qp {
+        n,
+        q: g.as_slice().to_vec(),
+        lower: lo.to_vec(),
+        upper: hi.to_vec(),
+        ..Default::default()
+    };
+    for i in 0..n {
+        for j in i..n {
+            qp.p.push((i, j, h[(i, j)]));
+        }
+    }
+    qp
+}
+
 #[test]
 fn box_qp_matches_clarabel_on_random_problems() {
     let mut seed = 12345u64;
@@ -25,18 +44,7 @@ fn box_qp_matches_clarabel_on_random_problems() {
             let lo: Vec<f64> = (0..n).map(|_| -rnd().abs()).collect();
             let hi: Vec<f64> = (0..n).map(|_| rnd().abs()).collect();
             let x = box_qp(&h, &g, &lo, &hi).expect("box_qp failed");
-            let mut qp = Qp {
-                n,
-                q: g.as_slice().to_vec(),
-                lower: lo.clone(),
-                upper: hi.clone(),
-                ..Default::default()
-            };
-            for i in 0..n {
-                for j in i..n {
-                    qp.p.push((i, j, h[(i, j)]));
-                }
-            }
+            let qp = clarabel_box_qp(&h, &g, &lo, &hi);
             let y = solve_qp(&qp).unwrap();
             let obj = |v: &[f64]| {
                 let v = DVector::from_column_slice(v);
@@ -111,18 +119,7 @@ fn dense_qp_with_order_rows_matches_clarabel() {
             let rows: Vec<(&[(usize, f64)], f64)> = coeffs.iter().map(|c| (&c[..], 0.9)).collect();
             let x0 = vec![0.0; n];
             let x = dense_qp(&h, &g, &lo, &hi, &rows, &x0).expect("dense_qp failed");
-            let mut qp = Qp {
-                n,
-                q: g.as_slice().to_vec(),
-                lower: lo.clone(),
-                upper: hi.clone(),
-                ..Default::default()
-            };
-            for i in 0..n {
-                for j in i..n {
-                    qp.p.push((i, j, h[(i, j)]));
-                }
-            }
+            let mut qp = clarabel_box_qp(&h, &g, &lo, &hi);
             for c in &coeffs {
                 qp.ineq.push((c.clone(), 0.9));
             }
