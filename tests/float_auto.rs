@@ -69,6 +69,17 @@ fn json_of(out: &std::process::Output) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// `pwc reference FILE --json -`: the reference's report.
+fn reference_report(problem: &Path) -> Value {
+    json_of(&common::run(&[
+        "reference",
+        problem.to_str().unwrap(),
+        "--json",
+        "-",
+        "--quiet",
+    ]))
+}
+
 #[test]
 fn derived_planner_defaults_meet_a_30_m_tolerance_on_a_small_scale_case() {
     let dir = case("defaults");
@@ -78,24 +89,12 @@ fn derived_planner_defaults_meet_a_30_m_tolerance_on_a_small_scale_case() {
         "a drift of ~600 m: {path} m"
     );
     let p = problem(&dir, goal, "", "");
-    let r = json_of(&common::run(&[
-        "reference",
-        p.to_str().unwrap(),
-        "--json",
-        "-",
-        "--quiet",
-    ]));
+    let r = reference_report(&p);
     let miss = r["reference_miss_m"].as_f64().unwrap();
     assert!(miss <= 30.0, "reference miss {miss} m");
     // With the planner keys of before (1 km cells, 1 h decisions) the miss is many tolerances.
     let old = problem(&dir, goal, "", "cell_m = 1000\ndecision_interval_s = 3600");
-    let r = json_of(&common::run(&[
-        "reference",
-        old.to_str().unwrap(),
-        "--json",
-        "-",
-        "--quiet",
-    ]));
+    let r = reference_report(&old);
     assert!(
         r["reference_miss_m"].as_f64().unwrap() > 2.0 * 30.0,
         "{}",
