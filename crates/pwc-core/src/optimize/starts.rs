@@ -12,6 +12,7 @@ use crate::guess::{
 use crate::integrate::Trajectory;
 use crate::signal::Pwc;
 use crate::system::System;
+use rayon::prelude::*;
 
 /// SplitMix64: a tiny deterministic generator for the seeded random starts and the ensembles'
 /// seeded samples (a dependency for ten lines was not worth it). `SplitMix(seed)`.
@@ -27,7 +28,15 @@ impl SplitMix {
     }
 }
 
-/// The labelled starts of a solve (see the module doc).
+/// A start computed on demand.
+type Make<'a> = Box<dyn Fn() -> Result<Pwc> + Sync + 'a>;
+
+/// The labelled starts of a solve (see the module doc), in a fixed order. Only those that
+/// `settings.only_starts` names are computed (all if it is empty): a sweep's refined try wants
+/// its warm start alone, and the eq. (19) starts cost about as much as screening them (the
+/// float: a global search per piece). The deterministic starts are computed in parallel if
+/// `settings.parallel`; the random ones always draw from the one seeded sequence in order, so
+/// each is the same whichever are kept.
 pub fn starts<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
@@ -37,9 +46,13 @@ pub fn starts<S: System + ?Sized>(
     let (s, t, d) = (problem.sigma, problem.horizon_s, problem.min_dwell_s);
     let (lo, hi) = (&problem.lower, &problem.upper);
     let ur = &problem.reference;
+    let wanted = |label: &str| {
+        settings.only_starts.is_empty() || settings.only_starts.iter().any(|l| l == label)
+    };
     let mut even = even_times(s, t);
     let _ = enforce_dwell(&mut even, t, d);
-    let eq19 = |times: &[f64]| {
+    let even = &even;
+    let eq19 = move |times: &[f64]| {
         values_for_times(
             sys,
             &problem.norm,
@@ -52,30 +65,46 @@ pub fn starts<S: System + ?Sized>(
             settings.guess_samples,
         )
     };
-    let constant = |v: Vec<f64>| Pwc::new(even.clone(), vec![v; s + 1], t);
-    let mut out: Vec<(String, Result<Pwc>)> = vec![
-        ("eq19-even".into(), eq19(&even)),
+    let constant = move |v: Vec<f64>| Pwc::new(even.clone(), vec![v; s + 1], t);
+    let deterministic: Vec<(&str, Make)> = vec![
+        ("eq19-even", Box::new(move || eq19(even))),
         (
-            "eq19-segmentation".into(),
-            segmentation_times(sys, &problem.norm, xr, ur, s, t, d).and_then(|ts| eq19(&ts)),
-        ),
-        (
-            "eq19-largest-jumps".into(),
-            eq19(&largest_jump_times(ur, s, t, lo, hi, d)),
-        ),
-        (
-            "sampled-reference".into(),
-            sampled_reference(ur, s, t, lo, hi).map(|mut p| {
-                let _ = enforce_dwell(&mut p.switching_times, t, d);
-                p
+            "eq19-segmentation",
+            Box::new(move || {
+                segmentation_times(sys, &problem.norm, xr, ur, s, t, d).and_then(|ts| eq19(&ts))
             }),
         ),
         (
-            "zero".into(),
-            constant((0..lo.len()).map(|j| 0.0f64.clamp(lo[j], hi[j])).collect()),
+            "eq19-largest-jumps",
+            Box::new(move || eq19(&largest_jump_times(ur, s, t, lo, hi, d))),
         ),
-        ("full".into(), constant(hi.clone())),
+        (
+            "sampled-reference",
+            Box::new(move || {
+                sampled_reference(ur, s, t, lo, hi).map(|mut p| {
+                    let _ = enforce_dwell(&mut p.switching_times, t, d);
+                    p
+                })
+            }),
+        ),
+        (
+            "zero",
+            Box::new(move || {
+                constant((0..lo.len()).map(|j| 0.0f64.clamp(lo[j], hi[j])).collect())
+            }),
+        ),
+        ("full", Box::new(move || constant(hi.clone()))),
     ];
+    let chosen: Vec<(&str, Make)> = deterministic
+        .into_iter()
+        .filter(|(label, _)| wanted(label))
+        .collect();
+    let make = |(label, f): &(&str, Make)| (label.to_string(), f());
+    let mut out: Vec<(String, Result<Pwc>)> = if settings.parallel {
+        chosen.par_iter().map(make).collect()
+    } else {
+        chosen.iter().map(make).collect()
+    };
     let mut rng = SplitMix(settings.seed);
     for k in 0..settings.random_starts {
         let values = (0..=s)
@@ -94,10 +123,13 @@ pub fn starts<S: System + ?Sized>(
             let _ = enforce_dwell(&mut ts, t, d.max(1e-3 * t / (s + 1) as f64));
             ts
         };
-        out.push((format!("random-{}", k + 1), Pwc::new(times, values, t)));
+        let label = format!("random-{}", k + 1);
+        if wanted(&label) {
+            out.push((label, Pwc::new(times, values, t)));
+        }
     }
     if let Some(w) = &settings.warm_start {
-        if w.sigma() == s && (w.horizon - t).abs() <= 1e-9 * t {
+        if w.sigma() == s && (w.horizon - t).abs() <= 1e-9 * t && wanted("warm-start") {
             // Used as it is, so it must fit the problem.
             let fits = check_fits(problem, w);
             out.push(("warm-start".into(), fits.map(|_| w.clone())));
