@@ -463,3 +463,45 @@ fn a_sweep_gives_every_count_at_least_its_own_solve() {
         );
     }
 }
+
+#[test]
+fn a_sweep_gives_the_same_result_on_one_thread_and_on_three() {
+    // The sweep overlaps its counts' screenings, refined tries and bounds (optimize/sweep.rs):
+    // the scheduling must not change any count's result, a gap in the counts included (that count
+    // solves its nested sigma + 1 itself, alongside the counts above).
+    let sys = Pendulum::default();
+    let t_end = 3.0;
+    let n = 60;
+    let knots: Vec<f64> = (0..=n).map(|k| t_end * k as f64 / n as f64).collect();
+    let values: Vec<Vec<f64>> = (0..n)
+        .map(|k| vec![1.5 * (2.9 * knots[k]).sin() - 0.5 * (6.1 * knots[k]).cos()])
+        .collect();
+    let reference = Signal::new(vec!["u".into()], knots, values).unwrap();
+    let problem = PwcProblem::new(&sys, vec![0.2, 0.1], t_end, reference, 1);
+    let settings = SolveSettings {
+        method: Method::Rk4 { step_s: 0.02 },
+        ..Default::default()
+    };
+    let counts = [1, 2, 3, 5, 6];
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| sweep(&sys, &problem, &counts, &settings, &quiet))
+    };
+    let (one, three) = (on(1), on(3));
+    assert_eq!(one.len(), counts.len());
+    for ((s, a), (t, b)) in one.iter().zip(&three) {
+        let (a, b) = (a.as_ref().unwrap(), b.as_ref().unwrap());
+        assert_eq!(s, t);
+        assert_eq!(a.pwc.switching_times, b.pwc.switching_times, "sigma {s}");
+        assert_eq!(a.pwc.values, b.pwc.values, "sigma {s}");
+        assert_eq!(a.best_start, b.best_start, "sigma {s}");
+        let labels = |x: &pwc::optimize::Solution| -> Vec<String> {
+            x.starts.iter().map(|o| o.label.clone()).collect()
+        };
+        assert_eq!(labels(a), labels(b), "sigma {s}");
+        assert_eq!(a.bounds.bound_theorem1, b.bounds.bound_theorem1, "sigma {s}");
+    }
+}

@@ -72,8 +72,9 @@ pub struct Solution {
 /// The NLP of one problem: its starts, plus (with `coarsen_levels` > 0) every coarsening of the
 /// best control found for sigma + 1 switchings (itself solved the same way, one level less):
 /// a control with one more switching finds better basins, and merging two of its pieces keeps
-/// it there. `nested`: that best control, already known (a sweep's result for sigma + 1, see
-/// [`sweep`]), in place of the nested solve. Returns the outcomes and the best index.
+/// it there. `nested`: the source of that best control in place of the nested solve (a sweep's
+/// result for sigma + 1, see [`sweep`]; called while the list is screened; None from it: the
+/// nested solve after all). Returns the outcomes and the best index.
 #[allow(clippy::too_many_arguments)]
 fn nlp<S: System + ?Sized>(
     sys: &S,
@@ -82,7 +83,7 @@ fn nlp<S: System + ?Sized>(
     xr: &Trajectory,
     x_ref_t: &DVector<f64>,
     method: Method,
-    nested: Option<&Pwc>,
+    nested: Option<&(dyn Fn() -> Option<Pwc> + Sync)>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<(Vec<StartOutcome>, usize)> {
     let mut list = starts(sys, problem, settings, xr);
@@ -106,22 +107,24 @@ fn nlp<S: System + ?Sized>(
     } else if settings.coarsen_levels > 0
         && (problem.sigma + 2) as f64 * problem.min_dwell_s <= problem.horizon_s
     {
-        if let Some(p) = nested {
-            list.extend(coarsened(Some(p.clone())));
-        } else {
-            // The nested solve runs while the starts of the list are screened.
-            let extra = || coarsened(nested_best(sys, problem, settings, xr, x_ref_t, method));
-            return run_starts(
-                sys,
-                problem,
-                settings,
-                x_ref_t,
-                method,
-                &list,
-                Some(&extra),
-                progress,
-            );
-        }
+        // The nested control is found while the starts of the list are screened.
+        let extra = || {
+            coarsened(
+                nested
+                    .and_then(|f| f())
+                    .or_else(|| nested_best(sys, problem, settings, xr, x_ref_t, method)),
+            )
+        };
+        return run_starts(
+            sys,
+            problem,
+            settings,
+            x_ref_t,
+            method,
+            &list,
+            Some(&extra),
+            progress,
+        );
     }
     run_starts(
         sys, problem, settings, x_ref_t, method, &list, None, progress,
@@ -262,7 +265,7 @@ fn solve_nlp<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
     settings: &SolveSettings,
-    nested: Option<&Pwc>,
+    nested: Option<&(dyn Fn() -> Option<Pwc> + Sync)>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solved> {
     let clock = Instant::now();

@@ -12,9 +12,15 @@
 //! therefore has the same starts as a solve of its own. Then every count is also tried from the
 //! result of the count below, refined (its longest piece split), and, in increasing sigma, a
 //! count still worse than the one below is re-solved from that one refined, so that the best
-//! error never increases with sigma. Within a count the starts run in parallel; each refined try
-//! starts as soon as the count below is solved (while the counts under it are); the bounds of
-//! all counts run in parallel at the end. [`sweep_apriori`] gives every count eq. (16) before
+//! error never increases with sigma.
+//!
+//! Scheduling (the results do not depend on it): within a count the starts run in parallel, and
+//! the own starts of a count are screened while the count above it is solved (the NLP of
+//! sigma + 1 is the source of sigma's coarsened starts, found while sigma's list is screened), so
+//! that the screenings of the lower counts fill the cores while the chain of counts is solved;
+//! each refined try starts as soon as the count below is solved (while the counts under it are);
+//! each count's bounds start as soon as the count is final (every count below it is), while the
+//! counts above are still re-solved. [`sweep_apriori`] gives every count eq. (16) before
 //! solving, from the reference alone ([`crate::bound::apriori`]).
 
 use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved};
@@ -25,6 +31,7 @@ use crate::integrate::simulate;
 use crate::signal::Pwc;
 use crate::system::System;
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 /// One count's result.
@@ -34,54 +41,89 @@ type Counted = (usize, Result<Solution>);
 /// its final control with that one's cost.
 type Below = (usize, Pwc, Pwc, f64);
 
-/// The NLP of every count of `counts` (sorted), downward; `done` counts reported before.
-/// `solved(k, sigma, best)` is called as each count's NLP is done (index k in `counts`, its
-/// best control), so that work on it can start while the counts below are solved.
+/// Each count's NLP and its problem, by index in the pass's `counts`.
+type Slots = [Mutex<Option<(PwcProblem, Result<Solved>)>>];
+
+/// The NLP of every count of `counts[k..]` (sorted) into `slots`, downward: the NLP of a count
+/// takes its coarsened starts from the best own control of the count above (sigma + 1), and that
+/// count's NLP is found while the own starts of this one are screened (the source of its
+/// coarsened starts, [`super::nlp`]), so that the screenings of all counts fill the cores while
+/// the chain of counts is solved. `solved(k, result)` is called as each count's NLP is done, so
+/// that work on it can start while the counts below are solved.
 fn nlps_downward<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    counts: &[usize],
+    k: usize,
+    settings: &SolveSettings,
+    slots: &Slots,
+    solved: &(dyn Fn(usize, &Result<Solved>) + Sync),
+) {
+    let Some(&s) = counts.get(k) else { return };
+    let p = PwcProblem {
+        sigma: s,
+        ..problem.clone()
+    };
+    let above = || nlps_downward(sys, problem, counts, k + 1, settings, slots, solved);
+    // The reuse reproduces the nested solve only with one coarsening level.
+    let reuse = counts.get(k + 1) == Some(&(s + 1)) && settings.coarsen_levels == 1;
+    let r = if reuse {
+        let nested = || {
+            above();
+            let slot = slots[k + 1].lock().unwrap();
+            slot.as_ref()
+                .and_then(|(_, r)| r.as_ref().ok())
+                .and_then(|x| x.best_own())
+        };
+        let r = solve_nlp(sys, &p, settings, Some(&nested), &|_| {});
+        // An NLP without coarsened starts did not ask for them: the counts above still count.
+        if slots[k + 1].lock().unwrap().is_none() {
+            above();
+        }
+        r
+    } else {
+        rayon::join(|| solve_nlp(sys, &p, settings, None, &|_| {}), above).0
+    };
+    solved(k, &r);
+    *slots[k].lock().unwrap() = Some((p, r));
+}
+
+/// [`nlps_downward`] over all of `counts`, with a progress message per count (`done` counts
+/// reported before, of `total`): each count's sigma, problem and NLP, in the order of `counts`.
+fn nlps<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
     counts: &[usize],
     settings: &SolveSettings,
     (done, total): (usize, usize),
     progress: &(dyn Fn(Progress) + Sync),
-    solved_one: &mut dyn FnMut(usize, usize, &Pwc),
+    solved: &(dyn Fn(usize, &Result<Solved>) + Sync),
 ) -> Vec<(usize, PwcProblem, Result<Solved>)> {
-    let mut solved = Vec::with_capacity(counts.len());
-    // The best own control of the count just solved (sigma + 1 of the next one).
-    let mut above: Option<(usize, Pwc)> = None;
-    for (k, &s) in counts.iter().enumerate().rev() {
-        let p = PwcProblem {
-            sigma: s,
-            ..problem.clone()
-        };
-        // The reuse reproduces the nested solve only with one coarsening level.
-        let nested = match &above {
-            Some((t, pwc)) if *t == s + 1 && settings.coarsen_levels == 1 => Some(pwc),
-            _ => None,
-        };
-        let r = solve_nlp(sys, &p, settings, nested, &|_| {});
-        above = r
-            .as_ref()
-            .ok()
-            .and_then(|x| x.best_own())
-            .map(|pwc| (s, pwc));
-        if let Ok(x) = &r {
-            solved_one(k, s, x.best_pwc());
-        }
+    let slots: Vec<_> = counts.iter().map(|_| Mutex::new(None)).collect();
+    let finished = AtomicUsize::new(0);
+    let report = |k: usize, r: &Result<Solved>| {
+        solved(k, r);
         progress(Progress {
-            done: done + counts.len() - k,
+            done: done + finished.fetch_add(1, Ordering::SeqCst) + 1,
             total,
             message: format!(
-                "sigma = {s}: {}",
+                "sigma = {}: {}",
+                counts[k],
                 r.as_ref()
                     .map(|x| format!("final cost {:.4e}", x.best_cost()))
                     .unwrap_or_else(|e| e.to_string())
             ),
         });
-        solved.push((s, p, r));
-    }
-    solved.reverse();
-    solved
+    };
+    nlps_downward(sys, problem, counts, 0, settings, &slots, &report);
+    counts
+        .iter()
+        .zip(slots)
+        .map(|(&s, m)| {
+            let (p, r) = m.into_inner().unwrap().unwrap();
+            (s, p, r)
+        })
+        .collect()
 }
 
 /// One pass over `counts` (sorted; see the module doc), above the count `below` if any.
@@ -107,24 +149,27 @@ fn pass<S: System + ?Sized>(
         let t = refined(sys, &p, settings, &start, b, counts[k]).map(|t| (b, t));
         *tries[k].lock().unwrap() = t;
     };
-    let mut nlp_best: Vec<Option<(usize, Pwc)>> = vec![None; counts.len()];
+    let mut nlp_best: Vec<Mutex<Option<(usize, Pwc)>>> =
+        counts.iter().map(|_| Mutex::new(None)).collect();
     let mut solved = rayon::scope(|sc| {
         if let (Some(b), false) = (&below, counts.is_empty()) {
             let (b, start) = (b.0, b.1.clone());
             sc.spawn(move |_| try_from(0, b, start));
         }
-        nlps_downward(
+        let nlp_best = &nlp_best;
+        nlps(
             sys,
             problem,
             counts,
             settings,
             done,
             progress,
-            &mut |k, s, best| {
-                nlp_best[k] = Some((s, best.clone()));
+            &|k, r| {
+                let Ok(x) = r else { return };
+                let (s, best) = (counts[k], x.best_pwc().clone());
+                *nlp_best[k].lock().unwrap() = Some((s, best.clone()));
                 if k + 1 < counts.len() {
-                    let start = best.clone();
-                    sc.spawn(move |_| try_from(k + 1, s, start));
+                    sc.spawn(move |_| try_from(k + 1, s, best));
                 }
             },
         )
@@ -138,39 +183,60 @@ fn pass<S: System + ?Sized>(
             cur.absorb(t, &format!("refined-from-{b}"));
         }
     }
-    // Then upward: a count still worse than the one below is re-solved from that one's final
-    // result, refined.
-    let mut prev: Option<(usize, Pwc, f64)> = below.as_ref().map(|b| (b.0, b.2.clone(), b.3));
-    for (s, p, cur) in solved.iter_mut() {
-        if let Some((b, start, prev_cost)) = &prev {
-            if cur.as_ref().map_or(true, |c| c.best_cost() > *prev_cost) {
-                if let Some(t) = refined(sys, p, settings, start, *b, *s) {
-                    match cur {
-                        Ok(c) => c.absorb(t, &format!("refined-from-{b}")),
-                        Err(_) => *cur = Ok(t),
-                    }
-                }
-            }
-        }
-        if let Ok(c) = cur {
-            prev = Some((*s, c.best_pwc().clone(), c.best_cost()));
-        }
-    }
-    let last = match (solved.last(), nlp_best.last()) {
-        (Some((s, _, Ok(c))), Some(Some((_, nb)))) => {
-            Some((*s, nb.clone(), c.best_pwc().clone(), c.best_cost()))
-        }
-        _ => None,
-    };
-    // The bounds of every count, in parallel.
-    let inner = SolveSettings {
+    let last_best = nlp_best.pop().and_then(|m| m.into_inner().unwrap());
+    upward_and_bounds(sys, settings, solved, below, last_best)
+}
+
+/// The end of a pass: upward, a count still worse than the one below is re-solved from that
+/// one's final result, refined; each count's bounds start as soon as the count is final (all
+/// below it are), while the counts above are still re-solved. `nlp_best`: the best NLP control
+/// of the last count. Returns the solutions and what the next pass needs of the last count.
+fn upward_and_bounds<S: System + ?Sized>(
+    sys: &S,
+    settings: &SolveSettings,
+    solved: Vec<(usize, PwcProblem, Result<Solved>)>,
+    below: Option<Below>,
+    nlp_best: Option<(usize, Pwc)>,
+) -> (Vec<Counted>, Option<Below>) {
+    let inner = &SolveSettings {
         parallel: false,
         ..settings.clone()
     };
-    let results = solved
-        .into_par_iter()
-        .map(|(s, p, r)| (s, r.and_then(|x| x.finish(sys, &p, &inner))))
+    let n = solved.len();
+    let slots: Vec<Mutex<Option<Counted>>> = (0..n).map(|_| Mutex::new(None)).collect();
+    let mut prev: Option<(usize, Pwc, f64)> = below.as_ref().map(|b| (b.0, b.2.clone(), b.3));
+    rayon::scope(|sc| {
+        for ((s, p, mut cur), slot) in solved.into_iter().zip(&slots) {
+            if let Some((b, start, prev_cost)) = &prev {
+                if cur.as_ref().map_or(true, |c| c.best_cost() > *prev_cost) {
+                    if let Some(t) = refined(sys, &p, settings, start, *b, s) {
+                        match &mut cur {
+                            Ok(c) => c.absorb(t, &format!("refined-from-{b}")),
+                            Err(_) => cur = Ok(t),
+                        }
+                    }
+                }
+            }
+            if let Ok(c) = &cur {
+                prev = Some((s, c.best_pwc().clone(), c.best_cost()));
+            }
+            sc.spawn(move |_| {
+                let r = cur.and_then(|x| x.finish(sys, &p, inner));
+                *slot.lock().unwrap() = Some((s, r));
+            });
+        }
+    });
+    let results: Vec<Counted> = slots
+        .into_iter()
+        .map(|m| m.into_inner().unwrap().unwrap())
         .collect();
+    // What the next pass needs: the last count's NLP best and final control (if it was solved).
+    let last = match (results.last(), nlp_best, prev) {
+        (Some((s, _)), Some((_, nb)), Some((ps, pwc, cost))) if ps == *s => {
+            Some((*s, nb, pwc, cost))
+        }
+        _ => None,
+    };
     (results, last)
 }
 
