@@ -25,16 +25,20 @@
 
 use crate::error::{Error, Result};
 use crate::integrate::rate_limited::{applied, Applied};
-use crate::lsq::{Bounds, LsqOutcome, LsqSolver};
+use crate::lsq::{Bounds, LsqOutcome, LsqSolver, Split};
 use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::{DMatrix, DVector};
+use std::cell::RefCell;
 
 /// Rounds of bound tightening (each one Levenberg-Marquardt run on the tightened box).
 const ROUNDS: usize = 6;
 
 /// Residuals, Jacobian and the track (t, x) at every step point of a parameter vector.
 pub type Evaluation = (DVector<f64>, DMatrix<f64>, Vec<(f64, Vec<f64>)>);
+
+/// Residuals and the track of a parameter vector, without the Jacobian (a trial point).
+pub type ResidualTrack = (DVector<f64>, Vec<(f64, Vec<f64>)>);
 
 /// The NLP's parameters (t_1..t_sigma, values) of a PWC control, as `optimize::pack`.
 #[derive(Debug, Clone, Copy)]
@@ -46,14 +50,17 @@ pub struct Layout {
 
 /// Minimises with `nlp` from `p0` over `bounds` (parameters as [`Layout`]), the values kept
 /// under the ceilings of `sys` as the module doc says; without ceilings (tested at x0, t = 0)
-/// exactly `nlp.minimize`. The result is admissible; an error if no admissible point was found
-/// from `p0` (the message says where the track meets its limit).
+/// exactly `nlp.minimize`. `fr(p)` gives the residuals and the track at p, `fj(p)` the same with
+/// the Jacobian (the NLP asks for it at accepted points only: [`crate::lsq::Residuals`]); the
+/// ceilings and the admissibility need the track alone. The result is admissible; an error if
+/// no admissible point was found from `p0` (the message says where the track meets its limit).
 #[allow(clippy::too_many_arguments)]
-pub fn minimize<S, F>(
+pub fn minimize<S, R, F>(
     sys: &S,
     x0: &[f64],
     nlp: &dyn LsqSolver,
-    mut f: F,
+    fr: R,
+    fj: F,
     p0: &[f64],
     bounds: &Bounds,
     layout: Layout,
@@ -61,29 +68,40 @@ pub fn minimize<S, F>(
 ) -> Result<LsqOutcome>
 where
     S: System + ?Sized,
+    R: FnMut(&[f64]) -> Result<ResidualTrack>,
     F: FnMut(&[f64]) -> Result<Evaluation>,
 {
     let pwc_of = |p: &[f64]| crate::optimize::unpack(p, layout.sigma, layout.m, layout.horizon_s);
+    let (fr, fj) = (RefCell::new(fr), RefCell::new(fj));
     if sys.control_ceiling(x0, 0.0).is_none() {
-        let mut rj = |p: &[f64]| f(p).map(|(r, j, _)| (r, j));
-        return nlp.minimize(&mut rj, p0, bounds, max_iter);
+        let mut split = Split(
+            |p: &[f64]| (fr.borrow_mut())(p).map(|(r, _)| r),
+            |p: &[f64]| (fj.borrow_mut())(p).map(|(r, j, _)| (r, j)),
+        );
+        return nlp.minimize(&mut split, p0, bounds, max_iter);
     }
-    let f = std::cell::RefCell::new(f);
     let ceilings = |p: &[f64]| {
-        let (_, _, steps) = (f.borrow_mut())(p)?;
+        let (_, steps) = (fr.borrow_mut())(p)?;
         piece_ceilings(sys, &pwc_of(p), &steps)
     };
     let is_admissible = |p: &[f64]| {
-        let (_, _, steps) = (f.borrow_mut())(p)?;
+        let (_, steps) = (fr.borrow_mut())(p)?;
         admissible(sys, &pwc_of(p), &steps)
     };
     let run = |p: &[f64], b: &Bounds, iters: usize| {
-        let mut rj = |q: &[f64]| {
-            let (r, j, steps) = (f.borrow_mut())(q)?;
-            admissible(sys, &pwc_of(q), &steps)?;
-            Ok((r, j))
-        };
-        let out = nlp.minimize(&mut rj, p, b, iters)?;
+        let mut split = Split(
+            |q: &[f64]| {
+                let (r, steps) = (fr.borrow_mut())(q)?;
+                admissible(sys, &pwc_of(q), &steps)?;
+                Ok(r)
+            },
+            |q: &[f64]| {
+                let (r, j, steps) = (fj.borrow_mut())(q)?;
+                admissible(sys, &pwc_of(q), &steps)?;
+                Ok((r, j))
+            },
+        );
+        let out = nlp.minimize(&mut split, p, b, iters)?;
         Ok((out.p.clone(), out.iterations, out))
     };
     let (_, used, mut out) = tighten(ceilings, is_admissible, run, p0, bounds, layout, max_iter)?;

@@ -476,13 +476,14 @@ pub struct Sensitivity {
     pub steps: Vec<(f64, Vec<f64>)>,
 }
 
-/// x(T) of the PWC control `pwc` from x0, with dx(T)/d(switching times) and dx(T)/d(values).
-pub fn final_sensitivities<S: System + ?Sized>(
+/// The checks of [`final_sensitivities`] and [`final_state`]: the method, x0 and the values
+/// against the model.
+fn check_pwc_inputs<S: System + ?Sized>(
     sys: &S,
     x0: &[f64],
     pwc: &Pwc,
     method: Method,
-) -> Result<Sensitivity> {
+) -> Result<()> {
     method.check()?;
     let n = sys.n_states();
     let m = sys.n_controls();
@@ -501,6 +502,101 @@ pub fn final_sensitivities<S: System + ?Sized>(
             ),
         ));
     }
+    Ok(())
+}
+
+/// x(T) of a PWC control with the track (t, x(t)) at every integration step point, from (0, x0)
+/// to (T, x(T)).
+pub type FinalState = (DVector<f64>, Vec<(f64, Vec<f64>)>);
+
+/// x(T) of the PWC control `pwc` from x0 and its track, without derivatives: what the NLP needs
+/// at a trial point (the Jacobian only at an accepted one). The same steps and the same
+/// arithmetic as the state part of [`final_sensitivities`] (the model evaluated with a dual
+/// number whose tangent is zero: num-dual's rounding, e.g. a / b as a * (1 / b)), so x(T) and the
+/// track are bit-identical to its `x_final` and `steps`, at a fraction of the cost (one
+/// evaluation of F per stage against one of 24 lanes, or ceil((n + m) / 8) of 8). With RK4 only:
+/// adaptive steps ([`Method::Dopri`]) are chosen on the error of the whole augmented state, and
+/// linear time-invariant models take their own path ([`linear`]); both go through
+/// [`final_sensitivities`] itself.
+pub fn final_state<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    pwc: &Pwc,
+    method: Method,
+) -> Result<FinalState> {
+    check_pwc_inputs(sys, x0, pwc, method)?;
+    if sys.lti_matrices().is_some() || !matches!(method, Method::Rk4 { .. }) {
+        let s = final_sensitivities(sys, x0, pwc, method)?;
+        return Ok((s.x_final, s.steps));
+    }
+    let m = sys.n_controls();
+    if let Some(limits) = sys.rate_limits() {
+        let ap = rate_limited::applied(&pwc.knots(), &pwc.values, &limits);
+        let spans: Vec<(f64, f64)> = ap.stretches.iter().map(|s| (s.a, s.b)).collect();
+        return final_state_spans(sys, x0, &spans, method, |k, t, u| ap.stretches[k].at(t, u));
+    }
+    let spans: Vec<(f64, f64)> = pwc.knots().windows(2).map(|w| (w[0], w[1])).collect();
+    debug_assert!(pwc.values.iter().all(|v| v.len() == m));
+    final_state_spans(sys, x0, &spans, method, |k, _, u| {
+        u.copy_from_slice(&pwc.values[k])
+    })
+}
+
+/// [`final_state`] over consecutive spans [a, b], the control on span k at time t given by
+/// `control(k, t, u)`.
+fn final_state_spans<S, U>(
+    sys: &S,
+    x0: &[f64],
+    spans: &[(f64, f64)],
+    method: Method,
+    control: U,
+) -> Result<FinalState>
+where
+    S: System + ?Sized,
+    U: Fn(usize, f64, &mut [f64]),
+{
+    use num_dual::Dual64;
+    let (n, m) = (sys.n_states(), sys.n_controls());
+    let names = state_namer(sys);
+    let mut steps = vec![(0.0, x0.to_vec())];
+    let mut x = x0.to_vec();
+    let (mut uv, mut ud) = (vec![0.0; m], vec![Dual64::from(0.0); m]);
+    let (mut xd, mut fd) = (vec![Dual64::from(0.0); n], vec![Dual64::from(0.0); n]);
+    let mut previous = x.clone();
+    for (k, &(a, b)) in spans.iter().enumerate() {
+        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
+            control(k, t, &mut uv);
+            for (d, &v) in ud.iter_mut().zip(&uv) {
+                *d = Dual64::from(v);
+            }
+            for (d, &v) in xd.iter_mut().zip(y) {
+                *d = Dual64::from(v);
+            }
+            sys.rhs(&xd, &ud, t, &mut fd)?;
+            for (o, d) in dy.iter_mut().zip(&fd) {
+                *o = d.re;
+            }
+            Ok(())
+        };
+        x = integrate_segment(&mut rhs, a, b, x, method, |t, y, _| {
+            check_finite(y, n, t, &names, &previous)?;
+            previous.copy_from_slice(y);
+            steps.push((t, y.to_vec()));
+            Ok(())
+        })?;
+    }
+    Ok((DVector::from_vec(x), steps))
+}
+
+/// x(T) of the PWC control `pwc` from x0, with dx(T)/d(switching times) and dx(T)/d(values).
+pub fn final_sensitivities<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    pwc: &Pwc,
+    method: Method,
+) -> Result<Sensitivity> {
+    check_pwc_inputs(sys, x0, pwc, method)?;
+    let (n, m) = (sys.n_states(), sys.n_controls());
     if let Some(limits) = sys.rate_limits() {
         return rate_limited::final_sensitivities(sys, x0, pwc, method, &limits);
     }

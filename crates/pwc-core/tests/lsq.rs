@@ -485,3 +485,51 @@ fn hybrid_structured_model_converges_on_a_large_residual_fit() {
         gn.cost
     );
 }
+
+/// Residuals and Jacobian apart (`Split`): every trial point pays the residuals alone, the
+/// Jacobian is evaluated only at the start and at accepted points that another iteration starts
+/// from, and the run is the same as with both from one function. Rosenbrock from (-1.2, 1)
+/// with little initial damping overshoots: some trial steps are rejected.
+#[test]
+fn split_residuals_pay_the_jacobian_only_at_accepted_points() {
+    use pwc::lsq::Split;
+    use std::cell::Cell;
+    let b = Bounds {
+        lower: vec![-5.0; 2],
+        upper: vec![0.5, 5.0],
+        constraints: vec![],
+    };
+    let mut rejected = 0;
+    for (hybrid, lambda0) in [(false, 1e-3), (true, 1e-3), (false, 1e-12), (true, 1e-12)] {
+        let settings = LsqSettings {
+            hybrid,
+            lambda0,
+            ..Default::default()
+        };
+        let both = solve_lsq(rosenbrock, &[-1.2, 1.0], &b, &settings).unwrap();
+        let (residuals, jacobians) = (Cell::new(0), Cell::new(0));
+        let split = Split(
+            |p: &[f64]| {
+                residuals.set(residuals.get() + 1);
+                rosenbrock(p).map(|(r, _)| r)
+            },
+            |p: &[f64]| {
+                jacobians.set(jacobians.get() + 1);
+                rosenbrock(p)
+            },
+        );
+        let out = solve_lsq(split, &[-1.2, 1.0], &b, &settings).unwrap();
+        assert_eq!(out.p, both.p);
+        assert_eq!(out.cost, both.cost);
+        assert_eq!(out.iterations, both.iterations);
+        assert_eq!(out.evaluations, residuals.get() + jacobians.get());
+        // One Jacobian at the start and at most one per trial point (the accepted ones).
+        assert!(jacobians.get() <= residuals.get() + 1);
+        rejected += residuals.get() + 1 - jacobians.get();
+        assert!((out.p[0] - 0.5).abs() < 1e-6, "{:?}", out.p);
+    }
+    assert!(
+        rejected > 0,
+        "every trial point paid a Jacobian: the test shows nothing"
+    );
+}

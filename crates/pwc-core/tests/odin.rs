@@ -313,3 +313,46 @@ fn odin_target_beyond_the_horizon_cap_is_a_solve_error() {
         "{msg}"
     );
 }
+
+/// The NLP's trial points take `final_state` (no derivatives) and its accepted points
+/// `final_sensitivities`: both must give the same x(T) and track to the last bit, with RK4 (cut
+/// at switchings off the grid) and adaptive steps (chosen on the augmented state: the same
+/// path), so that a run is the same whichever is used.
+#[test]
+fn odin_final_state_is_bit_identical_to_the_sensitivities_state() {
+    use pwc::integrate::{final_sensitivities, final_state};
+    use pwc::signal::Pwc;
+    let odin = Odin::default();
+    let pwc = Pwc::new(
+        vec![3.37, 9.1],
+        vec![
+            vec![5.0, -2.0, 4.5, 1.0, -5.8, 3.0, 0.5, -1.0],
+            vec![-3.0, 2.5, 0.0, 5.83, 1.0, -4.0, 2.0, 2.0],
+            vec![1.0, 1.0, -1.0, -1.0, 3.0, 3.0, -3.0, 0.2],
+        ],
+        17.16,
+    )
+    .unwrap();
+    let x0 = [
+        0.1, -0.2, 0.3, 0.05, -0.1, 0.2, 0.0, 0.1, -0.1, 0.02, 0.0, -0.03,
+    ];
+    for method in [
+        Method::Rk4 { step_s: 0.2 },
+        Method::Dopri {
+            rtol: 1e-8,
+            atol: 1e-10,
+            max_step_s: 1.0,
+        },
+    ] {
+        let s = final_sensitivities(&odin, &x0, &pwc, method).unwrap();
+        let (x, steps) = final_state(&odin, &x0, &pwc, method).unwrap();
+        assert!(s.x_final.norm() > 0.5, "{}", s.x_final);
+        assert_eq!(x.as_slice(), s.x_final.as_slice(), "{method:?}");
+        assert_eq!(steps, s.steps, "{method:?}");
+    }
+    // Bad input is the same error on both paths.
+    let short = [0.0; 11];
+    let a = final_state(&odin, &short, &pwc, Method::Rk4 { step_s: 0.2 }).unwrap_err();
+    let b = final_sensitivities(&odin, &short, &pwc, Method::Rk4 { step_s: 0.2 }).unwrap_err();
+    assert_eq!(a.to_string(), b.to_string());
+}

@@ -3,7 +3,7 @@
 //! and do not finish within their piece, and the instantaneous model as the limit.
 use nalgebra::DMatrix;
 use pwc::integrate::rate_limited::applied;
-use pwc::integrate::{final_sensitivities, simulate, Method};
+use pwc::integrate::{final_sensitivities, final_state, simulate, Method};
 use pwc::optimize::{pack, unpack};
 use pwc::signal::Pwc;
 use pwc::system::{Quantity, RateLimits, Scalar, System};
@@ -178,4 +178,27 @@ fn fast_ramps_approach_the_instantaneous_model() {
     // (The times' derivatives need ramps resolved by the steps: a ramp of 1e-7 s is one RK4
     // step, whose Simpson rule in u over the whole jump is not the difference of F at its ends.)
     assert!((&inst.d_values - &fast.d_values).norm() < 1e-4 * inst.d_values.norm());
+}
+
+/// The residual-only path of the NLP (`final_state`) integrates the same applied control with
+/// the same steps as the sensitivities: x(T) and the track to the last bit.
+#[test]
+fn final_state_is_bit_identical_to_the_sensitivities_state_under_rate_limits() {
+    for sys in [
+        Bent {
+            rate: Some(0.8),
+            start: Some(0.0),
+        },
+        Bent {
+            rate: Some(0.3),
+            start: None,
+        },
+    ] {
+        let method = Method::Rk4 { step_s: 0.3 };
+        let s = final_sensitivities(&sys, &[0.2, -0.1], &schedule(), method).unwrap();
+        let (x, steps) = final_state(&sys, &[0.2, -0.1], &schedule(), method).unwrap();
+        assert_eq!(x.as_slice(), s.x_final.as_slice());
+        assert_eq!(steps, s.steps);
+        assert!(steps.len() > 30);
+    }
 }

@@ -66,7 +66,7 @@ impl Bounds {
 /// Solver settings.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LsqSettings {
-    /// Maximum number of iterations (Jacobian evaluations).
+    /// Maximum number of iterations (trial points).
     pub max_iter: usize,
     /// Stop when the actual and predicted relative cost reductions are below this.
     pub ftol: f64,
@@ -110,23 +110,48 @@ pub struct LsqOutcome {
     pub residual: DVector<f64>,
     /// Accepted and rejected iterations.
     pub iterations: usize,
-    /// Residual/Jacobian evaluations.
+    /// Evaluations: residuals at trial points and Jacobians at accepted points.
     pub evaluations: usize,
 }
 
-/// A least-squares problem: the residuals r(p) and their Jacobian dr/dp at p, in one call (the
-/// exact sensitivities give both at once). argmin's CostFunction + Jacobian; any
-/// `FnMut(&[f64]) -> Result<(r, J)>` is one. An error at p means p is not admissible.
+/// A least-squares problem: the residuals r(p) alone (what a trial point needs) and with their
+/// Jacobian dr/dp (what an accepted point needs), argmin's CostFunction + Jacobian split. A
+/// rejected trial step then pays only r: for the PWC problem a plain simulation instead of the
+/// dual-number one of the exact sensitivities. An error at p means p is not admissible. Any
+/// `FnMut(&[f64]) -> Result<(r, J)>` is one (both from one call); [`Split`] pairs two functions.
 pub trait Residuals {
-    fn residuals(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>;
+    /// r(p).
+    fn residuals(&mut self, p: &[f64]) -> Result<DVector<f64>>;
+    /// r(p) and dr/dp at p.
+    fn jacobian(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>;
 }
 
 impl<F> Residuals for F
 where
     F: FnMut(&[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>,
 {
-    fn residuals(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    fn residuals(&mut self, p: &[f64]) -> Result<DVector<f64>> {
+        self(p).map(|(r, _)| r)
+    }
+    fn jacobian(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
         self(p)
+    }
+}
+
+/// A [`Residuals`] from two functions: `.0` gives r(p), `.1` gives (r(p), dr/dp); both must
+/// give the same r.
+pub struct Split<R, J>(pub R, pub J);
+
+impl<R, J> Residuals for Split<R, J>
+where
+    R: FnMut(&[f64]) -> Result<DVector<f64>>,
+    J: FnMut(&[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>,
+{
+    fn residuals(&mut self, p: &[f64]) -> Result<DVector<f64>> {
+        (self.0)(p)
+    }
+    fn jacobian(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        (self.1)(p)
     }
 }
 
@@ -160,7 +185,7 @@ impl LsqSolver for LevenbergMarquardt {
             max_iter,
             ..self.0.clone()
         };
-        solve_lsq(|p: &[f64]| problem.residuals(p), p0, bounds, &settings)
+        levenberg_marquardt(problem, p0, bounds, &settings)
     }
 }
 
@@ -172,16 +197,56 @@ fn clamp(p: &mut [f64], b: &Bounds) {
 }
 
 /// Minimises 0.5 ||r(p)||^2 over `bounds` from `p0` (projected onto the box first).
-/// `f(p)` returns (r(p), dr/dp); an error at a trial point rejects that step, at p0 it is returned.
-pub fn solve_lsq<F>(
+/// `f` gives r(p) (and dr/dp: [`Residuals`]); an error at a trial point rejects that step, at p0
+/// it is returned.
+pub fn solve_lsq<F: Residuals>(
     mut f: F,
     p0: &[f64],
     bounds: &Bounds,
     settings: &LsqSettings,
-) -> Result<LsqOutcome>
-where
-    F: FnMut(&[f64]) -> Result<(DVector<f64>, DMatrix<f64>)>,
-{
+) -> Result<LsqOutcome> {
+    levenberg_marquardt(&mut f, p0, bounds, settings)
+}
+
+/// The model Hessian of the hybrid method after an accepted step `sv` from (p, J, g) to the new
+/// point with (J_new, r_new, g_new) that cut the cost by `rel_cut` (see
+/// [`LsqSettings::hybrid`]): J_new'J_new after a cut of 20% or more, else the BFGS update of
+/// `bm` (or the structured secant model's, with at least as many residuals as parameters).
+#[allow(clippy::too_many_arguments)]
+fn hybrid_update(
+    bm: &mut DMatrix<f64>,
+    structured: Option<&mut StructuredModel>,
+    sv: &DVector<f64>,
+    grad: &DVector<f64>,
+    grad_new: &DVector<f64>,
+    j: &DMatrix<f64>,
+    j_new: &DMatrix<f64>,
+    r_new: &DVector<f64>,
+    rel_cut: f64,
+) {
+    if let Some(sm) = structured {
+        *bm = sm.update(sv, grad, grad_new, j, j_new, r_new, rel_cut);
+    } else if rel_cut >= 0.2 {
+        *bm = j_new.transpose() * j_new;
+    } else {
+        let yv = grad_new - grad;
+        let sy = sv.dot(&yv);
+        let bs = &*bm * sv;
+        let sbs = sv.dot(&bs);
+        if sy > 1e-12 * sv.norm() * yv.norm() && sbs > 0.0 {
+            *bm += &yv * yv.transpose() / sy - &bs * bs.transpose() / sbs;
+        }
+    }
+}
+
+/// The method of [`solve_lsq`]. The Jacobian at an accepted point is evaluated when the next
+/// iteration needs it (never after the last), every trial point pays the residuals alone.
+fn levenberg_marquardt(
+    f: &mut dyn Residuals,
+    p0: &[f64],
+    bounds: &Bounds,
+    settings: &LsqSettings,
+) -> Result<LsqOutcome> {
     let np = p0.len();
     if bounds.lower.len() != np || bounds.upper.len() != np {
         return Err(Error::input(
@@ -191,7 +256,7 @@ where
     }
     let mut p = p0.to_vec();
     clamp(&mut p, bounds);
-    let (mut r, mut j) = f(&p)?;
+    let (mut r, mut j) = f.jacobian(&p)?;
     let mut evaluations = 1;
     let mut cost = 0.5 * r.norm_squared();
     let mut d2 = vec![0.0f64; np];
@@ -207,7 +272,33 @@ where
     // At least as many residuals as parameters: the hybrid's quasi-Newton part is the structured
     // secant of the second-order term alone (see `LsqSettings::hybrid`).
     let mut structured = (settings.hybrid && r.len() >= np).then(|| StructuredModel::new(np));
+    // An accepted step (s, relative cut) whose Jacobian is still to be evaluated at p.
+    let mut pending: Option<(DVector<f64>, f64)> = None;
     while iterations < settings.max_iter && cost > 0.0 {
+        if let Some((sv, rel_cut)) = pending.take() {
+            // r is that of the residuals alone (the same numbers); a Jacobian that cannot be
+            // evaluated where the residuals could ends the run at this (admissible) point.
+            let Ok((_, jt)) = f.jacobian(&p) else {
+                break;
+            };
+            evaluations += 1;
+            let grad_new = jt.transpose() * &r;
+            if settings.hybrid {
+                hybrid_update(
+                    &mut bm,
+                    structured.as_mut(),
+                    &sv,
+                    &grad,
+                    &grad_new,
+                    &j,
+                    &jt,
+                    &r,
+                    rel_cut,
+                );
+            }
+            grad = grad_new;
+            j = jt;
+        }
         iterations += 1;
         for c in 0..np {
             d2[c] = d2[c].max(j.column(c).norm_squared()).max(1e-12);
@@ -256,36 +347,18 @@ where
         if pred <= 0.0 || step_norm <= settings.xtol * (p_norm + settings.xtol) {
             break;
         }
-        match f(&trial) {
-            Ok((rt, jt)) => {
-                evaluations += 1;
+        evaluations += 1;
+        match f.residuals(&trial) {
+            Ok(rt) => {
                 let ct = 0.5 * rt.norm_squared();
                 let rho = (cost - ct) / pred;
                 if rho > 1e-4 {
                     let rel_actual = (cost - ct) / cost;
                     let rel_pred = pred / cost;
-                    let grad_new = jt.transpose() * &rt;
-                    if let Some(sm) = &mut structured {
-                        let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
-                        bm = sm.update(&sv, &grad, &grad_new, &j, &jt, &rt, rel_actual);
-                    } else if settings.hybrid {
-                        if rel_actual >= 0.2 {
-                            bm = jt.transpose() * &jt;
-                        } else {
-                            let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
-                            let yv = &grad_new - &grad;
-                            let sy = sv.dot(&yv);
-                            let bs = &bm * &sv;
-                            let sbs = sv.dot(&bs);
-                            if sy > 1e-12 * sv.norm() * yv.norm() && sbs > 0.0 {
-                                bm += &yv * yv.transpose() / sy - &bs * bs.transpose() / sbs;
-                            }
-                        }
-                    }
-                    grad = grad_new;
+                    let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
+                    pending = Some((sv, rel_actual));
                     p = trial;
                     r = rt;
-                    j = jt;
                     cost = ct;
                     lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
                     nu = 2.0;
@@ -298,7 +371,6 @@ where
                 }
             }
             Err(_) => {
-                evaluations += 1;
                 lambda *= nu;
                 nu *= 2.0;
             }

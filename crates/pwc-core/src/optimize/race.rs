@@ -5,7 +5,7 @@
 use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
 use crate::ceiling;
 use crate::error::{Error, Result};
-use crate::integrate::{final_sensitivities, simulate, Method};
+use crate::integrate::{final_sensitivities, final_state, simulate, Method};
 use crate::lsq::{Bounds, LinearConstraint, LsqSolver};
 use crate::signal::Pwc;
 use crate::system::System;
@@ -76,10 +76,18 @@ fn optimise_start<S: System + ?Sized>(
     let (sigma, m) = (problem.sigma, problem.lower.len());
     let w = DVector::from_column_slice(&problem.weights);
     let bounds = nlp_bounds(problem, m);
-    let f = |p: &[f64]| -> Result<ceiling::Evaluation> {
+    let miss = |x_final: &DVector<f64>| (x_final - x_ref_t).component_mul(&w);
+    // Trial points: the residuals alone (a plain simulation).
+    let fr = |p: &[f64]| -> Result<ceiling::ResidualTrack> {
+        let pwc = unpack(p, sigma, m, problem.horizon_s);
+        let (x_final, steps) = final_state(sys, &problem.x0, &pwc, method)?;
+        Ok((miss(&x_final), steps))
+    };
+    // Accepted points: with the exact Jacobian W dx(T)/dp.
+    let fj = |p: &[f64]| -> Result<ceiling::Evaluation> {
         let pwc = unpack(p, sigma, m, problem.horizon_s);
         let s = final_sensitivities(sys, &problem.x0, &pwc, method)?;
-        let r = (&s.x_final - x_ref_t).component_mul(&w);
+        let r = miss(&s.x_final);
         let mut j = DMatrix::zeros(r.len(), p.len());
         j.columns_mut(0, sigma).copy_from(&s.d_times);
         j.columns_mut(sigma, (sigma + 1) * m).copy_from(&s.d_values);
@@ -98,7 +106,8 @@ fn optimise_start<S: System + ?Sized>(
         sys,
         &problem.x0,
         nlp,
-        f,
+        fr,
+        fj,
         &pack(start),
         &bounds,
         layout,
