@@ -249,41 +249,42 @@ pub fn tangents_in<S: System + ?Sized>(
     let (n, m) = (x.len(), u.len());
     let k = dx.len().checked_div(n).unwrap_or(0);
     let TangentWork { xd, ud, res } = work;
-    xd.clear();
-    xd.extend(x.iter().map(|&v| Lanes::from_re(v)));
-    ud.clear();
-    ud.extend(u.iter().map(|&v| Lanes::from_re(v)));
-    res.clear();
+    for (buf, v) in [(&mut *xd, x), (&mut *ud, u)] {
+        buf.resize(v.len(), Lanes::from_re(0.0));
+        for (d, &vi) in buf.iter_mut().zip(v) {
+            d.re = vi;
+        }
+    }
     res.resize(n, Lanes::from_re(0.0));
     for c in 0..k.div_ceil(LANES).max(1) {
-        let lanes = (k - (c * LANES).min(k)).min(LANES);
-        for i in 0..n {
-            xd[i].eps = Tangent(std::array::from_fn(|l| {
-                if l < lanes {
-                    dx[(c * LANES + l) * n + i]
-                } else {
-                    0.0
-                }
-            }));
-        }
-        for j in 0..m {
-            ud[j].eps = Tangent(std::array::from_fn(|l| {
-                if l < lanes {
-                    du[(c * LANES + l) * m + j]
-                } else {
-                    0.0
-                }
-            }));
-        }
+        let first = c * LANES;
+        let lanes = (k - first.min(k)).min(LANES);
+        // Direction first + l is lane l; written in place (a fresh dual per entry cost as much
+        // as the model's own arithmetic on ODIN).
+        seed_lanes(xd, dx, n, first, lanes);
+        seed_lanes(ud, du, m, first, lanes);
         sys.rhs(xd, ud, t, res)?;
-        for i in 0..n {
-            f[i] = res[i].re;
-            for l in 0..lanes {
-                out[(c * LANES + l) * n + i] = res[i].eps.0[l];
+        for (i, r) in res.iter().enumerate() {
+            f[i] = r.re;
+            for (l, &e) in r.eps.0[..lanes].iter().enumerate() {
+                out[(first + l) * n + i] = e;
             }
         }
     }
     Ok(())
+}
+
+/// Lanes 0..lanes of `v[i]` from directions first.. of `dir` (dim x k, column-major), the rest 0.
+fn seed_lanes(v: &mut [Lanes], dir: &[f64], dim: usize, first: usize, lanes: usize) {
+    for (i, vi) in v.iter_mut().enumerate() {
+        for (l, e) in vi.eps.0.iter_mut().enumerate() {
+            *e = if l < lanes {
+                dir[(first + l) * dim + i]
+            } else {
+                0.0
+            };
+        }
+    }
 }
 
 /// dF/dx (n x n) at (x, u, t), exactly.
