@@ -24,12 +24,13 @@
 
 use crate::error::{Error, Result};
 use crate::signal::{Pwc, Signal};
-use crate::system::{eval, tangents_in, System, TangentWork};
+use crate::system::{eval, System};
 use nalgebra::{DMatrix, DVector};
 
 mod grid;
 pub mod linear;
 pub mod rate_limited;
+mod variational;
 
 pub(crate) use grid::Rk4Grid;
 
@@ -509,54 +510,32 @@ pub fn final_sensitivities<S: System + ?Sized>(
     }
     let knots = pwc.knots();
     let pieces = pwc.values.len();
-    let names = state_namer(sys);
-    let d = n + n * n + n * m;
-    let mut steps = vec![(0.0, x0.to_vec())];
-    let mut x = DVector::from_column_slice(x0);
-    let mut x_knots = vec![x.clone()];
-    let mut phis = Vec::with_capacity(pieces);
-    let mut psis = Vec::with_capacity(pieces);
-    let mut jumps = Vec::with_capacity(pieces.saturating_sub(1));
-    let mut f_prev_end: Option<DVector<f64>> = None;
-    let mut work = TangentWork::default();
-    for i in 0..pieces {
-        let (a, b) = (knots[i], knots[i + 1]);
-        let ui = &pwc.values[i];
-        let f_start = eval(sys, x.as_slice(), ui, a)?;
-        if let Some(fe) = f_prev_end.take() {
-            jumps.push(fe - &f_start);
-        }
-        // Augmented state y = (x, vec(Phi) column-major, vec(Psi) column-major).
-        let mut y0 = vec![0.0; d];
-        y0[..n].copy_from_slice(x.as_slice());
-        for k in 0..n {
-            y0[n + k * n + k] = 1.0;
-        }
-        // Directions: the columns of Phi and Psi in x, (0 | I) in u; their tangents are
-        // exactly (A Phi | A Psi + B).
-        let mut du = vec![0.0; m * (n + m)];
-        for j in 0..m {
-            du[(n + j) * m + j] = 1.0;
-        }
-        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
-            let (head, tail) = dy.split_at_mut(n);
-            tangents_in(&mut work, sys, &y[..n], ui, t, &y[n..], &du, head, tail)
-        };
-        let mut previous = y0.clone();
-        let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
-            check_finite(y, d, t, &names, &previous)?;
-            previous.copy_from_slice(y);
-            steps.push((t, y[..n].to_vec()));
-            Ok(())
-        })?;
-        x = DVector::from_column_slice(&y[..n]);
-        phis.push(DMatrix::from_column_slice(n, n, &y[n..n + n * n]));
-        psis.push(DMatrix::from_column_slice(n, m, &y[n + n * n..]));
-        x_knots.push(x.clone());
-        if i + 1 < pieces {
-            f_prev_end = Some(eval(sys, x.as_slice(), ui, b)?);
-        }
-    }
+    let v = variational::piece_sensitivities(sys, x0, &knots, &pwc.values, method)?;
+    let phis: Vec<DMatrix<f64>> = v
+        .blocks
+        .iter()
+        .map(|b| DMatrix::from_column_slice(n, n, &b[..n * n]))
+        .collect();
+    let psis: Vec<DMatrix<f64>> = v
+        .blocks
+        .iter()
+        .map(|b| DMatrix::from_column_slice(n, m, &b[n * n..]))
+        .collect();
+    // The jumps F(x(t_i), u_{i-1}, t_i) - F(x(t_i), u_i, t_i) at the switching times.
+    let jumps = (1..pieces)
+        .map(|i| {
+            let x = &v.x_knots[i];
+            Ok(eval(sys, x, &pwc.values[i - 1], knots[i])?
+                - eval(sys, x, &pwc.values[i], knots[i])?)
+        })
+        .collect::<Result<Vec<DVector<f64>>>>()?;
+    let x_knots: Vec<DVector<f64>> = v
+        .x_knots
+        .iter()
+        .map(|x| DVector::from_column_slice(x))
+        .collect();
+    let x = x_knots[pieces].clone();
+    let steps = v.steps;
     // Backward pass: P = Phi(T, t_{i+1}).
     let sigma = pieces - 1;
     let mut d_times = DMatrix::zeros(n, sigma);

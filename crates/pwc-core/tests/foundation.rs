@@ -207,6 +207,30 @@ fn sensitivities_match_finite_differences_nonlinear() {
 }
 
 #[test]
+fn sensitivities_match_finite_differences_in_lane_chunks() {
+    // ODIN: 12 states and 8 thrusters, 20 directions per piece in three lane chunks, integrated
+    // apart (and in parallel); two close switchings put pieces shorter than a step together.
+    let odin = pwc::models::odin::Odin::default();
+    let v = |k: f64| (1..=8).map(|j| (0.7 * j as f64 + k).sin() * 4.0).collect();
+    let pwc = Pwc::new(
+        vec![0.4, 0.43, 1.7],
+        vec![v(0.0), v(1.0), v(2.0), v(3.0)],
+        2.0,
+    )
+    .unwrap();
+    let x0 = [
+        0.1, -0.2, 0.3, 0.05, -0.1, 0.2, 0.1, 0.0, -0.1, 0.02, 0.0, 0.01,
+    ];
+    check_sensitivities(&odin, &x0, &pwc, Method::Rk4 { step_s: 0.01 });
+    let dopri = Method::Dopri {
+        rtol: 1e-12,
+        atol: 1e-12,
+        max_step_s: 0.1,
+    };
+    check_sensitivities(&odin, &x0, &pwc, dopri);
+}
+
+#[test]
 fn jacobians_are_exact() {
     let p = Pendulum::default();
     let (f, a, b) = jacobians(&p, &[0.4, -0.3], &[0.7], 0.0).unwrap();

@@ -11,11 +11,15 @@
 //! starts run in parallel (rayon): eq. (19) values on evenly spaced times, on the optimal
 //! segmentation and on the reference's largest jumps; the sampled reference (the paper's naive
 //! guess); the paper's "opposite" guesses (zero and full actuation); seeded random values; and an
-//! optional warm start. The best is kept, all are reported.
+//! optional warm start. The best is kept, all are reported. [`stages`] schedules the screening,
+//! the nested solve and the racing so that no core waits on another; inside one start the
+//! sensitivities' lane chunks run in parallel too ([`crate::integrate`]), so a core left without
+//! a start of its own helps the last ones. The results do not depend on the number of threads.
 
 mod problem;
 mod race;
 mod settings;
+mod stages;
 mod starts;
 mod sweep;
 
@@ -33,7 +37,7 @@ use crate::lognorm::Norm;
 use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::DVector;
-use race::run_starts;
+use stages::{nlp, Staged};
 use std::time::Instant;
 
 /// The result of [`solve`].
@@ -67,90 +71,6 @@ pub struct Solution {
     pub phase_seconds: Vec<(String, f64)>,
     pub reference_trajectory: Trajectory,
     pub trajectory: Trajectory,
-}
-
-/// The NLP of one problem: its starts, plus (with `coarsen_levels` > 0) every coarsening of the
-/// best control found for sigma + 1 switchings (itself solved the same way, one level less):
-/// a control with one more switching finds better basins, and merging two of its pieces keeps
-/// it there. `nested`: that best control, already known (a sweep's result for sigma + 1, see
-/// [`sweep`]), in place of the nested solve. Returns the outcomes and the best index.
-#[allow(clippy::too_many_arguments)]
-fn nlp<S: System + ?Sized>(
-    sys: &S,
-    problem: &PwcProblem,
-    settings: &SolveSettings,
-    xr: &Trajectory,
-    x_ref_t: &DVector<f64>,
-    method: Method,
-    nested: Option<&Pwc>,
-    progress: &(dyn Fn(Progress) + Sync),
-) -> Result<(Vec<StartOutcome>, usize)> {
-    let mut list = starts(sys, problem, settings, xr);
-    let coarsened = |above: Option<Pwc>| -> Vec<(String, Result<Pwc>)> {
-        above.map_or(vec![], |a| {
-            coarsen(&a)
-                .into_iter()
-                .enumerate()
-                .map(|(k, c)| (format!("coarsened-{}", k + 1), Ok(c)))
-                .collect()
-        })
-    };
-    if !settings.only_starts.is_empty() {
-        list.retain(|(label, _)| settings.only_starts.contains(label));
-        if list.is_empty() {
-            return Err(Error::input(
-                "solver.starts",
-                format!("no start is named {:?}", settings.only_starts),
-            ));
-        }
-    } else if settings.coarsen_levels > 0
-        && (problem.sigma + 2) as f64 * problem.min_dwell_s <= problem.horizon_s
-    {
-        if let Some(p) = nested {
-            list.extend(coarsened(Some(p.clone())));
-        } else {
-            // The nested solve runs while the starts of the list are screened.
-            let extra = || coarsened(nested_best(sys, problem, settings, xr, x_ref_t, method));
-            return run_starts(
-                sys,
-                problem,
-                settings,
-                x_ref_t,
-                method,
-                &list,
-                Some(&extra),
-                progress,
-            );
-        }
-    }
-    run_starts(
-        sys, problem, settings, x_ref_t, method, &list, None, progress,
-    )
-}
-
-/// The nested solve of [`nlp`]: the best control for sigma + 1 switchings, found with one
-/// coarsening level less, its own starts only, and only the best screened start continued.
-fn nested_best<S: System + ?Sized>(
-    sys: &S,
-    problem: &PwcProblem,
-    settings: &SolveSettings,
-    xr: &Trajectory,
-    x_ref_t: &DVector<f64>,
-    method: Method,
-) -> Option<Pwc> {
-    let up = PwcProblem {
-        sigma: problem.sigma + 1,
-        ..problem.clone()
-    };
-    // Only a source of starts: its best control alone goes on to the end.
-    let st = SolveSettings {
-        coarsen_levels: settings.coarsen_levels - 1,
-        warm_start: None,
-        keep: 1,
-        ..settings.clone()
-    };
-    let (o, i) = nlp(sys, &up, &st, xr, x_ref_t, method, None, &|_| {}).ok()?;
-    o[i].pwc.clone()
 }
 
 /// More pieces than integration steps over the horizon cannot be resolved (and the NLP's cost

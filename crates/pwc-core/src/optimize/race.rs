@@ -130,28 +130,61 @@ pub(super) fn error_norm<S: System + ?Sized>(
     Ok((DVector::from_column_slice(tr.final_state()) - x_ref_t).norm())
 }
 
-/// Runs the labelled starts (screening, then the best `keep` to the end) and returns every
-/// outcome with the index of the best. `extra`: more starts to compute (a nested solve) while
-/// the list is screened, screened after it.
-#[allow(clippy::too_many_arguments)]
-pub(super) fn run_starts<S: System + ?Sized>(
-    sys: &S,
-    problem: &PwcProblem,
-    settings: &SolveSettings,
-    x_ref_t: &DVector<f64>,
+/// The racing of one problem's labelled starts ([`Race`] with the problem's settings): each
+/// phase of a start optimises it with [`optimise_start`] and records its final error. Screening
+/// and continuing are separate calls, so that a caller can overlap other work with either (the
+/// nested solve of [`super::nlp`]).
+pub(super) struct Racer<'a, S: System + ?Sized> {
+    sys: &'a S,
+    problem: &'a PwcProblem,
+    settings: &'a SolveSettings,
+    x_ref_t: &'a DVector<f64>,
     method: Method,
-    list: &[(String, Result<Pwc>)],
-    extra: Option<&(dyn Fn() -> Vec<(String, Result<Pwc>)> + Sync)>,
-    progress: &(dyn Fn(Progress) + Sync),
-) -> Result<(Vec<StartOutcome>, usize)> {
-    let x_ref_t = x_ref_t.clone();
-    // One phase of one start: optimise from `from` for `iters` iterations.
-    let run = |o: &mut StartOutcome, from: &Pwc, iters: usize| {
+    race: Race,
+}
+
+impl<'a, S: System + ?Sized> Racer<'a, S> {
+    pub fn new(
+        sys: &'a S,
+        problem: &'a PwcProblem,
+        settings: &'a SolveSettings,
+        x_ref_t: &'a DVector<f64>,
+        method: Method,
+    ) -> Self {
+        let race = Race {
+            screen: settings.screen_iter.min(settings.max_iter),
+            keep: settings.keep,
+            max_iter: settings.max_iter,
+            parallel: settings.parallel,
+            what: "error".into(),
+            own: Some(is_own),
+        };
+        Racer {
+            sys,
+            problem,
+            settings,
+            x_ref_t,
+            method,
+            race,
+        }
+    }
+
+    /// One phase of one start: optimise from `from` for `iters` iterations.
+    fn phase(&self, o: &mut StartOutcome, from: &Pwc, iters: usize) {
+        let (sys, problem, x_ref_t, method) = (self.sys, self.problem, self.x_ref_t, self.method);
         let t0 = Instant::now();
-        match optimise_start(sys, problem, &x_ref_t, from, method, &settings.nlp, iters) {
+        match optimise_start(
+            sys,
+            problem,
+            x_ref_t,
+            from,
+            method,
+            &self.settings.nlp,
+            iters,
+        ) {
             Ok((pwc, cost, it)) => {
                 o.final_error_norm =
-                    error_norm(sys, problem, &x_ref_t, &pwc, method).unwrap_or(f64::NAN);
+                    error_norm(sys, problem, x_ref_t, &pwc, method).unwrap_or(f64::NAN);
                 o.cost = cost;
                 o.iterations += it;
                 o.pwc = Some(pwc);
@@ -160,31 +193,51 @@ pub(super) fn run_starts<S: System + ?Sized>(
             Err(e) => o.error = Some(e.to_string()),
         }
         o.seconds += t0.elapsed().as_secs_f64();
-    };
-    let initial = |st: &Pwc| error_norm(sys, problem, &x_ref_t, st, method).unwrap_or(f64::NAN);
-    let race = Race {
-        screen: settings.screen_iter.min(settings.max_iter),
-        keep: settings.keep,
-        max_iter: settings.max_iter,
-        parallel: settings.parallel,
-        what: "error".into(),
-        own: Some(is_own),
-    };
-    let Some(extra) = extra else {
-        return race.run(list, &initial, &run, progress);
-    };
-    // The extra starts (a nested solve's coarsenings) are found while the list is screened: no
-    // core idles through the nested solve's last start.
-    let done = AtomicUsize::new(0);
-    let screen_list = || race.screen(list, &initial, &run, (&done, list.len()), progress);
-    let (more, mut outcomes) = if race.parallel {
-        rayon::join(extra, screen_list)
+    }
+
+    /// The error of a start before optimisation.
+    fn initial(&self, st: &Pwc) -> f64 {
+        error_norm(self.sys, self.problem, self.x_ref_t, st, self.method).unwrap_or(f64::NAN)
+    }
+
+    /// Every start of `list` screened ([`Race::screen`]; `done` of `total` for the progress).
+    pub fn screen(
+        &self,
+        list: &[(String, Result<Pwc>)],
+        done: (&AtomicUsize, usize),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Vec<StartOutcome> {
+        let (initial, phase) = (
+            |st: &Pwc| self.initial(st),
+            |o: &mut _, f: &_, i| self.phase(o, f, i),
+        );
+        self.race.screen(list, &initial, &phase, done, progress)
+    }
+
+    /// The best screened starts continued ([`Race::finish`]): every outcome and the best's index.
+    pub fn finish(
+        &self,
+        outcomes: Vec<StartOutcome>,
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Result<(Vec<StartOutcome>, usize)> {
+        let phase = |o: &mut _, f: &_, i| self.phase(o, f, i);
+        self.race.finish(outcomes, &phase, progress)
+    }
+}
+
+/// `(a(), b())`, on two cores (rayon::join) if `parallel`, else one after the other.
+pub(super) fn join_if<A, B, RA, RB>(parallel: bool, a: A, b: B) -> (RA, RB)
+where
+    A: FnOnce() -> RA + Send,
+    B: FnOnce() -> RB + Send,
+    RA: Send,
+    RB: Send,
+{
+    if parallel {
+        rayon::join(a, b)
     } else {
-        (extra(), screen_list())
-    };
-    let total = list.len() + more.len();
-    outcomes.extend(race.screen(&more, &initial, &run, (&done, total), progress));
-    race.finish(outcomes, &run, progress)
+        (a(), b())
+    }
 }
 
 /// A start of the problem itself, not one added from another count (coarsened) or by the caller

@@ -12,12 +12,16 @@
 //! therefore has the same starts as a solve of its own. Then every count is also tried from the
 //! result of the count below, refined (its longest piece split), and, in increasing sigma, a
 //! count still worse than the one below is re-solved from that one refined, so that the best
-//! error never increases with sigma. Within a count the starts run in parallel; each refined try
-//! starts as soon as the count below is solved (while the counts under it are); the bounds of
-//! all counts run in parallel at the end. [`sweep_apriori`] gives every count eq. (16) before
+//! error never increases with sigma. Within a count the starts run in parallel, and the counts
+//! are pipelined: a count's own starts are screened while the count above it is raced to the end
+//! (its coarsened and continued starts); each refined try starts as soon as the count below is
+//! solved (while the counts under it are); each count's bounds start as soon as the upward pass
+//! has passed it (while the counts above are re-solved). Every schedule gives the same results,
+//! whatever the number of threads. [`sweep_apriori`] gives every count eq. (16) before
 //! solving, from the reference alone ([`crate::bound::apriori`]).
 
-use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved};
+use super::race::join_if;
+use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved, Staged};
 use crate::bound::{eq16_apriori, Eq16Apriori, ScalingSettings};
 use crate::error::Result;
 use crate::guess::enforce_dwell;
@@ -37,6 +41,10 @@ type Below = (usize, Pwc, Pwc, f64);
 /// The NLP of every count of `counts` (sorted), downward; `done` counts reported before.
 /// `solved(k, sigma, best)` is called as each count's NLP is done (index k in `counts`, its
 /// best control), so that work on it can start while the counts below are solved.
+///
+/// Pipelined: a count's own starts are screened while the count above it is raced to the end
+/// (its coarsened starts and its continued starts, which need the count above that), so that
+/// neither the few continued starts nor the few coarsened ones leave a core idle.
 fn nlps_downward<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
@@ -47,38 +55,66 @@ fn nlps_downward<S: System + ?Sized>(
     solved_one: &mut dyn FnMut(usize, usize, &Pwc),
 ) -> Vec<(usize, PwcProblem, Result<Solved>)> {
     let mut solved = Vec::with_capacity(counts.len());
+    let problem_of = |s: usize| PwcProblem {
+        sigma: s,
+        ..problem.clone()
+    };
+    // Count k takes its nested control from the count above it (solved first); the reuse
+    // reproduces the nested solve only with one coarsening level.
+    let reuses =
+        |k: usize| settings.coarsen_levels == 1 && counts.get(k + 1) == Some(&(counts[k] + 1));
     // The best own control of the count just solved (sigma + 1 of the next one).
     let mut above: Option<(usize, Pwc)> = None;
-    for (k, &s) in counts.iter().enumerate().rev() {
-        let p = PwcProblem {
-            sigma: s,
-            ..problem.clone()
-        };
-        // The reuse reproduces the nested solve only with one coarsening level.
-        let nested = match &above {
-            Some((t, pwc)) if *t == s + 1 && settings.coarsen_levels == 1 => Some(pwc),
+    // The count whose own starts are screened, still to be raced.
+    let mut pending: Option<(usize, PwcProblem, Result<Staged>)> = None;
+    for next in (0..counts.len()).rev().map(Some).chain([None]) {
+        let nested = match (&above, &pending) {
+            (Some((t, pwc)), Some((_, p, _)))
+                if *t == p.sigma + 1 && settings.coarsen_levels == 1 =>
+            {
+                Some(pwc.clone())
+            }
             _ => None,
         };
-        let r = solve_nlp(sys, &p, settings, nested, &|_| {});
-        above = r
-            .as_ref()
-            .ok()
-            .and_then(|x| x.best_own())
-            .map(|pwc| (s, pwc));
-        if let Ok(x) = &r {
-            solved_one(k, s, x.best_pwc());
+        let (raced, staged) = join_if(
+            settings.parallel,
+            || {
+                pending.take().map(|(k, p, st)| {
+                    let r = st.and_then(|st| st.solve(sys, &p, settings, nested.as_ref()));
+                    (k, p, r)
+                })
+            },
+            || {
+                next.map(|k| {
+                    let p = problem_of(counts[k]);
+                    let st = Staged::own(sys, &p, settings, !reuses(k));
+                    (k, p, st)
+                })
+            },
+        );
+        if let Some((k, p, r)) = raced {
+            let s = p.sigma;
+            above = r
+                .as_ref()
+                .ok()
+                .and_then(|x| x.best_own())
+                .map(|pwc| (s, pwc));
+            if let Ok(x) = &r {
+                solved_one(k, s, x.best_pwc());
+            }
+            progress(Progress {
+                done: done + counts.len() - k,
+                total,
+                message: format!(
+                    "sigma = {s}: {}",
+                    r.as_ref()
+                        .map(|x| format!("final cost {:.4e}", x.best_cost()))
+                        .unwrap_or_else(|e| e.to_string())
+                ),
+            });
+            solved.push((s, p, r));
         }
-        progress(Progress {
-            done: done + counts.len() - k,
-            total,
-            message: format!(
-                "sigma = {s}: {}",
-                r.as_ref()
-                    .map(|x| format!("final cost {:.4e}", x.best_cost()))
-                    .unwrap_or_else(|e| e.to_string())
-            ),
-        });
-        solved.push((s, p, r));
+        pending = staged;
     }
     solved.reverse();
     solved
@@ -139,37 +175,45 @@ fn pass<S: System + ?Sized>(
         }
     }
     // Then upward: a count still worse than the one below is re-solved from that one's final
-    // result, refined.
-    let mut prev: Option<(usize, Pwc, f64)> = below.as_ref().map(|b| (b.0, b.2.clone(), b.3));
-    for (s, p, cur) in solved.iter_mut() {
-        if let Some((b, start, prev_cost)) = &prev {
-            if cur.as_ref().map_or(true, |c| c.best_cost() > *prev_cost) {
-                if let Some(t) = refined(sys, p, settings, start, *b, *s) {
-                    match cur {
-                        Ok(c) => c.absorb(t, &format!("refined-from-{b}")),
-                        Err(_) => *cur = Ok(t),
-                    }
-                }
-            }
-        }
-        if let Ok(c) = cur {
-            prev = Some((*s, c.best_pwc().clone(), c.best_cost()));
-        }
-    }
-    let last = match (solved.last(), nlp_best.last()) {
-        (Some((s, _, Ok(c))), Some(Some((_, nb)))) => {
-            Some((*s, nb.clone(), c.best_pwc().clone(), c.best_cost()))
-        }
-        _ => None,
-    };
-    // The bounds of every count, in parallel.
+    // result, refined. A count is final once passed: its bounds run meanwhile.
     let inner = SolveSettings {
         parallel: false,
         ..settings.clone()
     };
-    let results = solved
-        .into_par_iter()
-        .map(|(s, p, r)| (s, r.and_then(|x| x.finish(sys, &p, &inner))))
+    let slots: Vec<Mutex<Option<Counted>>> = solved.iter().map(|_| Mutex::new(None)).collect();
+    let mut prev: Option<(usize, Pwc, f64)> = below.as_ref().map(|b| (b.0, b.2.clone(), b.3));
+    let mut last = None;
+    let n_counts = solved.len();
+    rayon::scope(|sc| {
+        for (i, (s, p, mut cur)) in solved.into_iter().enumerate() {
+            if let Some((b, start, prev_cost)) = &prev {
+                if cur.as_ref().map_or(true, |c| c.best_cost() > *prev_cost) {
+                    if let Some(t) = refined(sys, &p, settings, start, *b, s) {
+                        match &mut cur {
+                            Ok(c) => c.absorb(t, &format!("refined-from-{b}")),
+                            Err(_) => cur = Ok(t),
+                        }
+                    }
+                }
+            }
+            if let Ok(c) = &cur {
+                prev = Some((s, c.best_pwc().clone(), c.best_cost()));
+                if i + 1 == n_counts {
+                    if let Some(Some((_, nb))) = nlp_best.last() {
+                        last = Some((s, nb.clone(), c.best_pwc().clone(), c.best_cost()));
+                    }
+                }
+            }
+            let (slot, inner) = (&slots[i], &inner);
+            sc.spawn(move |_| {
+                let r = cur.and_then(|x| x.finish(sys, &p, inner));
+                *slot.lock().unwrap() = Some((s, r));
+            });
+        }
+    });
+    let results = slots
+        .into_iter()
+        .map(|m| m.into_inner().unwrap().expect("every count's bounds ran"))
         .collect();
     (results, last)
 }

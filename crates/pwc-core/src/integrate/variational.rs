@@ -1,0 +1,219 @@
+//! The variational equations of [`super::final_sensitivities`] for a general model, integrated
+//! in lane chunks that run in parallel: on piece i (constant u_i) Phi' = A Phi, Psi' = A Psi + B,
+//! whose n + m directions (the columns of (Phi | Psi)) the 8-lane dual numbers of
+//! [`crate::system::tangents_in`] evaluate [`LANES`] at a time.
+//!
+//! Chunk c integrates the state x together with directions c LANES .. (c + 1) LANES only. The
+//! lanes of a dual number never mix and the primal part of every chunk's evaluation is the same
+//! F(x, u, t), so each chunk gives bitwise the x and the columns that integrating the whole
+//! augmented state (x, vec Phi, vec Psi) gives: the chunks are independent integrations, and the
+//! result does not depend on how many threads run them.
+//!
+//! Chunk 0 runs on the calling thread piece after piece (it records the steps and the state at
+//! every knot); the other chunks of a group of consecutive pieces are spawned (rayon) as soon as
+//! chunk 0 reaches the group's first knot, each from that state on through the group. With every
+//! core busy elsewhere the calling thread runs them itself at the end; a core left idle (the tail
+//! of a phase of a multi-start solve with fewer starts than cores) takes them.
+
+use super::{check_finite, integrate_segment, Method};
+use crate::error::Result;
+use crate::system::lanes::LANES;
+use crate::system::{tangents_in, System, TangentWork};
+use std::ops::Range;
+use std::sync::Mutex;
+
+/// Groups of consecutive pieces of the spawned chunks: at most about this many per horizon
+/// (fewer tasks for many short pieces, each task still a fair share of one simulation).
+const GROUPS_PER_HORIZON: f64 = 8.0;
+
+/// The variational solution of every piece: (Phi_i, Psi_i) column by column as one n x (n + m)
+/// column-major block per piece, the state at every knot, and (t, x(t)) at every step.
+pub(super) struct PieceSensitivities {
+    pub blocks: Vec<Vec<f64>>,
+    pub x_knots: Vec<Vec<f64>>,
+    pub steps: Vec<(f64, Vec<f64>)>,
+}
+
+/// What one chunk gives over a run of pieces: per piece, its columns (n x lanes, column-major)
+/// and the state at the piece's end.
+type ChunkRun = Vec<(Vec<f64>, Vec<f64>)>;
+
+/// The directions of chunk `c` of n + m: their range among the columns of (Phi | Psi).
+fn chunk_columns(c: usize, n: usize, m: usize) -> Range<usize> {
+    c * LANES..((c + 1) * LANES).min(n + m)
+}
+
+/// The pieces (indices into the knots' intervals) in groups of consecutive pieces, each spanning
+/// at least horizon / [`GROUPS_PER_HORIZON`] (the last whatever is left).
+fn piece_groups(knots: &[f64]) -> Vec<Range<usize>> {
+    let pieces = knots.len() - 1;
+    let span = (knots[pieces] - knots[0]) / GROUPS_PER_HORIZON;
+    let mut groups = vec![];
+    let mut start = 0;
+    for i in 0..pieces {
+        if knots[i + 1] - knots[start] >= span || i + 1 == pieces {
+            groups.push(start..i + 1);
+            start = i + 1;
+        }
+    }
+    groups
+}
+
+/// Integrates chunk `c` from the state `x` at knot `run.start` through the pieces of `run`
+/// (each piece from Phi = I, Psi = 0 in its directions), calling `record(t, x)` after every step.
+#[allow(clippy::too_many_arguments)]
+fn run_chunk<S: System + ?Sized>(
+    sys: &S,
+    knots: &[f64],
+    values: &[Vec<f64>],
+    method: Method,
+    c: usize,
+    run: Range<usize>,
+    x: &[f64],
+    record: &mut dyn FnMut(f64, &[f64]),
+) -> Result<ChunkRun> {
+    let (n, m) = (sys.n_states(), sys.n_controls());
+    let cols = chunk_columns(c, n, m);
+    let k = cols.len();
+    let d = n + n * k;
+    // Names as the components of the whole augmented state (x, vec Phi, vec Psi), made only
+    // for an error.
+    let name = |i: usize| super::state_namer(sys)(if i < n { i } else { i + cols.start * n });
+    // The chunk's directions in u: column j of (0 | I) is e_{j - n} for j >= n.
+    let mut du = vec![0.0; m * k];
+    for (l, j) in cols.clone().enumerate() {
+        if j >= n {
+            du[l * m + j - n] = 1.0;
+        }
+    }
+    let mut work = TangentWork::default();
+    let mut x = x.to_vec();
+    let mut out = Vec::with_capacity(run.len());
+    for i in run {
+        let (a, b, ui) = (knots[i], knots[i + 1], &values[i]);
+        let mut y0 = vec![0.0; d];
+        y0[..n].copy_from_slice(&x);
+        for (l, j) in cols.clone().enumerate() {
+            if j < n {
+                y0[n + l * n + j] = 1.0;
+            }
+        }
+        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
+            let (head, tail) = dy.split_at_mut(n);
+            tangents_in(&mut work, sys, &y[..n], ui, t, &y[n..], &du, head, tail)
+        };
+        let mut previous = y0.clone();
+        let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
+            check_finite(y, d, t, &name, &previous)?;
+            previous.copy_from_slice(y);
+            record(t, &y[..n]);
+            Ok(())
+        })?;
+        x.copy_from_slice(&y[..n]);
+        out.push((y[n..].to_vec(), x.clone()));
+    }
+    Ok(out)
+}
+
+/// Phi_i and Psi_i of every piece of the PWC control (`knots`, `values`) from x0, the chunks in
+/// parallel (see the module doc). An error is the first in the order of the pieces (chunk 0
+/// before the others of a group): the same whatever thread ran what.
+pub(super) fn piece_sensitivities<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    knots: &[f64],
+    values: &[Vec<f64>],
+    method: Method,
+) -> Result<PieceSensitivities> {
+    let (n, m) = (sys.n_states(), sys.n_controls());
+    let chunks = (n + m).div_ceil(LANES).max(1);
+    let groups = piece_groups(knots);
+    // slots[g][c - 1]: chunk c >= 1 over group g.
+    let slots: Vec<Vec<Mutex<Option<Result<ChunkRun>>>>> = groups
+        .iter()
+        .map(|_| (1..chunks).map(|_| Mutex::new(None)).collect())
+        .collect();
+    let mut steps = vec![(0.0, x0.to_vec())];
+    let mut x_knots = vec![x0.to_vec()];
+    let mut first: Vec<Result<ChunkRun>> = Vec::with_capacity(groups.len());
+    rayon::scope(|scope| {
+        for (g, run) in groups.iter().enumerate() {
+            let x = x_knots.last().unwrap().clone();
+            for (c, slot) in (1..chunks).zip(&slots[g]) {
+                let (run, x) = (run.clone(), x.clone());
+                scope.spawn(move |_| {
+                    let r = run_chunk(sys, knots, values, method, c, run, &x, &mut |_, _| {});
+                    *slot.lock().unwrap() = Some(r);
+                });
+            }
+            let r = run_chunk(
+                sys,
+                knots,
+                values,
+                method,
+                0,
+                run.clone(),
+                &x,
+                &mut |t, x| steps.push((t, x.to_vec())),
+            );
+            if let Ok(r) = &r {
+                x_knots.extend(r.iter().map(|(_, x)| x.clone()));
+            }
+            let failed = r.is_err();
+            first.push(r);
+            if failed {
+                break;
+            }
+        }
+    });
+    let mut blocks: Vec<Vec<f64>> = (1..knots.len())
+        .map(|_| Vec::with_capacity(n * (n + m)))
+        .collect();
+    for (g, r0) in first.into_iter().enumerate() {
+        let mut parts = vec![r0?];
+        for slot in &slots[g] {
+            parts.push(
+                slot.lock()
+                    .unwrap()
+                    .take()
+                    .expect("every spawned chunk ran")?,
+            );
+        }
+        for part in parts {
+            for (i, (cols, _)) in groups[g].clone().zip(part) {
+                blocks[i].extend_from_slice(&cols);
+            }
+        }
+    }
+    Ok(PieceSensitivities {
+        blocks,
+        x_knots,
+        steps,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn groups_cover_every_piece_in_order() {
+        let knots = [0.0, 0.1, 0.2, 3.0, 3.05, 7.0, 8.0];
+        let g = piece_groups(&knots);
+        let flat: Vec<usize> = g.iter().flat_map(|r| r.clone()).collect();
+        assert_eq!(flat, (0..6).collect::<Vec<_>>());
+        // Each but the last spans at least 1/8 of the horizon.
+        for r in &g[..g.len() - 1] {
+            assert!(knots[r.end] - knots[r.start] >= 1.0);
+        }
+        assert_eq!(piece_groups(&[0.0, 5.0]), vec![0..1]);
+    }
+
+    #[test]
+    fn chunks_split_the_directions() {
+        // ODIN: 12 states and 8 controls, 20 directions in chunks of 8, 8, 4.
+        assert_eq!(chunk_columns(0, 12, 8), 0..8);
+        assert_eq!(chunk_columns(1, 12, 8), 8..16);
+        assert_eq!(chunk_columns(2, 12, 8), 16..20);
+    }
+}

@@ -1,0 +1,260 @@
+//! The NLP of one problem in stages ([`nlp`]): its own starts ([`super::starts`]) and the
+//! coarsenings of the best control of a nested solve for sigma + 1 switchings, screened, then
+//! the best raced to the end ([`super::race`]). The stages are scheduled so that no core waits
+//! on another: the nested solve's starts are screened first, then its one continued start runs
+//! while the problem's own starts are screened; a sweep overlaps the stages of neighbouring
+//! counts ([`Staged`], [`super::sweep`]). Every schedule gives the same outcomes, in the same
+//! order, as screening them all together would: whatever the number of threads.
+
+use super::race::{join_if, Racer};
+use super::{coarsen, prepare, starts, Progress, PwcProblem, SolveSettings, Solved, StartOutcome};
+use crate::error::{Error, Result};
+use crate::integrate::{Method, Trajectory};
+use crate::signal::Pwc;
+use crate::system::System;
+use nalgebra::DVector;
+use std::sync::atomic::AtomicUsize;
+use std::time::Instant;
+
+/// The NLP of one problem: its starts, plus (with `coarsen_levels` > 0) every coarsening of the
+/// best control found for sigma + 1 switchings (itself solved the same way, one level less):
+/// a control with one more switching finds better basins, and merging two of its pieces keeps
+/// it there. `nested`: that best control, already known (a sweep's result for sigma + 1, see
+/// [`sweep`]), in place of the nested solve. Returns the outcomes and the best index.
+#[allow(clippy::too_many_arguments)]
+pub(super) fn nlp<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    xr: &Trajectory,
+    x_ref_t: &DVector<f64>,
+    method: Method,
+    nested: Option<&Pwc>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<(Vec<StartOutcome>, usize)> {
+    let outcomes = screened_nlp(
+        sys, problem, settings, xr, x_ref_t, method, nested, progress,
+    )?;
+    Racer::new(sys, problem, settings, x_ref_t, method).finish(outcomes, progress)
+}
+
+/// The starts of [`nlp`] screened, before the best go on (see there), in the order: the
+/// problem's own starts, then the coarsened ones. The nested solve's starts are screened first
+/// (while this problem's starts are made), then its one continued start runs while this
+/// problem's own starts are screened, so that neither waits for the other on an idle core.
+#[allow(clippy::too_many_arguments)]
+fn screened_nlp<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    xr: &Trajectory,
+    x_ref_t: &DVector<f64>,
+    method: Method,
+    nested: Option<&Pwc>,
+    progress: &(dyn Fn(Progress) + Sync),
+) -> Result<Vec<StartOutcome>> {
+    let racer = Racer::new(sys, problem, settings, x_ref_t, method);
+    let done = AtomicUsize::new(0);
+    let nests = nests(problem, settings);
+    if !nests || nested.is_some() {
+        let mut list = start_list(sys, problem, settings, xr)?;
+        if nests {
+            list.extend(coarsened(nested.cloned()));
+        }
+        return Ok(racer.screen(&list, (&done, list.len()), progress));
+    }
+    let up = Nested::new(problem, settings);
+    let (list, above) = join_if(
+        settings.parallel,
+        || start_list(sys, problem, settings, xr),
+        || up.screened(sys, xr, x_ref_t, method),
+    );
+    let list = list?;
+    let (above, mut outcomes) = join_if(
+        settings.parallel,
+        || above.and_then(|o| up.best(sys, x_ref_t, method, o)),
+        || racer.screen(&list, (&done, list.len()), progress),
+    );
+    let more = coarsened(above);
+    outcomes.extend(racer.screen(&more, (&done, list.len() + more.len()), progress));
+    Ok(outcomes)
+}
+
+/// Whether the NLP of `problem` also starts from the coarsenings of a nested solve's best
+/// control (`coarsen_levels` > 0, no `only_starts`, and room for sigma + 2 pieces of the dwell).
+fn nests(problem: &PwcProblem, settings: &SolveSettings) -> bool {
+    settings.only_starts.is_empty()
+        && settings.coarsen_levels > 0
+        && (problem.sigma + 2) as f64 * problem.min_dwell_s <= problem.horizon_s
+}
+
+/// The coarsened starts: every coarsening of `above` (the best control for sigma + 1), labelled.
+fn coarsened(above: Option<Pwc>) -> Vec<(String, Result<Pwc>)> {
+    above.map_or(vec![], |a| {
+        coarsen(&a)
+            .into_iter()
+            .enumerate()
+            .map(|(k, c)| (format!("coarsened-{}", k + 1), Ok(c)))
+            .collect()
+    })
+}
+
+/// The problem's starts ([`starts`]), only those of `settings.only_starts` if given.
+fn start_list<S: System + ?Sized>(
+    sys: &S,
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    xr: &Trajectory,
+) -> Result<Vec<(String, Result<Pwc>)>> {
+    let mut list = starts(sys, problem, settings, xr);
+    if !settings.only_starts.is_empty() {
+        list.retain(|(label, _)| settings.only_starts.contains(label));
+        if list.is_empty() {
+            return Err(Error::input(
+                "solver.starts",
+                format!("no start is named {:?}", settings.only_starts),
+            ));
+        }
+    }
+    Ok(list)
+}
+
+/// The nested solve of [`nlp`]: sigma + 1 switchings, one coarsening level less, its own starts
+/// only, and only the best screened start continued; its best control is the source of the
+/// coarsened starts.
+struct Nested {
+    problem: PwcProblem,
+    settings: SolveSettings,
+}
+
+impl Nested {
+    fn new(problem: &PwcProblem, settings: &SolveSettings) -> Self {
+        Nested {
+            problem: PwcProblem {
+                sigma: problem.sigma + 1,
+                ..problem.clone()
+            },
+            // Only a source of starts: its best control alone goes on to the end.
+            settings: SolveSettings {
+                coarsen_levels: settings.coarsen_levels - 1,
+                warm_start: None,
+                keep: 1,
+                ..settings.clone()
+            },
+        }
+    }
+
+    /// Its starts screened (None if that fails).
+    fn screened<S: System + ?Sized>(
+        &self,
+        sys: &S,
+        xr: &Trajectory,
+        x_ref_t: &DVector<f64>,
+        method: Method,
+    ) -> Option<Vec<StartOutcome>> {
+        let (p, st) = (&self.problem, &self.settings);
+        screened_nlp(sys, p, st, xr, x_ref_t, method, None, &|_| {}).ok()
+    }
+
+    /// Its best control after the best screened start went on (None if every start failed).
+    fn best<S: System + ?Sized>(
+        &self,
+        sys: &S,
+        x_ref_t: &DVector<f64>,
+        method: Method,
+        screened: Vec<StartOutcome>,
+    ) -> Option<Pwc> {
+        let racer = Racer::new(sys, &self.problem, &self.settings, x_ref_t, method);
+        let (o, i) = racer.finish(screened, &|_| {}).ok()?;
+        o[i].pwc.clone()
+    }
+}
+
+/// A solve's NLP in two stages, for a sweep that overlaps them across counts ([`sweep`]): the
+/// reference and the screening of the problem's own starts ([`Staged::own`]), then the
+/// coarsened starts and the racing ([`Staged::solve`]). The two give exactly [`solve_nlp`]'s
+/// outcomes.
+pub(super) struct Staged {
+    method: Method,
+    xr: Trajectory,
+    x_aim: DVector<f64>,
+    /// The starts screened so far.
+    outcomes: Vec<StartOutcome>,
+    /// Whether the coarsened starts are among them already.
+    whole: bool,
+    /// Seconds so far, and of the reference.
+    seconds: f64,
+    reference_s: f64,
+}
+
+impl Staged {
+    /// The reference and the screened own starts (`whole`: the coarsened starts too, from a
+    /// nested solve, as [`solve_nlp`] without a nested control).
+    pub(super) fn own<S: System + ?Sized>(
+        sys: &S,
+        problem: &PwcProblem,
+        settings: &SolveSettings,
+        whole: bool,
+    ) -> Result<Staged> {
+        let clock = Instant::now();
+        let (method, xr) = prepare(sys, problem, settings)?;
+        let x_aim =
+            DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
+        let reference_s = clock.elapsed().as_secs_f64();
+        let outcomes = if whole || !nests(problem, settings) {
+            screened_nlp(sys, problem, settings, &xr, &x_aim, method, None, &|_| {})?
+        } else {
+            let list = start_list(sys, problem, settings, &xr)?;
+            let racer = Racer::new(sys, problem, settings, &x_aim, method);
+            racer.screen(&list, (&AtomicUsize::new(0), list.len()), &|_| {})
+        };
+        Ok(Staged {
+            method,
+            xr,
+            x_aim,
+            outcomes,
+            whole: whole || !nests(problem, settings),
+            seconds: clock.elapsed().as_secs_f64(),
+            reference_s,
+        })
+    }
+
+    /// The coarsened starts of `nested` (the best control for sigma + 1; None: from a nested
+    /// solve) screened, unless there already, and the starts raced.
+    pub(super) fn solve<S: System + ?Sized>(
+        self,
+        sys: &S,
+        problem: &PwcProblem,
+        settings: &SolveSettings,
+        nested: Option<&Pwc>,
+    ) -> Result<Solved> {
+        let clock = Instant::now();
+        let (x_aim, method) = (&self.x_aim, self.method);
+        let racer = Racer::new(sys, problem, settings, x_aim, method);
+        let mut outcomes = self.outcomes;
+        if !self.whole {
+            let above = nested.cloned().or_else(|| {
+                let up = Nested::new(problem, settings);
+                let screened = up.screened(sys, &self.xr, x_aim, method)?;
+                up.best(sys, x_aim, method, screened)
+            });
+            let more = coarsened(above);
+            let total = outcomes.len() + more.len();
+            let done = AtomicUsize::new(outcomes.len());
+            outcomes.extend(racer.screen(&more, (&done, total), &|_| {}));
+        }
+        let (outcomes, best) = racer.finish(outcomes, &|_| {})?;
+        let seconds = self.seconds + clock.elapsed().as_secs_f64();
+        Ok(Solved {
+            method,
+            xr: self.xr,
+            outcomes,
+            best,
+            seconds,
+            phases: vec![
+                ("reference".into(), self.reference_s),
+                ("nlp".into(), seconds - self.reference_s),
+            ],
+        })
+    }
+}

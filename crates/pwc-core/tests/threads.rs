@@ -1,0 +1,100 @@
+//! Results do not depend on the number of threads: the sensitivities' lane chunks
+//! ([`pwc::integrate::final_sensitivities`] on a model with more than 8 directions per piece),
+//! a solve with its nested solve and racing, and a sweep's pipelined counts give bitwise the same
+//! numbers on one thread and on two.
+use pwc::integrate::{final_sensitivities, Method};
+use pwc::models::odin::Odin;
+use pwc::optimize::{solve, sweep, PwcProblem, Solution, SolveSettings};
+use pwc::signal::{Pwc, Signal};
+use pwc_core as pwc;
+
+fn on_threads<T: Send>(threads: usize, f: impl FnOnce() -> T + Send) -> T {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .unwrap()
+        .install(f)
+}
+
+/// A control of ODIN's eight thrusters over 3 s with four switchings, two of them close (pieces
+/// shorter than a step, grouped with their neighbours).
+fn odin_pwc() -> Pwc {
+    let v = |k: f64| (1..=8).map(|j| (0.7 * j as f64 + k).sin() * 4.0).collect();
+    Pwc::new(
+        vec![0.4, 0.43, 1.7, 2.2],
+        vec![v(0.0), v(1.0), v(2.0), v(3.0), v(4.0)],
+        3.0,
+    )
+    .unwrap()
+}
+
+fn odin_reference() -> Signal {
+    let v = |k: f64| (1..=8).map(|j| (1.3 * j as f64 - k).cos() * 5.0).collect();
+    let names = (1..=8).map(|j| format!("T{j}")).collect();
+    Signal::new(
+        names,
+        vec![0.0, 0.7, 1.1, 2.0, 2.6, 3.0],
+        vec![v(0.0), v(1.0), v(2.0), v(3.0), v(4.0)],
+    )
+    .unwrap()
+}
+
+/// Everything a solve reports of its result and starts but the timings, as bits (NaN equals NaN).
+fn digest(s: &Solution) -> Vec<u64> {
+    let mut d = vec![s.final_error_norm, s.bounds.bound_best];
+    d.extend(&s.pwc.switching_times);
+    d.extend(s.pwc.values.iter().flatten());
+    for o in &s.starts {
+        d.extend([
+            o.initial_error_norm,
+            o.final_error_norm,
+            o.iterations as f64,
+        ]);
+        d.push(f64::from(u8::from(o.continued)));
+    }
+    d.iter().map(|v| v.to_bits()).collect()
+}
+
+#[test]
+fn sensitivities_are_bitwise_the_same_on_one_and_two_threads() {
+    let odin = Odin::default();
+    for method in [
+        Method::Rk4 { step_s: 0.05 },
+        Method::Dopri {
+            rtol: 1e-9,
+            atol: 1e-9,
+            max_step_s: 0.2,
+        },
+    ] {
+        let run = || final_sensitivities(&odin, &[0.0; 12], &odin_pwc(), method).unwrap();
+        let (a, b) = (on_threads(1, run), on_threads(2, run));
+        assert_eq!(a.x_final, b.x_final);
+        assert_eq!(a.d_times, b.d_times);
+        assert_eq!(a.d_values, b.d_values);
+        assert_eq!(a.steps, b.steps);
+        assert_eq!(a.x_knots, b.x_knots);
+    }
+}
+
+#[test]
+fn a_solve_and_a_sweep_are_bitwise_the_same_on_one_and_two_threads() {
+    let odin = Odin::default();
+    let problem = PwcProblem::new(&odin, vec![0.0; 12], 3.0, odin_reference(), 2);
+    // Few iterations: the schedule (nested solve, racing, pipelined counts) is what is tested.
+    let settings = SolveSettings {
+        method: Method::Rk4 { step_s: 0.1 },
+        max_iter: 12,
+        screen_iter: 4,
+        bound_grid: 60,
+        ..Default::default()
+    };
+    let one = || digest(&solve(&odin, &problem, &settings, &|_| {}).unwrap());
+    assert_eq!(on_threads(1, one), on_threads(2, one));
+    let swept = || {
+        sweep(&odin, &problem, &[1, 2, 3], &settings, &|_| {})
+            .iter()
+            .flat_map(|(_, r)| digest(r.as_ref().unwrap()))
+            .collect::<Vec<u64>>()
+    };
+    assert_eq!(on_threads(1, swept), on_threads(2, swept));
+}
