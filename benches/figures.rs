@@ -1,4 +1,5 @@
-//! The figures of issue 16 (solves near the machine's limit) and issue 12 (ensembles), each
+//! The figures of issue 16 (solves near the machine's limit), issue 14 (the bounds of a solved
+//! control alone: `bounds odin sigma=2`, `bounds float sigma=2`) and issue 12 (ensembles), each
 //! timed (median wall-clock seconds of a few runs) with the quality of its result, printed with
 //! the ratio against a stored baseline (`benches/baseline.json`: the main branch of the session's
 //! start, measured on this machine, the load stated in the file), plus the scaling tables: time
@@ -24,7 +25,7 @@ use pwc::experiments::odin_settings;
 use pwc::integrate::Method;
 use pwc::models::odin::Odin;
 use pwc::models::{Linear, Pendulum};
-use pwc::optimize::{solve, sweep, PwcProblem, Solution, SolveSettings, SplitMix};
+use pwc::optimize::{evaluate, solve, sweep, PwcProblem, Solution, SolveSettings, SplitMix};
 use pwc::planner::FloatScenario;
 use pwc::reference::odin_paper_reference;
 use pwc::signal::Signal;
@@ -204,6 +205,16 @@ fn figures(filter: &str) -> Vec<Figure> {
             );
         }
     }
+    // The bounds of a solved control alone (issue 14): `evaluate` integrates the reference and
+    // the control and computes every bound; the bounds are nearly all of it.
+    if wanted("bounds odin sigma=2") {
+        let p = odin_problem(2);
+        let sol = solve(&odin, &p, &odin_settings(), &|_| {}).unwrap();
+        add("bounds odin sigma=2".into(), "issue 14", 5, 2, &mut || {
+            let s = evaluate(&odin, &p, &sol.pwc, &odin_settings()).unwrap();
+            (vec![s.bounds.bound_best], s.phase_seconds)
+        });
+    }
     let sigmas: Vec<usize> = (1..=12).collect();
     let p = odin_problem(2);
     for threads in [2usize, 1] {
@@ -227,6 +238,14 @@ fn figures(filter: &str) -> Vec<Figure> {
             sigma,
         )
     };
+    if wanted("bounds float sigma=2") {
+        let p = float_problem(2);
+        let sol = solve(&float, &p, &SolveSettings::default(), &|_| {}).unwrap();
+        add("bounds float sigma=2".into(), "issue 14", 5, 2, &mut || {
+            let s = evaluate(&float, &p, &sol.pwc, &SolveSettings::default()).unwrap();
+            (vec![s.bounds.bound_best], s.phase_seconds)
+        });
+    }
     let p = float_problem(8);
     add("float sigma=8".into(), "issue 16", 3, 2, &mut || {
         solved(&solve(&float, &p, &SolveSettings::default(), &|_| {}).unwrap())

@@ -9,7 +9,7 @@
 //! `PWC_FULL_MATRIX=segments` adds the full-matrix Theorem 1 (`bound::sdp`).
 
 use pwc::assets::build_default;
-use pwc::bound::{bounds, eq16, theorem1, BoundFigures, ScalingSettings};
+use pwc::bound::{bounds, eq16, theorem1, BoundFigures, BoundSettings, ScalingSettings};
 use pwc::integrate::simulate;
 use pwc::lognorm::Norm;
 use pwc::models::odin::Odin;
@@ -138,6 +138,11 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         full_matrix_segments: env("PWC_FULL_MATRIX", d.full_matrix_segments),
         ..d
     };
+    let bound_settings = BoundSettings {
+        scaling: scaling.clone(),
+        tube_pieces: env("PWC_TUBE_PIECES", settings.bound_tube_pieces),
+        method: Some(method),
+    };
     if let Ok(reps) = std::env::var("PWC_CPU") {
         // CPU milliseconds of each part (all threads, median of `reps` runs).
         let reps: usize = reps.parse().unwrap_or(5);
@@ -172,9 +177,22 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
                 }),
             ),
             (
-                "aposteriori",
+                "aposteriori (refined)",
                 Box::new(|| {
                     pwc::aposteriori::aposteriori(sys, &Norm::Two, &xr, r, &xp).unwrap();
+                }),
+            ),
+            (
+                "aposteriori first pass",
+                Box::new(|| {
+                    pwc::aposteriori::aposteriori_with(sys, &Norm::Two, &xr, r, &xp, 1, false, 0.1)
+                        .unwrap();
+                }),
+            ),
+            (
+                "validated",
+                Box::new(|| {
+                    pwc::bound::validated(sys, &Norm::Two, method, (&xr, r), (&xp, &up)).unwrap();
                 }),
             ),
             (
@@ -191,7 +209,7 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
                         t,
                         grid,
                         samples,
-                        &scaling,
+                        &bound_settings,
                     )
                     .unwrap();
                 }),
@@ -215,6 +233,21 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
                 wall[reps / 2]
             );
         }
+        return;
+    }
+    if std::env::var("PWC_VALIDATED").is_ok() {
+        let c = Instant::now();
+        let v = pwc::bound::validated(sys, &Norm::Two, method, (&xr, r), (&xp, &up)).unwrap();
+        println!(
+            "  validated: {:.10e} (error {err:.10e}, ratio - 1 = {:.3e}, rounding {:?}, consistent {}, rigorous {}, {} Jacobians) in {:.4} s",
+            v.bound,
+            v.bound / err - 1.0,
+            v.rounding,
+            v.consistent,
+            v.rigorous,
+            v.evaluations,
+            c.elapsed().as_secs_f64(),
+        );
         return;
     }
     if std::env::var("PWC_AP_ONLY").is_ok() {
@@ -241,7 +274,7 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
         t,
         grid,
         samples,
-        &scaling,
+        &bound_settings,
     )
     .unwrap();
     let t_b = c.elapsed().as_secs_f64();

@@ -156,6 +156,9 @@ pub fn settings_of(p: &Problem) -> SolveSettings {
     if let Some(n) = p.solver.bound_full_matrix {
         s.bound_full_matrix = n;
     }
+    if let Some(n) = p.solver.bound_tube_pieces {
+        s.bound_tube_pieces = n;
+    }
     s
 }
 

@@ -3,8 +3,8 @@
 
 use nalgebra::DMatrix;
 use pwc::bound::{
-    bounds, full_matrix_weighting, theorem1_full_matrix, Eq16Samples, ScalingSettings,
-    Theorem1Samples,
+    bounds, full_matrix_weighting, theorem1_full_matrix, BoundSettings, Eq16Samples,
+    ScalingSettings, Theorem1Samples,
 };
 use pwc::integrate::{simulate, Method, Trajectory};
 use pwc::lognorm::{symmetric_max_eigenvalue, Norm};
@@ -397,6 +397,9 @@ fn solve_reports_scaled_and_unscaled_bounds() {
         "bound_aposteriori_first_order",
         "bound_aposteriori_rigorous",
         "bound_aposteriori_ratio",
+        "bound_validated",
+        "bound_validated_rigorous",
+        "bound_validated_ratio",
         "bound_best",
         "bound_best_kind",
         "bound_rigorous",
@@ -404,13 +407,16 @@ fn solve_reports_scaled_and_unscaled_bounds() {
     ] {
         assert!(json.get(key).is_some(), "report lacks {key}");
     }
-    // The best bound: the smallest bound on the returned control's error, rigorous for the
-    // pendulum (interval-exact) when it is the a-posteriori one.
+    // The best bound: the smallest rigorous bound on the returned control's error (the
+    // pendulum is interval-exact): the validated one, never above the others.
     let b = &sol.bounds;
+    let v = b.bound_validated.unwrap();
     assert!(b.bound_best >= sol.final_error_norm);
     assert!(b.bound_best <= b.bound_aposteriori && b.bound_best <= b.bound_theorem1);
     assert!(b.bound_aposteriori >= sol.final_error_norm && b.bound_aposteriori_rigorous);
-    assert_eq!(b.bound_rigorous, b.bound_best_kind == "aposteriori");
+    assert!(v >= sol.final_error_norm && b.bound_validated_rigorous);
+    assert_eq!(b.bound_best_kind, "validated");
+    assert_eq!((b.bound_best, b.bound_rigorous), (v, true));
     assert_eq!(json["bound_best"].as_f64(), Some(b.bound_best));
     assert_eq!(json["bound_rigorous"].as_bool(), Some(b.bound_rigorous));
     // Other norms: no search, the bound is the unscaled one in that norm.
@@ -444,12 +450,15 @@ fn solve_reports_scaled_and_unscaled_bounds() {
         t_end,
         200,
         40,
-        &ScalingSettings::default(),
+        &BoundSettings::default(),
     )
     .unwrap();
     assert!(b.theorem1.weights.is_some() && b.theorem1.final_bound() <= b.theorem1_unscaled);
-    let off = ScalingSettings {
-        enabled: false,
+    let off = BoundSettings {
+        scaling: ScalingSettings {
+            enabled: false,
+            ..Default::default()
+        },
         ..Default::default()
     };
     let b0 = bounds(

@@ -1,9 +1,11 @@
 //! Every bound against the actual error on every shipped example (examples/*.toml, solved from
-//! the command line at 1 or 2 switchings): the a-posteriori bound and Theorem 1 (scaled and
-//! unscaled) are never below the final error, `bound_best` is the smallest of them, and it is
-//! rigorous on every example (all their models are interval-exact, the float's z-level
-//! currents included). The float where the error is real (the planner's goal as the target, so
-//! that the PWC control does not land on the reference's end point): `bound_best` within 10x.
+//! the command line at 1 or 2 switchings): the validated bound, the a-posteriori (tube) bound
+//! and Theorem 1 (scaled and unscaled) are never below the final error, `bound_best` is the
+//! smallest of them, and it is rigorous on every example (all their models are interval-exact,
+//! the float's z-level currents included): the validated one, within 1e-6 of the error (or of
+//! rounding size). The float where the error is real (the planner's goal as the target, so
+//! that the PWC control does not land on the reference's end point): `bound_best` within 10x,
+//! and the tube bound refined (`[solver] bound_tube_pieces = 32`) too.
 //! Eq. (16) is about the midrange control of the returned switching times, not the returned
 //! control (`tests/bound.rs` checks it against that control).
 
@@ -40,6 +42,7 @@ fn check_bounds(name: &str, r: &Value) -> f64 {
     let error = num(r, "final_error_in_bound_norm");
     let mut smallest = f64::INFINITY;
     for key in [
+        "bound_validated",
         "bound_aposteriori",
         "bound_theorem1",
         "bound_theorem1_unscaled",
@@ -51,9 +54,20 @@ fn check_bounds(name: &str, r: &Value) -> f64 {
     let best = num(r, "bound_best");
     assert_eq!(best, smallest, "{name}: bound_best is not the smallest");
     assert!(
-        r["bound_rigorous"].as_bool() == Some(true) && r["bound_best_kind"] == "aposteriori",
+        r["bound_rigorous"].as_bool() == Some(true) && r["bound_best_kind"] == "validated",
         "{name}: bound_best {best} ({}) is not rigorous",
         r["bound_best_kind"]
+    );
+    // The validated bound: the error to within its rounding (the states' size times ~1e-13).
+    let scale = r["final_state"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap().abs())
+        .fold(1.0, f64::max);
+    assert!(
+        best <= error * (1.0 + 1e-6) + 1e-11 * scale,
+        "{name}: bound_validated {best} against the error {error}"
     );
     best / error
 }
@@ -100,9 +114,16 @@ fn the_float_examples_and_where_the_error_is_real() {
     let dir = scratch_in("bound_examples", "float_goal");
     let file = dir.join("float_goal.toml");
     let text = std::fs::read_to_string(examples().join("float.toml")).unwrap();
+    let text = if text.contains("[solver]") {
+        text.replace("[solver]", "[solver]\nbound_tube_pieces = 32")
+    } else {
+        format!("{text}\n[solver]\nbound_tube_pieces = 32\n")
+    };
     std::fs::write(&file, format!("{text}\n[objective]\ntarget = \"goal\"\n")).unwrap();
     let r = solve(&file, 2, "float_goal_run");
     let ratio = check_bounds("float aiming at the goal", &r);
     assert!(num(&r, "final_error_in_bound_norm") > 100.0);
     assert!(ratio <= 10.0, "float aiming at the goal: {ratio}x");
+    let tube = num(&r, "bound_aposteriori_ratio");
+    assert!(tube <= 10.0, "float aiming at the goal, tube bound refined: {tube}x");
 }

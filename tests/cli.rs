@@ -120,13 +120,14 @@ fn solve_double_integrator_example_writes_everything() {
         r["final_error_norm"]
     );
     assert!(r["bound_theorem1"].as_f64().unwrap() >= r["final_error_norm"].as_f64().unwrap());
-    // A linear model: the a-posteriori bound is the error itself (to rounding) and proven.
-    let (best, err) = (
-        r["bound_best"].as_f64().unwrap(),
-        r["final_error_norm"].as_f64().unwrap(),
-    );
-    assert!(best >= err && best <= err + 1e-9, "{best} vs {err}");
-    assert_eq!(r["bound_best_kind"].as_str(), Some("aposteriori"));
+    // A linear model: the validated and the a-posteriori bound are the error itself (to
+    // rounding) and proven.
+    let err = r["final_error_norm"].as_f64().unwrap();
+    for key in ["bound_best", "bound_validated", "bound_aposteriori"] {
+        let b = r[key].as_f64().unwrap();
+        assert!(b >= err && b <= err + 1e-9, "{key} {b} vs {err}");
+    }
+    assert_eq!(r["bound_best_kind"].as_str(), Some("validated"));
     assert_eq!(r["bound_rigorous"].as_bool(), Some(true));
     assert_eq!(
         nums(&r["reference_switchings"]),

@@ -81,7 +81,14 @@ const OBJECTIVE_KEYS: &[&str] = &[
     "cvar_level",
     "tolerance",
 ];
-const SOLVER_KEYS: &[&str] = &["step_s", "starts", "max_iter", "seed", "bound_full_matrix"];
+const SOLVER_KEYS: &[&str] = &[
+    "step_s",
+    "starts",
+    "max_iter",
+    "seed",
+    "bound_full_matrix",
+    "bound_tube_pieces",
+];
 
 /// Checks the top-level keys and the sections' keys; returns the `[model]` table.
 pub(super) fn check_sections(table: &toml::Table) -> Result<toml::Table> {

@@ -25,6 +25,7 @@
 //! max_iter = 300                      # Levenberg-Marquardt iterations per start (default)
 //! seed = 1
 //! bound_full_matrix = 4                # Theorem 1 also with a full weighting P on 4 segments
+//! bound_tube_pieces = 32               # the tube bound refined (default 1: its first pass)
 //! ```
 //!
 //! [`Problem::load`] reads, checks and resolves a file: unknown keys are errors with a

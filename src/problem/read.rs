@@ -18,6 +18,9 @@ pub struct SolverSection {
     pub seed: Option<u64>,
     /// Full-matrix weightings of Theorem 1 on this many time segments (0 or absent: none).
     pub bound_full_matrix: Option<usize>,
+    /// The tube bound refined with at most this many pieces per step (absent, 0 or 1: first
+    /// pass only).
+    pub bound_tube_pieces: Option<usize>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

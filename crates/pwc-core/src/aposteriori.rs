@@ -85,8 +85,8 @@
 
 pub mod step;
 pub use step::{
-    reference_controls, rk4_step, step_enclosure, step_jacobian_enclosure, step_second_order,
-    StageControls,
+    increment_and_jacobian, increment_enclosure, reference_controls, rk4_increment, rk4_step,
+    step_enclosure, step_jacobian_enclosure, step_second_order, StageControls,
 };
 
 use crate::error::Result;
@@ -154,11 +154,12 @@ pub fn norm_upper(norm: &Norm, mag: &[f64]) -> f64 {
 }
 
 /// What one step contributes: g_k = c_k + q_k, the c_k alone, and J_k (row-major, floats).
-struct StepTerms {
-    g: Vec<Interval>,
-    c: Vec<Interval>,
-    j: Vec<f64>,
-    undecided: bool,
+/// Also the terms of the rounding propagation of [`crate::bound::validated`].
+pub(crate) struct StepTerms {
+    pub(crate) g: Vec<Interval>,
+    pub(crate) c: Vec<Interval>,
+    pub(crate) j: Vec<f64>,
+    pub(crate) undecided: bool,
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -309,7 +310,10 @@ pub fn aposteriori<S: System + ?Sized>(
 
 /// The backward pass: the enclosure of e_K, of the first-order term z_K, and each step's
 /// contribution to the radius of e_K's enclosure (sum over i of (|Phi(K, k+1)| rad g_k)_i).
-fn propagate(steps: &[StepTerms], e0: &[Interval]) -> (Vec<Interval>, Vec<Interval>, Vec<f64>) {
+pub(crate) fn propagate(
+    steps: &[StepTerms],
+    e0: &[Interval],
+) -> (Vec<Interval>, Vec<Interval>, Vec<f64>) {
     let n = e0.len();
     let mut p = vec![Interval::ZERO; n * n];
     for i in 0..n {
@@ -399,10 +403,10 @@ pub fn aposteriori_with<S: System + ?Sized>(
     // same enclosure over every box, to the bit), so it is enclosed once per step length and
     // the refinement cannot shrink it (M_k = J_k: the remainder is rounding only).
     let lti = sys.lti_matrices().is_some();
-    let lti_jacobians = if lti {
+    let (lti_jacobians, lti_undecided) = if lti {
         lti_step_jacobians(sys, ts, &controls)?
     } else {
-        vec![]
+        (vec![], false)
     };
     let pieces = if lti { 1 } else { pieces };
     let terms = |k: usize, p: usize, second: bool| {
@@ -459,7 +463,7 @@ pub fn aposteriori_with<S: System + ?Sized>(
     let bound = norm_upper(norm, &mag);
     let rad: Vec<f64> = acc.iter().map(|v| v.rad()).collect();
     let mid: Vec<f64> = first.iter().map(|v| v.mid()).collect();
-    let undecided = steps.iter().any(|s| s.undecided);
+    let undecided = lti_undecided || steps.iter().any(|s| s.undecided);
     Ok(Aposteriori {
         bound,
         first_order: norm.vector(&mid),
@@ -471,12 +475,14 @@ pub fn aposteriori_with<S: System + ?Sized>(
 }
 
 /// The enclosed step Jacobians of a linear time-invariant model, one per distinct step length of
-/// the grid `ts` (keyed by the length's bits), at the state 0 (any state gives the same).
-fn lti_step_jacobians<S: System + ?Sized>(
+/// the grid `ts` (keyed by the length's bits), at the state 0 (any state gives the same), and
+/// whether any evaluation took an undecided branch.
+#[allow(clippy::type_complexity)]
+pub(crate) fn lti_step_jacobians<S: System + ?Sized>(
     sys: &S,
     ts: &[f64],
     controls: &[[Vec<f64>; 3]],
-) -> Result<Vec<(u64, Vec<Interval>)>> {
+) -> Result<(Vec<(u64, Vec<Interval>)>, bool)> {
     let n = sys.n_states();
     let mut lengths: Vec<(u64, usize)> = vec![];
     for k in 0..ts.len().saturating_sub(1) {
@@ -491,8 +497,13 @@ fn lti_step_jacobians<S: System + ?Sized>(
             let (a, b) = (ts[k], ts[k + 1]);
             let u = &controls[k];
             let zero = vec![Interval::ZERO; n];
+            take_undecided();
             let jac = step_jacobian_enclosure(sys, &zero, [&u[0], &u[1], &u[2]], a, b - a)?;
-            Ok((bits, jac))
+            Ok((bits, jac, take_undecided()))
         })
-        .collect()
+        .collect::<Result<Vec<_>>>()
+        .map(|v| {
+            let undecided = v.iter().any(|x| x.2);
+            (v.into_iter().map(|(b, j, _)| (b, j)).collect(), undecided)
+        })
 }

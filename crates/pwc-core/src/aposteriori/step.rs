@@ -18,8 +18,21 @@ pub type StageControls<'a> = [&'a [f64]; 3];
 
 /// One classical RK4 step of x' = F(x, u(t), t) from (t, x) with step h, in any scalar (the same
 /// stages and float constants as [`crate::integrate`]'s step), the control at the stage times
-/// given by `u`.
+/// given by `u`: x + [`rk4_increment`], the same floating-point operations.
 pub fn rk4_step<S: System + ?Sized, D: Scalar>(
+    sys: &S,
+    x: &[D],
+    u: StageControls,
+    t: f64,
+    h: f64,
+) -> Result<Vec<D>> {
+    let inc = rk4_increment(sys, x, u, t, h)?;
+    Ok(x.iter().zip(inc).map(|(&xi, di)| xi + di).collect())
+}
+
+/// The increment Psi(x) - x = (k1 + 2 k2 + 2 k3 + k4) h / 6 of [`rk4_step`]: enclosed apart
+/// from x, its rounding is that of the increment, not of the state's size.
+pub fn rk4_increment<S: System + ?Sized, D: Scalar>(
     sys: &S,
     x: &[D],
     u: StageControls,
@@ -46,14 +59,15 @@ pub fn rk4_step<S: System + ?Sized, D: Scalar>(
     sys.rhs(&tmp, &u2, t + h, &mut k4)?;
     let sixth = h / 6.0;
     Ok((0..n)
-        .map(|i| x[i] + (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * sixth)
+        .map(|i| (k1[i] + k2[i] * 2.0 + k3[i] * 2.0 + k4[i]) * sixth)
         .collect())
 }
 
-/// The RK4 step in derivative lanes, LANES states at a time: state j is `seed(j, Some(lane))`
-/// when it is a variable of the current chunk (`seed(j, None)` otherwise), and `take(i, j,
-/// out_i, lane)` reads output i's derivative lane for column j. One loop for the Jacobian
-/// enclosures of first and second order.
+/// The RK4 increment in derivative lanes, LANES states at a time: state j is
+/// `seed(j, Some(lane))` when it is a variable of the current chunk (`seed(j, None)`
+/// otherwise), and `take(i, j, out_i, lane)` reads output i's derivative lane for column j
+/// (the step's derivative is the increment's plus the identity: [`with_identity`]). One loop
+/// for the Jacobian enclosures of first and second order.
 fn by_lane_chunks<S: System + ?Sized, D: Scalar>(
     sys: &S,
     n: usize,
@@ -65,7 +79,7 @@ fn by_lane_chunks<S: System + ?Sized, D: Scalar>(
         let xe: Vec<D> = (0..n)
             .map(|j| seed(j, (j / LANES == c).then_some(j % LANES)))
             .collect();
-        let out = rk4_step(sys, &xe, u, t, h)?;
+        let out = rk4_increment(sys, &xe, u, t, h)?;
         for (i, o) in out.iter().enumerate() {
             for l in 0..LANES {
                 let j = c * LANES + l;
@@ -76,6 +90,33 @@ fn by_lane_chunks<S: System + ?Sized, D: Scalar>(
         }
     }
     Ok(())
+}
+
+/// dPsi_i/dx_j from the increment's derivative `d`: the lane x_i + increment_i of
+/// [`rk4_step`] (the same interval addition, so the same enclosure to the bit).
+fn with_identity(i: usize, j: usize, d: Interval) -> Interval {
+    let x = if i == j {
+        Interval::point(1.0)
+    } else {
+        Interval::ZERO
+    };
+    x.add(d)
+}
+
+/// An enclosure of the RK4 increment Psi(x) - x at the point `x` (exact arithmetic, float
+/// constants).
+pub fn increment_enclosure<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: StageControls,
+    t: f64,
+    h: f64,
+) -> Result<Vec<Interval>> {
+    let xe: Vec<Enclosure<0>> = x.iter().map(|&v| Enclosure::from(v)).collect();
+    Ok(rk4_increment(sys, &xe, u, t, h)?
+        .into_iter()
+        .map(|e| e.v)
+        .collect())
 }
 
 /// An enclosure of the RK4 step map at the point `x` (exact arithmetic, float constants).
@@ -102,8 +143,22 @@ pub fn step_jacobian_enclosure<S: System + ?Sized>(
     t: f64,
     h: f64,
 ) -> Result<Vec<Interval>> {
+    Ok(increment_and_jacobian(sys, b, u, t, h)?.1)
+}
+
+/// Enclosures of the increment Psi(x) - x over the box `b` (in plain interval arithmetic, the
+/// value lanes of every chunk intersected) and of the step's Jacobian over it (row-major
+/// n x n), from the same evaluations.
+pub fn increment_and_jacobian<S: System + ?Sized>(
+    sys: &S,
+    b: &[Interval],
+    u: StageControls,
+    t: f64,
+    h: f64,
+) -> Result<(Vec<Interval>, Vec<Interval>)> {
     let n = b.len();
     let mut jac = vec![Interval::ZERO; n * n];
+    let mut image = vec![Interval::ENTIRE; n];
     by_lane_chunks(
         sys,
         n,
@@ -112,9 +167,14 @@ pub fn step_jacobian_enclosure<S: System + ?Sized>(
             Some(l) => Enclosure::<LANES>::variable(b[j], l, Interval::ZERO),
             None => Enclosure::constant(b[j]),
         },
-        |i, j, o, l| jac[i * n + j] = o.d[l],
+        |i, j, o, l| {
+            jac[i * n + j] = with_identity(i, j, o.d[l]);
+            if l == 0 {
+                image[i] = image[i].intersect(o.v);
+            }
+        },
     )?;
-    Ok(jac)
+    Ok((image, jac))
 }
 
 /// Over the box `b` and along the direction `dir` (the segment x(s) = x* + s e, dir = e):
@@ -140,8 +200,9 @@ pub fn step_second_order<S: System + ?Sized>(
             None => Enclosure2::along(b[j], dir[j]),
         },
         |i, j, o, l| {
-            jac[i * n + j] = o.d[l];
-            g[i * n + j] = o.ds[0][l];
+            jac[i * n + j] = with_identity(i, j, o.d[l]);
+            // The state's own second-derivative lane is 0: added as rk4_step adds it.
+            g[i * n + j] = Interval::ZERO.add(o.ds[0][l]);
         },
     )?;
     Ok((jac, g))

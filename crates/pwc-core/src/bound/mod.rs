@@ -6,7 +6,11 @@
 //! what a solve reports of all of them: `bound_best` is the smallest bound on the returned
 //! control's error and `bound_rigorous` says whether it is proven.
 //!
-//! One file per concept: [`mod@theorem1`] (eq. 3 along the two trajectories), [`mod@eq16`] (the a-priori
+//! [`validated`] encloses the final error of the model as integrated against the rounding of the
+//! two trajectories (~1.0x the error; the tightest rigorous bound, usually `bound_best`).
+//!
+//! One file per concept: [`mod@theorem1`] (eq. 3 along the two trajectories), [`validated`] (the
+//! validated enclosure of the final error), [`mod@eq16`] (the a-priori
 //! bound for given switching times), [`apriori`] (eq. 16 for a number of switchings from the
 //! reference alone, before solving: the sweep's a-priori curve), [`scaling`] (the diagonal weighting searched for the 2-norm
 //! bounds), [`sdp`] (full-matrix weightings per time segment, opt-in), [`metric`] (mu, delta and k_g in one norm), and here what a solve computes and
@@ -18,16 +22,18 @@ pub mod metric;
 pub mod scaling;
 pub mod sdp;
 pub mod theorem1;
+pub mod validated;
 
 pub use apriori::{eq16_apriori, Eq16Apriori};
 pub use eq16::{eq16, Eq16, Eq16Piece, Eq16Samples, ScaledEq16};
 pub use scaling::ScalingSettings;
 pub use sdp::{full_matrix_weighting, theorem1_full_matrix, FullMatrixTheorem1};
 pub use theorem1::{theorem1, ScaledTheorem1, Theorem1, Theorem1Samples};
+pub use validated::{validated, Validated};
 
-use crate::aposteriori::{aposteriori, Aposteriori};
+use crate::aposteriori::{aposteriori_with, Aposteriori, SECOND, TAIL};
 use crate::error::Result;
-use crate::integrate::Trajectory;
+use crate::integrate::{Method, Trajectory};
 use crate::lognorm::Norm;
 use crate::signal::Signal;
 use crate::system::System;
@@ -54,15 +60,33 @@ pub struct Bounds {
     pub eq16_unscaled: Eq16,
     /// The a-posteriori bound of [`crate::aposteriori`] in the problem's norm.
     pub aposteriori: Aposteriori,
+    /// The validated bound of [`validated`] in the problem's norm (None: not fixed-step RK4,
+    /// or no method given).
+    pub validated: Option<Validated>,
     /// Theorem 1 with full-matrix weightings ([`sdp`]), when asked for (2-norm only).
     pub theorem1_full_matrix: Option<FullMatrixTheorem1>,
     /// Wall-clock time of all three (s).
     pub seconds: f64,
 }
 
+/// What [`bounds`] computes beyond the problem: the scaling searches, how far the tube bound is
+/// refined, and the integration method of the trajectories (for the validated bound).
+#[derive(Debug, Clone, Default)]
+pub struct BoundSettings {
+    /// The diagonal (and optional full-matrix) weighting searches of the 2-norm bounds.
+    pub scaling: ScalingSettings,
+    /// The tube bound ([`crate::aposteriori`]) with at most this many pieces per refined step;
+    /// 0 or 1: its first pass only (the default: the validated bound is the tight one, and the
+    /// refinement costs ~10 first passes).
+    pub tube_pieces: usize,
+    /// The method both trajectories were integrated by; the validated bound is computed for
+    /// fixed-step RK4 only (None: not computed).
+    pub method: Option<Method>,
+}
+
 /// Both bounds for a solve: unscaled in `norm`, and for the 2-norm also with the optimal
-/// diagonal scaling (the ones to report). `n_uniform`: Theorem-1 grid steps; `n_samples`:
-/// eq. (16) samples per piece.
+/// diagonal scaling (the ones to report), the tube bound and the validated bound.
+/// `n_uniform`: Theorem-1 grid steps; `n_samples`: eq. (16) samples per piece.
 #[allow(clippy::too_many_arguments)]
 pub fn bounds<S: System + ?Sized>(
     sys: &S,
@@ -75,9 +99,10 @@ pub fn bounds<S: System + ?Sized>(
     horizon: f64,
     n_uniform: usize,
     n_samples: usize,
-    scaling: &ScalingSettings,
+    settings: &BoundSettings,
 ) -> Result<Bounds> {
     let clock = std::time::Instant::now();
+    let scaling = &settings.scaling;
     let units: Vec<String> = sys.states().into_iter().map(|q| q.unit).collect();
     let sampled = || -> Result<_> {
         let th = Theorem1Samples::new(sys, xr, ur, xp, up, horizon, n_uniform)?;
@@ -104,7 +129,12 @@ pub fn bounds<S: System + ?Sized>(
             (t, u, e.clone(), e, None)
         })
     };
-    let (s, a) = rayon::join(sampled, || aposteriori(sys, norm, xr, ur, xp));
+    let tube = || aposteriori_with(sys, norm, xr, ur, xp, settings.tube_pieces, SECOND, TAIL);
+    let valid = || {
+        let m = settings.method?;
+        validated(sys, norm, m, (xr, ur), (xp, up))
+    };
+    let (s, (a, v)) = rayon::join(sampled, || rayon::join(tube, valid));
     let (theorem1, theorem1_unscaled, eq16, eq16_unscaled, theorem1_full_matrix) = s?;
     Ok(Bounds {
         theorem1,
@@ -112,6 +142,7 @@ pub fn bounds<S: System + ?Sized>(
         eq16,
         eq16_unscaled,
         aposteriori: a?,
+        validated: v,
         theorem1_full_matrix,
         seconds: clock.elapsed().as_secs_f64(),
     })
@@ -154,10 +185,19 @@ pub struct BoundFigures {
     pub bound_theorem1_sdp: Option<f64>,
     /// Its number of segments (1: one constant P).
     pub bound_theorem1_sdp_segments: Option<usize>,
-    /// The smallest of the bounds on the returned control's error (a-posteriori, Theorem 1
-    /// scaled and unscaled; eq. 16 is about the midrange control, so it is not a candidate).
+    /// The validated bound ([`validated`]) in the bound norm: the final error of the model as
+    /// integrated and the reported one, enclosed against the rounding of both trajectories
+    /// (~1.0x the error); null where the trajectories are not fixed-step RK4.
+    pub bound_validated: Option<f64>,
+    /// Whether it provably holds (false where the model is not exact in interval arithmetic).
+    pub bound_validated_rigorous: bool,
+    /// bound_validated / actual error (null with it).
+    pub bound_validated_ratio: Option<f64>,
+    /// The smallest rigorous bound on the returned control's error (validated, a-posteriori),
+    /// or where none is rigorous the smallest of all (also Theorem 1 scaled and unscaled, and
+    /// with full matrices; eq. 16 is about the midrange control, so it is not a candidate).
     pub bound_best: f64,
-    /// Which: "aposteriori", "theorem1", "theorem1_unscaled" or "theorem1_sdp".
+    /// Which: "validated", "aposteriori", "theorem1", "theorem1_unscaled" or "theorem1_sdp".
     pub bound_best_kind: String,
     /// True only if `bound_best` provably holds for the model as integrated.
     pub bound_rigorous: bool,
@@ -182,17 +222,24 @@ impl BoundFigures {
             }
         };
         let a = &b.aposteriori;
+        let v = b.validated.as_ref();
         let full = b.theorem1_full_matrix.as_ref();
         let candidates = [
+            (
+                "validated",
+                v.map_or(f64::NAN, |v| v.bound),
+                v.is_some_and(|v| v.rigorous),
+            ),
             ("aposteriori", a.bound, a.rigorous),
             ("theorem1", b.theorem1.final_bound(), false),
             ("theorem1_unscaled", b.theorem1_unscaled, false),
             ("theorem1_sdp", full.map_or(f64::NAN, |f| f.bound), false),
         ];
-        // The smallest; on a tie the rigorous one (it comes first).
+        // The smallest rigorous one, else the smallest; on a tie the first.
+        let any_rigorous = candidates.iter().any(|c| c.2);
         let best = candidates
             .iter()
-            .filter(|c| !c.1.is_nan())
+            .filter(|c| !c.1.is_nan() && (c.2 || !any_rigorous))
             .fold(None, |m: Option<&(&str, f64, bool)>, c| match m {
                 Some(m) if m.1 <= c.1 => Some(m),
                 _ => Some(c),
@@ -214,6 +261,9 @@ impl BoundFigures {
             bound_aposteriori_rigorous: a.rigorous,
             bound_theorem1_sdp: full.map(|f| f.bound),
             bound_theorem1_sdp_segments: full.map(|f| f.segments),
+            bound_validated: v.map(|v| v.bound),
+            bound_validated_rigorous: v.is_some_and(|v| v.rigorous),
+            bound_validated_ratio: v.map(|v| ratio(v.bound)),
             bound_best: best.1,
             bound_best_kind: best.0.into(),
             bound_rigorous: best.2,

@@ -26,7 +26,7 @@ pub use settings::{Progress, SolveSettings, StartOutcome};
 pub use starts::{coarsen, refine, starts, SplitMix};
 pub use sweep::{sweep, sweep_apriori, sweep_until};
 
-use crate::bound::{bounds, BoundFigures, Eq16, ScalingSettings, Theorem1};
+use crate::bound::{bounds, BoundFigures, BoundSettings, Eq16, ScalingSettings, Theorem1};
 use crate::error::{Error, Result};
 use crate::integrate::{simulate, Method, Trajectory};
 use crate::lognorm::Norm;
@@ -401,9 +401,13 @@ fn finish<S: System + ?Sized>(
         problem.horizon_s,
         settings.bound_grid,
         per_piece,
-        &ScalingSettings {
-            full_matrix_segments: settings.bound_full_matrix,
-            ..ScalingSettings::default()
+        &BoundSettings {
+            scaling: ScalingSettings {
+                full_matrix_segments: settings.bound_full_matrix,
+                ..ScalingSettings::default()
+            },
+            tube_pieces: settings.bound_tube_pieces,
+            method: Some(method),
         },
     )?;
     let final_state = xp.final_state().to_vec();

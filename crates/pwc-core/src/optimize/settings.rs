@@ -32,6 +32,10 @@ pub struct SolveSettings {
     /// Theorem 1 also with full-matrix weightings on this many time segments
     /// ([`crate::bound::sdp`]; 0: not computed, the default).
     pub bound_full_matrix: usize,
+    /// The tube bound (`bound_aposteriori`, [`crate::aposteriori`]) refined with at most this
+    /// many pieces per step (0 or 1: its first pass only, the default; 32: the refinement of
+    /// earlier versions, ~10x the cost, a ~10x smaller tube bound on ODIN).
+    pub bound_tube_pieces: usize,
     /// Run the starts in parallel.
     pub parallel: bool,
     /// Only the starts with these labels (empty: all), e.g. `["sampled-reference"]` for the
@@ -56,6 +60,7 @@ impl Default for SolveSettings {
             guess_samples: 40,
             bound_grid: 400,
             bound_full_matrix: 0,
+            bound_tube_pieces: 1,
             parallel: true,
             only_starts: vec![],
             nlp: LevenbergMarquardt(LsqSettings {
