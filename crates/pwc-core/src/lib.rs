@@ -14,9 +14,10 @@
 //! - [`integrate`]: trajectories and exact final-state sensitivities;
 //! - [`limits`]: caps on the files read and estimates of the work a problem asks for;
 //! - [`lognorm`]: logarithmic norms, eq. (2);
-//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16); [`aposteriori`]: the
-//!   a-posteriori bound (first order through the transition matrix, enclosed remainder) with
-//!   the interval scalar of [`interval`];
+//! - [`bound`]: Theorem 1 (eq. 3) and the a-priori bound (16), and the validated enclosure of
+//!   the final error against the trajectories' rounding ([`bound::validated`]); [`aposteriori`]:
+//!   the a-posteriori (tube) bound (first order through the transition matrix, enclosed
+//!   remainder) with the interval scalar of [`interval`];
 //! - [`guess`]: the initial guess, eq. (19), and switching-time placements;
 //! - [`optimize`]: the NLP over switching times and values (multi-start), sweeps over sigma;
 //!   [`lsq`] and [`qp`] are its solvers;

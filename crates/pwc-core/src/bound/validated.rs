@@ -189,8 +189,8 @@ fn diff(a: f64, b: f64) -> Interval {
 }
 
 /// The trajectories count as the integrator's (`consistent`) when every step is its exact RK4
-/// step to within this many ulps of the states and the increment (measured: at most ~13 on
-/// the pendulum, ODIN and linear systems, where the increment's stages cancel).
+/// step to within this many times the rounding of one step (`Validated::step_ulps`; the
+/// integrator's own floats: a few on the pendulum, ODIN, the float and linear systems).
 pub const CONSISTENT_ULPS: f64 = 32.0;
 
 /// The validated bound in `norm` for the PWC trajectory `xp` (integrated under `up`) against
