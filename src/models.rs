@@ -46,6 +46,16 @@ macro_rules! any_model {
             fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
                 match self { $(AnyModel::$variant(m) => m.rhs(x, u, t, dx),)* }
             }
+            fn rhs_controls(
+                &self,
+                x: &[f64],
+                controls: &[f64],
+                t: f64,
+                out: &mut [f64],
+                has_value: &mut [bool],
+            ) {
+                match self { $(AnyModel::$variant(m) => m.rhs_controls(x, controls, t, out, has_value),)* }
+            }
             fn is_control_affine(&self) -> bool {
                 match self { $(AnyModel::$variant(m) => m.is_control_affine(),)* }
             }

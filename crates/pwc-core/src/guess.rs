@@ -9,7 +9,8 @@
 //!   soon as a bound is active, and an active-set method would be more code for no gain);
 //! - other systems (the float): v = argmin_{v in U} sum_k w_k ||F(x_k, u*_k, t_k) - F(x_k, v, t_k)||^2,
 //!   not convex (the current is piecewise linear in depth): for one control a global search on a
-//!   fine grid of U refined by golden section; for several controls Levenberg-Marquardt from the
+//!   fine grid of U (every grid value at once at each sample, [`System::rhs_controls`], which the
+//!   float answers from one horizontal and time interpolation) refined by golden section; for several controls Levenberg-Marquardt from the
 //!   weighted mean. Candidates where the model has no value (no ocean data there) are skipped.
 //!
 //! The squared weighted 2-norm is used whatever the bound norm (eq. 19 as printed).
@@ -123,23 +124,34 @@ fn piece_value<S: System + ?Sized>(
         .iter()
         .map(|s| eval(sys, &s.x, &s.u, s.t))
         .collect::<Result<_>>()?;
-    let misfit = |v: &[f64]| -> Option<f64> {
-        let mut c = 0.0;
+    // The misfit of each of the candidate values `vs` (m each, one after another; None where
+    // the model has no value at some sample), all candidates at once per sample
+    // ([`System::rhs_controls`]).
+    let misfits = |vs: &[f64]| -> Vec<Option<f64>> {
+        let k = vs.len() / m;
+        let mut cost = vec![Some(0.0); k];
+        let (mut fv, mut has_value) = (vec![0.0; k * n], vec![false; k]);
         for (s, f) in smp.iter().zip(&targets) {
-            let fv = eval(sys, &s.x, v, s.t).ok()?;
-            c += s.w
-                * (0..n)
-                    .map(|i| ((f[i] - fv[i]) * dw[i]).powi(2))
-                    .sum::<f64>();
+            sys.rhs_controls(&s.x, vs, s.t, &mut fv, &mut has_value);
+            for (j, c) in cost.iter_mut().enumerate() {
+                let fj = &fv[j * n..(j + 1) * n];
+                *c = c.filter(|_| has_value[j]).map(|c| {
+                    c + s.w
+                        * (0..n)
+                            .map(|i| ((f[i] - fj[i]) * dw[i]).powi(2))
+                            .sum::<f64>()
+                });
+            }
         }
-        Some(c)
+        cost
     };
     if m == 1 {
         let grid = 400;
         let at = |k: usize| lower[0] + (upper[0] - lower[0]) * k as f64 / grid as f64;
+        let candidates: Vec<f64> = (0..=grid).map(at).collect();
         let mut best: Option<(f64, usize)> = None;
-        for k in 0..=grid {
-            if let Some(c) = misfit(&[at(k)]) {
+        for (k, c) in misfits(&candidates).into_iter().enumerate() {
+            if let Some(c) = c {
                 if best.is_none_or(|(bc, _)| c < bc) {
                     best = Some((c, k));
                 }
@@ -154,7 +166,7 @@ fn piece_value<S: System + ?Sized>(
         // Golden section on the bracket around the best grid point.
         let (mut lo, mut hi) = (at(k.saturating_sub(1)), at((k + 1).min(grid)));
         let g = 0.5 * (5f64.sqrt() - 1.0);
-        let f = |v: f64| misfit(&[v]).unwrap_or(f64::INFINITY);
+        let f = |v: f64| misfits(&[v])[0].unwrap_or(f64::INFINITY);
         for _ in 0..40 {
             let (c, d) = (hi - g * (hi - lo), lo + g * (hi - lo));
             if f(c) < f(d) {

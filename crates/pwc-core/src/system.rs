@@ -95,6 +95,28 @@ pub trait System: Sync {
     fn control_bounds(&self) -> (Vec<f64>, Vec<f64>);
     /// Writes F(x, u, t) into `dx`. Fails where the model has no value (e.g. no ocean data).
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()>;
+    /// F(x, v_k, t) in f64 for several control values v_k at one state and time, as `rhs` gives
+    /// them, bit for bit: `controls` holds the values one after another (m each), `out`
+    /// receives F at each (n each), `has_value[k]` is false where `rhs` fails at v_k (e.g. no
+    /// ocean data at that depth). For the eq. (19) guess, which scans hundreds of values at each
+    /// sample of the reference. The default calls `rhs` once per value; a model whose cost lies
+    /// in x and t (the float: the current's horizontal and time interpolation) shares that work.
+    fn rhs_controls(
+        &self,
+        x: &[f64],
+        controls: &[f64],
+        t: f64,
+        out: &mut [f64],
+        has_value: &mut [bool],
+    ) {
+        let (n, k) = (x.len(), has_value.len());
+        let m = controls.len().checked_div(k).unwrap_or(0);
+        for (j, ok) in has_value.iter_mut().enumerate() {
+            let dx = &mut out[j * n..(j + 1) * n];
+            dx.fill(0.0);
+            *ok = self.rhs(x, &controls[j * m..(j + 1) * m], t, dx).is_ok();
+        }
+    }
     /// True if F(x, u, t) = f(x, t) + g(x, t) u (eq. 1).
     fn is_control_affine(&self) -> bool {
         false

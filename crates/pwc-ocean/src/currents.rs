@@ -124,6 +124,26 @@ pub trait CurrentField: Sync + Send {
     /// depth (m) and time (UTC s since 1970). Linear in time, depth and both coordinates.
     /// Fails with [`Error::Model`] where there is no data.
     fn velocity<D: Scalar>(&self, p: [D; 2], depth: D, t_unix_s: f64) -> Result<[D; 2]>;
+    /// [`CurrentField::velocity`] (m/s, f64) at grid position `p` and time `t_unix_s` (UTC s)
+    /// at each of `depths` (m), into `out`; `has_value[k]` is false where it fails (no data).
+    /// The same numbers, bit for bit; fields whose cost lies in the horizontal and time
+    /// interpolation share that work across the depths (the eq. (19) guess asks for hundreds
+    /// of depths at each point of the reference). The default: one call per depth.
+    fn velocity_profile(
+        &self,
+        p: [f64; 2],
+        depths: &[f64],
+        t_unix_s: f64,
+        out: &mut [[f64; 2]],
+        has_value: &mut [bool],
+    ) {
+        for ((&d, w), ok) in depths.iter().zip(out).zip(has_value) {
+            match self.velocity(p, d, t_unix_s) {
+                Ok(v) => (*w, *ok) = (v, true),
+                Err(_) => *ok = false,
+            }
+        }
+    }
     /// The deepest depth (m) at which the velocity can be interpolated at `p` at every time
     /// (the depth level just above the seafloor); depths below it have no data.
     fn deepest_valid_depth(&self, p: [f64; 2]) -> Result<f64>;
@@ -391,6 +411,16 @@ impl CurrentField for OceanModel {
     }
     fn velocity<D: Scalar>(&self, p: [D; 2], depth: D, t_unix_s: f64) -> Result<[D; 2]> {
         both!(self, m => m.velocity(p, depth, t_unix_s))
+    }
+    fn velocity_profile(
+        &self,
+        p: [f64; 2],
+        depths: &[f64],
+        t_unix_s: f64,
+        out: &mut [[f64; 2]],
+        has_value: &mut [bool],
+    ) {
+        both!(self, m => m.velocity_profile(p, depths, t_unix_s, out, has_value))
     }
     fn deepest_valid_depth(&self, p: [f64; 2]) -> Result<f64> {
         both!(self, m => m.deepest_valid_depth(p))

@@ -248,14 +248,20 @@ impl<C: CurrentField> Float<C> {
         let w = self
             .currents
             .velocity([x[0], x[1]], depth, self.epoch_unix_s + t)?;
-        Ok(match self.currents.grid_kind() {
+        Ok(self.state_rate(x, w))
+    }
+
+    /// The rate of change of the state at `x` under the current `w` (m/s along the grid axes):
+    /// `w` itself on projected grids, (lon', lat') in deg/s on lon/lat grids.
+    fn state_rate<D: Scalar>(&self, x: &[D], w: [D; 2]) -> [D; 2] {
+        match self.currents.grid_kind() {
             GridKind::Projected => w,
             GridKind::LonLat => {
                 let k = 180.0 / std::f64::consts::PI / EARTH_RADIUS_M;
                 let coslat = (x[1] * (std::f64::consts::PI / 180.0)).cos();
                 [w[0] * k / coslat, w[1] * k]
             }
-        })
+        }
     }
 }
 
@@ -295,5 +301,23 @@ impl<C: CurrentField> System for Float<C> {
         dx[0] = w[0];
         dx[1] = w[1];
         Ok(())
+    }
+    /// The drift at each of the depths `controls` (m): the current's profile at the position
+    /// ([`CurrentField::velocity_profile`]), the same numbers as `rhs`.
+    fn rhs_controls(
+        &self,
+        x: &[f64],
+        controls: &[f64],
+        t: f64,
+        out: &mut [f64],
+        has_value: &mut [bool],
+    ) {
+        let (pairs, _) = out.as_chunks_mut::<2>();
+        let p = [x[0], x[1]];
+        self.currents
+            .velocity_profile(p, controls, self.epoch_unix_s + t, pairs, has_value);
+        for w in pairs.iter_mut() {
+            *w = self.state_rate(x, *w);
+        }
     }
 }

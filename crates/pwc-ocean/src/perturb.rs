@@ -275,6 +275,21 @@ impl<C: CurrentField> CurrentField for Perturbed<C> {
         let d = self.perturbation(p, depth, t_unix_s);
         Ok([w[0] + d[0], w[1] + d[1]])
     }
+    fn velocity_profile(
+        &self,
+        p: [f64; 2],
+        depths: &[f64],
+        t_unix_s: f64,
+        out: &mut [[f64; 2]],
+        has_value: &mut [bool],
+    ) {
+        self.base
+            .velocity_profile(p, depths, t_unix_s, out, has_value);
+        for ((&depth, w), _) in depths.iter().zip(out).zip(has_value).filter(|(_, ok)| **ok) {
+            let d = self.perturbation(p, depth, t_unix_s);
+            *w = [w[0] + d[0], w[1] + d[1]];
+        }
+    }
     fn deepest_valid_depth(&self, p: [f64; 2]) -> Result<f64> {
         self.base.deepest_valid_depth(p)
     }

@@ -56,11 +56,24 @@ pub(super) fn is_decreasing(a: &[f64]) -> bool {
 }
 
 /// Cell index i with axis[i] <= p <= axis[i+1], preferring the lower cell at a node; None outside.
+/// (`axis` increasing, at least 2 nodes.) The cell is guessed from a uniform spacing, which finds
+/// it at once on the evenly spaced axes of gridded files (x, y, time), and checked (it or a
+/// neighbour); otherwise (uneven axes such as depth levels) found by bisection. Both give the
+/// same cell: the one with axis[i] < p <= axis[i+1] (i = 0 for p = axis[0]).
 #[inline]
 pub(super) fn locate(axis: &[f64], p: f64) -> Option<usize> {
     let n = axis.len();
-    if !(p >= axis[0] && p <= axis[n - 1]) {
+    let (first, last) = (axis[0], axis[n - 1]);
+    if !(p >= first && p <= last) {
         return None;
+    }
+    let fits = |i: usize| (i == 0 || axis[i] < p) && p <= axis[i + 1];
+    // In [0, n - 2]: p is finite and inside the axis (a NaN guess casts to 0).
+    let guess = (((p - first) / (last - first) * (n - 1) as f64) as usize).min(n - 2);
+    for i in [guess, guess + 1, guess.wrapping_sub(1)] {
+        if i <= n - 2 && fits(i) {
+            return Some(i);
+        }
     }
     let k = axis.partition_point(|&a| a < p);
     Some(k.saturating_sub(1).min(n - 2))
@@ -539,5 +552,31 @@ mod tests {
         assert_eq!(locate(&a, 3.0), Some(1));
         assert_eq!(locate(&a, 3.1), None);
         assert_eq!(locate(&a, f64::NAN), None);
+    }
+
+    #[test]
+    fn locate_finds_the_cell_bisection_finds() {
+        let bisect = |axis: &[f64], p: f64| {
+            let n = axis.len();
+            (p >= axis[0] && p <= axis[n - 1]).then(|| {
+                axis.partition_point(|&a| a < p)
+                    .saturating_sub(1)
+                    .min(n - 2)
+            })
+        };
+        let even: Vec<f64> = (0..91).map(|i| -1.8e6 + 2e4 * i as f64).collect();
+        let levels = [
+            0.0, 3.0, 10.0, 15.0, 25.0, 50.0, 100.0, 500.0, 1000.0, 3000.0,
+        ];
+        for axis in [&even[..], &levels[..], &[1.0, 2.0][..]] {
+            let (lo, hi) = (axis[0], axis[axis.len() - 1]);
+            let mut probes: Vec<f64> = axis.to_vec();
+            probes.extend(axis.windows(2).map(|w| 0.5 * (w[0] + w[1])));
+            probes.extend(axis.iter().map(|&a| a + 1e-9 * (hi - lo)));
+            probes.extend((0..=1000).map(|k| lo - 0.1 + (hi - lo + 0.2) * k as f64 / 1000.0));
+            for p in probes {
+                assert_eq!(locate(axis, p), bisect(axis, p), "{p}");
+            }
+        }
     }
 }

@@ -51,9 +51,13 @@ impl CurrentField for ZLevelModel {
                 ),
             ));
         };
-        let wt = (t - self.times[it]) / (self.times[it + 1] - self.times[it]);
-        // Every cell the (box of) position and depth touches, on the scalars restricted to it,
-        // joined: one cell for floats and dual numbers ([`Scalar`]'s `Ranged`).
+        let wt = weight(&self.times, it, t);
+        if [ix, iy, iz].iter().all(|c| c.0 == c.1) && [p[0], p[1], depth].iter().all(is_point) {
+            // A point (floats, dual numbers): its one cell, no restriction, nothing to join.
+            return self.cell_velocity(p, depth, [ix.0, iy.0, iz.0], (it, wt), t);
+        }
+        // Every cell the box of positions and depths touches, on the scalars restricted to it,
+        // joined ([`Scalar`]'s `Ranged`).
         let mut out: Option<[D; 2]> = None;
         for kz in iz.0..=iz.1 {
             for ky in iy.0..=iy.1 {
@@ -72,6 +76,44 @@ impl CurrentField for ZLevelModel {
             }
         }
         Ok(out.expect("at least one cell"))
+    }
+
+    fn velocity_profile(
+        &self,
+        p: [f64; 2],
+        depths: &[f64],
+        t: f64,
+        out: &mut [[f64; 2]],
+        has_value: &mut [bool],
+    ) {
+        has_value.fill(false);
+        let (Some(ix), Some(iy), Some(it)) = (
+            locate(&self.x, p[0]),
+            locate(&self.y, p[1]),
+            locate(&self.times, t),
+        ) else {
+            return;
+        };
+        let wt = weight(&self.times, it, t);
+        let (wx, wy) = (weight(&self.x, ix, p[0]), weight(&self.y, iy, p[1]));
+        // Each depth level's bilinear value (as `cell_velocity` computes it), when first
+        // needed; None where a corner has no data.
+        let mut levels: Vec<Option<Option<[f64; 2]>>> = vec![None; self.depths.len()];
+        let mut level = |l: usize| {
+            *levels[l].get_or_insert_with(|| {
+                let c = self.level_corners(l, [ix, iy], (it, wt));
+                (!has_missing(&c)).then(|| [0, 1].map(|k| bilinear(&c, k, wx, wy)))
+            })
+        };
+        for ((&d, w), ok) in depths.iter().zip(out).zip(has_value) {
+            let Some(iz) = locate(&self.depths, d) else {
+                continue;
+            };
+            if let (Some(a), Some(b)) = (level(iz), level(iz + 1)) {
+                let wz = weight(&self.depths, iz, d);
+                (*w, *ok) = ([0, 1].map(|k| between_levels(a[k], b[k], wz)), true);
+            }
+        }
     }
 
     fn interval_exact(&self) -> bool {
@@ -202,6 +244,13 @@ impl CurrentField for ZLevelModel {
     }
 }
 
+/// True if the scalar stands for one value (floats, dual numbers), not a box.
+#[inline(always)]
+fn is_point<D: Scalar>(s: &D) -> bool {
+    let r = s.range();
+    r.0 == r.1
+}
+
 /// The first and last cell of `axis` that the range [lo, hi] touches; None outside the axis.
 fn cells(axis: &[f64], r: (f64, f64)) -> Option<(usize, usize)> {
     let a = locate(axis, r.0)?;
@@ -225,69 +274,91 @@ impl ZLevelModel {
         t: f64,
     ) -> Result<[D; 2]> {
         let [ix, iy, iz] = k;
-        let (_, nz, ny, nx) = self.nodes();
-        // Time interpolation first (f64), 8 spatial corners for u and v.
-        let mut c = [[0.0f64; 2]; 8];
-        for dz in 0..2 {
-            for dy in 0..2 {
-                for dx in 0..2 {
-                    let base = ((iz + dz) * ny + iy + dy) * nx + ix + dx;
-                    let a = self.uv[it * nz * ny * nx + base];
-                    let b = self.uv[(it + 1) * nz * ny * nx + base];
-                    if a[0].is_nan() || a[1].is_nan() || b[0].is_nan() || b[1].is_nan() {
-                        let pr = [p[0].re(), p[1].re()];
-                        let zr = depth.re();
-                        let floor = self.deepest_valid_depth(pr).ok();
-                        let why = match floor {
-                            Some(f) if zr > f => {
-                                format!("below the seafloor (deepest valid depth here {f} m)")
-                            }
-                            None => "on land".to_string(),
-                            _ => "on land or below the seafloor at a neighbouring grid node"
-                                .to_string(),
-                        };
-                        return Err(self.no_data(pr, zr, t, &why));
-                    }
-                    c[dz * 4 + dy * 2 + dx] =
-                        [(1.0 - wt) * a[0] + wt * b[0], (1.0 - wt) * a[1] + wt * b[1]];
+        let (lower, upper) = (
+            self.level_corners(iz, [ix, iy], (it, wt)),
+            self.level_corners(iz + 1, [ix, iy], (it, wt)),
+        );
+        if has_missing(&lower) || has_missing(&upper) {
+            let pr = [p[0].re(), p[1].re()];
+            let zr = depth.re();
+            let floor = self.deepest_valid_depth(pr).ok();
+            let why = match floor {
+                Some(f) if zr > f => {
+                    format!("below the seafloor (deepest valid depth here {f} m)")
                 }
+                None => "on land".to_string(),
+                _ => "on land or below the seafloor at a neighbouring grid node".to_string(),
+            };
+            return Err(self.no_data(pr, zr, t, &why));
+        }
+        let (wx, wy) = (weight(&self.x, ix, p[0]), weight(&self.y, iy, p[1]));
+        let wz = weight(&self.depths, iz, depth);
+        if [p[0], p[1], depth].iter().all(is_point) {
+            return Ok([0, 1].map(|k| {
+                between_levels(bilinear(&lower, k, wx, wy), bilinear(&upper, k, wx, wy), wz)
+            }));
+        }
+        Ok([0, 1].map(|k| {
+            let c: [f64; 8] = std::array::from_fn(|i| [lower, upper][i / 4][i % 4][k]);
+            trilinear_over_box(&c, wx, wy, wz)
+        }))
+    }
+
+    /// The 4 corners (index dy * 2 + dx) of horizontal cell (ix, iy) on depth level `level`,
+    /// each interpolated linearly in time with weight `wt` between the model's times `it` and
+    /// `it + 1` (f64); NaN where a corner has no data (a NaN stays NaN through the interpolation).
+    #[inline(always)]
+    fn level_corners(
+        &self,
+        level: usize,
+        [ix, iy]: [usize; 2],
+        (it, wt): (usize, f64),
+    ) -> [[f64; 2]; 4] {
+        let (_, nz, ny, nx) = self.nodes();
+        let (at, bt) = (it * nz * ny * nx, (it + 1) * nz * ny * nx);
+        let mut c = [[0.0; 2]; 4];
+        for dy in 0..2 {
+            let row = (level * ny + iy + dy) * nx + ix;
+            for dx in 0..2 {
+                let (a, b) = (self.uv[at + row + dx], self.uv[bt + row + dx]);
+                c[dy * 2 + dx] = [(1.0 - wt) * a[0] + wt * b[0], (1.0 - wt) * a[1] + wt * b[1]];
             }
         }
-        let wx = (p[0] - self.x[ix]) / (self.x[ix + 1] - self.x[ix]);
-        let wy = (p[1] - self.y[iy]) / (self.y[iy + 1] - self.y[iy]);
-        let wz = (depth - self.depths[iz]) / (self.depths[iz + 1] - self.depths[iz]);
-        let point = |s: &D| s.range().0 == s.range().1;
-        let over_box = !(point(&p[0]) && point(&p[1]) && point(&depth));
-        let mut out = [D::from(0.0); 2];
-        for (k, out_k) in out.iter_mut().enumerate() {
-            let ck = c.map(|w| w[k]);
-            *out_k = if over_box {
-                trilinear_over_box(&ck, wx, wy, wz)
-            } else {
-                trilinear(&ck, wx, wy, wz)
-            };
-        }
-        Ok(out)
+        c
     }
 }
 
-/// The trilinear interpolant of the corner values `c` (index z * 4 + y * 2 + x) at the cell
-/// weights (wx, wy, wz) in [0, 1]: nested linear interpolations, x first (the float model's
-/// own arithmetic, for floats and dual numbers).
-fn trilinear<D: Scalar>(c: &[f64; 8], wx: D, wy: D, wz: D) -> D {
-    let one = D::from(1.0);
-    let lerp = |a: f64, b: f64, w: D| (w * (b - a)) + a;
-    let mut zs = [D::from(0.0); 2];
-    for (dz, z) in zs.iter_mut().enumerate() {
-        let b = dz * 4;
-        let y0 = lerp(c[b], c[b + 1], wx);
-        let y1 = lerp(c[b + 2], c[b + 3], wx);
-        *z = y0 * (one - wy) + y1 * wy;
-    }
-    zs[0] * (one - wz) + zs[1] * wz
+/// True if a corner value is missing (NaN).
+#[inline(always)]
+fn has_missing(c: &[[f64; 2]; 4]) -> bool {
+    c.iter()
+        .fold(false, |m, w| m | w[0].is_nan() | w[1].is_nan())
 }
 
-/// The same real function as [`trilinear`] (its float constants, the differences b - a of
+/// The weight of `p` in cell `i` of `axis`: 0 at axis[i], 1 at axis[i + 1].
+#[inline(always)]
+fn weight<D: Scalar>(axis: &[f64], i: usize, p: D) -> D {
+    (p - axis[i]) / (axis[i + 1] - axis[i])
+}
+
+/// The bilinear interpolant of component `k` of the corner values `c` of one depth level (index
+/// y * 2 + x) at the cell weights (wx, wy) in [0, 1]: linear in x first, then in y. With
+/// [`between_levels`] the trilinear interpolant: the float model's own arithmetic, for floats
+/// and dual numbers (for boxes: [`trilinear_over_box`]).
+#[inline(always)]
+fn bilinear<D: Scalar>(c: &[[f64; 2]; 4], k: usize, wx: D, wy: D) -> D {
+    let lerp = |a: f64, b: f64| (wx * (b - a)) + a;
+    lerp(c[0][k], c[1][k]) * (D::from(1.0) - wy) + lerp(c[2][k], c[3][k]) * wy
+}
+
+/// Linear interpolation between the values `lower` and `upper` of two depth levels at the depth
+/// weight `wz` in [0, 1].
+#[inline(always)]
+fn between_levels<D: Scalar>(lower: D, upper: D, wz: D) -> D {
+    lower * (D::from(1.0) - wz) + upper * wz
+}
+
+/// The same real function as [`bilinear`] and [`between_levels`] (its float constants, the differences b - a of
 /// each `lerp`, kept), written as the polynomial
 ///   z0 + wz (zs1 - z0),  zs = c0 + wx a1 + wy (dy + wx dxy) on each depth level,
 /// whose other coefficients (real differences of corners and of those constants) are enclosed
