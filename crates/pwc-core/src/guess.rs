@@ -166,17 +166,23 @@ fn piece_value<S: System + ?Sized>(
         // Golden section on the bracket around the best grid point.
         let (mut lo, mut hi) = (at(k.saturating_sub(1)), at((k + 1).min(grid)));
         let g = 0.5 * (5f64.sqrt() - 1.0);
-        let f = |v: f64| misfits(&[v])[0].unwrap_or(f64::INFINITY);
+        // Both candidates of a step at once.
+        let f = |v: [f64; 2]| {
+            let c = misfits(&v);
+            [0, 1].map(|i| c[i].unwrap_or(f64::INFINITY))
+        };
         for _ in 0..40 {
             let (c, d) = (hi - g * (hi - lo), lo + g * (hi - lo));
-            if f(c) < f(d) {
+            let [fc, fd] = f([c, d]);
+            if fc < fd {
                 hi = d;
             } else {
                 lo = c;
             }
         }
         let v = 0.5 * (lo + hi);
-        return Ok(vec![if f(v) <= f(at(k)) { v } else { at(k) }]);
+        let [fv, fk] = f([v, at(k)]);
+        return Ok(vec![if fv <= fk { v } else { at(k) }]);
     }
     // Several controls: LM from the weighted mean of u*.
     let wsum: f64 = smp.iter().map(|s| s.w).sum();

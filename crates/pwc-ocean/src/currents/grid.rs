@@ -75,8 +75,22 @@ pub(super) fn locate(axis: &[f64], p: f64) -> Option<usize> {
             return Some(i);
         }
     }
-    let k = axis.partition_point(|&a| a < p);
-    Some(k.saturating_sub(1).min(n - 2))
+    bisect(axis, p)
+}
+
+/// The cell of [`locate`] by bisection alone: for uneven axes (depth levels), where the guess
+/// from an even spacing misses.
+#[inline]
+pub(super) fn bisect(axis: &[f64], p: f64) -> Option<usize> {
+    let n = axis.len();
+    if !(p >= axis[0] && p <= axis[n - 1]) {
+        return None;
+    }
+    Some(
+        axis.partition_point(|&a| a < p)
+            .saturating_sub(1)
+            .min(n - 2),
+    )
 }
 
 /// Fractional index of p on a monotonic increasing axis, extrapolating linearly outside.
@@ -558,11 +572,8 @@ mod tests {
     fn locate_finds_the_cell_bisection_finds() {
         let bisect = |axis: &[f64], p: f64| {
             let n = axis.len();
-            (p >= axis[0] && p <= axis[n - 1]).then(|| {
-                axis.partition_point(|&a| a < p)
-                    .saturating_sub(1)
-                    .min(n - 2)
-            })
+            let below = axis.iter().filter(|&&a| a < p).count();
+            (p >= axis[0] && p <= axis[n - 1]).then(|| below.saturating_sub(1).min(n - 2))
         };
         let even: Vec<f64> = (0..91).map(|i| -1.8e6 + 2e4 * i as f64).collect();
         let levels = [
@@ -576,6 +587,7 @@ mod tests {
             probes.extend((0..=1000).map(|k| lo - 0.1 + (hi - lo + 0.2) * k as f64 / 1000.0));
             for p in probes {
                 assert_eq!(locate(axis, p), bisect(axis, p), "{p}");
+                assert_eq!(super::bisect(axis, p), bisect(axis, p), "{p}");
             }
         }
     }

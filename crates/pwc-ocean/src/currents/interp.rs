@@ -10,7 +10,7 @@
 //! hull of every value the interpolant takes over the box, and of its derivatives on every
 //! cell. Time is a float (a point) in every evaluation: the interpolation in time is exact.
 
-use super::grid::{axis_at, frac_index, invert_bilinear_lonlat, locate};
+use super::grid::{axis_at, bisect, frac_index, invert_bilinear_lonlat, locate};
 use super::time::format_utc;
 use super::{haversine_m, CurrentField, GridKind, ZLevelModel};
 use pwc_core::error::{Error, Result};
@@ -96,20 +96,23 @@ impl CurrentField for ZLevelModel {
         };
         let wt = weight(&self.times, it, t);
         let (wx, wy) = (weight(&self.x, ix, p[0]), weight(&self.y, iy, p[1]));
-        // Each depth level's bilinear value (as `cell_velocity` computes it), when first
-        // needed; None where a corner has no data.
-        let mut levels: Vec<Option<Option<[f64; 2]>>> = vec![None; self.depths.len()];
-        let mut level = |l: usize| {
-            *levels[l].get_or_insert_with(|| {
-                let c = self.level_corners(l, [ix, iy], (it, wt));
-                (!has_missing(&c)).then(|| [0, 1].map(|k| bilinear(&c, k, wx, wy)))
-            })
+        // The bilinear values (as `cell_velocity` computes them) on the two depth levels around
+        // the last depth's cell, kept while the next depths fall in the same cell (the guess
+        // scans depths in order); None where a corner has no data.
+        let level = |l: usize| {
+            let c = self.level_corners(l, [ix, iy], (it, wt));
+            (!has_missing(&c)).then(|| [0, 1].map(|k| bilinear(&c, k, wx, wy)))
         };
+        let mut around: Option<(usize, [Option<[f64; 2]>; 2])> = None;
         for ((&d, w), ok) in depths.iter().zip(out).zip(has_value) {
-            let Some(iz) = locate(&self.depths, d) else {
+            let Some(iz) = bisect(&self.depths, d) else {
                 continue;
             };
-            if let (Some(a), Some(b)) = (level(iz), level(iz + 1)) {
+            let pair = match around {
+                Some((k, pair)) if k == iz => pair,
+                _ => around.insert((iz, [level(iz), level(iz + 1)])).1,
+            };
+            if let [Some(a), Some(b)] = pair {
                 let wz = weight(&self.depths, iz, d);
                 (*w, *ok) = ([0, 1].map(|k| between_levels(a[k], b[k], wz)), true);
             }
