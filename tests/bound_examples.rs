@@ -125,5 +125,8 @@ fn the_float_examples_and_where_the_error_is_real() {
     assert!(num(&r, "final_error_in_bound_norm") > 100.0);
     assert!(ratio <= 10.0, "float aiming at the goal: {ratio}x");
     let tube = num(&r, "bound_aposteriori_ratio");
-    assert!(tube <= 10.0, "float aiming at the goal, tube bound refined: {tube}x");
+    assert!(
+        tube <= 10.0,
+        "float aiming at the goal, tube bound refined: {tube}x"
+    );
 }

@@ -116,7 +116,10 @@ fn on_a_damped_oscillator_the_bound_is_the_closed_form_error_to_the_rk4_error() 
     );
     // RK4 with h = 1e-3 on |lambda| = 2: a relative error ~ (2h)^4 T ~ 1e-10.
     assert!((bound - exact).abs() <= 1e-9 * exact, "{bound} vs {exact}");
-    assert!((actual - exact).abs() <= 1e-9 * exact, "{actual} vs {exact}");
+    assert!(
+        (actual - exact).abs() <= 1e-9 * exact,
+        "{actual} vs {exact}"
+    );
 }
 
 proptest! {
@@ -165,8 +168,12 @@ fn on_odin_the_bound_is_the_error() {
     let odin = Odin::default();
     let names: Vec<String> = odin.controls().into_iter().map(|q| q.name).collect();
     let horizon = 6.0;
-    let r: Vec<f64> = (0..24).map(|k| 12.0 * ((k * 7 % 11) as f64 / 5.0 - 1.0)).collect();
-    let p: Vec<f64> = (0..16).map(|k| 10.0 * ((k * 5 % 9) as f64 / 4.0 - 1.0)).collect();
+    let r: Vec<f64> = (0..24)
+        .map(|k| 12.0 * ((k * 7 % 11) as f64 / 5.0 - 1.0))
+        .collect();
+    let p: Vec<f64> = (0..16)
+        .map(|k| 10.0 * ((k * 5 % 9) as f64 / 4.0 - 1.0))
+        .collect();
     let (ur, up) = (zoh(&r, 8, horizon, &names), zoh(&p, 8, horizon, &names));
     let (actual, bound) = check(
         &odin,
@@ -217,7 +224,11 @@ fn a_trajectory_that_is_not_the_integrators_is_not_enclosed() {
         let held = w.enclosure.iter().zip(&e).all(|(iv, v)| iv.contains(*v));
         if at == k {
             // The moved final state is not the RK4 iterate: its error is not enclosed.
-            assert!(!held, "a final state moved by {by} was enclosed: {:?}", w.enclosure);
+            assert!(
+                !held,
+                "a final state moved by {by} was enclosed: {:?}",
+                w.enclosure
+            );
         } else {
             // Only y_0 and y_K enter the identity: an intermediate state moved (the final one
             // still the iterate's) changes the enclosure by second order only.

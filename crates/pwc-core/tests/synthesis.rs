@@ -502,6 +502,9 @@ fn a_sweep_gives_the_same_result_on_one_thread_and_on_three() {
             x.starts.iter().map(|o| o.label.clone()).collect()
         };
         assert_eq!(labels(a), labels(b), "sigma {s}");
-        assert_eq!(a.bounds.bound_theorem1, b.bounds.bound_theorem1, "sigma {s}");
+        assert_eq!(
+            a.bounds.bound_theorem1, b.bounds.bound_theorem1,
+            "sigma {s}"
+        );
     }
 }

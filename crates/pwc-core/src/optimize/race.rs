@@ -11,6 +11,7 @@ use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::{DMatrix, DVector};
 use rayon::prelude::*;
+use std::cell::RefCell;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;
 
@@ -77,14 +78,8 @@ fn optimise_start<S: System + ?Sized>(
     let w = DVector::from_column_slice(&problem.weights);
     let bounds = nlp_bounds(problem, m);
     let miss = |x_final: &DVector<f64>| (x_final - x_ref_t).component_mul(&w);
-    // Trial points: the residuals alone (a plain simulation).
-    let fr = |p: &[f64]| -> Result<ceiling::ResidualTrack> {
-        let pwc = unpack(p, sigma, m, problem.horizon_s);
-        let (x_final, steps) = final_state(sys, &problem.x0, &pwc, method)?;
-        Ok((miss(&x_final), steps))
-    };
     // Accepted points: with the exact Jacobian W dx(T)/dp.
-    let fj = |p: &[f64]| -> Result<ceiling::Evaluation> {
+    let evaluate = |p: &[f64]| -> Result<ceiling::Evaluation> {
         let pwc = unpack(p, sigma, m, problem.horizon_s);
         let s = final_sensitivities(sys, &problem.x0, &pwc, method)?;
         let r = miss(&s.x_final);
@@ -95,6 +90,30 @@ fn optimise_start<S: System + ?Sized>(
             j.row_mut(i).scale_mut(w[i]);
         }
         Ok((r, j, s.steps))
+    };
+    // Where no plain simulation is cheaper than the sensitivities (linear models: their exact
+    // sensitivities are the simulation; adaptive steps: chosen on the augmented state,
+    // [`final_state`]), a trial point computes them once and keeps them for the Jacobian at
+    // the same point, which is what an accepted trial asks for next.
+    let no_cheap_state = sys.lti_matrices().is_some() || !matches!(method, Method::Rk4 { .. });
+    let kept: RefCell<Option<(Vec<f64>, ceiling::Evaluation)>> = RefCell::new(None);
+    // Trial points: the residuals alone (a plain simulation).
+    let fr = |p: &[f64]| -> Result<ceiling::ResidualTrack> {
+        if no_cheap_state {
+            let e = evaluate(p)?;
+            let out = (e.0.clone(), e.2.clone());
+            *kept.borrow_mut() = Some((p.to_vec(), e));
+            return Ok(out);
+        }
+        let pwc = unpack(p, sigma, m, problem.horizon_s);
+        let (x_final, steps) = final_state(sys, &problem.x0, &pwc, method)?;
+        Ok((miss(&x_final), steps))
+    };
+    let fj = |p: &[f64]| -> Result<ceiling::Evaluation> {
+        match kept.borrow_mut().take() {
+            Some((q, e)) if q == p => Ok(e),
+            _ => evaluate(p),
+        }
     };
     // The values under the model's state-dependent ceilings (the float's sea floor), if any.
     let layout = ceiling::Layout {

@@ -89,9 +89,7 @@ pub fn starts<S: System + ?Sized>(
         ),
         (
             "zero",
-            Box::new(move || {
-                constant((0..lo.len()).map(|j| 0.0f64.clamp(lo[j], hi[j])).collect())
-            }),
+            Box::new(move || constant((0..lo.len()).map(|j| 0.0f64.clamp(lo[j], hi[j])).collect())),
         ),
         ("full", Box::new(move || constant(hi.clone()))),
     ];
