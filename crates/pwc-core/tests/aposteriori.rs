@@ -231,35 +231,6 @@ fn the_second_order_form_is_third_order_for_small_errors() {
     assert!(s2 < f2, "{s2:e} vs {f2:e}");
 }
 
-#[test]
-fn a_model_that_is_not_interval_exact_is_not_called_rigorous() {
-    use pwc_core::models::expr::ExprModel;
-    use std::collections::BTreeMap;
-    let spec = ExprModel::new(
-        vec!["p".into(), "v".into()],
-        vec!["u1".into()],
-        // max() picks a branch by the midpoint of an interval: not an enclosure.
-        vec!["v".into(), "u1 - 0.1 * max(v, 0.2)".into()],
-        BTreeMap::new(),
-        BTreeMap::new(),
-        None,
-        None,
-    )
-    .unwrap();
-    let horizon = 2.0;
-    let names = vec!["u1".to_string()];
-    let method = Method::Rk4 { step_s: 0.02 };
-    let (ur, up) = (
-        zoh(&[1.0, -1.0], 1, horizon, &names),
-        zoh(&[0.8, -0.9], 1, horizon, &names),
-    );
-    let xr = simulate(&spec, &[0.0, 0.0], &ur, horizon, method).unwrap();
-    let xp = simulate(&spec, &[0.0, 0.0], &up, horizon, method).unwrap();
-    let ap = aposteriori(&spec, &Norm::Two, &xr, &ur, &xp).unwrap();
-    assert!(!ap.rigorous);
-    assert!(ap.bound >= error(xp.final_state(), xr.final_state(), &Norm::Two));
-}
-
 proptest! {
     #[test]
     fn the_allocation_meets_its_target_with_more_pieces_where_more_radius_is(

@@ -257,6 +257,7 @@ fn an_adaptive_method_has_no_validated_bound() {
 
 #[test]
 fn a_model_that_is_not_interval_exact_is_not_called_rigorous() {
+    // Neither bound that rests on interval arithmetic: the validated one and the tube's.
     use pwc_core::models::expr::ExprModel;
     use std::collections::BTreeMap;
     let spec = ExprModel::new(
@@ -279,7 +280,11 @@ fn a_model_that_is_not_interval_exact_is_not_called_rigorous() {
     );
     let xr = simulate(&spec, &[0.0, 0.0], &ur, horizon, method).unwrap();
     let xp = simulate(&spec, &[0.0, 0.0], &up, horizon, method).unwrap();
+    let e = error(xp.final_state(), xr.final_state(), &Norm::Two);
     let v = validated(&spec, &Norm::Two, method, (&xr, &ur), (&xp, &up)).unwrap();
     assert!(!v.rigorous);
-    assert!(v.bound >= error(xp.final_state(), xr.final_state(), &Norm::Two));
+    assert!(v.bound >= e);
+    let ap = pwc_core::aposteriori::aposteriori(&spec, &Norm::Two, &xr, &ur, &xp).unwrap();
+    assert!(!ap.rigorous);
+    assert!(ap.bound >= e);
 }

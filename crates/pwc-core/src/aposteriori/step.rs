@@ -112,11 +112,7 @@ pub fn increment_enclosure<S: System + ?Sized>(
     t: f64,
     h: f64,
 ) -> Result<Vec<Interval>> {
-    let xe: Vec<Enclosure<0>> = x.iter().map(|&v| Enclosure::from(v)).collect();
-    Ok(rk4_increment(sys, &xe, u, t, h)?
-        .into_iter()
-        .map(|e| e.v)
-        .collect())
+    at_point(x, |xe| rk4_increment(sys, xe, u, t, h))
 }
 
 /// An enclosure of the RK4 step map at the point `x` (exact arithmetic, float constants).
@@ -127,11 +123,16 @@ pub fn step_enclosure<S: System + ?Sized>(
     t: f64,
     h: f64,
 ) -> Result<Vec<Interval>> {
+    at_point(x, |xe| rk4_step(sys, xe, u, t, h))
+}
+
+/// `f` evaluated in interval arithmetic at the point `x` (no derivative lanes): its values.
+fn at_point(
+    x: &[f64],
+    f: impl FnOnce(&[Enclosure<0>]) -> Result<Vec<Enclosure<0>>>,
+) -> Result<Vec<Interval>> {
     let xe: Vec<Enclosure<0>> = x.iter().map(|&v| Enclosure::from(v)).collect();
-    Ok(rk4_step(sys, &xe, u, t, h)?
-        .into_iter()
-        .map(|e| e.v)
-        .collect())
+    Ok(f(&xe)?.into_iter().map(|e| e.v).collect())
 }
 
 /// An enclosure of the Jacobian of the RK4 step map over the box `b` (row-major n x n): every
