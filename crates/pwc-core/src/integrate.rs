@@ -510,6 +510,12 @@ fn check_pwc_inputs<S: System + ?Sized>(
 /// to (T, x(T)).
 pub type FinalState = (DVector<f64>, Vec<(f64, Vec<f64>)>);
 
+/// True where [`final_state`] is cheaper than [`final_sensitivities`]: fixed-step RK4 on a model
+/// that is not linear time-invariant (otherwise it calls [`final_sensitivities`] itself).
+pub fn has_cheap_final_state<S: System + ?Sized>(sys: &S, method: Method) -> bool {
+    sys.lti_matrices().is_none() && matches!(method, Method::Rk4 { .. })
+}
+
 /// x(T) of the PWC control `pwc` from x0 and its track, without derivatives: what the NLP needs
 /// at a trial point (the Jacobian only at an accepted one). The same steps and the same
 /// arithmetic as the state part of [`final_sensitivities`] (the model evaluated with a dual
@@ -526,7 +532,7 @@ pub fn final_state<S: System + ?Sized>(
     method: Method,
 ) -> Result<FinalState> {
     check_pwc_inputs(sys, x0, pwc, method)?;
-    if sys.lti_matrices().is_some() || !matches!(method, Method::Rk4 { .. }) {
+    if !has_cheap_final_state(sys, method) {
         let s = final_sensitivities(sys, x0, pwc, method)?;
         return Ok((s.x_final, s.steps));
     }

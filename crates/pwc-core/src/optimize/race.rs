@@ -5,7 +5,7 @@
 use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
 use crate::ceiling;
 use crate::error::{Error, Result};
-use crate::integrate::{final_sensitivities, final_state, simulate, Method};
+use crate::integrate::{final_sensitivities, final_state, has_cheap_final_state, simulate, Method};
 use crate::lsq::{Bounds, LinearConstraint, LsqSolver};
 use crate::signal::Pwc;
 use crate::system::System;
@@ -95,7 +95,7 @@ fn optimise_start<S: System + ?Sized>(
     // sensitivities are the simulation; adaptive steps: chosen on the augmented state,
     // [`final_state`]), a trial point computes them once and keeps them for the Jacobian at
     // the same point, which is what an accepted trial asks for next.
-    let no_cheap_state = sys.lti_matrices().is_some() || !matches!(method, Method::Rk4 { .. });
+    let no_cheap_state = !has_cheap_final_state(sys, method);
     let kept: RefCell<Option<(Vec<f64>, ceiling::Evaluation)>> = RefCell::new(None);
     // Trial points: the residuals alone (a plain simulation).
     let fr = |p: &[f64]| -> Result<ceiling::ResidualTrack> {
