@@ -40,8 +40,8 @@
 //! the target is met to the least-squares tolerance, not to an NLP's constraint tolerance.
 
 use crate::error::{Error, Result};
-use crate::integrate::{final_sensitivities, simulate, Method};
-use crate::lsq::{solve_lsq, Bounds, LsqSettings};
+use crate::integrate::{final_sensitivities, final_state, simulate, Method};
+use crate::lsq::{solve_lsq, Bounds, LsqSettings, Split};
 use crate::models::odin::Odin;
 use crate::signal::{Pwc, Signal};
 use crate::system::{check_box, eval, System};
@@ -168,7 +168,7 @@ impl<S: System> Problem<'_, S> {
         let pwc = self.pwc(t, p);
         let s = final_sensitivities(self.sys, self.x0, &pwc, self.method(t))?;
         let n = self.x0.len();
-        let r = DVector::from_fn(n, |i, _| self.weights[i] * (s.x_final[i] - self.target[i]));
+        let r = self.weighted_error(&s.x_final);
         let mut jac = s.d_values;
         for i in 0..n {
             jac.row_mut(i).scale_mut(self.weights[i]);
@@ -176,9 +176,28 @@ impl<S: System> Problem<'_, S> {
         Ok((r, jac))
     }
 
+    /// The weighted final-state error alone, by a plain simulation ([`final_state`]: the same
+    /// x(T), bit for bit, as [`Self::residual_and_jacobian`]'s sensitivities, at a fraction of
+    /// their cost): what a trial point of the least squares needs.
+    fn residual(&self, t: f64, p: &[f64]) -> Result<DVector<f64>> {
+        let (x_final, _) = final_state(self.sys, self.x0, &self.pwc(t, p), self.method(t))?;
+        Ok(self.weighted_error(&x_final))
+    }
+
+    /// W (x(T) - target).
+    fn weighted_error(&self, x_final: &DVector<f64>) -> DVector<f64> {
+        DVector::from_fn(self.x0.len(), |i, _| {
+            self.weights[i] * (x_final[i] - self.target[i])
+        })
+    }
+
     fn solve_at(&self, t: f64, p0: &[f64]) -> Result<Trial> {
+        // Trial points pay the plain simulation, accepted ones the sensitivities too.
         let out = solve_lsq(
-            |p: &[f64]| self.residual_and_jacobian(t, p),
+            Split(
+                |p: &[f64]| self.residual(t, p),
+                |p: &[f64]| self.residual_and_jacobian(t, p),
+            ),
             p0,
             &self.bounds,
             self.lsq,
