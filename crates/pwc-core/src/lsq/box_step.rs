@@ -135,26 +135,28 @@ impl BoxDual<'_> {
     /// lambda I + sum over c in `fi` of J_c J_c' / d2_c.
     fn hessian_of(&self, fi: &[usize]) -> DMatrix<f64> {
         let n = self.n;
-        let mut k = DMatrix::<f64>::zeros(n, n);
+        // Column-major n x n, the lower triangle accumulated column by column (slices: no
+        // index checks in the O(n^2 |fi|) loop).
+        let mut k = vec![0.0; n * n];
         for &c in fi {
             let col = &self.jc[c * n..(c + 1) * n];
             let w = 1.0 / self.d2[c];
-            for b in 0..n {
+            for (b, kb) in k.chunks_exact_mut(n).enumerate() {
                 let cb = col[b] * w;
                 if cb != 0.0 {
-                    for a in b..n {
-                        k[(a, b)] += col[a] * cb;
+                    for (ka, ca) in kb[b..].iter_mut().zip(&col[b..]) {
+                        *ka += ca * cb;
                     }
                 }
             }
         }
         for b in 0..n {
-            k[(b, b)] += self.lambda;
+            k[b * n + b] += self.lambda;
             for a in b + 1..n {
-                k[(b, a)] = k[(a, b)];
+                k[a * n + b] = k[b * n + a];
             }
         }
-        k
+        DMatrix::from_vec(n, n, k)
     }
 }
 

@@ -622,3 +622,60 @@ pub fn odin_paper_reference(
     });
     time_optimal(odin, &[0.0; 12], &ODIN_PAPER_TARGET, &settings, progress)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The trial points' residuals (plain simulation) are bit for bit those of the sensitivity
+    /// pass the accepted points pay: what makes the split of [`Problem::solve_at`] change
+    /// nothing but the cost.
+    #[test]
+    fn plain_residuals_equal_the_sensitivities_bitwise() {
+        let odin = Odin::default();
+        let settings = TimeOptimalSettings::default();
+        let (lower, upper) = odin.control_bounds();
+        let n_int = 12;
+        let prob = Problem {
+            sys: &odin,
+            x0: &[0.0; 12],
+            target: &ODIN_PAPER_TARGET,
+            weights: state_weights(&odin, &settings),
+            bounds: Bounds {
+                lower: (0..n_int).flat_map(|_| lower.iter().copied()).collect(),
+                upper: (0..n_int).flat_map(|_| upper.iter().copied()).collect(),
+                constraints: vec![],
+            },
+            n_int,
+            substeps: 3,
+            lsq: &settings.lsq,
+        };
+        // Controls across the box, some at its bounds (bang arcs), a few in between.
+        let m = lower.len();
+        let p: Vec<f64> = (0..n_int * m)
+            .map(|k| {
+                let (lo, hi) = (lower[k % m], upper[k % m]);
+                match k % 5 {
+                    0 => lo,
+                    1 => hi,
+                    _ => lo + (hi - lo) * ((k * 37 % 101) as f64 / 101.0),
+                }
+            })
+            .collect();
+        for t in [9.0, 17.160355211081686] {
+            let plain = prob.residual(t, &p).unwrap();
+            let (with_jacobian, jac) = prob.residual_and_jacobian(t, &p).unwrap();
+            assert_eq!(jac.shape(), (12, n_int * m));
+            assert!(plain.norm() > 0.1, "a trajectory that misses the target");
+            for i in 0..12 {
+                assert_eq!(
+                    plain[i].to_bits(),
+                    with_jacobian[i].to_bits(),
+                    "T = {t} s, residual {i}: {} vs {}",
+                    plain[i],
+                    with_jacobian[i]
+                );
+            }
+        }
+    }
+}
