@@ -21,7 +21,9 @@
 //! - probes just below T_hi (and bisection as a safeguard) pull T_lo up, until
 //!   T_hi - T_lo <= rel_tol T_hi;
 //! - every solve is warm-started from the best-miss solution at T_lo (the closest to the bang
-//!   structure of the time-optimal control), or from the feasible one before there is a T_lo.
+//!   structure of the time-optimal control), or from the feasible one before there is a T_lo;
+//! - a trial point of a solve pays x(T) alone (a plain simulation, bit-identical to the
+//!   sensitivities' x(T)), an accepted point the sensitivities too ([`crate::lsq::Split`]).
 //!
 //! The returned control is the solution at T_hi: it reaches the target to `reach_tol`, and since
 //! the time-optimal control has bang arcs (thrusters at +-tmax), singular arcs and many switchings
@@ -29,7 +31,8 @@
 //!
 //! Measured on the paper's manoeuvre with the spec's model (N = 80, 4 RK4 steps per interval,
 //! first guess 15 s): T* = 17.16 s, 1.3% below the paper's 17.39 s, final-state error 2e-6 under
-//! an independent adaptive integration, about 1.3 s in release on 2 cores. The miss is not convex
+//! an independent adaptive integration, 1.04e10 instructions (2.03e10 before the trial points
+//! paid the plain simulation alone; ~76% of them now in the accepted points' sensitivities). The miss is not convex
 //! and this is a local method: other grids and first guesses end in other local optima between
 //! 17.06 s and 17.66 s. The faster ones roll and pitch the vehicle by up to ~45 deg so that the
 //! vertical thrusters (4 tmax = 23.3 N) add to the horizontal ones (at most 16.5 N): the spec's
