@@ -260,9 +260,19 @@ fn add_product(acc: &mut [Interval], p: &[Interval], v: &[Interval]) {
     }
 }
 
-/// P J for the interval matrix P and the float matrix J (both row-major n x n); rows in
-/// parallel from 32 states on (O(n^3) per step: the bulk of the bound for a large dense model).
+/// From this many states on, [`times`] takes the midpoint-radius product of
+/// [`crate::interval::matmul`] (two float GEMMs) instead of the entrywise interval products.
+const MIDPOINT_RADIUS_FROM: usize = 32;
+
+/// P J for the interval matrix P and the float matrix J (both row-major n x n): O(n^3) per step,
+/// the bulk of the bound for a large dense model. From [`MIDPOINT_RADIUS_FROM`] states on by
+/// float matrix products, below (and for non-finite entries) entrywise.
 fn times(p: &[Interval], j: &[f64], n: usize) -> Vec<Interval> {
+    if n >= MIDPOINT_RADIUS_FROM {
+        if let Some(out) = crate::interval::matmul::interval_times_point(p, j, n) {
+            return out;
+        }
+    }
     let mut out = vec![Interval::ZERO; n * n];
     let row = |(i, out): (usize, &mut [Interval])| {
         for k in 0..n {

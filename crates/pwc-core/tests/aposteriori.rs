@@ -133,6 +133,45 @@ fn error(a: &[f64], b: &[f64], norm: &Norm) -> f64 {
     norm.vector(&d)
 }
 
+#[test]
+fn for_a_large_dense_linear_system_the_midpoint_radius_products_keep_the_exact_error() {
+    // 40 states: the backward pass multiplies by the step Jacobians in midpoint-radius form
+    // (pwc_core::interval::matmul); the bound is still the exact error up to rounding.
+    let n = 40;
+    let mut seed = 0x9e3779b97f4a7c15u64;
+    let mut u = || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    };
+    let scale = 0.8 * (3.0 / n as f64).sqrt();
+    let a = DMatrix::from_fn(n, n, |i, j| scale * u() - if i == j { 1.0 } else { 0.0 });
+    let b = DMatrix::from_fn(n, 1, |_, _| u());
+    let sys = Linear::new(a, b).unwrap();
+    let names = vec!["u1".to_string()];
+    let horizon = 2.0;
+    let method = Method::Rk4 { step_s: 0.05 };
+    let (ur, up) = (
+        zoh(&[0.5, -0.3, 0.8, 0.1], 1, horizon, &names),
+        zoh(&[0.4, 0.9], 1, horizon, &names),
+    );
+    let x0 = vec![0.1; n];
+    let xr = simulate(&sys, &x0, &ur, horizon, method).unwrap();
+    let xp = simulate(&sys, &x0, &up, horizon, method).unwrap();
+    for norm in [Norm::Two, Norm::Inf] {
+        let actual = error(xp.final_state(), xr.final_state(), &norm);
+        let ap = aposteriori(&sys, &norm, &xr, &ur, &xp).unwrap();
+        assert!(ap.rigorous);
+        assert!(ap.bound >= actual, "{norm:?}: {} < {actual}", ap.bound);
+        assert!(
+            ap.bound - actual <= 1e-9 * (1.0 + actual),
+            "{norm:?}: {} vs {actual}",
+            ap.bound
+        );
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 150, .. ProptestConfig::default() })]
 

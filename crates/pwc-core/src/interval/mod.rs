@@ -30,11 +30,13 @@
 //! One file per concept: [`scalar`] (the interval type and its arithmetic), [`elementary`] (the
 //! elementary functions on intervals), [`enclosure`] (the interval scalar with derivative lanes
 //! and its arithmetic traits), [`dual`] (its `DualNum` implementation: the chain rule for every
-//! elementary function); here the rounding steps and the undecided-branch flag.
+//! elementary function), [`matmul`] (interval times float matrices by float products, for large
+//! dense models); here the rounding steps and the undecided-branch flag.
 
 pub mod dual;
 pub mod elementary;
 pub mod enclosure;
+pub mod matmul;
 pub mod scalar;
 
 pub use enclosure::{Enclosure, Enclosure2};
