@@ -9,11 +9,15 @@
 //!     cargo bench --bench figures                       # every figure, ratios to the baseline
 //!     cargo bench --bench figures -- odin               # only figures whose name has "odin"
 //!     cargo bench --bench figures -- --save FILE.json   # also store the measurements
+//!     cargo bench --bench figures -- --baseline FILE.json odin   # ratios against FILE.json
 //!
 //! "ratio" is baseline seconds / seconds now (> 1: faster), for the wall clock and for the CPU
 //! time (user + system: steadier when other jobs share the cores). Each figure's errors (final-state
 //! error norms; T* for the reference; the worst member's error for ensembles) are compared with
-//! the baseline's, and any larger by more than 1e-4 relative is flagged WORSE.
+//! the baseline's, and any larger by more than 1e-4 relative plus the figure's noise level (an
+//! absolute error below which results are equal: [`Noise`]) is flagged WORSE. The linear
+//! figures also print each start's iterations and the sensitivities' cost per integration step
+//! (the issue's "tens of iterations" and "O(n^2) per step").
 
 mod common;
 
@@ -22,7 +26,7 @@ use nalgebra::DMatrix;
 use pwc::assets::build_default;
 use pwc::ensemble::solve_ensemble;
 use pwc::experiments::odin_settings;
-use pwc::integrate::Method;
+use pwc::integrate::{final_sensitivities, Method};
 use pwc::models::odin::Odin;
 use pwc::models::{Linear, Pendulum};
 use pwc::optimize::{evaluate, solve, sweep, PwcProblem, Solution, SolveSettings, SplitMix};
@@ -30,7 +34,43 @@ use pwc::planner::FloatScenario;
 use pwc::reference::odin_paper_reference;
 use pwc::signal::Signal;
 use serde_json::{json, Value};
+use std::sync::OnceLock;
 use std::time::Instant;
+
+/// The absolute error (in the figure's state units) below which two results are the same: the
+/// comparison with the baseline flags WORSE only errors above b (1 + 1e-4) + noise.
+#[derive(Clone, Copy)]
+enum Noise {
+    /// Errors (or T*) far from zero, compared relatively only (ODIN: 1e-2 .. 0.3 m against a
+    /// target it cannot reach with few switchings; the reference's T*; linear n >= 16; the
+    /// ensembles' worst members).
+    Relative,
+    /// The float's final errors in metres: 1e-9 .. 1e-7 m where its aim is reachable, solver
+    /// noise (the Levenberg-Marquardt stops on relative decrease, so where it stops at that
+    /// level moves with any change of the optimisation path). 1e-6 m: a micrometre, 4e-10 of the
+    /// planner's 400 m goal tolerance and ~1e-11 of the track; any two errors below it are
+    /// equally "reached" (the baseline's largest is 9.7e-8 m, at 40 switchings).
+    FloatMetres,
+    /// Targets reached to rounding (the pendulum, linear n = 4: 1e-15 .. 5e-12 in rad, rad/s
+    /// or the linear state's units): 1e-9, far below any error an optimisation would leave
+    /// and far above the integration's rounding over the horizon.
+    Reached,
+}
+
+impl Noise {
+    fn absolute(self) -> f64 {
+        match self {
+            Noise::Relative => 1e-12,
+            Noise::FloatMetres => 1e-6,
+            Noise::Reached => 1e-9,
+        }
+    }
+}
+
+/// True if `now` is worse than the baseline's `base` beyond 1e-4 relative and the noise level.
+fn worse(now: f64, base: f64, noise: Noise) -> bool {
+    now > base * (1.0 + 1e-4) + noise.absolute()
+}
 
 /// One measured figure: median seconds (wall clock and CPU), the result's errors, seconds per
 /// phase (of one run).
@@ -40,6 +80,7 @@ struct Figure {
     seconds: f64,
     cpu_seconds: f64,
     errors: Vec<f64>,
+    noise: Noise,
     phases: Vec<(String, f64)>,
 }
 
@@ -145,7 +186,33 @@ fn pendulum_horizon(k: usize) -> (Pendulum, PwcProblem, SolveSettings) {
     (sys, problem, settings)
 }
 
-/// Every figure whose name contains `filter`, measured in order.
+/// The iterations of each start of a linear solve and the cost of one sensitivity evaluation
+/// (what an iteration costs) at its solution, per integration step: the fastest of 21 calls
+/// (wall clock, one thread: the least disturbed by other jobs).
+fn linear_notes(sys: &Linear, p: &PwcProblem, st: &SolveSettings, sol: &Solution) -> String {
+    let iterations: Vec<String> = sol
+        .starts
+        .iter()
+        .map(|s| format!("{} {}", s.label, s.iterations))
+        .collect();
+    let steps = sol.trajectory.t.len().saturating_sub(1).max(1);
+    let fastest = (0..21)
+        .map(|_| {
+            let t0 = Instant::now();
+            final_sensitivities(sys, &p.x0, &sol.pwc, st.method).unwrap();
+            t0.elapsed().as_secs_f64()
+        })
+        .fold(f64::INFINITY, f64::min);
+    format!(
+        "iterations per start: {}; one sensitivity evaluation {:.1} us = {:.3} us per step ({steps} steps)",
+        iterations.join(", "),
+        fastest * 1e6,
+        fastest * 1e6 / steps as f64
+    )
+}
+
+/// Every figure whose name contains `filter`, measured in order (a problem that needs a
+/// solve or data of its own is built only if one of its figures is wanted).
 fn figures(filter: &str) -> Vec<Figure> {
     let mut out = vec![];
     let wanted = |name: &str| name.contains(filter);
@@ -154,6 +221,7 @@ fn figures(filter: &str) -> Vec<Figure> {
          table: &'static str,
          reps: usize,
          threads: usize,
+         noise: Noise,
          f: &mut (dyn FnMut() -> (Vec<f64>, Vec<(String, f64)>) + Send)| {
             if !wanted(&name) {
                 return;
@@ -173,36 +241,44 @@ fn figures(filter: &str) -> Vec<Figure> {
                 seconds,
                 cpu_seconds,
                 errors,
+                noise,
                 phases,
             });
         };
     let odin = Odin::default();
-    let mut odin_reference = None;
+    // The time-optimal reference, computed once by its own figure or on first use.
+    let odin_reference = OnceLock::new();
     add(
         "odin time-optimal reference".into(),
         "issue 16",
         2,
         2,
+        Noise::Relative,
         &mut || {
             let r = odin_paper_reference(&odin, None, &|_| ()).unwrap();
             let v = (vec![r.t_min_s], vec![]);
-            odin_reference = Some(r);
+            let _ = odin_reference.set(r);
             v
         },
     );
-    let r = odin_reference.unwrap_or_else(|| odin_paper_reference(&odin, None, &|_| ()).unwrap());
-    let odin_problem =
-        |sigma| PwcProblem::new(&odin, vec![0.0; 12], r.t_min_s, r.signal.clone(), sigma);
+    let odin_problem = |sigma| {
+        let r = odin_reference.get_or_init(|| odin_paper_reference(&odin, None, &|_| ()).unwrap());
+        PwcProblem::new(&odin, vec![0.0; 12], r.t_min_s, r.signal.clone(), sigma)
+    };
     for (sigma, reps) in [(2usize, 3usize), (10, 2)] {
-        let p = odin_problem(sigma);
         for threads in [2usize, 1] {
-            add(
-                format!("odin sigma={sigma} threads={threads}"),
-                "issue 16",
-                reps,
-                threads,
-                &mut || solved(&solve(&odin, &p, &odin_settings(), &|_| {}).unwrap()),
-            );
+            let name = format!("odin sigma={sigma} threads={threads}");
+            if wanted(&name) {
+                let p = odin_problem(sigma);
+                add(
+                    name,
+                    "issue 16",
+                    reps,
+                    threads,
+                    Noise::Relative,
+                    &mut || solved(&solve(&odin, &p, &odin_settings(), &|_| {}).unwrap()),
+                );
+            }
         }
     }
     // The bounds of a solved control alone (issue 14): `evaluate` integrates the reference and
@@ -210,64 +286,95 @@ fn figures(filter: &str) -> Vec<Figure> {
     if wanted("bounds odin sigma=2") {
         let p = odin_problem(2);
         let sol = solve(&odin, &p, &odin_settings(), &|_| {}).unwrap();
-        add("bounds odin sigma=2".into(), "issue 14", 5, 2, &mut || {
-            let s = evaluate(&odin, &p, &sol.pwc, &odin_settings()).unwrap();
-            (vec![s.bounds.bound_best], s.phase_seconds)
-        });
+        add(
+            "bounds odin sigma=2".into(),
+            "issue 14",
+            5,
+            2,
+            Noise::Relative,
+            &mut || {
+                let s = evaluate(&odin, &p, &sol.pwc, &odin_settings()).unwrap();
+                (vec![s.bounds.bound_best], s.phase_seconds)
+            },
+        );
     }
     let sigmas: Vec<usize> = (1..=12).collect();
-    let p = odin_problem(2);
     for threads in [2usize, 1] {
-        add(
-            format!("odin sweep 1..12 threads={threads}"),
-            "issue 16",
-            1,
-            threads,
-            &mut || swept(&sweep(&odin, &p, &sigmas, &odin_settings(), &|_| {})),
-        );
+        let name = format!("odin sweep 1..12 threads={threads}");
+        if wanted(&name) {
+            let p = odin_problem(2);
+            add(name, "issue 16", 1, threads, Noise::Relative, &mut || {
+                swept(&sweep(&odin, &p, &sigmas, &odin_settings(), &|_| {}))
+            });
+        }
     }
-    let (float, reference) = build_default(&|_| ()).unwrap();
+    // The float's currents and planned reference, built on first use.
+    let float_data = OnceLock::new();
     let sc = FloatScenario::default();
-    let x0 = float.state_of_lonlat(sc.start_lonlat).unwrap();
     let float_problem = |sigma| {
-        PwcProblem::new(
-            &float,
-            x0.clone(),
-            sc.horizon_s,
-            reference.depths.clone(),
-            sigma,
-        )
+        let (float, reference) = float_data.get_or_init(|| build_default(&|_| ()).unwrap());
+        let x0 = float.state_of_lonlat(sc.start_lonlat).unwrap();
+        let p = PwcProblem::new(float, x0, sc.horizon_s, reference.depths.clone(), sigma);
+        (float, p)
     };
     if wanted("bounds float sigma=2") {
-        let p = float_problem(2);
-        let sol = solve(&float, &p, &SolveSettings::default(), &|_| {}).unwrap();
-        add("bounds float sigma=2".into(), "issue 14", 5, 2, &mut || {
-            let s = evaluate(&float, &p, &sol.pwc, &SolveSettings::default()).unwrap();
-            (vec![s.bounds.bound_best], s.phase_seconds)
-        });
-    }
-    let p = float_problem(8);
-    add("float sigma=8".into(), "issue 16", 3, 2, &mut || {
-        solved(&solve(&float, &p, &SolveSettings::default(), &|_| {}).unwrap())
-    });
-    add("float sweep 1..12".into(), "issue 16", 2, 2, &mut || {
-        swept(&sweep(
-            &float,
-            &p,
-            &sigmas,
-            &SolveSettings::default(),
-            &|_| {},
-        ))
-    });
-    for sigma in [1usize, 2, 5, 10, 20, 40] {
-        let p = float_problem(sigma);
+        let (float, p) = float_problem(2);
+        let sol = solve(float, &p, &SolveSettings::default(), &|_| {}).unwrap();
         add(
-            format!("float switchings={sigma}"),
-            "time against the number of switchings (float)",
-            1,
+            "bounds float sigma=2".into(),
+            "issue 14",
+            5,
             2,
-            &mut || solved(&solve(&float, &p, &SolveSettings::default(), &|_| {}).unwrap()),
+            Noise::FloatMetres,
+            &mut || {
+                let s = evaluate(float, &p, &sol.pwc, &SolveSettings::default()).unwrap();
+                (vec![s.bounds.bound_best], s.phase_seconds)
+            },
         );
+    }
+    if wanted("float sigma=8") {
+        let (float, p) = float_problem(8);
+        add(
+            "float sigma=8".into(),
+            "issue 16",
+            3,
+            2,
+            Noise::FloatMetres,
+            &mut || solved(&solve(float, &p, &SolveSettings::default(), &|_| {}).unwrap()),
+        );
+    }
+    if wanted("float sweep 1..12") {
+        let (float, p) = float_problem(8);
+        add(
+            "float sweep 1..12".into(),
+            "issue 16",
+            2,
+            2,
+            Noise::FloatMetres,
+            &mut || {
+                swept(&sweep(
+                    float,
+                    &p,
+                    &sigmas,
+                    &SolveSettings::default(),
+                    &|_| {},
+                ))
+            },
+        );
+    }
+    for sigma in [1usize, 2, 5, 10, 20, 40] {
+        let name = format!("float switchings={sigma}");
+        if wanted(&name) {
+            let (float, p) = float_problem(sigma);
+            add(
+                name,
+                "time against the number of switchings (float)",
+                1,
+                2,
+                Noise::FloatMetres,
+                &mut || solved(&solve(float, &p, &SolveSettings::default(), &|_| {}).unwrap()),
+            );
+        }
     }
     for k in [1usize, 4, 16] {
         let (sys, p, st) = pendulum_horizon(k);
@@ -276,18 +383,38 @@ fn figures(filter: &str) -> Vec<Figure> {
             "time against the horizon (pendulum, 4 switchings, 500 k steps)",
             2,
             2,
+            Noise::Reached,
             &mut || solved(&solve(&sys, &p, &st, &|_| {}).unwrap()),
         );
     }
+    let mut notes = vec![];
     for n in [4usize, 16, 64] {
         let (sys, p, st) = linear_problem(n);
+        let noise = if n == 4 {
+            Noise::Reached
+        } else {
+            Noise::Relative
+        };
+        let mut last = None;
         add(
             format!("linear n={n}"),
             "time against the state dimension (random stable linear, 2 inputs, 4 switchings)",
             1,
             2,
-            &mut || solved(&solve(&sys, &p, &st, &|_| {}).unwrap()),
+            noise,
+            &mut || {
+                let sol = solve(&sys, &p, &st, &|_| {}).unwrap();
+                let v = solved(&sol);
+                last = Some(sol);
+                v
+            },
         );
+        if let Some(sol) = last {
+            notes.push(format!(
+                "linear n={n}: {}",
+                linear_notes(&sys, &p, &st, &sol)
+            ));
+        }
     }
     for (name, text) in [
         (
@@ -303,7 +430,7 @@ fn figures(filter: &str) -> Vec<Figure> {
             continue;
         }
         let (ms, ep, st) = from_file(text);
-        add(name.into(), "issue 12", 2, 2, &mut || {
+        add(name.into(), "issue 12", 2, 2, Noise::Relative, &mut || {
             let s = solve_ensemble(&ms, &ep, &st, &|_| {}).unwrap();
             (vec![s.robust.stats.worst_error], s.phase_seconds)
         });
@@ -315,11 +442,15 @@ fn figures(filter: &str) -> Vec<Figure> {
             "time against the ensemble size (pendulum, worst member, 3 switchings)",
             2,
             2,
+            Noise::Reached,
             &mut || {
                 let s = solve_ensemble(&ms, &ep, &st, &|_| {}).unwrap();
                 (vec![s.robust.stats.worst_error], s.phase_seconds)
             },
         );
+    }
+    for note in notes {
+        eprintln!("{note}");
     }
     out
 }
@@ -330,10 +461,10 @@ fn load() -> String {
         .unwrap_or_else(|_| "unknown".into())
 }
 
-/// The baseline's figures by name.
-fn baseline() -> (Value, Vec<Value>) {
-    let path = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/baseline.json");
-    let v: Value = std::fs::read_to_string(path)
+/// The baseline's figures by name: `path`, or else `benches/baseline.json`.
+fn baseline(path: Option<&str>) -> (Value, Vec<Value>) {
+    let stored = concat!(env!("CARGO_MANIFEST_DIR"), "/benches/baseline.json");
+    let v: Value = std::fs::read_to_string(path.unwrap_or(stored))
         .ok()
         .and_then(|s| serde_json::from_str(&s).ok())
         .unwrap_or(Value::Null);
@@ -360,11 +491,11 @@ fn print(figs: &[Figure], base: &[Value], load_before: &str, load_after: &str) {
             .and_then(|b| b["errors"].as_array())
             .map(|a| a.iter().map(|x| x.as_f64().unwrap_or(f64::NAN)).collect())
             .unwrap_or_default();
-        let worse = f
+        let flagged = f
             .errors
             .iter()
             .zip(&be)
-            .any(|(e, b)| *e > b * (1.0 + 1e-4) + 1e-12);
+            .any(|(e, b)| worse(*e, *b, f.noise));
         let errs: Vec<String> = f.errors.iter().map(|e| format!("{e:.4e}")).collect();
         let berrs: Vec<String> = be.iter().map(|e| format!("{e:.4e}")).collect();
         let ratio = |b: Option<f64>, now: f64| b.map_or("-".into(), |s| format!("{:.2}x", s / now));
@@ -379,7 +510,7 @@ fn print(figs: &[Figure], base: &[Value], load_before: &str, load_after: &str) {
             ratio(bc, f.cpu_seconds),
             errs.join(" "),
             berrs.join(" "),
-            if worse { "  WORSE" } else { "" }
+            if flagged { "  WORSE" } else { "" }
         );
     }
     let pairs: Vec<(String, f64)> = figs
@@ -401,24 +532,27 @@ fn print(figs: &[Figure], base: &[Value], load_before: &str, load_after: &str) {
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
-    let save = args
-        .iter()
-        .position(|a| a == "--save")
-        .and_then(|i| args.get(i + 1).cloned());
+    let value_of = |flag: &str| {
+        args.iter()
+            .position(|a| a == flag)
+            .and_then(|i| args.get(i + 1).cloned())
+    };
+    let (save, base_path) = (value_of("--save"), value_of("--baseline"));
+    // The filter: the first argument that is neither a flag nor a flag's value (cargo passes
+    // `--bench` itself).
     let filter = args
         .iter()
         .enumerate()
         .find(|(i, a)| {
             !a.starts_with("--")
-                && (*i == 0 || args[*i - 1] != "--save")
-                && save.as_ref() != Some(a)
+                && (*i == 0 || !["--save", "--baseline"].contains(&args[*i - 1].as_str()))
         })
         .map(|(_, a)| a.clone())
         .unwrap_or_default();
     let load_before = load();
     let figs = figures(&filter);
     let load_after = load();
-    let (bv, base) = baseline();
+    let (bv, base) = baseline(base_path.as_deref());
     if let Some(c) = bv["commit"].as_str() {
         println!(
             "baseline: {c}, load {} .. {}",
