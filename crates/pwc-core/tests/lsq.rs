@@ -333,6 +333,94 @@ fn box_step_matches_the_qp_and_satisfies_kkt() {
     );
 }
 
+/// The exact box step by brute force: every assignment of each parameter to its lower bound,
+/// its upper bound or free (3^p of them), the free ones from the primal normal equations
+/// (J_F'J_F + lambda D_F^2) dp_F = -J_F'(J_B dp_B + r); the best feasible candidate is the
+/// minimiser (the objective is strictly convex, so exactly one assignment gives it).
+fn brute_force_box_step(b: &BoxProblem) -> DVector<f64> {
+    let p = b.d2.len();
+    let obj = |x: &DVector<f64>| {
+        0.5 * (&b.j * x + &b.r).norm_squared()
+            + 0.5 * b.lambda * (0..p).map(|c| b.d2[c] * x[c] * x[c]).sum::<f64>()
+    };
+    let mut best: Option<(f64, DVector<f64>)> = None;
+    for code in 0..3usize.pow(p as u32) {
+        let mut dp = DVector::zeros(p);
+        let mut fi = vec![];
+        let mut k = code;
+        for c in 0..p {
+            match k % 3 {
+                0 => dp[c] = b.lo[c],
+                1 => dp[c] = b.hi[c],
+                _ => fi.push(c),
+            }
+            k /= 3;
+        }
+        if !fi.is_empty() {
+            let mut rb = b.r.clone();
+            for c in (0..p).filter(|c| !fi.contains(c)) {
+                rb += b.j.column(c) * dp[c];
+            }
+            let jf = b.j.select_columns(&fi);
+            let mut h = jf.transpose() * &jf;
+            for (k, &c) in fi.iter().enumerate() {
+                h[(k, k)] += b.lambda * b.d2[c];
+            }
+            let x = h.cholesky().unwrap().solve(&(-(jf.transpose() * rb)));
+            if fi
+                .iter()
+                .enumerate()
+                .any(|(k, &c)| x[k] < b.lo[c] || x[k] > b.hi[c])
+            {
+                continue;
+            }
+            for (k, &c) in fi.iter().enumerate() {
+                dp[c] = x[k];
+            }
+        }
+        let f = obj(&dp);
+        if best.as_ref().is_none_or(|(bf, _)| f < *bf) {
+            best = Some((f, dp));
+        }
+    }
+    best.expect("the all-at-lower-bound assignment is feasible")
+        .1
+}
+
+#[test]
+fn box_step_equals_the_brute_force_minimiser() {
+    let mut rng = Rng(20261218);
+    let mut active = 0;
+    for &(n, p) in &[(1, 3), (2, 4), (3, 6), (6, 6), (8, 5)] {
+        for trial in 0..6 {
+            let b = random_box_problem(&mut rng, n, p);
+            let want = brute_force_box_step(&b);
+            let scale = want.amax().max(1e-300);
+            for method in [BoxMethod::Auto, BoxMethod::Primal, BoxMethod::Dual] {
+                // The dual Newton method alone may give up (None) or, for n > p, not run.
+                let Some(dp) = box_step_by(method, &b.j, &b.r, &b.d2, b.lambda, &b.lo, &b.hi)
+                else {
+                    assert!(method == BoxMethod::Dual, "{method:?} gave no step");
+                    continue;
+                };
+                let diff = (&dp - &want).amax() / scale;
+                assert!(
+                    diff <= 1e-9,
+                    "n = {n}, p = {p}, trial {trial}, {method:?}: {dp} vs brute force {want} ({diff:.2e})"
+                );
+            }
+            active += (0..p)
+                .filter(|&c| want[c] == b.lo[c] || want[c] == b.hi[c])
+                .count();
+        }
+    }
+    // Not only interior minima: the bounds are what the enumeration checks.
+    assert!(
+        active >= 40,
+        "only {active} bounds active over all problems"
+    );
+}
+
 #[test]
 fn box_step_edge_cases() {
     // Everything fixed (lo = hi = 0): dp = 0.

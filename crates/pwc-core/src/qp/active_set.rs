@@ -6,7 +6,13 @@
 //! ~3x faster on ODIN with 10 switchings (98 variables), but the step it gives differs from the
 //! interior-point one in the last digits, which sends the multi-start NLP to other local minima:
 //! on the ODIN sweep 1..12 five counts ended 1-7% worse (and 10 switchings alone 5% better), so
-//! the NLP does not use it yet.
+//! the NLP does not use it yet. Re-measured on session 6's main (d737bf3, the rows by this method
+//! before the interior-point fall-back): the same five counts, 7, 9, 10, 11 and 12 switchings,
+//! ended 0.9%, 2.2%, 4.5%, 3.2% and 6.7% worse (0.075702 against 0.075057, 0.026242 / 0.025689,
+//! 0.025097 / 0.024024, 0.024118 / 0.023379, 0.016547 / 0.015515), the other seven equal, at
+//! 26% less CPU for the sweep (under load); ODIN 10 switchings alone 0.026472 (4.6% better), 2
+//! equal; the float's errors (~1e-8 m, solver noise) moved both ways. On the float (8 switchings) the interior-point QP is ~5e6
+//! instructions a call (39% of the NLP's) against ~5e4 for this method on the box alone.
 //!
 //! Each iteration solves the equality-constrained QP of the working set (bounds held fix their
 //! variables; active rows by the Schur complement S = A_F H_FF^-1 A_F' of the free block), steps
