@@ -27,6 +27,7 @@ use crate::signal::{Pwc, Signal};
 use crate::system::{eval, System};
 use nalgebra::{DMatrix, DVector};
 
+mod directions;
 mod grid;
 pub mod linear;
 pub mod rate_limited;

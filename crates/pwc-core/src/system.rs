@@ -148,6 +148,25 @@ pub trait System: Sync {
         None
     }
 
+    /// The states F does not depend on (indices into [`System::states`]): F(x, u, t) is the same
+    /// whatever these components of x are (ODIN's positions b1, b2, b3, which enter eq. 20
+    /// nowhere). Their columns of the state transition matrix Phi (Phi' = A Phi, A e_j = 0) are
+    /// then exactly the unit vectors, which [`crate::integrate::final_sensitivities`] does not
+    /// integrate. Empty (the default): none declared. [`check_structure`] verifies a declaration.
+    fn states_absent_from_rhs(&self) -> Vec<usize> {
+        vec![]
+    }
+    /// The input matrix G = dF/du (n x m) where it is the same at every (x, u, t): a
+    /// control-affine model (eq. 1) whose g(x, t) is constant (ODIN's [0; M^-1 B], a linear
+    /// model's B). Then on every piece Psi' = A Psi + G, so a control whose column of G is a
+    /// combination of other controls' columns has its column of Psi the same combination, which
+    /// [`crate::integrate::final_sensitivities`] forms instead of integrating it (ODIN: 8
+    /// thrusters, rank G = 6). None (the default): not declared. [`check_structure`] verifies a
+    /// declaration.
+    fn constant_input_matrix(&self) -> Option<DMatrix<f64>> {
+        None
+    }
+
     /// Number of states n.
     fn n_states(&self) -> usize {
         self.states().len()
@@ -307,6 +326,62 @@ fn seed_lanes(v: &mut [Lanes], dir: &[f64], dim: usize, first: usize, lanes: usi
             };
         }
     }
+}
+
+/// Checks the structure a model declares ([`System::states_absent_from_rhs`],
+/// [`System::constant_input_matrix`]) at the point (x, u, t): every absent state's index is a
+/// state, moving it leaves F unchanged and its column of A = dF/dx is zero; the constant G has
+/// the shape n x m and equals B = dF/du there (to 1e-12 of its largest entry). An
+/// [`Error::Model`] naming the model, the declaration and the state or entry where it fails. The
+/// declarations save work only if they are true everywhere: the tests call this at many
+/// points of every built-in model, and debug builds at the start of every sensitivity
+/// integration.
+pub fn check_structure<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result<()> {
+    let (n, m) = (sys.n_states(), sys.n_controls());
+    let names = sys.states();
+    let wrong = |what: String| Error::Model(format!("{} declares {what}", sys.name()));
+    let (_, a, b) = jacobians(sys, x, u, t)?;
+    let f = eval(sys, x, u, t)?;
+    for j in sys.states_absent_from_rhs() {
+        let Some(q) = names.get(j) else {
+            return Err(wrong(format!(
+                "state {j} absent from its rhs, but has {n} states"
+            )));
+        };
+        let mut moved = x.to_vec();
+        moved[j] += 0.375 * (1.0 + x[j].abs());
+        let depends = eval(sys, &moved, u, t)? != f || a.column(j).iter().any(|&v| v != 0.0);
+        if depends {
+            return Err(wrong(format!(
+                "state {} absent from its rhs, but F depends on it at t = {t} s",
+                q.name
+            )));
+        }
+    }
+    if let Some(g) = sys.constant_input_matrix() {
+        if g.shape() != (n, m) {
+            return Err(wrong(format!(
+                "a constant input matrix of {}x{}, but has {n} states and {m} controls",
+                g.nrows(),
+                g.ncols()
+            )));
+        }
+        let scale = g.amax().max(b.amax()).max(f64::MIN_POSITIVE);
+        if let Some((k, _)) = (&b - &g)
+            .iter()
+            .enumerate()
+            .find(|(_, d)| d.abs() > 1e-12 * scale || !d.is_finite())
+        {
+            let (i, j) = (k % n, k / n);
+            return Err(wrong(format!(
+                "a constant input matrix, but dF/du[{i}][{j}] (state {}, control {j}) is {} at t = {t} s, not {}",
+                names[i].name,
+                b[(i, j)],
+                g[(i, j)]
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// dF/dx (n x n) at (x, u, t), exactly.

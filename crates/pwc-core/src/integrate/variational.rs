@@ -1,9 +1,11 @@
 //! The variational equations of [`super::final_sensitivities`] for a general model, integrated
 //! in lane chunks that run in parallel: on piece i (constant u_i) Phi' = A Phi, Psi' = A Psi + B,
-//! whose n + m directions (the columns of (Phi | Psi)) the 8-lane dual numbers of
-//! [`crate::system::tangents_in`] evaluate [`LANES`] at a time.
+//! whose columns (Phi | Psi) the 8-lane dual numbers of [`crate::system::tangents_in`] evaluate
+//! [`LANES`] at a time. Only the columns [`Directions`] names are integrated (n + m, fewer
+//! where the model declares structure: ODIN 15 of 20); the others are formed from them.
 //!
-//! Chunk c integrates the state x together with directions c LANES .. (c + 1) LANES only. The
+//! Chunk c integrates the state x together with directions c LANES .. (c + 1) LANES of those
+//! only. The
 //! lanes of a dual number never mix and the primal part of every chunk's evaluation is the same
 //! F(x, u, t), so each chunk gives bitwise the x and the columns that integrating the whole
 //! augmented state (x, vec Phi, vec Psi) gives: the chunks are independent integrations, and the
@@ -15,6 +17,7 @@
 //! core busy elsewhere the calling thread runs them itself at the end; a core left idle (the tail
 //! of a phase of a multi-start solve with fewer starts than cores) takes them.
 
+use super::directions::Directions;
 use super::{check_finite, integrate_segment, Method};
 use crate::error::Result;
 use crate::system::lanes::LANES;
@@ -38,9 +41,9 @@ pub(super) struct PieceSensitivities {
 /// and the state at the piece's end.
 type ChunkRun = Vec<(Vec<f64>, Vec<f64>)>;
 
-/// The directions of chunk `c` of n + m: their range among the columns of (Phi | Psi).
-fn chunk_columns(c: usize, n: usize, m: usize) -> Range<usize> {
-    c * LANES..((c + 1) * LANES).min(n + m)
+/// The directions of chunk `c` of `count`: their range among the integrated columns.
+fn chunk_columns(c: usize, count: usize) -> Range<usize> {
+    c * LANES..((c + 1) * LANES).min(count)
 }
 
 /// The pieces (indices into the knots' intervals) in groups of consecutive pieces, each spanning
@@ -59,29 +62,36 @@ fn piece_groups(knots: &[f64]) -> Vec<Range<usize>> {
     groups
 }
 
-/// Integrates chunk `c` from the state `x` at knot `run.start` through the pieces of `run`
-/// (each piece from Phi = I, Psi = 0 in its directions), calling `record(t, x)` after every step.
+/// Integrates the columns `cols` of (Phi | Psi) (indices into 0..n + m) from the state `x` at
+/// knot `run.start` through the pieces of `run` (each piece from Phi = I, Psi = 0 in its
+/// directions), calling `record(t, x)` after every step.
 #[allow(clippy::too_many_arguments)]
 fn run_chunk<S: System + ?Sized>(
     sys: &S,
     knots: &[f64],
     values: &[Vec<f64>],
     method: Method,
-    c: usize,
+    cols: &[usize],
     run: Range<usize>,
     x: &[f64],
     record: &mut dyn FnMut(f64, &[f64]),
 ) -> Result<ChunkRun> {
     let (n, m) = (sys.n_states(), sys.n_controls());
-    let cols = chunk_columns(c, n, m);
     let k = cols.len();
     let d = n + n * k;
     // Names as the components of the whole augmented state (x, vec Phi, vec Psi), made only
     // for an error.
-    let name = |i: usize| super::state_namer(sys)(if i < n { i } else { i + cols.start * n });
+    let name = |i: usize| {
+        let whole = if i < n {
+            i
+        } else {
+            n + cols[(i - n) / n] * n + (i - n) % n
+        };
+        super::state_namer(sys)(whole)
+    };
     // The chunk's directions in u: column j of (0 | I) is e_{j - n} for j >= n.
     let mut du = vec![0.0; m * k];
-    for (l, j) in cols.clone().enumerate() {
+    for (l, &j) in cols.iter().enumerate() {
         if j >= n {
             du[l * m + j - n] = 1.0;
         }
@@ -93,7 +103,7 @@ fn run_chunk<S: System + ?Sized>(
         let (a, b, ui) = (knots[i], knots[i + 1], &values[i]);
         let mut y0 = vec![0.0; d];
         y0[..n].copy_from_slice(&x);
-        for (l, j) in cols.clone().enumerate() {
+        for (l, &j) in cols.iter().enumerate() {
             if j < n {
                 y0[n + l * n + j] = 1.0;
             }
@@ -125,8 +135,13 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
     values: &[Vec<f64>],
     method: Method,
 ) -> Result<PieceSensitivities> {
-    let (n, m) = (sys.n_states(), sys.n_controls());
-    let chunks = (n + m).div_ceil(LANES).max(1);
+    let n = sys.n_states();
+    let dirs = Directions::of(sys)?;
+    #[cfg(debug_assertions)]
+    crate::system::check_structure(sys, x0, &values[0], knots[0])?;
+    let count = dirs.integrated.len();
+    let cols = |c: usize| &dirs.integrated[chunk_columns(c, count)];
+    let chunks = count.div_ceil(LANES).max(1);
     let groups = piece_groups(knots);
     // slots[g][c - 1]: chunk c >= 1 over group g.
     let slots: Vec<Vec<Mutex<Option<Result<ChunkRun>>>>> = groups
@@ -140,9 +155,9 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
         for (g, run) in groups.iter().enumerate() {
             let x = x_knots.last().unwrap().clone();
             for (c, slot) in (1..chunks).zip(&slots[g]) {
-                let (run, x) = (run.clone(), x.clone());
+                let (run, x, cols) = (run.clone(), x.clone(), cols(c));
                 scope.spawn(move |_| {
-                    let r = run_chunk(sys, knots, values, method, c, run, &x, &mut |_, _| {});
+                    let r = run_chunk(sys, knots, values, method, cols, run, &x, &mut |_, _| {});
                     *slot.lock().unwrap() = Some(r);
                 });
             }
@@ -151,7 +166,7 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
                 knots,
                 values,
                 method,
-                0,
+                cols(0),
                 run.clone(),
                 &x,
                 &mut |t, x| steps.push((t, x.to_vec())),
@@ -166,8 +181,8 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
             }
         }
     });
-    let mut blocks: Vec<Vec<f64>> = (1..knots.len())
-        .map(|_| Vec::with_capacity(n * (n + m)))
+    let mut computed: Vec<Vec<f64>> = (1..knots.len())
+        .map(|_| Vec::with_capacity(n * count))
         .collect();
     for (g, r0) in first.into_iter().enumerate() {
         let mut parts = vec![r0?];
@@ -181,10 +196,11 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
         }
         for part in parts {
             for (i, (cols, _)) in groups[g].clone().zip(part) {
-                blocks[i].extend_from_slice(&cols);
+                computed[i].extend_from_slice(&cols);
             }
         }
     }
+    let blocks = computed.iter().map(|c| dirs.assemble(n, c)).collect();
     Ok(PieceSensitivities {
         blocks,
         x_knots,
@@ -211,9 +227,10 @@ mod tests {
 
     #[test]
     fn chunks_split_the_directions() {
-        // ODIN: 12 states and 8 controls, 20 directions in chunks of 8, 8, 4.
-        assert_eq!(chunk_columns(0, 12, 8), 0..8);
-        assert_eq!(chunk_columns(1, 12, 8), 8..16);
-        assert_eq!(chunk_columns(2, 12, 8), 16..20);
+        // 20 directions (12 states and 8 controls) in chunks of 8, 8, 4; ODIN's 15 in 8, 7.
+        assert_eq!(chunk_columns(0, 20), 0..8);
+        assert_eq!(chunk_columns(1, 20), 8..16);
+        assert_eq!(chunk_columns(2, 20), 16..20);
+        assert_eq!(chunk_columns(1, 15), 8..15);
     }
 }

@@ -113,6 +113,15 @@ impl System for Linear {
     fn lti_matrices(&self) -> Option<(&DMatrix<f64>, &DMatrix<f64>)> {
         Some((&self.a, &self.b))
     }
+    /// The states whose column of A is zero.
+    fn states_absent_from_rhs(&self) -> Vec<usize> {
+        (0..self.a.ncols())
+            .filter(|&j| self.a.column(j).iter().all(|&v| v == 0.0))
+            .collect()
+    }
+    fn constant_input_matrix(&self) -> Option<DMatrix<f64>> {
+        Some(self.b.clone())
+    }
 }
 
 /// A damped pendulum driven by a torque: theta'' = -(g/l) sin(theta) - c theta' + u.
@@ -160,6 +169,10 @@ impl System for Pendulum {
     }
     fn is_control_affine(&self) -> bool {
         true
+    }
+    /// g = (0, 1).
+    fn constant_input_matrix(&self) -> Option<DMatrix<f64>> {
+        Some(DMatrix::from_column_slice(2, 1, &[0.0, 1.0]))
     }
     fn interval_exact(&self) -> bool {
         true

@@ -15,7 +15,10 @@
 //! - D(nu) nu = [(dl + dq |v_i|) v_i; (dwl + dwq |w_i|) w_i] ([`damping`]);
 //! - g(eta): Fossen's restoring vector with r_G = 0, r_B = (0, 0, zb) ([`restoring`]).
 //!
-//! The model is control-affine, x' = f(x) + G(x) T with G = [0_{6x8}; M^-1 B].
+//! The model is control-affine, x' = f(x) + G T with the constant G = [0_{6x8}; M^-1 B] of rank 6
+//! (T4 and T8 are combinations of T1..T3 and T5..T7), and f does not depend on the positions
+//! b1, b2, b3: both declared to the sensitivities ([`System::constant_input_matrix`],
+//! [`System::states_absent_from_rhs`]).
 //! The functions are small and generic over [`Scalar`] (f64 or a dual number), in the manner of
 //! Fossen's Python vehicle simulator, so that the Jacobians of [`crate::system::jacobians`] are exact.
 //!
@@ -356,6 +359,21 @@ impl System for Odin {
     /// Arithmetic and sin/cos only; the pitch check reads `re()` but only to refuse a state.
     fn interval_exact(&self) -> bool {
         true
+    }
+    /// The positions b1, b2, b3: eq. (20) has eta' = J(phi, theta, psi) nu and nu' free of them.
+    fn states_absent_from_rhs(&self) -> Vec<usize> {
+        vec![0, 1, 2]
+    }
+    /// G = [0_{6x8}; M^-1 B] (1/kg, 1/(kg m)): the thrusts enter only nu' = M^-1 (B T - ...).
+    fn constant_input_matrix(&self) -> Option<DMatrix<f64>> {
+        let mdiag = self.mass_diagonal();
+        Some(DMatrix::from_fn(12, 8, |i, j| {
+            if i < 6 {
+                0.0
+            } else {
+                self.b[i - 6][j] / mdiag[i - 6]
+            }
+        }))
     }
 
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
