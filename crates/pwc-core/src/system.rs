@@ -4,7 +4,10 @@
 //! number of `num-dual`), so that the Jacobians dF/dx and dF/du come exactly from automatic
 //! differentiation ([`jacobians`]), never from finite differences. A control-affine system
 //! x' = f(x) + g(x) u (eq. 1) says so with [`System::is_control_affine`]; then g(x) = dF/du(x, u) for
-//! every u, which is what eqs. (14)-(19) use ([`input_matrix`]).
+//! every u, which is what eqs. (14)-(19) use ([`input_matrix`]). A model may also declare the
+//! states F does not depend on and a constant g (ODIN: its positions, and G = [0; M^-1 B]), which
+//! spare the sensitivities of [`crate::integrate::final_sensitivities`] work; [`check_structure`]
+//! verifies such declarations at a point.
 
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};

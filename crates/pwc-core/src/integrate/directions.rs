@@ -70,12 +70,14 @@ impl Directions {
             )));
         }
         let input = match sys.constant_input_matrix() {
-            Some(g) if g.shape() != (n, m) => return Err(Error::Model(format!(
+            Some(g) if g.shape() != (n, m) => {
+                return Err(Error::Model(format!(
                 "{} declares a constant input matrix of {}x{}, but has {n} states and {m} controls",
                 sys.name(),
                 g.nrows(),
                 g.ncols()
-            ))),
+            )))
+            }
             Some(g) => input_columns(&g),
             None => (0..m).map(InputColumn::Independent).collect(),
         };
@@ -147,35 +149,56 @@ enum InputColumn {
 }
 
 /// Each column of G in order, greedily: a combination of the independent columns before it when
-/// one reproduces it to [`DEPENDENT_RTOL`] (least squares), else independent.
+/// one reproduces it to [`DEPENDENT_RTOL`] of its norm (least squares), else independent.
+/// Modified Gram-Schmidt with one re-orthogonalisation: G_S = Q R over the independent columns
+/// S, and a dependent column g has c = R^-1 Q^T g (a few hundred flops for ODIN: this runs at
+/// every sensitivity integration).
 fn input_columns(g: &DMatrix<f64>) -> Vec<InputColumn> {
     let mut chosen: Vec<usize> = vec![];
+    // The orthonormal columns q_k of Q and the columns of R (column k has k + 1 entries).
+    let mut q: Vec<DVector<f64>> = vec![];
+    let mut r: Vec<Vec<f64>> = vec![];
     let mut out = vec![];
     for j in 0..g.ncols() {
         let gj: DVector<f64> = g.column(j).into();
-        match combination(g, &chosen, &gj) {
-            Some(c) => out.push(InputColumn::Combination(
-                chosen.iter().copied().zip(c.iter().copied()).collect(),
-            )),
-            None => {
-                chosen.push(j);
-                out.push(InputColumn::Independent(j));
+        let mut residual = gj.clone();
+        let mut coef = vec![0.0; q.len()];
+        for _ in 0..2 {
+            for (k, qk) in q.iter().enumerate() {
+                let p = qk.dot(&residual);
+                coef[k] += p;
+                residual -= qk * p;
             }
+        }
+        let norm = residual.norm();
+        if norm <= DEPENDENT_RTOL * gj.norm() {
+            out.push(InputColumn::Combination(
+                chosen
+                    .iter()
+                    .copied()
+                    .zip(back_substitute(&r, coef))
+                    .collect(),
+            ));
+        } else {
+            coef.push(norm);
+            r.push(coef);
+            q.push(residual / norm);
+            chosen.push(j);
+            out.push(InputColumn::Independent(j));
         }
     }
     out
 }
 
-/// The coefficients c with G_S c = v (S = `chosen`, independent columns) when the least-squares
-/// solution reproduces v to [`DEPENDENT_RTOL`] of its norm; None otherwise.
-fn combination(g: &DMatrix<f64>, chosen: &[usize], v: &DVector<f64>) -> Option<DVector<f64>> {
-    let tol = DEPENDENT_RTOL * v.norm();
-    if chosen.is_empty() {
-        return (v.norm() <= tol).then(|| DVector::zeros(0));
+/// R^-1 b for the upper triangular R given by its columns (column k has k + 1 entries).
+fn back_substitute(r: &[Vec<f64>], mut b: Vec<f64>) -> Vec<f64> {
+    for k in (0..b.len()).rev() {
+        b[k] /= r[k][k];
+        for i in 0..k {
+            b[i] -= r[k][i] * b[k];
+        }
     }
-    let gs = g.select_columns(chosen);
-    let c = gs.clone().svd(true, true).solve(v, 0.0).ok()?;
-    ((&gs * &c - v).norm() <= tol).then_some(c)
+    b
 }
 
 #[cfg(test)]
