@@ -11,7 +11,7 @@
 
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
-use num_dual::DualNum;
+use num_dual::{Dual64, DualNum};
 
 pub mod lanes;
 use lanes::{Lanes8, Tangent, LANES};
@@ -275,6 +275,11 @@ pub struct TangentWork {
     xd: Vec<Lanes>,
     ud: Vec<Lanes>,
     res: Vec<Lanes>,
+    // One direction ([`tangents_lanes`] with k = 1): num-dual's scalar dual, the same rounding
+    // as one lane of [`Lanes8`] at a fraction of its cost.
+    x1: Vec<Dual64>,
+    u1: Vec<Dual64>,
+    res1: Vec<Dual64>,
 }
 
 /// [`tangents`] with the buffers of `work`: no allocation once they have the model's sizes.
@@ -292,7 +297,7 @@ pub fn tangents_in<S: System + ?Sized>(
 ) -> Result<()> {
     let (n, m) = (x.len(), u.len());
     let k = dx.len().checked_div(n).unwrap_or(0);
-    let TangentWork { xd, ud, res } = work;
+    let TangentWork { xd, ud, res, .. } = work;
     for (buf, v) in [(&mut *xd, x), (&mut *ud, u)] {
         buf.resize(v.len(), Lanes::from_re(0.0));
         for (d, &vi) in buf.iter_mut().zip(v) {
@@ -314,6 +319,74 @@ pub fn tangents_in<S: System + ?Sized>(
                 out[(first + l) * n + i] = e;
             }
         }
+    }
+    Ok(())
+}
+
+impl TangentWork {
+    /// Seeds the controls of the following [`tangents_lanes`] calls: the value u and k <= [`LANES`]
+    /// directions du, lane-major (`du[j * k + l]`: control j in direction l), the other lanes 0.
+    /// Set once per piece of a PWC control, where u and the directions stay the same.
+    pub fn set_controls(&mut self, u: &[f64], du: &[f64], k: usize) {
+        if k == 1 {
+            self.u1 = u.iter().zip(du).map(|(&v, &e)| Dual64::new(v, e)).collect();
+            return;
+        }
+        self.ud.resize(u.len(), Lanes::from_re(0.0));
+        for (j, d) in self.ud.iter_mut().enumerate() {
+            *d = Lanes::new(u[j], lanes_of(&du[j * k..(j + 1) * k]));
+        }
+    }
+}
+
+/// A tangent from k <= [`LANES`] values, the other lanes 0.
+#[inline(always)]
+fn lanes_of(v: &[f64]) -> Tangent<f64> {
+    let mut e = [0.0; LANES];
+    e[..v.len()].copy_from_slice(v);
+    Tangent(e)
+}
+
+/// F(x, u, t) into `f` and the k = `dx.len() / n` <= [`LANES`] directional derivatives
+/// A dx_l + B du_l into `out`, the directions lane-major (`dx[i * k + l]`, `out[i * k + l]`:
+/// component i of direction l), with u and du from [`TangentWork::set_controls`]. The same
+/// dual-number evaluation as [`tangents_in`] (bitwise the same results), without its strided
+/// gathers and scatters: each component's lanes are contiguous, for the variational equations
+/// of [`crate::integrate::final_sensitivities`]. One direction (k = 1) is evaluated with
+/// num-dual's scalar dual, whose rounding is that of one lane (the same chain rules).
+pub fn tangents_lanes<S: System + ?Sized>(
+    work: &mut TangentWork,
+    sys: &S,
+    x: &[f64],
+    t: f64,
+    dx: &[f64],
+    f: &mut [f64],
+    out: &mut [f64],
+) -> Result<()> {
+    let n = x.len();
+    let k = dx.len().checked_div(n).unwrap_or(0);
+    debug_assert!(k <= LANES);
+    if k == 1 {
+        let TangentWork { x1, u1, res1, .. } = work;
+        x1.clear();
+        x1.extend(x.iter().zip(dx).map(|(&v, &e)| Dual64::new(v, e)));
+        res1.resize(n, Dual64::from(0.0));
+        sys.rhs(x1, u1, t, res1)?;
+        for (i, r) in res1.iter().enumerate() {
+            (f[i], out[i]) = (r.re, r.eps);
+        }
+        return Ok(());
+    }
+    let TangentWork { xd, ud, res, .. } = work;
+    xd.resize(n, Lanes::from_re(0.0));
+    for (i, d) in xd.iter_mut().enumerate() {
+        *d = Lanes::new(x[i], lanes_of(&dx[i * k..(i + 1) * k]));
+    }
+    res.resize(n, Lanes::from_re(0.0));
+    sys.rhs(xd, ud, t, res)?;
+    for (i, r) in res.iter().enumerate() {
+        f[i] = r.re;
+        out[i * k..(i + 1) * k].copy_from_slice(&r.eps.0[..k]);
     }
     Ok(())
 }

@@ -5,7 +5,7 @@
 //! formed) and finite differences.
 use nalgebra::DMatrix;
 use pwc::error::Result;
-use pwc::integrate::{final_sensitivities, Method, Sensitivity};
+use pwc::integrate::{final_sensitivities, Method};
 use pwc::models::odin::Odin;
 use pwc::models::{Linear, Pendulum};
 use pwc::signal::Pwc;
@@ -111,6 +111,7 @@ fn check_at_random_points<S: System>(sys: &S, scale: f64, points: usize) -> Resu
 #[test]
 fn built_in_declarations_hold_at_random_points() {
     check_at_random_points(&Odin::default(), 1.0, 200).unwrap();
+    check_at_random_points(&odin_with_g(), 1.0, 200).unwrap();
     check_at_random_points(&Pendulum::default(), 3.0, 200).unwrap();
     check_at_random_points(&Linear::double_integrator(), 10.0, 200).unwrap();
     assert_eq!(Odin::default().states_absent_from_rhs(), vec![0, 1, 2]);
@@ -122,8 +123,7 @@ fn built_in_declarations_hold_at_random_points() {
 
 #[test]
 fn wrong_declarations_are_caught() {
-    let odin = Odin::default();
-    let g = odin.constant_input_matrix();
+    let g = Some(Odin::default().input_matrix());
     // phi enters the rotation: not absent.
     let phi = Declared {
         sys: Odin::default(),
@@ -183,6 +183,15 @@ fn wrong_declarations_are_caught() {
     );
 }
 
+/// ODIN declaring its constant input matrix too (T4 and T8 formed from the others).
+fn odin_with_g() -> Declared<Odin> {
+    Declared {
+        sys: Odin::default(),
+        absent: vec![0, 1, 2],
+        input: Some(Odin::default().input_matrix()),
+    }
+}
+
 /// ODIN's eight thrusters over 3 s with three switchings (two close).
 fn odin_pwc() -> Pwc {
     let v = |k: f64| (1..=8).map(|j| (0.7 * j as f64 + k).sin() * 4.0).collect();
@@ -210,31 +219,29 @@ fn columns_bitwise_equal(a: &DMatrix<f64>, b: &DMatrix<f64>, cols: impl Iterator
 #[test]
 fn odin_sensitivities_with_structure_equal_the_plain_ones() {
     let method = Method::Rk4 { step_s: 0.05 };
-    let run = |sys: &dyn Fn(&[f64], &Pwc) -> Sensitivity| sys(&odin_x0(), &odin_pwc());
-    let fast = run(&|x, p| final_sensitivities(&Odin::default(), x, p, method).unwrap());
-    let slow = run(&|x, p| final_sensitivities(&plain(Odin::default()), x, p, method).unwrap());
-    // The absent states alone: every column integrated but theirs, bit for bit the same.
-    let absent = Declared {
-        sys: Odin::default(),
-        absent: vec![0, 1, 2],
-        input: None,
-    };
-    let only_absent = final_sensitivities(&absent, &odin_x0(), &odin_pwc(), method).unwrap();
-    assert_eq!(only_absent.d_values, slow.d_values);
-    assert_eq!(only_absent.d_times, slow.d_times);
-    // The state and the track are the primal part: the same bits.
+    let (x0, pwc) = (odin_x0(), odin_pwc());
+    let slow = final_sensitivities(&plain(Odin::default()), &x0, &pwc, method).unwrap();
+    // ODIN as built: its positions absent, 17 directions (8 + 8 lanes and one scalar dual),
+    // bit for bit the plain 20.
+    let fast = final_sensitivities(&Odin::default(), &x0, &pwc, method).unwrap();
     assert_eq!(fast.x_final, slow.x_final);
     assert_eq!(fast.steps, slow.steps);
     assert_eq!(fast.x_knots, slow.x_knots);
     assert_eq!(fast.d_times, slow.d_times);
-    // Integrated thrusters bitwise; T4 and T8 (formed) to 1e-13 of their column.
-    let pieces = odin_pwc().values.len();
+    assert_eq!(fast.d_values, slow.d_values);
+    // With G too: 15 directions; the state, the times and the integrated thrusters bitwise, T4
+    // and T8 (formed) to 1e-13 of their column.
+    let g = final_sensitivities(&odin_with_g(), &x0, &pwc, method).unwrap();
+    assert_eq!(g.x_final, slow.x_final);
+    assert_eq!(g.steps, slow.steps);
+    assert_eq!(g.d_times, slow.d_times);
+    let pieces = pwc.values.len();
     let integrated = (0..pieces).flat_map(|i| [0, 1, 2, 4, 5, 6].map(|j| 8 * i + j));
-    columns_bitwise_equal(&fast.d_values, &slow.d_values, integrated);
+    columns_bitwise_equal(&g.d_values, &slow.d_values, integrated);
     for i in 0..pieces {
         for j in [3, 7] {
             let (a, b) = (
-                fast.d_values.column(8 * i + j),
+                g.d_values.column(8 * i + j),
                 slow.d_values.column(8 * i + j),
             );
             assert!(
@@ -276,6 +283,7 @@ fn check_against_finite_differences<S: System>(sys: &S, x0: &[f64], pwc: &Pwc, m
 fn sensitivities_with_and_without_structure_match_finite_differences() {
     let method = Method::Rk4 { step_s: 0.05 };
     check_against_finite_differences(&Odin::default(), &odin_x0(), &odin_pwc(), method);
+    check_against_finite_differences(&odin_with_g(), &odin_x0(), &odin_pwc(), method);
     check_against_finite_differences(&plain(Odin::default()), &odin_x0(), &odin_pwc(), method);
     // Adaptive steps choose on the integrated columns: still the derivatives (to tolerance).
     let dopri = Method::Dopri {

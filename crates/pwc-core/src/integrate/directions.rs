@@ -207,23 +207,33 @@ mod tests {
     use crate::models::odin::Odin;
 
     #[test]
-    fn odin_integrates_fifteen_directions() {
-        let d = Directions::of(&Odin::default()).unwrap();
+    fn odin_with_its_input_matrix_integrates_fifteen_directions() {
+        let g = Odin::default().input_matrix();
+        let d = Directions::from_parts(12, &[0, 1, 2], &input_columns(&g));
         // States phi..w3 (3..12) and thrusters T1-T3, T5-T7 (columns 12 + 0..3, 12 + 4..7).
         let want: Vec<usize> = (3..12).chain([12, 13, 14, 16, 17, 18]).collect();
         assert_eq!(d.integrated, want);
-        // T4 = T1 - T2 + T3 and T8 = T5 - T6 + T7 (the thrusters' layout), to rounding.
-        for (col, base) in [(15, [0usize, 1, 2]), (19, [3, 4, 5])] {
+        // T4 = T1 - T2 + T3 and T8 = T5 - T6 + T7 (the thrusters' layout), to rounding: the
+        // coefficients on the integrated columns 9.. (T1, T2, T3, T5, T6, T7).
+        for (col, want) in [
+            (15, vec![1.0, -1.0, 1.0]),
+            (19, vec![0.0, 0.0, 0.0, 1.0, -1.0, 1.0]),
+        ] {
             let Column::Combination(terms) = &d.columns[col] else {
                 panic!("column {col} is {:?}", d.columns[col]);
             };
-            let want = [(9 + base[0], 1.0), (9 + base[1], -1.0), (9 + base[2], 1.0)];
-            let all: Vec<(usize, f64)> = (0..6).map(|k| (9 + k, 0.0)).collect();
-            for (k, c) in terms {
-                let w = want.iter().chain(&all).find(|(kk, _)| kk == k).unwrap().1;
+            assert_eq!(terms.len(), want.len());
+            for ((k, c), (kk, w)) in terms.iter().zip(want.iter().enumerate()) {
+                assert_eq!(*k, 9 + kk);
                 assert!((c - w).abs() < 1e-12, "column {col}: {k} has {c}, not {w}");
             }
         }
+    }
+
+    #[test]
+    fn odin_declares_its_positions() {
+        let d = Directions::of(&Odin::default()).unwrap();
+        assert_eq!(d.integrated, (3..20).collect::<Vec<_>>());
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! The variational equations of [`super::final_sensitivities`] for a general model, integrated
 //! in lane chunks that run in parallel: on piece i (constant u_i) Phi' = A Phi, Psi' = A Psi + B,
-//! whose columns (Phi | Psi) the 8-lane dual numbers of [`crate::system::tangents_in`] evaluate
+//! whose columns (Phi | Psi) the 8-lane dual numbers of [`crate::system::tangents_lanes`] evaluate
 //! [`LANES`] at a time. Only the columns [`Directions`] names are integrated (n + m, fewer
 //! where the model declares structure: ODIN 15 of 20); the others are formed from them.
 //!
@@ -21,7 +21,7 @@ use super::directions::Directions;
 use super::{check_finite, integrate_segment, Method};
 use crate::error::Result;
 use crate::system::lanes::LANES;
-use crate::system::{tangents_in, System, TangentWork};
+use crate::system::{tangents_lanes, System, TangentWork};
 use std::ops::Range;
 use std::sync::Mutex;
 
@@ -79,21 +79,22 @@ fn run_chunk<S: System + ?Sized>(
     let (n, m) = (sys.n_states(), sys.n_controls());
     let k = cols.len();
     let d = n + n * k;
+    // The augmented state is (x, T) with the chunk's columns lane-major: T[i k + l] is component
+    // i of column cols[l] (each component's lanes contiguous, as the dual numbers hold them).
     // Names as the components of the whole augmented state (x, vec Phi, vec Psi), made only
     // for an error.
     let name = |i: usize| {
-        let whole = if i < n {
-            i
-        } else {
-            n + cols[(i - n) / n] * n + (i - n) % n
+        let whole = match i.checked_sub(n) {
+            None => Some(i),
+            Some(c) => cols.get(c % k).map(|&j| n + j * n + c / k),
         };
-        super::state_namer(sys)(whole)
+        super::state_namer(sys)(whole.unwrap_or(d + i))
     };
-    // The chunk's directions in u: column j of (0 | I) is e_{j - n} for j >= n.
+    // The chunk's directions in u, lane-major: column j of (0 | I) is e_{j - n} for j >= n.
     let mut du = vec![0.0; m * k];
     for (l, &j) in cols.iter().enumerate() {
         if j >= n {
-            du[l * m + j - n] = 1.0;
+            du[(j - n) * k + l] = 1.0;
         }
     }
     let mut work = TangentWork::default();
@@ -101,16 +102,17 @@ fn run_chunk<S: System + ?Sized>(
     let mut out = Vec::with_capacity(run.len());
     for i in run {
         let (a, b, ui) = (knots[i], knots[i + 1], &values[i]);
+        work.set_controls(ui, &du, k);
         let mut y0 = vec![0.0; d];
         y0[..n].copy_from_slice(&x);
         for (l, &j) in cols.iter().enumerate() {
             if j < n {
-                y0[n + l * n + j] = 1.0;
+                y0[n + j * k + l] = 1.0;
             }
         }
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
             let (head, tail) = dy.split_at_mut(n);
-            tangents_in(&mut work, sys, &y[..n], ui, t, &y[n..], &du, head, tail)
+            tangents_lanes(&mut work, sys, &y[..n], t, &y[n..], head, tail)
         };
         let mut previous = y0.clone();
         let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
@@ -120,7 +122,14 @@ fn run_chunk<S: System + ?Sized>(
             Ok(())
         })?;
         x.copy_from_slice(&y[..n]);
-        out.push((y[n..].to_vec(), x.clone()));
+        // The columns column-major (n x k), as the blocks hold them.
+        let mut columns = vec![0.0; n * k];
+        for (r, lanes) in y[n..].chunks_exact(k.max(1)).enumerate() {
+            for (l, &v) in lanes.iter().enumerate() {
+                columns[l * n + r] = v;
+            }
+        }
+        out.push((columns, x.clone()));
     }
     Ok(out)
 }

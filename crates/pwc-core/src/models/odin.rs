@@ -16,9 +16,9 @@
 //! - g(eta): Fossen's restoring vector with r_G = 0, r_B = (0, 0, zb) ([`restoring`]).
 //!
 //! The model is control-affine, x' = f(x) + G T with the constant G = [0_{6x8}; M^-1 B] of rank 6
-//! (T4 and T8 are combinations of T1..T3 and T5..T7), and f does not depend on the positions
-//! b1, b2, b3: both declared to the sensitivities ([`System::constant_input_matrix`],
-//! [`System::states_absent_from_rhs`]).
+//! (T4 and T8 are combinations of T1..T3 and T5..T7: [`Odin::input_matrix`]), and f does not
+//! depend on the positions b1, b2, b3, which it declares to the sensitivities
+//! ([`System::states_absent_from_rhs`]; why not G: see the comment there).
 //! The functions are small and generic over [`Scalar`] (f64 or a dual number), in the manner of
 //! Fossen's Python vehicle simulator, so that the Jacobians of [`crate::system::jacobians`] are exact.
 //!
@@ -310,6 +310,19 @@ impl Odin {
         u
     }
 
+    /// The constant input matrix G = dF/dT = [0_{6x8}; M^-1 B] (12x8; 1/kg, 1/(kg m)): the thrusts
+    /// enter only nu' = M^-1 (B T - ...). Rank 6: T4 = T1 - T2 + T3, T8 = T5 - T6 + T7.
+    pub fn input_matrix(&self) -> DMatrix<f64> {
+        let mdiag = self.mass_diagonal();
+        DMatrix::from_fn(12, 8, |i, j| {
+            if i < 6 {
+                0.0
+            } else {
+                self.b[i - 6][j] / mdiag[i - 6]
+            }
+        })
+    }
+
     /// The diagonal of M (kg, kg, kg, kg m^2, kg m^2, kg m^2).
     pub fn mass_diagonal(&self) -> [f64; 6] {
         let p = &self.params;
@@ -364,18 +377,13 @@ impl System for Odin {
     fn states_absent_from_rhs(&self) -> Vec<usize> {
         vec![0, 1, 2]
     }
-    /// G = [0_{6x8}; M^-1 B] (1/kg, 1/(kg m)): the thrusts enter only nu' = M^-1 (B T - ...).
-    fn constant_input_matrix(&self) -> Option<DMatrix<f64>> {
-        let mdiag = self.mass_diagonal();
-        Some(DMatrix::from_fn(12, 8, |i, j| {
-            if i < 6 {
-                0.0
-            } else {
-                self.b[i - 6][j] / mdiag[i - 6]
-            }
-        }))
-    }
-
+    // Not declared: G = [0_{6x8}; M^-1 B] is constant ([`Odin::input_matrix`]), and with it the
+    // sensitivities integrate 15 directions in 2 lane chunks instead of 17 in 2 and a scalar dual
+    // (see tests/structure.rs). But Psi's columns of T4 and T8 are then formed from T1..T3 and
+    // T5..T7 (equal to rounding, not bitwise), and the multi-start NLP, whose paths follow the
+    // last bits of its Jacobians, then ends some counts of the ODIN sweep in worse local minima
+    // (sigma = 9: 0.0462 against 0.0257; others better): not worth it until the NLP is robust to
+    // rounding in its Jacobian.
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
         if x.len() != 12 || u.len() != 8 || dx.len() != 12 {
             return Err(Error::Model(format!(
