@@ -12,10 +12,11 @@
 //!   discrete map too, which is linear in the direction). So only the controls s_k of a
 //!   maximal independent subset of G's columns are integrated, each by its own unit direction
 //!   (those columns are bitwise what integrating all of them gives); the others are formed,
-//!   accurate to rounding. ODIN: the thrusters T4 and T8 are combinations of T1..T3 and T5..T7.
+//!   accurate to rounding.
 //!
-//! ODIN then integrates 9 + 6 = 15 directions instead of 12 + 8 = 20: two 8-lane chunks, not
-//! three.
+//! ODIN declares its positions b1, b2, b3: 9 + 8 = 17 directions instead of 20. With its
+//! constant G ([`crate::models::odin::Odin::input_matrix`]: T4 and T8 are combinations of T1..T3
+//! and T5..T7) it would be 15, but it does not declare G: see the comment in its `System` impl.
 
 use crate::error::{Error, Result};
 use crate::system::System;

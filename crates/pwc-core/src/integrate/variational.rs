@@ -2,11 +2,11 @@
 //! in lane chunks that run in parallel: on piece i (constant u_i) Phi' = A Phi, Psi' = A Psi + B,
 //! whose columns (Phi | Psi) the 8-lane dual numbers of [`crate::system::tangents_lanes`] evaluate
 //! [`LANES`] at a time. Only the columns [`Directions`] names are integrated (n + m, fewer
-//! where the model declares structure: ODIN 15 of 20); the others are formed from them.
+//! where the model declares structure: ODIN 17 of 20); the others are formed from them. A
+//! chunk of one direction is a scalar dual (see [`crate::system::tangents_lanes`]).
 //!
 //! Chunk c integrates the state x together with directions c LANES .. (c + 1) LANES of those
-//! only. The
-//! lanes of a dual number never mix and the primal part of every chunk's evaluation is the same
+//! only. The lanes of a dual number never mix and the primal part of every chunk's evaluation is the same
 //! F(x, u, t), so each chunk gives bitwise the x and the columns that integrating the whole
 //! augmented state (x, vec Phi, vec Psi) gives: the chunks are independent integrations, and the
 //! result does not depend on how many threads run them.
