@@ -4,11 +4,14 @@
 //! number of `num-dual`), so that the Jacobians dF/dx and dF/du come exactly from automatic
 //! differentiation ([`jacobians`]), never from finite differences. A control-affine system
 //! x' = f(x) + g(x) u (eq. 1) says so with [`System::is_control_affine`]; then g(x) = dF/du(x, u) for
-//! every u, which is what eqs. (14)-(19) use ([`input_matrix`]).
+//! every u, which is what eqs. (14)-(19) use ([`input_matrix`]). A model may also declare the
+//! states F does not depend on and a constant g (ODIN: its positions, and G = [0; M^-1 B]), which
+//! spare the sensitivities of [`crate::integrate::final_sensitivities`] work; [`check_structure`]
+//! verifies such declarations at a point.
 
 use crate::error::{Error, Result};
 use nalgebra::{DMatrix, DVector};
-use num_dual::DualNum;
+use num_dual::{Dual64, DualNum};
 
 pub mod lanes;
 use lanes::{Lanes8, Tangent, LANES};
@@ -148,6 +151,25 @@ pub trait System: Sync {
         None
     }
 
+    /// The states F does not depend on (indices into [`System::states`]): F(x, u, t) is the same
+    /// whatever these components of x are (ODIN's positions b1, b2, b3, which enter eq. 20
+    /// nowhere). Their columns of the state transition matrix Phi (Phi' = A Phi, A e_j = 0) are
+    /// then exactly the unit vectors, which [`crate::integrate::final_sensitivities`] does not
+    /// integrate. Empty (the default): none declared. [`check_structure`] verifies a declaration.
+    fn states_absent_from_rhs(&self) -> Vec<usize> {
+        vec![]
+    }
+    /// The input matrix G = dF/du (n x m) where it is the same at every (x, u, t): a
+    /// control-affine model (eq. 1) whose g(x, t) is constant (ODIN's [0; M^-1 B], a linear
+    /// model's B). Then on every piece Psi' = A Psi + G, so a control whose column of G is a
+    /// combination of other controls' columns has its column of Psi the same combination, which
+    /// [`crate::integrate::final_sensitivities`] forms instead of integrating it (ODIN: 8
+    /// thrusters, rank G = 6). None (the default): not declared. [`check_structure`] verifies a
+    /// declaration.
+    fn constant_input_matrix(&self) -> Option<DMatrix<f64>> {
+        None
+    }
+
     /// Number of states n.
     fn n_states(&self) -> usize {
         self.states().len()
@@ -253,6 +275,11 @@ pub struct TangentWork {
     xd: Vec<Lanes>,
     ud: Vec<Lanes>,
     res: Vec<Lanes>,
+    // One direction ([`tangents_lanes`] with k = 1): num-dual's scalar dual, the same rounding
+    // as one lane of [`Lanes8`] at a fraction of its cost.
+    x1: Vec<Dual64>,
+    u1: Vec<Dual64>,
+    res1: Vec<Dual64>,
 }
 
 /// [`tangents`] with the buffers of `work`: no allocation once they have the model's sizes.
@@ -270,7 +297,7 @@ pub fn tangents_in<S: System + ?Sized>(
 ) -> Result<()> {
     let (n, m) = (x.len(), u.len());
     let k = dx.len().checked_div(n).unwrap_or(0);
-    let TangentWork { xd, ud, res } = work;
+    let TangentWork { xd, ud, res, .. } = work;
     for (buf, v) in [(&mut *xd, x), (&mut *ud, u)] {
         buf.resize(v.len(), Lanes::from_re(0.0));
         for (d, &vi) in buf.iter_mut().zip(v) {
@@ -296,6 +323,74 @@ pub fn tangents_in<S: System + ?Sized>(
     Ok(())
 }
 
+impl TangentWork {
+    /// Seeds the controls of the following [`tangents_lanes`] calls: the value u and k <= [`LANES`]
+    /// directions du, lane-major (`du[j * k + l]`: control j in direction l), the other lanes 0.
+    /// Set once per piece of a PWC control, where u and the directions stay the same.
+    pub fn set_controls(&mut self, u: &[f64], du: &[f64], k: usize) {
+        if k == 1 {
+            self.u1 = u.iter().zip(du).map(|(&v, &e)| Dual64::new(v, e)).collect();
+            return;
+        }
+        self.ud.resize(u.len(), Lanes::from_re(0.0));
+        for (j, d) in self.ud.iter_mut().enumerate() {
+            *d = Lanes::new(u[j], lanes_of(&du[j * k..(j + 1) * k]));
+        }
+    }
+}
+
+/// A tangent from k <= [`LANES`] values, the other lanes 0.
+#[inline(always)]
+fn lanes_of(v: &[f64]) -> Tangent<f64> {
+    let mut e = [0.0; LANES];
+    e[..v.len()].copy_from_slice(v);
+    Tangent(e)
+}
+
+/// F(x, u, t) into `f` and the k = `dx.len() / n` <= [`LANES`] directional derivatives
+/// A dx_l + B du_l into `out`, the directions lane-major (`dx[i * k + l]`, `out[i * k + l]`:
+/// component i of direction l), with u and du from [`TangentWork::set_controls`]. The same
+/// dual-number evaluation as [`tangents_in`] (bitwise the same results), without its strided
+/// gathers and scatters: each component's lanes are contiguous, for the variational equations
+/// of [`crate::integrate::final_sensitivities`]. One direction (k = 1) is evaluated with
+/// num-dual's scalar dual, whose rounding is that of one lane (the same chain rules).
+pub fn tangents_lanes<S: System + ?Sized>(
+    work: &mut TangentWork,
+    sys: &S,
+    x: &[f64],
+    t: f64,
+    dx: &[f64],
+    f: &mut [f64],
+    out: &mut [f64],
+) -> Result<()> {
+    let n = x.len();
+    let k = dx.len().checked_div(n).unwrap_or(0);
+    debug_assert!(k <= LANES);
+    if k == 1 {
+        let TangentWork { x1, u1, res1, .. } = work;
+        x1.clear();
+        x1.extend(x.iter().zip(dx).map(|(&v, &e)| Dual64::new(v, e)));
+        res1.resize(n, Dual64::from(0.0));
+        sys.rhs(x1, u1, t, res1)?;
+        for (i, r) in res1.iter().enumerate() {
+            (f[i], out[i]) = (r.re, r.eps);
+        }
+        return Ok(());
+    }
+    let TangentWork { xd, ud, res, .. } = work;
+    xd.resize(n, Lanes::from_re(0.0));
+    for (i, d) in xd.iter_mut().enumerate() {
+        *d = Lanes::new(x[i], lanes_of(&dx[i * k..(i + 1) * k]));
+    }
+    res.resize(n, Lanes::from_re(0.0));
+    sys.rhs(xd, ud, t, res)?;
+    for (i, r) in res.iter().enumerate() {
+        f[i] = r.re;
+        out[i * k..(i + 1) * k].copy_from_slice(&r.eps.0[..k]);
+    }
+    Ok(())
+}
+
 /// Lanes 0..lanes of `v[i]` from directions first.. of `dir` (dim x k, column-major), the rest 0.
 fn seed_lanes(v: &mut [Lanes], dir: &[f64], dim: usize, first: usize, lanes: usize) {
     for (i, vi) in v.iter_mut().enumerate() {
@@ -307,6 +402,62 @@ fn seed_lanes(v: &mut [Lanes], dir: &[f64], dim: usize, first: usize, lanes: usi
             };
         }
     }
+}
+
+/// Checks the structure a model declares ([`System::states_absent_from_rhs`],
+/// [`System::constant_input_matrix`]) at the point (x, u, t): every absent state's index is a
+/// state, moving it leaves F unchanged and its column of A = dF/dx is zero; the constant G has
+/// the shape n x m and equals B = dF/du there (to 1e-12 of its largest entry). An
+/// [`Error::Model`] naming the model, the declaration and the state or entry where it fails. The
+/// declarations save work only if they are true everywhere: the tests call this at many
+/// points of every built-in model, and debug builds at the start of every sensitivity
+/// integration.
+pub fn check_structure<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result<()> {
+    let (n, m) = (sys.n_states(), sys.n_controls());
+    let names = sys.states();
+    let wrong = |what: String| Error::Model(format!("{} declares {what}", sys.name()));
+    let (_, a, b) = jacobians(sys, x, u, t)?;
+    let f = eval(sys, x, u, t)?;
+    for j in sys.states_absent_from_rhs() {
+        let Some(q) = names.get(j) else {
+            return Err(wrong(format!(
+                "state {j} absent from its rhs, but has {n} states"
+            )));
+        };
+        let mut moved = x.to_vec();
+        moved[j] += 0.375 * (1.0 + x[j].abs());
+        let depends = eval(sys, &moved, u, t)? != f || a.column(j).iter().any(|&v| v != 0.0);
+        if depends {
+            return Err(wrong(format!(
+                "state {} absent from its rhs, but F depends on it at t = {t} s",
+                q.name
+            )));
+        }
+    }
+    if let Some(g) = sys.constant_input_matrix() {
+        if g.shape() != (n, m) {
+            return Err(wrong(format!(
+                "a constant input matrix of {}x{}, but has {n} states and {m} controls",
+                g.nrows(),
+                g.ncols()
+            )));
+        }
+        let scale = g.amax().max(b.amax()).max(f64::MIN_POSITIVE);
+        if let Some((k, _)) = (&b - &g)
+            .iter()
+            .enumerate()
+            .find(|(_, d)| d.abs() > 1e-12 * scale || !d.is_finite())
+        {
+            let (i, j) = (k % n, k / n);
+            return Err(wrong(format!(
+                "a constant input matrix, but dF/du[{i}][{j}] (state {}, control {j}) is {} at t = {t} s, not {}",
+                names[i].name,
+                b[(i, j)],
+                g[(i, j)]
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// dF/dx (n x n) at (x, u, t), exactly.
