@@ -36,6 +36,7 @@
 
 use super::e_bar;
 use super::metric::{row_major, Metric, Work};
+use super::rayleigh::{pruned_objective, RayleighCache};
 use super::scaling::{finite_ln, normalised, search, weights_of, ScalingSettings};
 use crate::error::Result;
 use crate::integrate::Trajectory;
@@ -220,9 +221,30 @@ impl Eq16Samples {
     fn run(&self, metric: &Metric) -> Eq16 {
         let (n, m) = (self.n, self.m);
         let mut work = Work::new(n.max(m) * n.max(m));
+        let ls: Vec<f64> = self
+            .jacobians()
+            .iter()
+            .map(|a| metric.mu(a, n, &mut work))
+            .collect();
+        self.run_with(metric, &ls, &mut work)
+    }
+
+    /// The Jacobians of all samples, piece after piece.
+    fn jacobians(&self) -> Vec<&[f64]> {
+        self.pieces
+            .iter()
+            .flat_map(|p| p.samples.iter().map(|s| s.jac.as_slice()))
+            .collect()
+    }
+
+    /// Eq. (16) in `metric` with `all_ls` the mu of [`Self::jacobians`] (or lower bounds of
+    /// them: the bounds are non-decreasing in every one).
+    fn run_with(&self, metric: &Metric, all_ls: &[f64], work: &mut Work) -> Eq16 {
+        let (n, m) = (self.n, self.m);
         let mut pieces = vec![];
         // Theorem 1 along the reference with time-varying l and delta (bound_direct).
         let mut gamma = 0.0;
+        let mut first = 0;
         for Piece {
             a,
             b,
@@ -234,12 +256,10 @@ impl Eq16Samples {
         {
             let mut kg = 0.0f64;
             let mut direct = 0.0f64;
-            let ls: Vec<f64> = samples
-                .iter()
-                .map(|s| metric.mu(&s.jac, n, &mut work))
-                .collect();
+            let ls = &all_ls[first..first + samples.len()];
+            first += samples.len();
             for g in gs {
-                kg = kg.max(metric.matrix(g, n, m, &mut work));
+                kg = kg.max(metric.matrix(g, n, m, work));
             }
             let mut ds = Vec::with_capacity(samples.len());
             for s in samples {
@@ -326,11 +346,21 @@ impl Eq16Samples {
         }
     }
 
-    /// ln of eq. (16) at ln(d) = `y`, for the search.
-    fn search_objective(&self, y: &[f64], direct: bool) -> f64 {
+    /// ln of eq. (16) at ln(d) = `y`, for the search: exact below `cutoff`, else possibly a
+    /// lower bound >= `cutoff` ([`super::rayleigh`]).
+    fn search_objective(
+        &self,
+        (y, cutoff): (&[f64], f64),
+        mats: &[&[f64]],
+        (work, cache): (&mut Work, &mut RayleighCache),
+    ) -> f64 {
         let d = weights_of(y);
-        let e = self.run(&Metric::Diag(&d));
-        finite_ln(if direct { e.bound_direct } else { e.bound })
+        let metric = Metric::Diag(&d);
+        let k = self.n.max(self.m);
+        let mut inner = Work::new(k * k);
+        pruned_objective(cache, mats, self.n, &d, cutoff, work, &mut |ls| {
+            finite_ln(self.run_with(&metric, ls, &mut inner).bound)
+        })
     }
 
     /// Eq. (16) for the Euclidean error with the best diagonal scaling found, and unscaled.
@@ -344,7 +374,11 @@ impl Eq16Samples {
         let mut evaluations = 0;
         if settings.enabled && self.n > 1 {
             let coarse = self.thinned(settings.search_intervals.max(1));
-            let mut f = |y: &[f64]| coarse.search_objective(y, false);
+            let mats = coarse.jacobians();
+            let (mut work, mut cache) = (Work::new(self.n * self.n), RayleighCache::default());
+            let mut f = |y: &[f64], cutoff: f64| {
+                coarse.search_objective((y, cutoff), &mats, (&mut work, &mut cache))
+            };
             let (y, evals) = search(&mut f, self.n, units, settings);
             evaluations = evals;
             let cand = self.evaluate_scaled(&weights_of(&y));

@@ -13,12 +13,13 @@
 //! validated enclosure of the final error), [`mod@eq16`] (the a-priori
 //! bound for given switching times), [`apriori`] (eq. 16 for a number of switchings from the
 //! reference alone, before solving: the sweep's a-priori curve), [`scaling`] (the diagonal weighting searched for the 2-norm
-//! bounds), [`sdp`] (full-matrix weightings per time segment, opt-in), [`metric`] (mu, delta and k_g in one norm), and here what a solve computes and
+//! bounds), `rayleigh` (the lower bounds of mu that let the searches reject trials cheaply), [`sdp`] (full-matrix weightings per time segment, opt-in), [`metric`] (mu, delta and k_g in one norm), and here what a solve computes and
 //! reports of them all ([`bounds`], [`BoundFigures`]).
 
 pub mod apriori;
 pub mod eq16;
 pub mod metric;
+mod rayleigh;
 pub mod scaling;
 pub mod sdp;
 pub mod theorem1;

@@ -27,6 +27,14 @@
 //! D' D^-1 term) could gain at most e^{0.17 T} ~ 20 more, with weights of extreme ratios. The
 //! grid density matters little (400 -> 1600 steps: -5%).
 //!
+//! Cost: the search only asks whether a trial beats the current point, so its objectives are
+//! evaluated with cheap lower bounds first ([`super::rayleigh`]: Rayleigh quotients from the
+//! current point's eigenvectors) and exactly only where those do not reject the trial; the
+//! decisions, so the weights and the reported bounds, are the same. On ODIN with 2 switchings
+//! (callgrind, one `bounds()`), of ~646 objective evaluations 429 are rejected by the lower
+//! bounds alone and 84 need every eigenvalue (57 of them accepted moves): the Theorem-1 search
+//! 354 -> 157 M instructions, eq. (16)'s 333 -> ~165 M.
+//!
 
 /// The search for the optimal diagonal scaling.
 #[derive(Debug, Clone)]
@@ -111,17 +119,22 @@ fn unit_groups(units: &[String]) -> (Vec<usize>, usize) {
     (idx, names.len())
 }
 
+/// The objective of a search: `f(y, cutoff)` at ln(d) = y, exact where it is below `cutoff`,
+/// otherwise possibly any value >= `cutoff` (a lower bound: [`super::rayleigh`]). The search only
+/// compares a trial with the current point, so it needs no more.
+pub(super) type Objective<'a> = dyn FnMut(&[f64], f64) -> f64 + 'a;
+
 /// The two-stage pattern search for ln(d) minimising `f` (see [`ScalingSettings`]). Returns
 /// ln(d) and the number of evaluations.
 pub(super) fn search(
-    f: &mut dyn FnMut(&[f64]) -> f64,
+    f: &mut Objective,
     n: usize,
     units: &[String],
     settings: &ScalingSettings,
 ) -> (Vec<f64>, usize) {
     let half = 0.5 * settings.max_ratio.max(1.0).ln();
     let mut y = vec![0.0; n];
-    let mut fy = f(&y);
+    let mut fy = f(&y, f64::INFINITY);
     let mut evals = 1;
     let (group, n_groups) = if units.len() == n {
         unit_groups(units)
@@ -136,9 +149,9 @@ pub(super) fn search(
         let before = fy;
         if n_groups > 1 {
             let base = y.clone();
-            let mut g = |z: &[f64]| {
+            let mut g = |z: &[f64], cutoff: f64| {
                 let yy: Vec<f64> = (0..n).map(|i| base[i] + z[group[i]]).collect();
-                f(&yy)
+                f(&yy, cutoff)
             };
             let (z, fz, e) = pattern_search(
                 &mut g,
@@ -175,7 +188,7 @@ pub(super) fn search(
 /// Compass search: each coordinate by +-step, moves kept while they improve (with doubling
 /// along a successful direction), step halved when none does. Coordinates stay in [-half, half].
 fn pattern_search(
-    f: &mut dyn FnMut(&[f64]) -> f64,
+    f: &mut Objective,
     x0: Vec<f64>,
     step0: f64,
     tol: f64,
@@ -184,7 +197,7 @@ fn pattern_search(
 ) -> (Vec<f64>, f64, usize) {
     let p = x0.len();
     let mut x = x0;
-    let mut fx = f(&x);
+    let mut fx = f(&x, f64::INFINITY);
     let mut evals = 1;
     let mut step = step0;
     while step > tol && evals < max_evals {
@@ -202,9 +215,11 @@ fn pattern_search(
                     if y[i] == x[i] {
                         break;
                     }
-                    let fy = f(&y);
+                    // Only whether it beats the current point matters (the cutoff).
+                    let cutoff = fx - 1e-12 * fx.abs();
+                    let fy = f(&y, cutoff);
                     evals += 1;
-                    if fy < fx - 1e-12 * fx.abs() {
+                    if fy < cutoff {
                         x = y;
                         fx = fy;
                         moved = true;

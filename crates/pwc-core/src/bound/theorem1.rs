@@ -9,10 +9,13 @@
 //! on it) l and delta are replaced by their maxima at the interval's ends and middle (15 values
 //! of mu, 3 of delta), and gamma is propagated exactly for those constants. Because the segment
 //! and the interval are sampled, this is a careful *estimate* of the theorem's bound, not a
-//! proof; the tests check it against the actual error at every grid time.
+//! proof; the tests check it against the actual error at every grid time. An interval's start
+//! samples are the previous interval's end samples where both controls are the same there
+//! (sampled and evaluated once).
 
 use super::e_bar;
 use super::metric::{row_major, Metric, Work};
+use super::rayleigh::{pruned_objective, RayleighCache};
 use super::scaling::{finite_ln, normalised, search, weights_of, ScalingSettings};
 use crate::error::Result;
 use crate::integrate::Trajectory;
@@ -83,6 +86,9 @@ pub struct Theorem1Samples {
     pub(super) dvec: Vec<Vec<f64>>,
     /// x*(t) - x~(t) at the grid times.
     pub(super) err: Vec<Vec<f64>>,
+    /// Per grid interval: its start samples are the previous interval's end samples (the same
+    /// time and controls), so their mu are too.
+    pub(super) shared: Vec<bool>,
 }
 
 impl Theorem1Samples {
@@ -104,6 +110,10 @@ impl Theorem1Samples {
         let mut jac = Vec::with_capacity(ts.len() - 1);
         let mut dvec = Vec::with_capacity(ts.len() - 1);
         let mut err = vec![diff(&xr.sample(0.0), &xp.sample(0.0))];
+        // The samples at an interval's end are those at the next one's start where both
+        // controls are the same there (they are functions of t and the controls): reused.
+        let mut prev: Option<(&[f64], &[f64])> = None;
+        let mut shared = Vec::with_capacity(ts.len() - 1);
         for w in ts.windows(2) {
             let (t0, t1) = (w[0], w[1]);
             let tm = 0.5 * (t0 + t1);
@@ -112,7 +122,18 @@ impl Theorem1Samples {
             let mut js = Vec::with_capacity(PER_INTERVAL * n * n);
             let mut ds = Vec::with_capacity(3 * n);
             let mut xi = vec![0.0; n];
-            for t in [t0, tm, t1] {
+            let reuse = prev == Some((u_ref, u_pwc));
+            prev = Some((u_ref, u_pwc));
+            shared.push(reuse);
+            for (which, t) in [t0, tm, t1].into_iter().enumerate() {
+                if which == 0 && reuse {
+                    let (pj, pd): (&Vec<f64>, &Vec<f64>) =
+                        (jac.last().unwrap(), dvec.last().unwrap());
+                    let per = SEGMENT.len() * n * n;
+                    js.extend_from_slice(&pj[pj.len() - per..]);
+                    ds.extend_from_slice(&pd[pd.len() - n..]);
+                    continue;
+                }
                 let (a, b) = (xr.sample(t), xp.sample(t));
                 for s in SEGMENT {
                     for i in 0..n {
@@ -134,6 +155,7 @@ impl Theorem1Samples {
             jac,
             dvec,
             err,
+            shared,
         })
     }
 
@@ -166,12 +188,21 @@ impl Theorem1Samples {
             delta: vec![],
             weights: None,
         };
+        let mut ls: Vec<f64> = Vec::with_capacity(PER_INTERVAL);
         for (k, w) in self.t.windows(2).enumerate() {
             let h = w[1] - w[0];
-            let ls: Vec<f64> = self.jac[k]
-                .chunks(n * n)
-                .map(|a| metric.mu(a, n, &mut work))
-                .collect();
+            // The start's samples are the previous end's where they are shared.
+            let per = SEGMENT.len();
+            let start: Vec<f64> = if self.shared[k] {
+                ls[PER_INTERVAL - per..].to_vec()
+            } else {
+                vec![]
+            };
+            ls.clear();
+            ls.extend_from_slice(&start);
+            for a in self.jac[k].chunks(n * n).skip(start.len()) {
+                ls.push(metric.mu(a, n, &mut work));
+            }
             let ds: Vec<f64> = self.dvec[k].chunks(n).map(|v| metric.vector(v)).collect();
             let l = ls.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
             let d = ds.iter().cloned().fold(0.0, f64::max);
@@ -190,30 +221,41 @@ impl Theorem1Samples {
     }
 
     /// ln of the search objective at ln(d) = `y`: the bound propagated over groups of
-    /// intervals, each with the mu of one Jacobian (the middle of its middle interval) and the
-    /// largest delta of its intervals. Cheap and smooth enough to rank scalings; never reported.
-    fn search_objective(&self, y: &[f64], groups: &[(usize, usize)], work: &mut Work) -> f64 {
+    /// intervals, each with the mu of one Jacobian (`mats`: the middle of its middle interval)
+    /// and the largest delta of its intervals. Cheap and smooth enough to rank scalings; never
+    /// reported. Exact below `cutoff`, else possibly a lower bound >= `cutoff`
+    /// ([`super::rayleigh`]).
+    fn search_objective(
+        &self,
+        (y, cutoff): (&[f64], f64),
+        groups: &[(usize, usize)],
+        mats: &[&[f64]],
+        (work, cache): (&mut Work, &mut RayleighCache),
+    ) -> f64 {
         let n = self.n;
         let d = weights_of(y);
         let metric = Metric::Diag(&d);
-        let mut gamma = metric.vector(&self.err[0]);
-        for &(a, b) in groups {
-            let h = self.t[b] - self.t[a];
-            let mid = (a + b - 1) / 2;
-            let l = metric.mu(
-                &self.jac[mid][MIDDLE * n * n..(MIDDLE + 1) * n * n],
-                n,
-                work,
-            );
-            let mut dl = 0.0f64;
-            for k in a..b {
-                for v in self.dvec[k].chunks(n) {
-                    dl = dl.max(metric.vector(v));
+        let gamma0 = metric.vector(&self.err[0]);
+        let deltas: Vec<f64> = groups
+            .iter()
+            .map(|&(a, b)| {
+                let mut dl = 0.0f64;
+                for k in a..b {
+                    for v in self.dvec[k].chunks(n) {
+                        dl = dl.max(metric.vector(v));
+                    }
                 }
+                dl
+            })
+            .collect();
+        pruned_objective(cache, mats, n, &d, cutoff, work, &mut |ls| {
+            let mut gamma = gamma0;
+            for (g, &(a, b)) in groups.iter().enumerate() {
+                let h = self.t[b] - self.t[a];
+                gamma = (ls[g] * h).exp() * gamma + deltas[g] * e_bar(h, ls[g]);
             }
-            gamma = (l * h).exp() * gamma + dl * e_bar(h, l);
-        }
-        finite_ln(gamma)
+            finite_ln(gamma)
+        })
     }
 
     /// The Euclidean bound with the best diagonal scaling found (see the module doc), and the
@@ -230,8 +272,15 @@ impl Theorem1Samples {
             let per = k.div_ceil(settings.search_intervals.max(1));
             let groups: Vec<(usize, usize)> =
                 (0..k).step_by(per).map(|a| (a, (a + per).min(k))).collect();
-            let mut work = Work::new(self.n * self.n);
-            let mut f = |y: &[f64]| self.search_objective(y, &groups, &mut work);
+            let nn = self.n * self.n;
+            let mats: Vec<&[f64]> = groups
+                .iter()
+                .map(|&(a, b)| &self.jac[(a + b - 1) / 2][MIDDLE * nn..(MIDDLE + 1) * nn])
+                .collect();
+            let (mut work, mut cache) = (Work::new(nn), RayleighCache::default());
+            let mut f = |y: &[f64], cutoff: f64| {
+                self.search_objective((y, cutoff), &groups, &mats, (&mut work, &mut cache))
+            };
             let (y, evals) = search(&mut f, self.n, units, settings);
             evaluations = evals;
             let cand = self.evaluate_scaled(&weights_of(&y));
