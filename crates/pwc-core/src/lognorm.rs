@@ -182,15 +182,22 @@ pub fn symmetric_max_eigenvalue(s: &mut [f64], n: usize) -> f64 {
         }
         _ => {}
     }
-    for i in 0..n {
-        for j in i + 1..n {
-            s[i * n + j] = s[j * n + i];
-        }
-    }
-    let mut d = vec![0.0; n];
-    let mut e = vec![0.0; n - 1];
-    let mut v = vec![0.0; n];
-    let mut p = vec![0.0; n];
+    // d, e, v, p on the stack up to 16 x 16 (the scaling searches call this thousands of times
+    // per bound; the heap only for larger matrices).
+    let mut stack = [0.0f64; 64];
+    let mut heap = Vec::new();
+    let scratch: &mut [f64] = if 4 * n <= stack.len() {
+        &mut stack[..4 * n]
+    } else {
+        heap.resize(4 * n, 0.0);
+        &mut heap
+    };
+    let (d, rest) = scratch.split_at_mut(n);
+    let (e, rest) = rest.split_at_mut(n);
+    let e = &mut e[..n - 1];
+    let (v, p) = rest.split_at_mut(n);
+    // Only the lower triangle is kept and read, row by row (contiguous). The sums of S22 v
+    // below add their terms in increasing column order, as a plain sum over full rows would.
     for k in 0..n.saturating_sub(2) {
         // Householder reflector H = I - beta v v' mapping s[k+1.., k] onto -alpha e_1.
         let norm2: f64 = (k + 1..n).map(|i| s[i * n + k] * s[i * n + k]).sum();
@@ -208,25 +215,38 @@ pub fn symmetric_max_eigenvalue(s: &mut [f64], n: usize) -> f64 {
             v[i] = s[i * n + k];
         }
         v[k + 1] -= alpha;
-        let vv: f64 = (k + 1..n).map(|i| v[i] * v[i]).sum();
+        let vk = &v[k + 1..n];
+        let vv: f64 = vk.iter().map(|x| x * x).sum();
         e[k] = alpha;
         if vv == 0.0 {
             continue;
         }
         let beta = 2.0 / vv;
-        // p = beta S22 v, q = p - (beta / 2)(v'p) v, S22 -= v q' + q v'.
-        for i in k + 1..n {
-            p[i] = beta * (k + 1..n).map(|j| s[i * n + j] * v[j]).sum::<f64>();
+        // p = beta S22 v: row q of the lower triangle gives p_q its terms c <= q and each
+        // p_c (c < q) its term c = q; rows in increasing q keep every p_r's terms in order.
+        let pk = &mut p[k + 1..n];
+        for (q, &vq) in vk.iter().enumerate() {
+            let row = &s[(k + 1 + q) * n + k + 1..=(k + 1 + q) * n + k + 1 + q];
+            let (before, own) = pk[..=q].split_at_mut(q);
+            own[0] = row.iter().zip(&vk[..=q]).fold(-0.0, |acc, (a, b)| acc + a * b);
+            for (pc, a) in before.iter_mut().zip(&row[..q]) {
+                *pc += a * vq;
+            }
         }
-        let kk = 0.5 * beta * (k + 1..n).map(|i| v[i] * p[i]).sum::<f64>();
-        for i in k + 1..n {
-            p[i] -= kk * v[i];
+        for pi in pk.iter_mut() {
+            *pi *= beta;
         }
-        for i in k + 1..n {
-            for j in k + 1..=i {
-                let w = s[i * n + j] - v[i] * p[j] - p[i] * v[j];
-                s[i * n + j] = w;
-                s[j * n + i] = w;
+        // q = p - (beta / 2)(v'p) v, S22 -= v q' + q v'.
+        let kk = 0.5 * beta * vk.iter().zip(pk.iter()).map(|(a, b)| a * b).sum::<f64>();
+        for (pi, vi) in pk.iter_mut().zip(vk) {
+            *pi -= kk * vi;
+        }
+        let pk = &p[k + 1..n];
+        for (i, (&vi, &pi)) in vk.iter().zip(pk).enumerate() {
+            let r = k + 1 + i;
+            let row = &mut s[r * n + k + 1..=r * n + r];
+            for ((w, &pj), &vj) in row.iter_mut().zip(&pk[..=i]).zip(&vk[..=i]) {
+                *w = *w - vi * pj - pi * vj;
             }
         }
     }

@@ -211,22 +211,38 @@ pub fn jacobians<S: System + ?Sized>(
     u: &[f64],
     t: f64,
 ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
+    jacobian_columns(sys, x, u, t, 0..x.len() + u.len())
+}
+
+/// F(x, u, t) and the columns `dirs` of [A B] (input j < n: column j of A = dF/dx, else column
+/// j - n of B = dF/du), the others zero (a linear time-invariant model gives all, free): the requested inputs packed 8 to a dual evaluation
+/// (A alone for ODIN: 2 evaluations instead of the 3 of [`jacobians`]). Every lane is computed
+/// independently, so each column is bitwise the one [`jacobians`] gives.
+pub fn jacobian_columns<S: System + ?Sized>(
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+    dirs: std::ops::Range<usize>,
+) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
     if let Some((a, b)) = sys.lti_matrices() {
         // Linear time-invariant: the Jacobians are the model's matrices.
         let f = a * DVector::from_column_slice(x) + b * DVector::from_column_slice(u);
         return Ok((f, a.clone(), b.clone()));
     }
     let (n, m) = (x.len(), u.len());
+    let dirs = dirs.start.min(n + m)..dirs.end.min(n + m);
     let mut f = DVector::zeros(n);
     let mut a = DMatrix::zeros(n, n);
     let mut b = DMatrix::zeros(n, m);
     let mut xd: Vec<Lanes> = x.iter().map(|&v| Lanes::from_re(v)).collect();
     let mut ud: Vec<Lanes> = u.iter().map(|&v| Lanes::from_re(v)).collect();
     let mut out = vec![Lanes::from_re(0.0); n];
-    let chunks = (n + m).div_ceil(LANES).max(1);
+    let chunks = dirs.len().div_ceil(LANES).max(1);
     for c in 0..chunks {
-        // Input j is lane j % LANES of chunk j / LANES.
-        let seed = |j: usize| Tangent(std::array::from_fn(|l| f64::from(j == c * LANES + l)));
+        // Input j is lane (j - dirs.start) % LANES of chunk (j - dirs.start) / LANES.
+        let first = dirs.start + c * LANES;
+        let seed = |j: usize| Tangent(std::array::from_fn(|l| f64::from(j == first + l)));
         for (j, v) in xd.iter_mut().enumerate() {
             v.eps = seed(j);
         }
@@ -238,10 +254,13 @@ pub fn jacobians<S: System + ?Sized>(
             f[i] = out[i].re;
             let d = &out[i].eps.0;
             for (k, dk) in d.iter().enumerate() {
-                let j = c * LANES + k;
+                let j = first + k;
+                if j >= dirs.end {
+                    break;
+                }
                 if j < n {
                     a[(i, j)] = *dk;
-                } else if j < n + m {
+                } else {
                     b[(i, j - n)] = *dk;
                 }
             }
@@ -467,7 +486,7 @@ pub fn state_jacobian<S: System + ?Sized>(
     u: &[f64],
     t: f64,
 ) -> Result<DMatrix<f64>> {
-    Ok(jacobians(sys, x, u, t)?.1)
+    Ok(jacobian_columns(sys, x, u, t, 0..x.len())?.1)
 }
 
 /// g(x, t) = dF/du for a control-affine system (eq. 1); for other systems the local input matrix
@@ -478,7 +497,7 @@ pub fn input_matrix<S: System + ?Sized>(
     u: &[f64],
     t: f64,
 ) -> Result<DMatrix<f64>> {
-    Ok(jacobians(sys, x, u, t)?.2)
+    Ok(jacobian_columns(sys, x, u, t, x.len()..x.len() + u.len())?.2)
 }
 
 /// Checks a control box: same length as the model's controls, finite, lower <= upper.

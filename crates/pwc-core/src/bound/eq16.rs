@@ -42,7 +42,7 @@ use crate::error::Result;
 use crate::integrate::Trajectory;
 use crate::lognorm::Norm;
 use crate::signal::Signal;
-use crate::system::{eval, jacobians, System};
+use crate::system::{eval, input_matrix, jacobians, System};
 
 /// One piece of eq. (16) in one norm.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -180,7 +180,7 @@ impl Eq16Samples {
                 if !affine {
                     for s in [0.0, 0.25, 0.5, 0.75] {
                         let v: Vec<f64> = (0..m).map(|j| mid[j] + s * (u[j] - mid[j])).collect();
-                        intern(&mut gs, row_major(&jacobians(sys, &x, &v, t)?.2));
+                        intern(&mut gs, row_major(&input_matrix(sys, &x, &v, t)?));
                     }
                 }
                 let dv = (f_ref - eval(sys, &x, &mid, t)?).iter().copied().collect();
@@ -366,22 +366,18 @@ impl Eq16Samples {
     /// Eq. (16) for the Euclidean error with the best diagonal scaling found, and unscaled.
     /// The search minimises [`Eq16::bound`]; `bound_direct` is reported at the same scaling.
     pub fn optimal(&self, units: &[String], settings: &ScalingSettings) -> ScaledEq16 {
-        let unscaled = self.evaluate(&Norm::Two);
+        // The unscaled bound and the search are independent: on two threads at once.
+        let (unscaled, searched) = rayon::join(
+            || self.evaluate(&Norm::Two),
+            || self.searched(units, settings),
+        );
         let mut best = Eq16 {
             weights: Some(vec![1.0; self.n]),
             ..unscaled.clone()
         };
         let mut evaluations = 0;
-        if settings.enabled && self.n > 1 {
-            let coarse = self.thinned(settings.search_intervals.max(1));
-            let mats = coarse.jacobians();
-            let (mut work, mut cache) = (Work::new(self.n * self.n), RayleighCache::default());
-            let mut f = |y: &[f64], cutoff: f64| {
-                coarse.search_objective((y, cutoff), &mats, (&mut work, &mut cache))
-            };
-            let (y, evals) = search(&mut f, self.n, units, settings);
+        if let Some((cand, evals)) = searched {
             evaluations = evals;
-            let cand = self.evaluate_scaled(&weights_of(&y));
             if cand.bound < best.bound {
                 best = cand;
             }
@@ -391,6 +387,22 @@ impl Eq16Samples {
             eq16: best,
             evaluations,
         }
+    }
+
+    /// The bound with the diagonal scaling the search finds and the search's objective
+    /// evaluations (None: no search: disabled or one state).
+    fn searched(&self, units: &[String], settings: &ScalingSettings) -> Option<(Eq16, usize)> {
+        if !(settings.enabled && self.n > 1) {
+            return None;
+        }
+        let coarse = self.thinned(settings.search_intervals.max(1));
+        let mats = coarse.jacobians();
+        let (mut work, mut cache) = (Work::new(self.n * self.n), RayleighCache::default());
+        let mut f = |y: &[f64], cutoff: f64| {
+            coarse.search_objective((y, cutoff), &mats, (&mut work, &mut cache))
+        };
+        let (y, evals) = search(&mut f, self.n, units, settings);
+        Some((self.evaluate_scaled(&weights_of(&y)), evals))
     }
 }
 

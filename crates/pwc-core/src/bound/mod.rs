@@ -106,8 +106,11 @@ pub fn bounds<S: System + ?Sized>(
     let scaling = &settings.scaling;
     let units: Vec<String> = sys.states().into_iter().map(|q| q.unit).collect();
     let sampled = || -> Result<_> {
-        let th = Theorem1Samples::new(sys, xr, ur, xp, up, horizon, n_uniform)?;
-        let e16 = Eq16Samples::new(sys, xr, ur, switching_times, horizon, n_samples)?;
+        let (th, e16) = rayon::join(
+            || Theorem1Samples::new(sys, xr, ur, xp, up, horizon, n_uniform),
+            || Eq16Samples::new(sys, xr, ur, switching_times, horizon, n_samples),
+        );
+        let (th, e16) = (th?, e16?);
         Ok(if *norm == Norm::Two {
             let (a, b) = rayon::join(
                 || th.optimal(&units, scaling),

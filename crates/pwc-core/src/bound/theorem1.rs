@@ -21,7 +21,7 @@ use crate::error::Result;
 use crate::integrate::Trajectory;
 use crate::lognorm::Norm;
 use crate::signal::Signal;
-use crate::system::{eval, jacobians, System};
+use crate::system::{eval, state_jacobian, System};
 
 /// The Theorem-1 bound over time.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -139,8 +139,7 @@ impl Theorem1Samples {
                     for i in 0..n {
                         xi[i] = a[i] + s * (b[i] - a[i]);
                     }
-                    let (_, jx, _) = jacobians(sys, &xi, u_ref, t)?;
-                    js.extend(row_major(&jx));
+                    js.extend(row_major(&state_jacobian(sys, &xi, u_ref, t)?));
                 }
                 let fd = eval(sys, &b, u_ref, t)? - eval(sys, &b, u_pwc, t)?;
                 ds.extend(fd.iter());
@@ -261,12 +260,32 @@ impl Theorem1Samples {
     /// The Euclidean bound with the best diagonal scaling found (see the module doc), and the
     /// unscaled one. `units` (one per state) defines the groups of the first search stage.
     pub fn optimal(&self, units: &[String], settings: &ScalingSettings) -> ScaledTheorem1 {
-        let unscaled = self.evaluate(&Norm::Two);
+        // The unscaled bound and the search are independent: on two threads at once.
+        let (unscaled, searched) = rayon::join(
+            || self.evaluate(&Norm::Two),
+            || self.searched(units, settings),
+        );
         let mut best = Theorem1 {
             weights: Some(vec![1.0; self.n]),
             ..unscaled.clone()
         };
         let mut evaluations = 0;
+        if let Some((cand, evals)) = searched {
+            evaluations = evals;
+            if cand.final_bound() < best.final_bound() {
+                best = cand;
+            }
+        }
+        ScaledTheorem1 {
+            unscaled_bound: unscaled.final_bound(),
+            theorem1: best,
+            evaluations,
+        }
+    }
+
+    /// The bound with the diagonal scaling the search finds and the search's objective
+    /// evaluations (None: no search: disabled, one state or no samples).
+    fn searched(&self, units: &[String], settings: &ScalingSettings) -> Option<(Theorem1, usize)> {
         if settings.enabled && self.n > 1 && !self.jac.is_empty() {
             let k = self.jac.len();
             let per = k.div_ceil(settings.search_intervals.max(1));
@@ -282,16 +301,9 @@ impl Theorem1Samples {
                 self.search_objective((y, cutoff), &groups, &mats, (&mut work, &mut cache))
             };
             let (y, evals) = search(&mut f, self.n, units, settings);
-            evaluations = evals;
-            let cand = self.evaluate_scaled(&weights_of(&y));
-            if cand.final_bound() < best.final_bound() {
-                best = cand;
-            }
-        }
-        ScaledTheorem1 {
-            unscaled_bound: unscaled.final_bound(),
-            theorem1: best,
-            evaluations,
+            Some((self.evaluate_scaled(&weights_of(&y)), evals))
+        } else {
+            None
         }
     }
 }
