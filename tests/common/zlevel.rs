@@ -123,7 +123,9 @@ pub fn write(path: &Path) {
             }
         }
     }
-    let mut w = FileWriter::create_new(path).unwrap();
+    // Through a buffer: netcdf3's create_new writes each value with its own system call.
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut w = FileWriter::open_seek_write(&path.to_string_lossy(), Box::new(file)).unwrap();
     w.set_def(&ds, Version::Classic, 0).unwrap();
     w.write_var_f64("lon", &(0..NX).map(lon).collect::<Vec<_>>())
         .unwrap();

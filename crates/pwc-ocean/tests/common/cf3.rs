@@ -4,7 +4,10 @@
 //! any size (for the read window).
 #![allow(dead_code)]
 
-use netcdf3::{DataSet, FileWriter, Version};
+#[path = "buffered.rs"]
+mod buffered;
+
+use netcdf3::{DataSet, Version};
 use std::path::Path;
 
 /// The shipped Arctic-20km file.
@@ -107,7 +110,7 @@ pub fn write_arctic_members(dst: &Path, dim: Option<(&str, bool)>, factors: &[f6
         ds.add_var_attr_string(n, "units", "m/s").unwrap();
         ds.add_var_attr_f32(n, "_FillValue", vec![FILL]).unwrap();
     }
-    let mut w = FileWriter::create_new(dst).unwrap();
+    let mut w = buffered::buffered_nc_writer(dst);
     w.set_def(&ds, Version::Offset64Bit, 0).unwrap();
     for (n, _) in coords {
         w.write_var_f64(n, &read(n)).unwrap();
@@ -183,7 +186,7 @@ pub fn write_lonlat_linear(
     let (lon, lat) = (axis(lon0, lon1, nx), axis(lat0, lat1, ny));
     let depth: Vec<f64> = (0..nz).map(|k| 100.0 * k as f64).collect();
     let time: Vec<f64> = (0..nt).map(|k| 3600.0 * k as f64).collect();
-    let mut w = FileWriter::create_new(dst).unwrap();
+    let mut w = buffered::buffered_nc_writer(dst);
     w.set_def(&ds, Version::Offset64Bit, 0).unwrap();
     w.write_var_f64("time", &time).unwrap();
     w.write_var_f64("depth", &depth).unwrap();

@@ -4,6 +4,9 @@
 //! overlaps, other grids, files without angle or s-level terms.
 #![allow(dead_code)]
 
+#[path = "buffered.rs"]
+mod buffered;
+
 use std::path::Path;
 
 /// What to change while copying.
@@ -31,7 +34,7 @@ pub fn write_nc3_with(
     time_shift_s: f64,
     edit: &Edit,
 ) {
-    use netcdf3::{DataSet, FileWriter, Version};
+    use netcdf3::{DataSet, Version};
     use netcdf_reader::types::{NcAttrValue, NcType};
     let nc = netcdf_reader::NcFile::open(src).unwrap();
     let vars: Vec<_> = nc
@@ -99,7 +102,7 @@ pub fn write_nc3_with(
         }
         data.push((v.name.clone(), t, all));
     }
-    let mut w = FileWriter::create_new(dst).unwrap();
+    let mut w = buffered::buffered_nc_writer(dst);
     w.set_def(&ds, Version::Offset64Bit, 0).unwrap();
     for (n, t, a) in &data {
         match t {
