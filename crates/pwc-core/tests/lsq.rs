@@ -186,6 +186,21 @@ fn kkt_violation(b: &BoxProblem, dp: &DVector<f64>) -> f64 {
     worst
 }
 
+/// The free parameters `fi` of the box step with the others fixed at their values in `dp`: the
+/// primal normal equations (J_F'J_F + lambda D_F^2) dp_F = -J_F'(J_B dp_B + r).
+fn free_step(b: &BoxProblem, fi: &[usize], dp: &DVector<f64>) -> DVector<f64> {
+    let mut rb = b.r.clone();
+    for c in (0..dp.len()).filter(|c| !fi.contains(c)) {
+        rb += b.j.column(c) * dp[c];
+    }
+    let jf = b.j.select_columns(fi);
+    let mut h = jf.transpose() * &jf;
+    for (k, &c) in fi.iter().enumerate() {
+        h[(k, k)] += b.lambda * b.d2[c];
+    }
+    h.cholesky().unwrap().solve(&(-(jf.transpose() * rb)))
+}
+
 /// The QP solution with its active set made exact: parameters within 1e-6 |dp|_inf of a bound
 /// (and a quarter of their box) are put on it, the others solve the primal p x p system
 /// (J_F'J_F + lambda D_F^2) dp_F = -J_F'(J_B dp_B + r); where Clarabel stopped early with a wrong
@@ -207,16 +222,7 @@ fn polish(b: &BoxProblem, qp: &DVector<f64>) -> Option<DVector<f64>> {
     }
     for _ in 0..100 {
         let fi: Vec<usize> = (0..p).filter(|&c| free[c]).collect();
-        let mut rb = b.r.clone();
-        for c in (0..p).filter(|&c| !free[c]) {
-            rb += b.j.column(c) * dp[c];
-        }
-        let jf = b.j.select_columns(&fi);
-        let mut h = jf.transpose() * &jf;
-        for (k, &c) in fi.iter().enumerate() {
-            h[(k, k)] += b.lambda * b.d2[c];
-        }
-        let x = h.cholesky().unwrap().solve(&(-(jf.transpose() * rb)));
+        let x = free_step(b, &fi, &dp);
         let mut changed = false;
         for (k, &c) in fi.iter().enumerate() {
             dp[c] = x[k];
@@ -357,16 +363,7 @@ fn brute_force_box_step(b: &BoxProblem) -> DVector<f64> {
             k /= 3;
         }
         if !fi.is_empty() {
-            let mut rb = b.r.clone();
-            for c in (0..p).filter(|c| !fi.contains(c)) {
-                rb += b.j.column(c) * dp[c];
-            }
-            let jf = b.j.select_columns(&fi);
-            let mut h = jf.transpose() * &jf;
-            for (k, &c) in fi.iter().enumerate() {
-                h[(k, k)] += b.lambda * b.d2[c];
-            }
-            let x = h.cholesky().unwrap().solve(&(-(jf.transpose() * rb)));
+            let x = free_step(b, &fi, &dp);
             if fi
                 .iter()
                 .enumerate()
