@@ -15,8 +15,10 @@
 //! error never increases with sigma. Within a count the starts run in parallel, and the counts
 //! are pipelined: a count's own starts are screened while the count above it is raced to the end
 //! (its coarsened and continued starts); each refined try starts as soon as the count below is
-//! solved (while the counts under it are); each count's bounds start as soon as the upward pass
-//! has passed it (while the counts above are re-solved). Every schedule gives the same results,
+//! solved (while the counts under it are); a re-solve of the upward pass starts as soon as the
+//! results it depends on are known, provisionally (while the counts below are solved; `Ahead`);
+//! each count's bounds start as soon as the upward pass has passed it (while the counts above are
+//! re-solved). Every schedule gives the same results,
 //! whatever the number of threads. [`sweep_apriori`] gives every count eq. (16) before
 //! solving, from the reference alone ([`crate::bound::apriori`]).
 
@@ -40,7 +42,8 @@ type Below = (usize, Pwc, Pwc, f64);
 
 /// The NLP of every count of `counts` (sorted), downward; `done` counts reported before.
 /// `solved(k, sigma, best)` is called as each count's NLP is done (index k in `counts`, its
-/// best control), so that work on it can start while the counts below are solved.
+/// best control and that one's cost), so that work on it can start while the counts below are
+/// solved.
 ///
 /// Pipelined: a count's own starts are screened while the count above it is raced to the end
 /// (its coarsened starts and its continued starts, which need the count above that), so that
@@ -52,7 +55,7 @@ fn nlps_downward<S: System + ?Sized>(
     settings: &SolveSettings,
     (done, total): (usize, usize),
     progress: &(dyn Fn(Progress) + Sync),
-    solved_one: &mut dyn FnMut(usize, usize, &Pwc),
+    solved_one: &mut dyn FnMut(usize, usize, &Pwc, f64),
 ) -> Vec<(usize, PwcProblem, Result<Solved>)> {
     let mut solved = Vec::with_capacity(counts.len());
     let problem_of = |s: usize| PwcProblem {
@@ -100,7 +103,7 @@ fn nlps_downward<S: System + ?Sized>(
                 .and_then(|x| x.best_own())
                 .map(|pwc| (s, pwc));
             if let Ok(x) = &r {
-                solved_one(k, s, x.best_pwc());
+                solved_one(k, s, x.best_pwc(), x.best_cost());
             }
             progress(Progress {
                 done: done + counts.len() - k,
@@ -120,6 +123,9 @@ fn nlps_downward<S: System + ?Sized>(
     solved
 }
 
+/// A count's refined try once done: the count it came from and its NLP.
+type TrySlot = Mutex<Option<(usize, Solved)>>;
+
 /// One pass over `counts` (sorted; see the module doc), above the count `below` if any.
 /// Returns the solutions and what the next pass needs of the last count.
 fn pass<S: System + ?Sized>(
@@ -133,21 +139,34 @@ fn pass<S: System + ?Sized>(
 ) -> (Vec<Counted>, Option<Below>) {
     // Every count also from its lower neighbour's NLP result, refined: each try starts as soon as
     // that result exists, while the counts below are still solved.
-    let tries: Vec<Mutex<Option<(usize, Solved)>>> =
-        counts.iter().map(|_| Mutex::new(None)).collect();
-    let try_from = &|k: usize, b: usize, start: Pwc| {
+    let tries: Vec<TrySlot> = counts.iter().map(|_| Mutex::new(None)).collect();
+    let ahead = Ahead::new(counts, below.as_ref().map(|b| (b.0, b.2.clone(), b.3)));
+    // A refined try of count k from `start` (of count b): stored, then any re-solve it decides
+    // is started ahead.
+    fn try_from<'s, S: System + ?Sized>(
+        sc: &rayon::Scope<'s>,
+        (sys, problem, settings): (&'s S, &'s PwcProblem, &'s SolveSettings),
+        (tries, ahead): (&'s [TrySlot], &'s Ahead),
+        (k, b, start): (usize, usize, Pwc),
+    ) {
         let p = PwcProblem {
-            sigma: counts[k],
+            sigma: ahead.counts[k],
             ..problem.clone()
         };
-        let t = refined(sys, &p, settings, &start, b, counts[k]).map(|t| (b, t));
+        let t = refined(sys, &p, settings, &start, b, ahead.counts[k]).map(|t| (b, t));
+        let best = t
+            .as_ref()
+            .map(|(_, t)| (t.best_pwc().clone(), t.best_cost()));
         *tries[k].lock().unwrap() = t;
-    };
+        resolve_ahead(sc, (sys, problem, settings), ahead, ahead.tried(k, best));
+    }
+    let (tries_ref, ahead_ref) = (&tries[..], &ahead);
+    let ctx = (sys, problem, settings);
     let mut nlp_best: Vec<Option<(usize, Pwc)>> = vec![None; counts.len()];
     let mut solved = rayon::scope(|sc| {
         if let (Some(b), false) = (&below, counts.is_empty()) {
             let (b, start) = (b.0, b.1.clone());
-            sc.spawn(move |_| try_from(0, b, start));
+            sc.spawn(move |sc| try_from(sc, ctx, (tries_ref, ahead_ref), (0, b, start)));
         }
         nlps_downward(
             sys,
@@ -156,12 +175,15 @@ fn pass<S: System + ?Sized>(
             settings,
             done,
             progress,
-            &mut |k, s, best| {
+            &mut |k, s, best, cost| {
                 nlp_best[k] = Some((s, best.clone()));
                 if k + 1 < counts.len() {
                     let start = best.clone();
-                    sc.spawn(move |_| try_from(k + 1, s, start));
+                    sc.spawn(move |sc| {
+                        try_from(sc, ctx, (tries_ref, ahead_ref), (k + 1, s, start))
+                    });
                 }
+                resolve_ahead(sc, ctx, ahead_ref, ahead_ref.solved(k, best, cost));
             },
         )
     });
@@ -188,7 +210,9 @@ fn pass<S: System + ?Sized>(
         for (i, (s, p, mut cur)) in solved.into_iter().enumerate() {
             if let Some((b, start, prev_cost)) = &prev {
                 if cur.as_ref().map_or(true, |c| c.best_cost() > *prev_cost) {
-                    if let Some(t) = refined(sys, &p, settings, start, *b, s) {
+                    let ran = ahead.take(i, *b, start);
+                    let t = ran.unwrap_or_else(|| refined(sys, &p, settings, start, *b, s));
+                    if let Some(t) = t {
                         match &mut cur {
                             Ok(c) => c.absorb(t, &format!("refined-from-{b}")),
                             Err(_) => cur = Ok(t),
@@ -216,6 +240,138 @@ fn pass<S: System + ?Sized>(
         .map(|m| m.into_inner().unwrap().expect("every count's bounds ran"))
         .collect();
     (results, last)
+}
+
+/// The upward pass's re-solves started ahead, during the downward pass (the same results as
+/// started in turn: [`refined`] is a function of its start alone). The upward pass re-solves count
+/// k from the final control of count k - 1 if k's own result (its NLP and its refined try) is
+/// worse; count k - 1's final control is its NLP's or its try's best, unless count k - 1 is
+/// re-solved too. So as soon as the NLPs and tries of k - 1 and k are done, the re-solve of k
+/// from that provisional final control of k - 1 starts; the upward pass uses it if its start is
+/// the one the pass then takes (else it runs the re-solve itself). On the ODIN sweep 1..12 the
+/// re-solve of 11 switchings (~2 s, one start) ran alone after everything else.
+struct Ahead {
+    counts: Vec<usize>,
+    state: Mutex<AheadState>,
+}
+
+/// A count's best control and its cost, once known (Some(None): known to have none).
+type Known = Option<Option<(Pwc, f64)>>;
+
+struct AheadState {
+    /// Each count's NLP result, refined try, and whether its re-solve was started.
+    nlp: Vec<Known>,
+    tried: Vec<Known>,
+    started: Vec<bool>,
+    /// The final control of the count below the pass (its count, control, cost), if any.
+    below: Option<(usize, Pwc, f64)>,
+    /// The re-solves run ahead: count index -> (from count, start, result).
+    ran: Vec<Option<(usize, Pwc, Option<Solved>)>>,
+}
+
+impl Ahead {
+    fn new(counts: &[usize], below: Option<(usize, Pwc, f64)>) -> Self {
+        let n = counts.len();
+        let mut tried = vec![None; n];
+        if below.is_none() && n > 0 {
+            // The first count has no try.
+            tried[0] = Some(None);
+        }
+        Ahead {
+            counts: counts.to_vec(),
+            state: Mutex::new(AheadState {
+                nlp: vec![None; n],
+                tried,
+                started: vec![false; n],
+                below,
+                ran: (0..n).map(|_| None).collect(),
+            }),
+        }
+    }
+
+    /// Count k's NLP is done: the re-solves that can start now (count, from count, start).
+    fn solved(&self, k: usize, best: &Pwc, cost: f64) -> Vec<(usize, usize, Pwc)> {
+        let mut st = self.state.lock().unwrap();
+        st.nlp[k] = Some(Some((best.clone(), cost)));
+        self.ready(&mut st, k)
+    }
+
+    /// Count k's refined try is done (None: it failed or could not start).
+    fn tried(&self, k: usize, best: Option<(Pwc, f64)>) -> Vec<(usize, usize, Pwc)> {
+        let mut st = self.state.lock().unwrap();
+        st.tried[k] = Some(best);
+        self.ready(&mut st, k)
+    }
+
+    /// A re-solve run ahead is done.
+    fn resolved(&self, k: usize, b: usize, start: &Pwc, r: Option<Solved>) {
+        self.state.lock().unwrap().ran[k] = Some((b, start.clone(), r));
+    }
+
+    /// The re-solve of count k from `start` of count b, if it ran ahead (Some(None): it failed).
+    fn take(&self, k: usize, b: usize, start: &Pwc) -> Option<Option<Solved>> {
+        let mut st = self.state.lock().unwrap();
+        match st.ran[k].take() {
+            Some((b2, s2, r)) if b2 == b && &s2 == start => Some(r),
+            _ => None,
+        }
+    }
+
+    /// Count k's result so far: its NLP's best, or its try's if strictly better (as
+    /// [`Solved::absorb`] keeps it); None until both are known.
+    fn provisional(st: &AheadState, k: usize) -> Option<(Pwc, f64)> {
+        let (Some(Some(n)), Some(t)) = (&st.nlp[k], &st.tried[k]) else {
+            return None;
+        };
+        Some(match t {
+            Some(t) if t.1 < n.1 => t.clone(),
+            _ => n.clone(),
+        })
+    }
+
+    /// The re-solves that can start after news of count k: those of k and k + 1.
+    fn ready(&self, st: &mut AheadState, k: usize) -> Vec<(usize, usize, Pwc)> {
+        let mut out = vec![];
+        for i in [k, k + 1] {
+            if i >= self.counts.len() || st.started[i] {
+                continue;
+            }
+            let Some((_, cost)) = Self::provisional(st, i) else {
+                continue;
+            };
+            let prev = if i == 0 {
+                st.below.clone()
+            } else {
+                Self::provisional(st, i - 1).map(|(p, c)| (self.counts[i - 1], p, c))
+            };
+            if let Some((b, start, prev_cost)) = prev {
+                if cost > prev_cost {
+                    st.started[i] = true;
+                    out.push((i, b, start));
+                }
+            }
+        }
+        out
+    }
+}
+
+/// Spawns the re-solves `list` (count index, from count, start) decided by [`Ahead`].
+fn resolve_ahead<'s, S: System + ?Sized>(
+    sc: &rayon::Scope<'s>,
+    (sys, problem, settings): (&'s S, &'s PwcProblem, &'s SolveSettings),
+    ahead: &'s Ahead,
+    list: Vec<(usize, usize, Pwc)>,
+) {
+    for (k, b, start) in list {
+        let p = PwcProblem {
+            sigma: ahead.counts[k],
+            ..problem.clone()
+        };
+        sc.spawn(move |_| {
+            let r = refined(sys, &p, settings, &start, b, p.sigma);
+            ahead.resolved(k, b, &start, r)
+        });
+    }
 }
 
 /// The NLP of count `s` from the control `pwc` of count `below` (< s), refined to s switchings,
