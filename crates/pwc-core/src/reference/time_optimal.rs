@@ -49,6 +49,7 @@ use crate::models::odin::Odin;
 use crate::signal::{Pwc, Signal};
 use crate::system::{check_box, eval, System};
 use nalgebra::{DMatrix, DVector};
+use std::cell::RefCell;
 use std::time::Instant;
 
 /// The paper's manoeuvre: eta = (5 m, 4 m, 1.3 m, 0, 0, 0 rad) at rest (nu = 0), from rest at
@@ -66,6 +67,12 @@ pub struct TimeOptimalSettings {
     pub intervals: usize,
     /// Classical RK4 steps per control interval.
     pub substeps: usize,
+    /// RK4 steps per control interval of the Jacobian's discretisation; `None`: `substeps`
+    /// (the exact Jacobian of the discrete map). Fewer make each accepted point's sensitivities
+    /// that much cheaper (their cost is proportional to the steps) at the price of an inexact
+    /// Jacobian (an inexact Levenberg-Marquardt method): the residuals, so the miss and the
+    /// reach verdict, and the slope of the miss in T stay those of `substeps`.
+    pub jacobian_substeps: Option<usize>,
     /// First horizon tried (s).
     pub t_guess_s: f64,
     /// Horizon cap (s): a target not reached by then counts as unreachable.
@@ -92,6 +99,7 @@ impl Default for TimeOptimalSettings {
         TimeOptimalSettings {
             intervals: 80,
             substeps: 4,
+            jacobian_substeps: None,
             t_guess_s: 10.0,
             t_cap_s: 1000.0,
             rel_tol: 1e-3,
@@ -147,13 +155,21 @@ struct Problem<'a, S: System> {
     bounds: Bounds,
     n_int: usize,
     substeps: usize,
+    /// RK4 steps per interval of the Jacobian ([`TimeOptimalSettings::jacobian_substeps`]).
+    jacobian_substeps: usize,
     lsq: &'a LsqSettings,
 }
 
 impl<S: System> Problem<'_, S> {
+    /// The residuals' integration: `substeps` RK4 steps per interval.
     fn method(&self, t: f64) -> Method {
+        self.method_with(t, self.substeps)
+    }
+
+    /// RK4 with `substeps` steps per interval of horizon `t` (s).
+    fn method_with(&self, t: f64, substeps: usize) -> Method {
         Method::Rk4 {
-            step_s: t / (self.n_int * self.substeps) as f64,
+            step_s: t / (self.n_int * substeps) as f64,
         }
     }
 
@@ -167,9 +183,16 @@ impl<S: System> Problem<'_, S> {
         }
     }
 
-    fn residual_and_jacobian(&self, t: f64, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+    /// W (x(T) - target) and W dx(T)/dp, both from the sensitivities of `substeps` RK4 steps
+    /// per interval (the residuals' `self.substeps`: the exact Jacobian).
+    fn residual_and_jacobian(
+        &self,
+        t: f64,
+        p: &[f64],
+        substeps: usize,
+    ) -> Result<(DVector<f64>, DMatrix<f64>)> {
         let pwc = self.pwc(t, p);
-        let s = final_sensitivities(self.sys, self.x0, &pwc, self.method(t))?;
+        let s = final_sensitivities(self.sys, self.x0, &pwc, self.method_with(t, substeps))?;
         let n = self.x0.len();
         let r = self.weighted_error(&s.x_final);
         let mut jac = s.d_values;
@@ -195,16 +218,32 @@ impl<S: System> Problem<'_, S> {
     }
 
     fn solve_at(&self, t: f64, p0: &[f64]) -> Result<Trial> {
-        // Trial points pay the plain simulation, accepted ones the sensitivities too.
-        let out = solve_lsq(
-            Split(
-                |p: &[f64]| self.residual(t, p),
-                |p: &[f64]| self.residual_and_jacobian(t, p),
-            ),
-            p0,
-            &self.bounds,
-            self.lsq,
-        )?;
+        // Trial points pay the plain simulation, accepted ones the sensitivities too. With an
+        // inexact Jacobian the residuals of an accepted point are still the plain simulation's:
+        // those of its trial (the LM asks for the Jacobian at the trial point it accepted, the
+        // same bits), else simulated again.
+        let exact = self.jacobian_substeps == self.substeps;
+        let last_trial: RefCell<Option<(Vec<f64>, DVector<f64>)>> = RefCell::new(None);
+        let residual = |p: &[f64]| {
+            let r = self.residual(t, p)?;
+            if !exact {
+                *last_trial.borrow_mut() = Some((p.to_vec(), r.clone()));
+            }
+            Ok(r)
+        };
+        let jacobian = |p: &[f64]| {
+            let (r, jac) = self.residual_and_jacobian(t, p, self.jacobian_substeps)?;
+            if exact {
+                return Ok((r, jac));
+            }
+            let trial = last_trial.borrow_mut().take();
+            let r = match trial {
+                Some((q, r)) if q == p => r,
+                _ => self.residual(t, p)?,
+            };
+            Ok((r, jac))
+        };
+        let out = solve_lsq(Split(residual, jacobian), p0, &self.bounds, self.lsq)?;
         // Miss and its slope in T at the solution (one more sensitivity pass).
         let pwc = self.pwc(t, &out.p);
         let s = final_sensitivities(self.sys, self.x0, &pwc, self.method(t))?;
@@ -266,6 +305,14 @@ fn check_settings(s: &TimeOptimalSettings, n: usize) -> Result<()> {
             "reference.substeps",
             format!("must be between 1 and 1000, got {}", s.substeps),
         ));
+    }
+    if let Some(j) = s.jacobian_substeps {
+        if !(1..=1000).contains(&j) {
+            return Err(Error::input(
+                "reference.jacobian_substeps",
+                format!("must be between 1 and 1000, got {j}"),
+            ));
+        }
     }
     if !(s.t_guess_s > 0.0 && s.t_guess_s.is_finite()) {
         return Err(Error::input(
@@ -373,6 +420,7 @@ fn time_optimal_inner<S: System>(
         bounds,
         n_int,
         substeps: settings.substeps,
+        jacobian_substeps: settings.jacobian_substeps.unwrap_or(settings.substeps),
         lsq: &settings.lsq,
     };
     let mut bracket = Bracket::default();
@@ -612,17 +660,22 @@ fn newton_from(l: &Trial, tol: f64) -> f64 {
     }
 }
 
+/// The settings of [`odin_paper_reference`]: the defaults with the first guess 15 s.
+pub fn odin_paper_settings() -> TimeOptimalSettings {
+    TimeOptimalSettings {
+        t_guess_s: 15.0,
+        ..Default::default()
+    }
+}
+
 /// The paper's ODIN reference (Section IV.A): minimum time from rest at the origin to
-/// [`ODIN_PAPER_TARGET`] with the box of `odin`, first guess 15 s.
+/// [`ODIN_PAPER_TARGET`] with the box of `odin`, by default with [`odin_paper_settings`].
 pub fn odin_paper_reference(
     odin: &Odin,
     settings: Option<TimeOptimalSettings>,
     progress: &dyn Fn(&str),
 ) -> Result<TimeOptimal> {
-    let settings = settings.unwrap_or(TimeOptimalSettings {
-        t_guess_s: 15.0,
-        ..Default::default()
-    });
+    let settings = settings.unwrap_or_else(odin_paper_settings);
     time_optimal(odin, &[0.0; 12], &ODIN_PAPER_TARGET, &settings, progress)
 }
 
@@ -651,6 +704,7 @@ mod tests {
             },
             n_int,
             substeps: 3,
+            jacobian_substeps: 3,
             lsq: &settings.lsq,
         };
         // Controls across the box, some at its bounds (bang arcs), a few in between.
@@ -667,7 +721,7 @@ mod tests {
             .collect();
         for t in [9.0, 17.160355211081686] {
             let plain = prob.residual(t, &p).unwrap();
-            let (with_jacobian, jac) = prob.residual_and_jacobian(t, &p).unwrap();
+            let (with_jacobian, jac) = prob.residual_and_jacobian(t, &p, 3).unwrap();
             assert_eq!(jac.shape(), (12, n_int * m));
             assert!(plain.norm() > 0.1, "a trajectory that misses the target");
             for i in 0..12 {
