@@ -4,7 +4,8 @@ use pwc::integrate::{simulate, Method};
 use pwc::models::odin::{euler_rates, Odin, OdinParams};
 use pwc::models::Linear;
 use pwc::reference::{
-    odin_paper_reference, time_optimal, TimeOptimalSettings, ODIN_PAPER_TARGET, ODIN_PAPER_TIME_S,
+    odin_paper_reference, odin_paper_settings, time_optimal, TimeOptimalSettings, ODIN_PAPER_TARGET,
+    ODIN_PAPER_TIME_S,
 };
 use pwc::system::{eval, System};
 use pwc::Error;
@@ -214,6 +215,33 @@ fn double_integrator_minimum_time_is_two_seconds() {
     );
 }
 
+/// The inexact Jacobian (one RK4 step per interval against the residuals' four) changes the
+/// path of the least squares, not what a feasible horizon means: the paper's manoeuvre is still
+/// reached to `reach_tol` under the residuals' integration, and T* lands with the exact
+/// Jacobian's (17.1604 s) among the local optima of the method (measured: 17.1545 s, 1.4x fewer
+/// instructions).
+#[test]
+fn odin_reference_with_an_inexact_jacobian_reaches_the_target() {
+    let odin = Odin::default();
+    let s = TimeOptimalSettings {
+        jacobian_substeps: Some(1),
+        ..odin_paper_settings()
+    };
+    let r = odin_paper_reference(&odin, Some(s.clone()), &quiet).unwrap();
+    assert!(r.miss <= s.reach_tol, "miss {}", r.miss);
+    assert!(
+        r.t_min_s <= 17.1604 && r.t_min_s > 17.0,
+        "T* = {} s",
+        r.t_min_s
+    );
+    assert!(
+        r.t_min_s - r.lower_bound_s <= s.rel_tol * r.t_min_s,
+        "bracket ({}, {}]",
+        r.lower_bound_s,
+        r.t_min_s
+    );
+}
+
 #[test]
 fn unreachable_and_invalid_targets_are_errors() {
     let sys = Linear::double_integrator();
@@ -269,6 +297,13 @@ fn unreachable_and_invalid_targets_are_errors() {
                 ..Default::default()
             },
             "reference.t_cap_s",
+        ),
+        (
+            TimeOptimalSettings {
+                jacobian_substeps: Some(0),
+                ..Default::default()
+            },
+            "reference.jacobian_substeps",
         ),
         (
             TimeOptimalSettings {
