@@ -31,12 +31,27 @@
 //!
 //! Measured on the paper's manoeuvre with the spec's model (N = 80, 4 RK4 steps per interval,
 //! first guess 15 s): T* = 17.16 s, 1.3% below the paper's 17.39 s, final-state error 2e-6 under
-//! an independent adaptive integration, 1.04e10 instructions (2.03e10 before the trial points
-//! paid the plain simulation alone; ~76% of them now in the accepted points' sensitivities). The miss is not convex
+//! an independent adaptive integration, 7.96e9 instructions (1.04e10 before the merge of the
+//! sens branch, 2.03e10 before the trial points paid the plain simulation alone). The miss is not convex
 //! and this is a local method: other grids and first guesses end in other local optima between
 //! 17.06 s and 17.66 s. The faster ones roll and pitch the vehicle by up to ~45 deg so that the
 //! vertical thrusters (4 tmax = 23.3 N) add to the horizontal ones (at most 16.5 N): the spec's
 //! model admits controls faster than the 17.39 s (17.405 s by collocation) it was calibrated to.
+//!
+//! Where the cost goes (callgrind, 7.96e9 instructions, today's path): the three infeasible solves
+//! run to `max_iter` (300 of the 308 LM iterations; the two feasible ones converge in 4 each);
+//! 68% of the instructions are the accepted points' sensitivities (on the rayon workers), 14% the
+//! LM steps and 11% the trial simulations (both on the calling thread, which waits for the
+//! workers during the sensitivities): 0.63 s wall on 2 threads (0.93 s CPU). The calling thread
+//! alone (LM steps and trial simulations, 2.5e9) is ~0.25 s. An inexact Jacobian
+//! (`jacobian_substeps = 1`) cuts the instructions to 5.65e9 (0.53 s wall) and finds T* =
+//! 17.1545 s, but stays opt-in: that shorter reference is harder to follow (the ODIN PWC figures
+//! on it: sigma = 10 0.0374 against 0.0277; sweep counts 4-9 worse, 10-12 better); its calling
+//! thread (3.1e9: more LM iterations, 409) is then the critical path. Capping the iterations
+//! below 100 (20..90 for every solve, or 30..60 for the first one or two) gives T* between 17.154
+//! and 18.146 s, worse than today's but at 80 and 90 (17.154, 17.157 s, by chance: 70 gives
+//! 17.170 s); more give better T* at a higher cost (120: 17.058 s, 150: 17.052 s). The hybrid
+//! (BFGS) LM takes 34 s (dense 640 x 640 steps).
 //!
 //! Why not a free-final-time NLP: the bisection only needs the box-constrained least squares the
 //! rest of pwc already uses, each feasible solve is a certificate that T_hi is achievable, and
