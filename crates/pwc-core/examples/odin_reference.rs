@@ -12,7 +12,10 @@ use pwc_core::reference::{odin_paper_reference, odin_paper_settings};
 fn main() {
     let args: Vec<f64> = std::env::args()
         .skip(1)
-        .map(|a| a.parse().expect("numbers: jacobian substeps, first guess (s)"))
+        .map(|a| {
+            a.parse()
+                .expect("numbers: jacobian substeps, first guess (s)")
+        })
         .collect();
     let settings = (!args.is_empty()).then(|| {
         let mut s = odin_paper_settings();

@@ -519,10 +519,12 @@ pub fn has_cheap_final_state<S: System + ?Sized>(sys: &S, method: Method) -> boo
 
 /// x(T) of the PWC control `pwc` from x0 and its track, without derivatives: what the NLP needs
 /// at a trial point (the Jacobian only at an accepted one). The same steps and the same
-/// arithmetic as the state part of [`final_sensitivities`] (the model evaluated with a dual
-/// number whose tangent is zero: num-dual's rounding, e.g. a / b as a * (1 / b)), so x(T) and the
-/// track are bit-identical to its `x_final` and `steps`, at a fraction of the cost (one
-/// evaluation of F per stage against one of 24 lanes, or ceil((n + m) / 8) of 8). With RK4 only:
+/// arithmetic as the state part of [`final_sensitivities`] (the model evaluated with the dual
+/// number of no tangent lanes, [`crate::system::lanes::Primal`]: num-dual's rounding, e.g. a / b
+/// as a * (1 / b), without computing any derivative), so x(T) and the track are bit-identical to
+/// its `x_final` and `steps`, at a fraction of the cost (one evaluation of F's values per stage
+/// against ceil((n + m) / 8) of 8 lanes each; ODIN's trial point: 1.78e6 instructions, 2.76e6
+/// with num-dual's scalar dual and a zero tangent). With RK4 only:
 /// adaptive steps ([`Method::Dopri`]) are chosen on the error of the whole augmented state, and
 /// linear time-invariant models take their own path ([`linear`]); both go through
 /// [`final_sensitivities`] itself.
@@ -563,22 +565,23 @@ where
     S: System + ?Sized,
     U: Fn(usize, f64, &mut [f64]),
 {
-    use num_dual::Dual64;
+    use crate::system::lanes::Primal;
     let (n, m) = (sys.n_states(), sys.n_controls());
     let names = state_namer(sys);
     let mut steps = vec![(0.0, x0.to_vec())];
     let mut x = x0.to_vec();
-    let (mut uv, mut ud) = (vec![0.0; m], vec![Dual64::from(0.0); m]);
-    let (mut xd, mut fd) = (vec![Dual64::from(0.0); n], vec![Dual64::from(0.0); n]);
+    let zero = Primal::from_re(0.0);
+    let (mut uv, mut ud) = (vec![0.0; m], vec![zero; m]);
+    let (mut xd, mut fd) = (vec![zero; n], vec![zero; n]);
     let mut previous = x.clone();
     for (k, &(a, b)) in spans.iter().enumerate() {
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
             control(k, t, &mut uv);
             for (d, &v) in ud.iter_mut().zip(&uv) {
-                *d = Dual64::from(v);
+                *d = Primal::from_re(v);
             }
             for (d, &v) in xd.iter_mut().zip(y) {
-                *d = Dual64::from(v);
+                *d = Primal::from_re(v);
             }
             sys.rhs(&xd, &ud, t, &mut fd)?;
             for (o, d) in dy.iter_mut().zip(&fd) {

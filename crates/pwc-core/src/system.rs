@@ -61,7 +61,7 @@ impl<const N: usize> Ranged for num_dual::DualSVec64<N> {
     }
 }
 
-impl Ranged for Lanes8<f64> {
+impl<const L: usize> Ranged for Lanes8<f64, L> {
     fn range(&self) -> (f64, f64) {
         (self.re, self.re)
     }

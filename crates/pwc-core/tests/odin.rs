@@ -4,8 +4,8 @@ use pwc::integrate::{simulate, Method};
 use pwc::models::odin::{euler_rates, Odin, OdinParams};
 use pwc::models::Linear;
 use pwc::reference::{
-    odin_paper_reference, odin_paper_settings, time_optimal, TimeOptimalSettings, ODIN_PAPER_TARGET,
-    ODIN_PAPER_TIME_S,
+    odin_paper_reference, odin_paper_settings, time_optimal, TimeOptimalSettings,
+    ODIN_PAPER_TARGET, ODIN_PAPER_TIME_S,
 };
 use pwc::system::{eval, System};
 use pwc::Error;

@@ -8,6 +8,6 @@
 pub mod time_optimal;
 
 pub use time_optimal::{
-    odin_paper_reference, odin_paper_settings, time_optimal, TimeOptimal, TimeOptimalSettings, ODIN_PAPER_TARGET,
-    ODIN_PAPER_TIME_S,
+    odin_paper_reference, odin_paper_settings, time_optimal, TimeOptimal, TimeOptimalSettings,
+    ODIN_PAPER_TARGET, ODIN_PAPER_TIME_S,
 };

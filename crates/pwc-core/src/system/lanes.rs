@@ -8,6 +8,11 @@
 //! is a plain `[T; 8]` (constants carry zeros), every operation is an inlined loop over the lanes
 //! that the compiler vectorises, and num-dual's exported macros supply the `DualNum` interface
 //! (the same chain rules as its own duals), so models need no change.
+//!
+//! [`Primal`] is the same type with no lanes: a model evaluated with it computes its values by
+//! exactly the operations of the dual numbers (bit for bit their `re`), and nothing else: the
+//! plain simulations of [`crate::integrate::final_state`], which must match the sensitivities'
+//! states to the last bit.
 
 // The product and quotient rules use + and * inside Mul and Div: that is the arithmetic of duals.
 #![allow(clippy::suspicious_arithmetic_impl)]
@@ -25,11 +30,11 @@ use std::ops::{
 /// Number of tangent lanes of [`Lanes8`].
 pub const LANES: usize = 8;
 
-/// The tangent part of [`Lanes8`]: one derivative per lane.
+/// The tangent part of [`Lanes8`]: one derivative per lane (L lanes; [`Primal`]: none).
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct Tangent<T>(pub [T; LANES]);
+pub struct Tangent<T, const L: usize = LANES>(pub [T; L]);
 
-impl<T: DualNum> Tangent<T> {
+impl<T: DualNum, const L: usize> Tangent<T, L> {
     #[inline(always)]
     fn zip(&self, o: &Self, f: impl Fn(&T, &T) -> T) -> Self {
         Tangent(std::array::from_fn(|l| f(&self.0[l], &o.0[l])))
@@ -40,108 +45,113 @@ impl<T: DualNum> Tangent<T> {
     }
 }
 
-impl<T: DualNum> Add<&Tangent<T>> for Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Add<&Tangent<T, L>> for Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn add(self, o: &Tangent<T>) -> Tangent<T> {
+    fn add(self, o: &Tangent<T, L>) -> Tangent<T, L> {
         self.zip(o, |a, b| a.clone() + b)
     }
 }
-impl<T: DualNum> Sub<&Tangent<T>> for Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Sub<&Tangent<T, L>> for Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn sub(self, o: &Tangent<T>) -> Tangent<T> {
+    fn sub(self, o: &Tangent<T, L>) -> Tangent<T, L> {
         self.zip(o, |a, b| a.clone() - b)
     }
 }
-impl<T: DualNum> Add for Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Add for Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn add(self, o: Tangent<T>) -> Tangent<T> {
+    fn add(self, o: Tangent<T, L>) -> Tangent<T, L> {
         self + &o
     }
 }
-impl<T: DualNum> Sub for Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Sub for Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn sub(self, o: Tangent<T>) -> Tangent<T> {
+    fn sub(self, o: Tangent<T, L>) -> Tangent<T, L> {
         self - &o
     }
 }
-impl<T: DualNum> Neg for Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Neg for Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn neg(self) -> Tangent<T> {
+    fn neg(self) -> Tangent<T, L> {
         self.map(|a| -a.clone())
     }
 }
-impl<T: DualNum> Mul<T> for Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Mul<T> for Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn mul(self, f: T) -> Tangent<T> {
+    fn mul(self, f: T) -> Tangent<T, L> {
         self.map(|a| a.clone() * &f)
     }
 }
-impl<T: DualNum> Mul<&T> for Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Mul<&T> for Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn mul(self, f: &T) -> Tangent<T> {
+    fn mul(self, f: &T) -> Tangent<T, L> {
         self.map(|a| a.clone() * f)
     }
 }
-impl<T: DualNum> Mul<T> for &Tangent<T> {
-    type Output = Tangent<T>;
+impl<T: DualNum, const L: usize> Mul<T> for &Tangent<T, L> {
+    type Output = Tangent<T, L>;
     #[inline(always)]
-    fn mul(self, f: T) -> Tangent<T> {
+    fn mul(self, f: T) -> Tangent<T, L> {
         self.map(|a| a.clone() * &f)
     }
 }
-impl<T: DualNum> AddAssign for Tangent<T> {
+impl<T: DualNum, const L: usize> AddAssign for Tangent<T, L> {
     #[inline(always)]
-    fn add_assign(&mut self, o: Tangent<T>) {
-        for l in 0..LANES {
+    fn add_assign(&mut self, o: Tangent<T, L>) {
+        for l in 0..L {
             self.0[l] += o.0[l].clone();
         }
     }
 }
-impl<T: DualNum> SubAssign for Tangent<T> {
+impl<T: DualNum, const L: usize> SubAssign for Tangent<T, L> {
     #[inline(always)]
-    fn sub_assign(&mut self, o: Tangent<T>) {
-        for l in 0..LANES {
+    fn sub_assign(&mut self, o: Tangent<T, L>) {
+        for l in 0..L {
             self.0[l] -= o.0[l].clone();
         }
     }
 }
-impl<T: DualNum> MulAssign<T> for Tangent<T> {
+impl<T: DualNum, const L: usize> MulAssign<T> for Tangent<T, L> {
     #[inline(always)]
     fn mul_assign(&mut self, f: T) {
-        for l in 0..LANES {
+        for l in 0..L {
             self.0[l] *= f.clone();
         }
     }
 }
-impl<T: DualNum> DivAssign<T> for Tangent<T> {
+impl<T: DualNum, const L: usize> DivAssign<T> for Tangent<T, L> {
     #[inline(always)]
     fn div_assign(&mut self, f: T) {
-        for l in 0..LANES {
+        for l in 0..L {
             self.0[l] /= f.clone();
         }
     }
 }
 
-/// A dual number with eight dense tangent lanes (see the module doc).
+/// A dual number with eight dense tangent lanes (see the module doc); with L = 0 lanes
+/// ([`Primal`]) the value alone, computed by the same operations.
 #[derive(Clone, Copy, Debug)]
-pub struct Lanes8<T> {
+pub struct Lanes8<T, const L: usize = LANES> {
     /// The value.
     pub re: T,
     /// The derivatives, one per lane.
-    pub eps: Tangent<T>,
+    pub eps: Tangent<T, L>,
 }
 
-impl<T: DualNum> Lanes8<T> {
+/// [`Lanes8`] without tangent lanes: the value of every operation exactly as a dual number
+/// computes it (num-dual's rounding, e.g. a / b as a * (1 / b)), at the cost of the value alone.
+pub type Primal<T> = Lanes8<T, 0>;
+
+impl<T: DualNum, const L: usize> Lanes8<T, L> {
     /// A dual number from its value and derivatives.
     #[inline(always)]
-    pub fn new(re: T, eps: Tangent<T>) -> Self {
+    pub fn new(re: T, eps: Tangent<T, L>) -> Self {
         Lanes8 { re, eps }
     }
 
@@ -160,10 +170,10 @@ impl<T: DualNum> Lanes8<T> {
     }
 }
 
-impl<T: DualNum> Mul<&Lanes8<T>> for &Lanes8<T> {
-    type Output = Lanes8<T>;
+impl<T: DualNum, const L: usize> Mul<&Lanes8<T, L>> for &Lanes8<T, L> {
+    type Output = Lanes8<T, L>;
     #[inline(always)]
-    fn mul(self, o: &Lanes8<T>) -> Lanes8<T> {
+    fn mul(self, o: &Lanes8<T, L>) -> Lanes8<T, L> {
         let (a, b) = (&self.re, &o.re);
         Lanes8::new(
             a.clone() * b,
@@ -173,10 +183,10 @@ impl<T: DualNum> Mul<&Lanes8<T>> for &Lanes8<T> {
     }
 }
 
-impl<T: DualNum> Div<&Lanes8<T>> for &Lanes8<T> {
-    type Output = Lanes8<T>;
+impl<T: DualNum, const L: usize> Div<&Lanes8<T, L>> for &Lanes8<T, L> {
+    type Output = Lanes8<T, L>;
     #[inline(always)]
-    fn div(self, o: &Lanes8<T>) -> Lanes8<T> {
+    fn div(self, o: &Lanes8<T, L>) -> Lanes8<T, L> {
         // The same operations in the same order as num-dual's duals (identical rounding).
         let inv = o.re.recip();
         let (a, b) = (&self.re, &o.re);
@@ -189,7 +199,7 @@ impl<T: DualNum> Div<&Lanes8<T>> for &Lanes8<T> {
     }
 }
 
-impl<T: DualNum> fmt::Display for Lanes8<T> {
+impl<T: DualNum, const L: usize> fmt::Display for Lanes8<T, L> {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         write!(f, "{} + {:?}ε", self.re, self.eps.0)
     }
@@ -197,3 +207,57 @@ impl<T: DualNum> fmt::Display for Lanes8<T> {
 
 impl_first_derivatives!(Lanes8, [eps]);
 impl_dual!(Lanes8, [eps]);
+impl_first_derivatives!(Primal, [eps]);
+impl_dual!(Primal, [eps]);
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::odin::Odin;
+    use crate::system::System;
+    use num_dual::Dual64;
+
+    /// ODIN's F by [`Primal`], by [`Lanes8`] with tangents in every lane and by num-dual's scalar
+    /// dual: the same values to the last bit, at states across its range (rolls and pitches of
+    /// up to ~80 deg, speeds of either sign) and controls across the box.
+    #[test]
+    fn primal_values_are_those_of_the_dual_numbers() {
+        let odin = Odin::default();
+        let tmax = odin.control_bounds().1[0];
+        let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        for _ in 0..200 {
+            let x: Vec<f64> = (0..12)
+                .map(|i| next() * if (3..6).contains(&i) { 1.4 } else { 3.0 })
+                .collect();
+            let u: Vec<f64> = (0..8).map(|_| next() * tmax).collect();
+            let mut fp = vec![Primal::from_re(0.0); 12];
+            let xp: Vec<Primal<f64>> = x.iter().map(|&v| Primal::from_re(v)).collect();
+            let up: Vec<Primal<f64>> = u.iter().map(|&v| Primal::from_re(v)).collect();
+            odin.rhs(&xp, &up, 0.0, &mut fp).unwrap();
+            let mut fl = vec![Lanes8::from_re(0.0); 12];
+            let xl: Vec<Lanes8<f64>> = x
+                .iter()
+                .map(|&v| Lanes8::new(v, Tangent(std::array::from_fn(|_| next()))))
+                .collect();
+            let ul: Vec<Lanes8<f64>> = u
+                .iter()
+                .map(|&v| Lanes8::new(v, Tangent(std::array::from_fn(|_| next()))))
+                .collect();
+            odin.rhs(&xl, &ul, 0.0, &mut fl).unwrap();
+            let mut fd = vec![Dual64::from(0.0); 12];
+            let xd: Vec<Dual64> = x.iter().map(|&v| Dual64::new(v, next())).collect();
+            let ud: Vec<Dual64> = u.iter().map(|&v| Dual64::from(v)).collect();
+            odin.rhs(&xd, &ud, 0.0, &mut fd).unwrap();
+            for i in 0..12 {
+                assert_eq!(fp[i].re.to_bits(), fl[i].re.to_bits(), "F[{i}] at {x:?}");
+                assert_eq!(fp[i].re.to_bits(), fd[i].re.to_bits(), "F[{i}] at {x:?}");
+            }
+        }
+    }
+}
