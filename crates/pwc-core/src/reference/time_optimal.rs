@@ -42,8 +42,11 @@
 //! run to `max_iter` (300 of the 308 LM iterations; the two feasible ones converge in 4 each);
 //! 68% of the instructions are the accepted points' sensitivities (on the rayon workers), 14% the
 //! LM steps and 11% the trial simulations (both on the calling thread, which waits for the
-//! workers during the sensitivities): 0.63 s wall on 2 threads (0.93 s CPU). The calling thread
-//! alone (LM steps and trial simulations, 2.5e9) is ~0.25 s. An inexact Jacobian
+//! workers during the sensitivities): 0.61 s wall on 2 threads (0.86 s CPU, median of 10). The
+//! calling thread alone (LM steps and trial simulations, 2.5e9; 2.2e9 since the trial
+//! simulations evaluate the model by [`crate::system::lanes::Primal`], 7.60e9 in all, 0.57 s) is
+//! ~0.25 s: the floor of this path whatever the sensitivities cost. Built for the machine's CPU
+//! (`-C target-cpu=native`, AVX2 and FMA: the same bits) it takes 0.55 s. An inexact Jacobian
 //! (`jacobian_substeps = 1`) cuts the instructions to 5.65e9 (0.53 s wall) and finds T* =
 //! 17.1545 s, but stays opt-in: that shorter reference is harder to follow (the ODIN PWC figures
 //! on it: sigma = 10 0.0374 against 0.0277; sweep counts 4-9 worse, 10-12 better); its calling
