@@ -19,8 +19,8 @@ fn main() {
         method: Method::Rk4 { step_s: 0.2 },
         ..Default::default()
     };
-    let cache = std::env::var("PWC_BOUNDS_CACHE")
-        .unwrap_or_else(|_| "/tmp/pwc_odin_bounds.json".into());
+    let cache =
+        std::env::var("PWC_BOUNDS_CACHE").unwrap_or_else(|_| "/tmp/pwc_odin_bounds.json".into());
     let cached: Option<(f64, Signal, Pwc)> = std::fs::read_to_string(&cache)
         .ok()
         .and_then(|s| serde_json::from_str(&s).ok());
@@ -33,7 +33,10 @@ fn main() {
         v
     });
     let p = PwcProblem::new(&odin, vec![0.0; 12], t_min_s, signal, 2);
-    let reps: usize = std::env::var("REPS").ok().and_then(|v| v.parse().ok()).unwrap_or(1);
+    let reps: usize = std::env::var("REPS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(1);
     let clock = Instant::now();
     let mut last = None;
     for _ in 0..reps {

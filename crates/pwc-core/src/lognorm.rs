@@ -228,7 +228,10 @@ pub fn symmetric_max_eigenvalue(s: &mut [f64], n: usize) -> f64 {
         for (q, &vq) in vk.iter().enumerate() {
             let row = &s[(k + 1 + q) * n + k + 1..=(k + 1 + q) * n + k + 1 + q];
             let (before, own) = pk[..=q].split_at_mut(q);
-            own[0] = row.iter().zip(&vk[..=q]).fold(-0.0, |acc, (a, b)| acc + a * b);
+            own[0] = row
+                .iter()
+                .zip(&vk[..=q])
+                .fold(-0.0, |acc, (a, b)| acc + a * b);
             for (pc, a) in before.iter_mut().zip(&row[..q]) {
                 *pc += a * vq;
             }
