@@ -215,9 +215,10 @@ pub fn jacobians<S: System + ?Sized>(
 }
 
 /// F(x, u, t) and the columns `dirs` of [A B] (input j < n: column j of A = dF/dx, else column
-/// j - n of B = dF/du), the others zero (a linear time-invariant model gives all, free): the requested inputs packed 8 to a dual evaluation
-/// (A alone for ODIN: 2 evaluations instead of the 3 of [`jacobians`]). Every lane is computed
-/// independently, so each column is bitwise the one [`jacobians`] gives.
+/// j - n of B = dF/du), the others zero (a linear time-invariant model gives all, free): the
+/// requested inputs packed 8 to a dual evaluation (A alone for ODIN: 2 evaluations instead of
+/// the 3 of [`jacobians`]). Every lane is computed independently, so each column is bitwise the
+/// one [`jacobians`] gives.
 pub fn jacobian_columns<S: System + ?Sized>(
     sys: &S,
     x: &[f64],
