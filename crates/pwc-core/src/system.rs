@@ -14,7 +14,7 @@ use nalgebra::{DMatrix, DVector};
 use num_dual::{Dual64, DualNum};
 
 pub mod lanes;
-use lanes::{Lanes8, Tangent, LANES};
+use lanes::{Lanes, Tangent, LANES};
 
 /// The scalar types a model is evaluated with: `f64`, the dual numbers used for Jacobians and
 /// the interval enclosures of [`crate::interval`].
@@ -61,7 +61,7 @@ impl<const N: usize> Ranged for num_dual::DualSVec64<N> {
     }
 }
 
-impl<const L: usize> Ranged for Lanes8<f64, L> {
+impl<const L: usize> Ranged for Lanes<f64, L> {
     fn range(&self) -> (f64, f64) {
         (self.re, self.re)
     }
@@ -200,7 +200,7 @@ pub fn eval<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result
 }
 
 /// The dual number of [`jacobians`] and [`tangents`]: [`LANES`] directions at once.
-type Lanes = Lanes8<f64>;
+type Lanes8 = Lanes<f64, LANES>;
 
 /// F(x, u, t) and its exact Jacobians A = dF/dx (n x n) and B = dF/du (n x m), by forward-mode
 /// vector dual numbers: one evaluation per 8 input directions (ceil((n + m) / 8) evaluations,
@@ -236,9 +236,9 @@ pub fn jacobian_columns<S: System + ?Sized>(
     let mut f = DVector::zeros(n);
     let mut a = DMatrix::zeros(n, n);
     let mut b = DMatrix::zeros(n, m);
-    let mut xd: Vec<Lanes> = x.iter().map(|&v| Lanes::from_re(v)).collect();
-    let mut ud: Vec<Lanes> = u.iter().map(|&v| Lanes::from_re(v)).collect();
-    let mut out = vec![Lanes::from_re(0.0); n];
+    let mut xd: Vec<Lanes8> = x.iter().map(|&v| Lanes8::from_re(v)).collect();
+    let mut ud: Vec<Lanes8> = u.iter().map(|&v| Lanes8::from_re(v)).collect();
+    let mut out = vec![Lanes8::from_re(0.0); n];
     let chunks = dirs.len().div_ceil(LANES).max(1);
     for c in 0..chunks {
         // Input j is lane (j - dirs.start) % LANES of chunk (j - dirs.start) / LANES.
@@ -292,9 +292,9 @@ pub fn tangents<S: System + ?Sized>(
 /// (the integrators' stages call it four times per step).
 #[derive(Default)]
 pub struct TangentWork {
-    xd: Vec<Lanes>,
-    ud: Vec<Lanes>,
-    res: Vec<Lanes>,
+    xd: Vec<Lanes8>,
+    ud: Vec<Lanes8>,
+    res: Vec<Lanes8>,
     // One direction ([`tangents_lanes`] with k = 1): num-dual's scalar dual, the same rounding
     // as one lane of [`Lanes8`] at a fraction of its cost.
     x1: Vec<Dual64>,
@@ -319,12 +319,12 @@ pub fn tangents_in<S: System + ?Sized>(
     let k = dx.len().checked_div(n).unwrap_or(0);
     let TangentWork { xd, ud, res, .. } = work;
     for (buf, v) in [(&mut *xd, x), (&mut *ud, u)] {
-        buf.resize(v.len(), Lanes::from_re(0.0));
+        buf.resize(v.len(), Lanes8::from_re(0.0));
         for (d, &vi) in buf.iter_mut().zip(v) {
             d.re = vi;
         }
     }
-    res.resize(n, Lanes::from_re(0.0));
+    res.resize(n, Lanes8::from_re(0.0));
     for c in 0..k.div_ceil(LANES).max(1) {
         let first = c * LANES;
         let lanes = (k - first.min(k)).min(LANES);
@@ -352,9 +352,9 @@ impl TangentWork {
             self.u1 = u.iter().zip(du).map(|(&v, &e)| Dual64::new(v, e)).collect();
             return;
         }
-        self.ud.resize(u.len(), Lanes::from_re(0.0));
+        self.ud.resize(u.len(), Lanes8::from_re(0.0));
         for (j, d) in self.ud.iter_mut().enumerate() {
-            *d = Lanes::new(u[j], lanes_of(&du[j * k..(j + 1) * k]));
+            *d = Lanes8::new(u[j], lanes_of(&du[j * k..(j + 1) * k]));
         }
     }
 }
@@ -398,11 +398,11 @@ pub fn tangents_lanes<S: System + ?Sized>(
         return Ok(());
     }
     let TangentWork { xd, ud, res, .. } = work;
-    xd.resize(n, Lanes::from_re(0.0));
+    xd.resize(n, Lanes8::from_re(0.0));
     for (i, d) in xd.iter_mut().enumerate() {
-        *d = Lanes::new(x[i], lanes_of(&dx[i * k..(i + 1) * k]));
+        *d = Lanes8::new(x[i], lanes_of(&dx[i * k..(i + 1) * k]));
     }
-    res.resize(n, Lanes::from_re(0.0));
+    res.resize(n, Lanes8::from_re(0.0));
     sys.rhs(xd, ud, t, res)?;
     for (i, r) in res.iter().enumerate() {
         f[i] = r.re;
@@ -412,7 +412,7 @@ pub fn tangents_lanes<S: System + ?Sized>(
 }
 
 /// Lanes 0..lanes of `v[i]` from directions first.. of `dir` (dim x k, column-major), the rest 0.
-fn seed_lanes(v: &mut [Lanes], dir: &[f64], dim: usize, first: usize, lanes: usize) {
+fn seed_lanes(v: &mut [Lanes8], dir: &[f64], dim: usize, first: usize, lanes: usize) {
     for (i, vi) in v.iter_mut().enumerate() {
         for (l, e) in vi.eps.0.iter_mut().enumerate() {
             *e = if l < lanes {

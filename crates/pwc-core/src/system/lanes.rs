@@ -1,4 +1,4 @@
-//! A forward-mode vector dual number with eight dense tangent lanes, [`Lanes8`]: what
+//! A forward-mode vector dual number with dense tangent lanes (eight by default), [`Lanes`]: what
 //! [`super::jacobians`] and [`super::tangents`] evaluate models with (the Jacobians A = dF/dx and
 //! B = dF/du of eq. 1 and the variational equations of [`crate::integrate`]).
 //!
@@ -27,10 +27,10 @@ use std::ops::{
     Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Rem, RemAssign, Sub, SubAssign,
 };
 
-/// Number of tangent lanes of [`Lanes8`].
+/// Number of tangent lanes of [`Lanes`].
 pub const LANES: usize = 8;
 
-/// The tangent part of [`Lanes8`]: one derivative per lane (L lanes; [`Primal`]: none).
+/// The tangent part of [`Lanes`]: one derivative per lane (L lanes; [`Primal`]: none).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Tangent<T, const L: usize = LANES>(pub [T; L]);
 
@@ -137,28 +137,28 @@ impl<T: DualNum, const L: usize> DivAssign<T> for Tangent<T, L> {
 /// A dual number with eight dense tangent lanes (see the module doc); with L = 0 lanes
 /// ([`Primal`]) the value alone, computed by the same operations.
 #[derive(Clone, Copy, Debug)]
-pub struct Lanes8<T, const L: usize = LANES> {
+pub struct Lanes<T, const L: usize = LANES> {
     /// The value.
     pub re: T,
     /// The derivatives, one per lane.
     pub eps: Tangent<T, L>,
 }
 
-/// [`Lanes8`] without tangent lanes: the value of every operation exactly as a dual number
+/// [`Lanes`] without tangent lanes: the value of every operation exactly as a dual number
 /// computes it (num-dual's rounding, e.g. a / b as a * (1 / b)), at the cost of the value alone.
-pub type Primal<T> = Lanes8<T, 0>;
+pub type Primal<T> = Lanes<T, 0>;
 
-impl<T: DualNum, const L: usize> Lanes8<T, L> {
+impl<T: DualNum, const L: usize> Lanes<T, L> {
     /// A dual number from its value and derivatives.
     #[inline(always)]
     pub fn new(re: T, eps: Tangent<T, L>) -> Self {
-        Lanes8 { re, eps }
+        Lanes { re, eps }
     }
 
     /// A constant: zero derivatives.
     #[inline(always)]
     pub fn from_re(re: T) -> Self {
-        Lanes8 {
+        Lanes {
             re,
             eps: Tangent(std::array::from_fn(|_| T::zero())),
         }
@@ -166,16 +166,16 @@ impl<T: DualNum, const L: usize> Lanes8<T, L> {
 
     #[inline(always)]
     fn chain_rule(&self, f0: T, f1: T) -> Self {
-        Lanes8::new(f0, self.eps.map(|a| a.clone() * &f1))
+        Lanes::new(f0, self.eps.map(|a| a.clone() * &f1))
     }
 }
 
-impl<T: DualNum, const L: usize> Mul<&Lanes8<T, L>> for &Lanes8<T, L> {
-    type Output = Lanes8<T, L>;
+impl<T: DualNum, const L: usize> Mul<&Lanes<T, L>> for &Lanes<T, L> {
+    type Output = Lanes<T, L>;
     #[inline(always)]
-    fn mul(self, o: &Lanes8<T, L>) -> Lanes8<T, L> {
+    fn mul(self, o: &Lanes<T, L>) -> Lanes<T, L> {
         let (a, b) = (&self.re, &o.re);
-        Lanes8::new(
+        Lanes::new(
             a.clone() * b,
             self.eps
                 .zip(&o.eps, |da, db| da.clone() * b + db.clone() * a),
@@ -183,14 +183,14 @@ impl<T: DualNum, const L: usize> Mul<&Lanes8<T, L>> for &Lanes8<T, L> {
     }
 }
 
-impl<T: DualNum, const L: usize> Div<&Lanes8<T, L>> for &Lanes8<T, L> {
-    type Output = Lanes8<T, L>;
+impl<T: DualNum, const L: usize> Div<&Lanes<T, L>> for &Lanes<T, L> {
+    type Output = Lanes<T, L>;
     #[inline(always)]
-    fn div(self, o: &Lanes8<T, L>) -> Lanes8<T, L> {
+    fn div(self, o: &Lanes<T, L>) -> Lanes<T, L> {
         // The same operations in the same order as num-dual's duals (identical rounding).
         let inv = o.re.recip();
         let (a, b) = (&self.re, &o.re);
-        Lanes8::new(
+        Lanes::new(
             a.clone() * &inv,
             self.eps.zip(&o.eps, |da, db| {
                 (da.clone() * b - db.clone() * a) * &inv * &inv
@@ -199,14 +199,14 @@ impl<T: DualNum, const L: usize> Div<&Lanes8<T, L>> for &Lanes8<T, L> {
     }
 }
 
-impl<T: DualNum, const L: usize> fmt::Display for Lanes8<T, L> {
+impl<T: DualNum, const L: usize> fmt::Display for Lanes<T, L> {
     fn fmt(&self, f: &mut fmt::Formatter) -> fmt::Result {
         write!(f, "{} + {:?}ε", self.re, self.eps.0)
     }
 }
 
-impl_first_derivatives!(Lanes8, [eps]);
-impl_dual!(Lanes8, [eps]);
+impl_first_derivatives!(Lanes, [eps]);
+impl_dual!(Lanes, [eps]);
 impl_first_derivatives!(Primal, [eps]);
 impl_dual!(Primal, [eps]);
 
@@ -217,7 +217,7 @@ mod tests {
     use crate::system::System;
     use num_dual::Dual64;
 
-    /// ODIN's F by [`Primal`], by [`Lanes8`] with tangents in every lane and by num-dual's scalar
+    /// ODIN's F by [`Primal`], by [`Lanes`] with tangents in every lane and by num-dual's scalar
     /// dual: the same values to the last bit, at states across its range (rolls and pitches of
     /// up to ~80 deg, speeds of either sign) and controls across the box.
     #[test]
@@ -240,14 +240,14 @@ mod tests {
             let xp: Vec<Primal<f64>> = x.iter().map(|&v| Primal::from_re(v)).collect();
             let up: Vec<Primal<f64>> = u.iter().map(|&v| Primal::from_re(v)).collect();
             odin.rhs(&xp, &up, 0.0, &mut fp).unwrap();
-            let mut fl = vec![Lanes8::from_re(0.0); 12];
-            let xl: Vec<Lanes8<f64>> = x
+            let mut fl = vec![Lanes::from_re(0.0); 12];
+            let xl: Vec<Lanes<f64>> = x
                 .iter()
-                .map(|&v| Lanes8::new(v, Tangent(std::array::from_fn(|_| next()))))
+                .map(|&v| Lanes::new(v, Tangent(std::array::from_fn(|_| next()))))
                 .collect();
-            let ul: Vec<Lanes8<f64>> = u
+            let ul: Vec<Lanes<f64>> = u
                 .iter()
-                .map(|&v| Lanes8::new(v, Tangent(std::array::from_fn(|_| next()))))
+                .map(|&v| Lanes::new(v, Tangent(std::array::from_fn(|_| next()))))
                 .collect();
             odin.rhs(&xl, &ul, 0.0, &mut fl).unwrap();
             let mut fd = vec![Dual64::from(0.0); 12];
