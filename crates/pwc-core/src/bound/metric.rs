@@ -45,8 +45,7 @@ impl<'a> Metric<'a> {
             Metric::Diag(d) => {
                 for i in 0..n {
                     for j in 0..=i {
-                        work[i * n + j] =
-                            0.5 * (a[i * n + j] * d[i] / d[j] + a[j * n + i] * d[j] / d[i]);
+                        work[i * n + j] = scaled_symmetric(a, n, d, i, j);
                     }
                 }
                 symmetric_max_eigenvalue(&mut work[..n * n], n)
@@ -95,6 +94,13 @@ impl<'a> Metric<'a> {
             Metric::General(norm) => norm.matrix(&DMatrix::from_row_slice(n, m, g)),
         }
     }
+}
+
+/// Entry (i, j) of sym(D A D^-1) = (D A D^-1 + (D A D^-1)') / 2 for the row-major n x n
+/// matrix `a` and the diagonal weights `d`: the matrix whose largest eigenvalue is mu_D(A).
+#[inline(always)]
+pub(super) fn scaled_symmetric(a: &[f64], n: usize, d: &[f64], i: usize, j: usize) -> f64 {
+    0.5 * (a[i * n + j] * d[i] / d[j] + a[j * n + i] * d[j] / d[i])
 }
 
 /// Scratch space of [`Metric`] for matrices of up to `len` entries, with the memo of

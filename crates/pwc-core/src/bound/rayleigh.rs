@@ -15,7 +15,7 @@
 //! exact value is at least its lower bound, which is at least the cutoff), so the search visits
 //! the same points and returns the same weights.
 
-use super::metric::{Metric, Work};
+use super::metric::{scaled_symmetric, Metric, Work};
 use nalgebra::DMatrix;
 
 /// The eigenvectors of the last accepted point, one per matrix of the objective, and its weights.
@@ -112,9 +112,7 @@ impl RayleighCache {
 /// unit vector is a valid Rayleigh vector, so a poor one (a near-double eigenvalue) only
 /// prunes less.
 fn top_eigenvector(a: &[f64], n: usize, d: &[f64], mu: f64, start: Vec<f64>) -> Vec<f64> {
-    let s = DMatrix::from_fn(n, n, |i, j| {
-        0.5 * (a[i * n + j] * d[i] / d[j] + a[j * n + i] * d[j] / d[i])
-    });
+    let s = DMatrix::from_fn(n, n, |i, j| scaled_symmetric(a, n, d, i, j));
     let scale = (0..n)
         .map(|i| s.row(i).iter().map(|v| v.abs()).sum::<f64>())
         .fold(0.0, f64::max)
