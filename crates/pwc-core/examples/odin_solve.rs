@@ -1,7 +1,9 @@
 //! The ODIN solve (or sweep) with every start's outcome, for profiling the NLP (e.g. under
 //! `valgrind --tool=callgrind`): `cargo run --release -p pwc-core --example odin_solve -- 2`
 //! solves sigma = 2, `-- sweep 1 12` sweeps 1..=12. Prints per start: label, initial error,
-//! screened cost, final error, iterations, whether continued, seconds.
+//! screened cost, final error, iterations, whether continued (C) and dropped by the racing (d),
+//! seconds. Env knobs: PWC_SCREEN, PWC_MAXITER, PWC_KEEP, PWC_FTOL, PWC_ROUND, PWC_DROP (the
+//! `SolveSettings` fields).
 
 use pwc_core::integrate::Method;
 use pwc_core::models::odin::Odin;
@@ -26,13 +28,14 @@ fn print(s: &Solution, verbose: bool) {
     if verbose {
         for o in &s.starts {
             println!(
-                "   {:24} init {:.3e} screened {:.4e} final {:.6e} it {:3} {} {:.3} s",
+                "   {:24} init {:.3e} screened {:.4e} final {:.6e} it {:3} {}{} {:.3} s",
                 o.label,
                 o.initial_error_norm,
                 (2.0 * o.screened_cost).sqrt(),
                 o.final_error_norm,
                 o.iterations,
                 if o.continued { "C" } else { " " },
+                if o.dropped { "d" } else { " " },
                 o.seconds
             );
         }
@@ -50,6 +53,10 @@ fn main() {
         screen_iter: env("PWC_SCREEN", d.screen_iter),
         max_iter: env("PWC_MAXITER", d.max_iter),
         keep: env("PWC_KEEP", d.keep),
+        race_round: env("PWC_ROUND", d.race_round),
+        drop_ratio: std::env::var("PWC_DROP")
+            .ok()
+            .map_or(d.drop_ratio, |v| v.parse().unwrap()),
         nlp: pwc_core::lsq::LevenbergMarquardt(pwc_core::lsq::LsqSettings {
             ftol: std::env::var("PWC_FTOL")
                 .ok()

@@ -1,7 +1,8 @@
 //! The constrained Levenberg-Marquardt solver on problems with known minima.
 use nalgebra::{DMatrix, DVector};
 use pwc::lsq::{
-    box_step, box_step_by, box_step_qp, solve_lsq, Bounds, BoxMethod, LinearConstraint, LsqSettings,
+    box_step, box_step_by, box_step_qp, solve_lsq, Bounds, BoxMethod, LinearConstraint, LmRun,
+    LsqSettings,
 };
 use pwc_core as pwc;
 
@@ -617,4 +618,67 @@ fn split_residuals_pay_the_jacobian_only_at_accepted_points() {
         rejected > 0,
         "every trial point paid a Jacobian: the test shows nothing"
     );
+}
+
+/// A run paused after every few iterations and resumed (`LmRun`, the racing's rounds) takes
+/// exactly the steps of one uninterrupted run: the same point, cost and counts to the bit, for
+/// plain and hybrid steps, with a box and a linear row, rejected steps included.
+#[test]
+fn paused_runs_take_the_uninterrupted_steps() {
+    // Extended Rosenbrock in 4 parameters with x1 + x2 <= 1.2 and a box that binds.
+    let f = |p: &[f64]| -> pwc::Result<(DVector<f64>, DMatrix<f64>)> {
+        let r = DVector::from_vec(vec![
+            10.0 * (p[1] - p[0] * p[0]),
+            1.0 - p[0],
+            10.0 * (p[3] - p[2] * p[2]),
+            1.0 - p[2],
+            0.5 * (p[0] * p[3] - 0.3),
+        ]);
+        let mut j = DMatrix::zeros(5, 4);
+        j[(0, 0)] = -20.0 * p[0];
+        j[(0, 1)] = 10.0;
+        j[(1, 0)] = -1.0;
+        j[(2, 2)] = -20.0 * p[2];
+        j[(2, 3)] = 10.0;
+        j[(3, 2)] = -1.0;
+        j[(4, 0)] = 0.5 * p[3];
+        j[(4, 3)] = 0.5 * p[0];
+        Ok((r, j))
+    };
+    let b = Bounds {
+        lower: vec![-2.0, -2.0, -2.0, -2.0],
+        upper: vec![2.0, 2.0, 0.8, 2.0],
+        constraints: vec![LinearConstraint {
+            coeffs: vec![(0, 1.0), (1, 1.0)],
+            rhs: 1.2,
+        }],
+    };
+    for hybrid in [false, true] {
+        let settings = LsqSettings {
+            hybrid,
+            max_iter: 60,
+            ftol: 1e-14,
+            lambda0: 1e-6,
+            ..Default::default()
+        };
+        let whole = solve_lsq(f, &[-1.2, 1.0, -0.5, 0.2], &b, &settings).unwrap();
+        for every in [1, 3, 7] {
+            let mut g = f;
+            let mut run = LmRun::new(&mut g, &[-1.2, 1.0, -0.5, 0.2], &b, &settings).unwrap();
+            let mut until = 0;
+            while until < settings.max_iter && !run.done() {
+                until = (until + every).min(settings.max_iter);
+                run.advance(&mut g, &b, until);
+                assert!(run.iterations() <= until);
+            }
+            let paused = run.outcome();
+            assert_eq!(paused.p, whole.p, "hybrid {hybrid}, rounds of {every}");
+            assert_eq!(paused.cost.to_bits(), whole.cost.to_bits());
+            assert_eq!(
+                (paused.iterations, paused.evaluations),
+                (whole.iterations, whole.evaluations)
+            );
+        }
+        assert!(whole.iterations > 7, "{} iterations", whole.iterations);
+    }
 }

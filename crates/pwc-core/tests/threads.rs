@@ -5,6 +5,7 @@
 use pwc::integrate::{final_sensitivities, Method};
 use pwc::models::odin::Odin;
 use pwc::optimize::{solve, sweep, PwcProblem, Solution, SolveSettings};
+use pwc::reference::odin_paper_reference;
 use pwc::signal::{Pwc, Signal};
 use pwc_core as pwc;
 
@@ -51,6 +52,7 @@ fn digest(s: &Solution) -> Vec<u64> {
             o.iterations as f64,
         ]);
         d.push(f64::from(u8::from(o.continued)));
+        d.push(f64::from(u8::from(o.dropped)));
     }
     d.iter().map(|v| v.to_bits()).collect()
 }
@@ -97,4 +99,58 @@ fn a_solve_and_a_sweep_are_bitwise_the_same_on_one_and_two_threads() {
             .collect::<Vec<u64>>()
     };
     assert_eq!(on_threads(1, swept), on_threads(2, swept));
+}
+
+/// The racing of the continued starts in rounds (`SolveSettings::race_round`) on the paper's
+/// ODIN problem with 2 switchings: without drops it changes nothing (the paused runs take the
+/// uninterrupted steps); with the default drops every start that survives ends bitwise where it
+/// ended without them, every dropped one stopped with fewer iterations behind the best, and the
+/// outcome is the same on one thread and on two.
+#[test]
+fn racing_in_rounds_drops_only_starts_behind_and_keeps_the_others_bitwise() {
+    let odin = Odin::default();
+    let r = odin_paper_reference(&odin, None, &|_| ()).unwrap();
+    let problem = PwcProblem::new(&odin, vec![0.0; 12], r.t_min_s, r.signal, 2);
+    let settings = |race_round: usize, drop_ratio: f64| SolveSettings {
+        method: Method::Rk4 { step_s: 0.2 },
+        race_round,
+        drop_ratio,
+        ..Default::default()
+    };
+    let (odin, problem) = (&odin, &problem);
+    let run = |st: SolveSettings| move || solve(odin, problem, &st, &|_| {}).unwrap();
+    let whole = on_threads(2, run(settings(0, f64::INFINITY)));
+    let paused = on_threads(2, run(settings(10, f64::INFINITY)));
+    assert_eq!(digest(&whole), digest(&paused));
+    assert!(whole.starts.iter().all(|o| !o.dropped));
+    let d = SolveSettings::default();
+    let raced = on_threads(2, run(settings(d.race_round, d.drop_ratio)));
+    let raced_1 = on_threads(1, run(settings(d.race_round, d.drop_ratio)));
+    assert_eq!(digest(&raced), digest(&raced_1));
+    assert_eq!(
+        raced.final_error_norm.to_bits(),
+        whole.final_error_norm.to_bits()
+    );
+    let best = raced
+        .starts
+        .iter()
+        .map(|o| o.cost)
+        .fold(f64::INFINITY, f64::min);
+    let mut dropped = 0;
+    for (r, w) in raced.starts.iter().zip(&whole.starts) {
+        assert_eq!(r.label, w.label);
+        if r.dropped {
+            dropped += 1;
+            assert!(r.continued && r.iterations < w.iterations, "{}", r.label);
+            assert!(r.cost > best, "{}: {} vs {best}", r.label, r.cost);
+        } else {
+            assert_eq!(
+                (r.final_error_norm.to_bits(), r.iterations),
+                (w.final_error_norm.to_bits(), w.iterations),
+                "{}",
+                r.label
+            );
+        }
+    }
+    assert!(dropped >= 1, "no start was dropped");
 }

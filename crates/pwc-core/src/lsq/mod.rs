@@ -239,151 +239,255 @@ fn hybrid_update(
     }
 }
 
-/// The method of [`solve_lsq`]. The Jacobian at an accepted point is evaluated when the next
-/// iteration needs it (never after the last), every trial point pays the residuals alone.
+/// The method of [`solve_lsq`] run to `settings.max_iter` in one go.
 fn levenberg_marquardt(
     f: &mut dyn Residuals,
     p0: &[f64],
     bounds: &Bounds,
     settings: &LsqSettings,
 ) -> Result<LsqOutcome> {
-    let np = p0.len();
-    if bounds.lower.len() != np || bounds.upper.len() != np {
-        return Err(Error::input(
-            "bounds",
-            format!("need {np} lower and upper bounds"),
-        ));
+    let mut run = LmRun::new(f, p0, bounds, settings)?;
+    run.advance(f, bounds, settings.max_iter);
+    Ok(run.outcome())
+}
+
+/// A run of the method of [`solve_lsq`] that can pause after any iteration and resume
+/// ([`LmRun::advance`]): the racing of [`crate::optimize`] runs its continued starts in rounds
+/// and drops the poor ones between them. Paused and resumed, a run takes exactly the steps of
+/// one uninterrupted run to the same iteration count (the whole state is kept: damping, scaling,
+/// quasi-Newton model, the pending Jacobian). The Jacobian at an accepted point is evaluated
+/// when the next iteration needs it (never after the last), every trial point pays the
+/// residuals alone.
+pub struct LmRun {
+    settings: LsqSettings,
+    p: Vec<f64>,
+    r: DVector<f64>,
+    j: DMatrix<f64>,
+    cost: f64,
+    /// Moré's running column scaling D^2.
+    d2: Vec<f64>,
+    /// Damping (negative: not yet set from the first Jacobian).
+    lambda: f64,
+    /// Nielsen's growth factor of lambda after a rejected step.
+    nu: f64,
+    grad: DVector<f64>,
+    /// The hybrid method's model Hessian (0 x 0 without `hybrid`).
+    bm: DMatrix<f64>,
+    structured: Option<StructuredModel>,
+    /// An accepted step (s, relative cut) whose Jacobian is still to be evaluated at p.
+    pending: Option<(DVector<f64>, f64)>,
+    iterations: usize,
+    evaluations: usize,
+    /// Converged or stopped: no further iteration would change it.
+    done: bool,
+}
+
+impl LmRun {
+    /// The run at `p0` (projected onto the box): its residuals and Jacobian evaluated, no
+    /// iteration taken. `settings.max_iter` is not used ([`LmRun::advance`] takes the limit).
+    pub fn new(
+        f: &mut dyn Residuals,
+        p0: &[f64],
+        bounds: &Bounds,
+        settings: &LsqSettings,
+    ) -> Result<LmRun> {
+        let np = p0.len();
+        if bounds.lower.len() != np || bounds.upper.len() != np {
+            return Err(Error::input(
+                "bounds",
+                format!("need {np} lower and upper bounds"),
+            ));
+        }
+        let mut p = p0.to_vec();
+        clamp(&mut p, bounds);
+        let (r, j) = f.jacobian(&p)?;
+        let cost = 0.5 * r.norm_squared();
+        let grad = j.transpose() * &r;
+        let bm = if settings.hybrid {
+            j.transpose() * &j
+        } else {
+            DMatrix::zeros(0, 0)
+        };
+        // At least as many residuals as parameters: the hybrid's quasi-Newton part is the
+        // structured secant of the second-order term alone (see `LsqSettings::hybrid`).
+        let structured = (settings.hybrid && r.len() >= np).then(|| StructuredModel::new(np));
+        Ok(LmRun {
+            settings: settings.clone(),
+            p,
+            r,
+            j,
+            cost,
+            d2: vec![0.0f64; np],
+            lambda: -1.0,
+            nu: 2.0,
+            grad,
+            bm,
+            structured,
+            pending: None,
+            iterations: 0,
+            evaluations: 1,
+            done: false,
+        })
     }
-    let mut p = p0.to_vec();
-    clamp(&mut p, bounds);
-    let (mut r, mut j) = f.jacobian(&p)?;
-    let mut evaluations = 1;
-    let mut cost = 0.5 * r.norm_squared();
-    let mut d2 = vec![0.0f64; np];
-    let mut lambda = -1.0;
-    let mut iterations = 0;
-    let mut nu = 2.0;
-    let mut grad = j.transpose() * &r;
-    let mut bm = if settings.hybrid {
-        j.transpose() * &j
-    } else {
-        DMatrix::zeros(0, 0)
-    };
-    // At least as many residuals as parameters: the hybrid's quasi-Newton part is the structured
-    // secant of the second-order term alone (see `LsqSettings::hybrid`).
-    let mut structured = (settings.hybrid && r.len() >= np).then(|| StructuredModel::new(np));
-    // An accepted step (s, relative cut) whose Jacobian is still to be evaluated at p.
-    let mut pending: Option<(DVector<f64>, f64)> = None;
-    while iterations < settings.max_iter && cost > 0.0 {
-        if let Some((sv, rel_cut)) = pending.take() {
-            // r is that of the residuals alone (the same numbers); a Jacobian that cannot be
-            // evaluated where the residuals could ends the run at this (admissible) point.
-            let Ok((_, jt)) = f.jacobian(&p) else {
-                break;
-            };
-            evaluations += 1;
-            let grad_new = jt.transpose() * &r;
-            if settings.hybrid {
-                hybrid_update(
-                    &mut bm,
-                    structured.as_mut(),
-                    &sv,
-                    &grad,
-                    &grad_new,
-                    &j,
-                    &jt,
-                    &r,
-                    rel_cut,
-                );
-            }
-            grad = grad_new;
-            j = jt;
-        }
-        iterations += 1;
-        for c in 0..np {
-            d2[c] = d2[c].max(j.column(c).norm_squared()).max(1e-12);
-        }
-        if lambda < 0.0 {
-            lambda = settings.lambda0 * d2.iter().cloned().fold(0.0, f64::max);
-        }
-        let gauss_newton;
-        let model = match &structured {
-            Some(sm) if !sm.usable(&bm, &d2, lambda) => {
-                gauss_newton = j.transpose() * &j;
-                &gauss_newton
-            }
-            _ => &bm,
-        };
-        let step = if settings.hybrid {
-            dense_step(model, &grad, &d2, lambda, &p, bounds)
-        } else {
-            lm_step(&j, &r, &d2, lambda, &p, bounds)
-        };
-        // A step that failed, or (from an inexact QP) leaves the linear constraints, is
-        // rejected like a bad one: more damping.
-        let dp = match step {
-            Ok(dp)
-                if bounds.satisfies_rows(&(0..np).map(|c| p[c] + dp[c]).collect::<Vec<f64>>()) =>
-            {
-                dp
-            }
-            _ => {
-                lambda *= 10.0;
-                if !lambda.is_finite() || lambda > 1e30 {
+
+    /// Iterations taken so far (accepted and rejected trial points).
+    pub fn iterations(&self) -> usize {
+        self.iterations
+    }
+
+    /// 0.5 ||r(p)||^2 at the current point.
+    pub fn cost(&self) -> f64 {
+        self.cost
+    }
+
+    /// Converged or stopped (a step too small, no decrease predicted, damping overflow): more
+    /// iterations would not move it.
+    pub fn done(&self) -> bool {
+        self.done || self.cost <= 0.0
+    }
+
+    /// Iterates until `until` iterations in all have been taken or the run is [`done`](Self::done).
+    /// `f` and `bounds` must be those of [`LmRun::new`].
+    pub fn advance(&mut self, f: &mut dyn Residuals, bounds: &Bounds, until: usize) {
+        let np = self.p.len();
+        let LmRun {
+            settings,
+            p,
+            r,
+            j,
+            cost,
+            d2,
+            lambda,
+            nu,
+            grad,
+            bm,
+            structured,
+            pending,
+            iterations,
+            evaluations,
+            done,
+        } = self;
+        while !*done && *iterations < until && *cost > 0.0 {
+            if let Some((sv, rel_cut)) = pending.take() {
+                // r is that of the residuals alone (the same numbers); a Jacobian that cannot be
+                // evaluated where the residuals could ends the run at this (admissible) point.
+                let Ok((_, jt)) = f.jacobian(p) else {
+                    *done = true;
                     break;
+                };
+                *evaluations += 1;
+                let grad_new = jt.transpose() * &*r;
+                if settings.hybrid {
+                    hybrid_update(
+                        bm,
+                        structured.as_mut(),
+                        &sv,
+                        grad,
+                        &grad_new,
+                        j,
+                        &jt,
+                        r,
+                        rel_cut,
+                    );
                 }
-                continue;
+                *grad = grad_new;
+                *j = jt;
             }
-        };
-        let pred = if settings.hybrid {
-            -(grad.dot(&dp) + 0.5 * dp.dot(&(model * &dp)))
-        } else {
-            cost - 0.5 * (&j * &dp + &r).norm_squared()
-        };
-        let mut trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
-        clamp(&mut trial, bounds);
-        let step_norm = (0..np).map(|c| d2[c] * dp[c] * dp[c]).sum::<f64>().sqrt();
-        let p_norm = (0..np).map(|c| d2[c] * p[c] * p[c]).sum::<f64>().sqrt();
-        if pred <= 0.0 || step_norm <= settings.xtol * (p_norm + settings.xtol) {
-            break;
-        }
-        evaluations += 1;
-        match f.residuals(&trial) {
-            Ok(rt) => {
-                let ct = 0.5 * rt.norm_squared();
-                let rho = (cost - ct) / pred;
-                if rho > 1e-4 {
-                    let rel_actual = (cost - ct) / cost;
-                    let rel_pred = pred / cost;
-                    let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
-                    pending = Some((sv, rel_actual));
-                    p = trial;
-                    r = rt;
-                    cost = ct;
-                    lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
-                    nu = 2.0;
-                    if rel_actual.abs() < settings.ftol && rel_pred < settings.ftol {
+            *iterations += 1;
+            for c in 0..np {
+                d2[c] = d2[c].max(j.column(c).norm_squared()).max(1e-12);
+            }
+            if *lambda < 0.0 {
+                *lambda = settings.lambda0 * d2.iter().cloned().fold(0.0, f64::max);
+            }
+            let gauss_newton;
+            let model = match &*structured {
+                Some(sm) if !sm.usable(bm, d2, *lambda) => {
+                    gauss_newton = j.transpose() * &*j;
+                    &gauss_newton
+                }
+                _ => &*bm,
+            };
+            let step = if settings.hybrid {
+                dense_step(model, grad, d2, *lambda, p, bounds)
+            } else {
+                lm_step(j, r, d2, *lambda, p, bounds)
+            };
+            // A step that failed, or (from an inexact QP) leaves the linear constraints, is
+            // rejected like a bad one: more damping.
+            let dp = match step {
+                Ok(dp)
+                    if bounds
+                        .satisfies_rows(&(0..np).map(|c| p[c] + dp[c]).collect::<Vec<f64>>()) =>
+                {
+                    dp
+                }
+                _ => {
+                    *lambda *= 10.0;
+                    if !lambda.is_finite() || *lambda > 1e30 {
+                        *done = true;
                         break;
                     }
-                } else {
-                    lambda *= nu;
-                    nu *= 2.0;
+                    continue;
+                }
+            };
+            let pred = if settings.hybrid {
+                -(grad.dot(&dp) + 0.5 * dp.dot(&(model * &dp)))
+            } else {
+                *cost - 0.5 * (&*j * &dp + &*r).norm_squared()
+            };
+            let mut trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
+            clamp(&mut trial, bounds);
+            let step_norm = (0..np).map(|c| d2[c] * dp[c] * dp[c]).sum::<f64>().sqrt();
+            let p_norm = (0..np).map(|c| d2[c] * p[c] * p[c]).sum::<f64>().sqrt();
+            if pred <= 0.0 || step_norm <= settings.xtol * (p_norm + settings.xtol) {
+                *done = true;
+                break;
+            }
+            *evaluations += 1;
+            match f.residuals(&trial) {
+                Ok(rt) => {
+                    let ct = 0.5 * rt.norm_squared();
+                    let rho = (*cost - ct) / pred;
+                    if rho > 1e-4 {
+                        let rel_actual = (*cost - ct) / *cost;
+                        let rel_pred = pred / *cost;
+                        let sv = DVector::from_iterator(np, (0..np).map(|c| trial[c] - p[c]));
+                        *pending = Some((sv, rel_actual));
+                        *p = trial;
+                        *r = rt;
+                        *cost = ct;
+                        *lambda *= (1.0f64 / 3.0).max(1.0 - (2.0 * rho - 1.0).powi(3));
+                        *nu = 2.0;
+                        if rel_actual.abs() < settings.ftol && rel_pred < settings.ftol {
+                            *done = true;
+                            break;
+                        }
+                    } else {
+                        *lambda *= *nu;
+                        *nu *= 2.0;
+                    }
+                }
+                Err(_) => {
+                    *lambda *= *nu;
+                    *nu *= 2.0;
                 }
             }
-            Err(_) => {
-                lambda *= nu;
-                nu *= 2.0;
+            if !lambda.is_finite() || *lambda > 1e30 {
+                *done = true;
+                break;
             }
         }
-        if !lambda.is_finite() || lambda > 1e30 {
-            break;
+    }
+
+    /// Where the run stands: the current point and its cost.
+    pub fn outcome(&self) -> LsqOutcome {
+        LsqOutcome {
+            p: self.p.clone(),
+            cost: self.cost,
+            residual: self.r.clone(),
+            iterations: self.iterations,
+            evaluations: self.evaluations,
         }
     }
-    Ok(LsqOutcome {
-        p,
-        cost,
-        residual: r,
-        iterations,
-        evaluations,
-    })
 }

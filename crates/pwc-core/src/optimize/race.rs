@@ -6,7 +6,7 @@ use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
 use crate::ceiling;
 use crate::error::{Error, Result};
 use crate::integrate::{final_sensitivities, final_state, has_cheap_final_state, simulate, Method};
-use crate::lsq::{Bounds, LinearConstraint, LsqSolver};
+use crate::lsq::{Bounds, LinearConstraint, LmRun, LsqSettings, LsqSolver, Residuals};
 use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::{DMatrix, DVector};
@@ -64,6 +64,97 @@ pub fn nlp_bounds(problem: &PwcProblem, m: usize) -> Bounds {
     }
 }
 
+/// The objective of one start, W (x(T; p) - x*(T)): at trial points the residuals alone (a
+/// plain simulation), at accepted points with the exact Jacobian W dx(T)/dp (parameters as
+/// [`pack`]), each with the track for the ceilings ([`ceiling`]).
+struct StartObjective<'a, S: System + ?Sized> {
+    sys: &'a S,
+    problem: &'a PwcProblem,
+    x_ref_t: &'a DVector<f64>,
+    method: Method,
+    w: DVector<f64>,
+    /// Where no plain simulation is cheaper than the sensitivities (linear models: their exact
+    /// sensitivities are the simulation; adaptive steps: chosen on the augmented state,
+    /// [`final_state`]), a trial point computes them once and keeps them for the Jacobian at
+    /// the same point, which is what an accepted trial asks for next.
+    no_cheap_state: bool,
+    kept: Option<(Vec<f64>, ceiling::Evaluation)>,
+}
+
+impl<'a, S: System + ?Sized> StartObjective<'a, S> {
+    fn new(sys: &'a S, problem: &'a PwcProblem, x_ref_t: &'a DVector<f64>, method: Method) -> Self {
+        StartObjective {
+            sys,
+            problem,
+            x_ref_t,
+            method,
+            w: DVector::from_column_slice(&problem.weights),
+            no_cheap_state: !has_cheap_final_state(sys, method),
+            kept: None,
+        }
+    }
+
+    fn layout(&self) -> ceiling::Layout {
+        ceiling::Layout {
+            sigma: self.problem.sigma,
+            m: self.problem.lower.len(),
+            horizon_s: self.problem.horizon_s,
+        }
+    }
+
+    fn pwc(&self, p: &[f64]) -> Pwc {
+        let l = self.layout();
+        unpack(p, l.sigma, l.m, l.horizon_s)
+    }
+
+    fn miss(&self, x_final: &DVector<f64>) -> DVector<f64> {
+        (x_final - self.x_ref_t).component_mul(&self.w)
+    }
+
+    /// Accepted points: with the exact Jacobian W dx(T)/dp.
+    fn evaluate(&self, p: &[f64]) -> Result<ceiling::Evaluation> {
+        let sigma = self.problem.sigma;
+        let s = final_sensitivities(self.sys, &self.problem.x0, &self.pwc(p), self.method)?;
+        let r = self.miss(&s.x_final);
+        let mut j = DMatrix::zeros(r.len(), p.len());
+        j.columns_mut(0, sigma).copy_from(&s.d_times);
+        j.columns_mut(sigma, (sigma + 1) * self.problem.lower.len())
+            .copy_from(&s.d_values);
+        for i in 0..r.len() {
+            j.row_mut(i).scale_mut(self.w[i]);
+        }
+        Ok((r, j, s.steps))
+    }
+
+    /// Trial points: the residuals alone (a plain simulation).
+    fn residual_track(&mut self, p: &[f64]) -> Result<ceiling::ResidualTrack> {
+        if self.no_cheap_state {
+            let e = self.evaluate(p)?;
+            let out = (e.0.clone(), e.2.clone());
+            self.kept = Some((p.to_vec(), e));
+            return Ok(out);
+        }
+        let (x_final, steps) = final_state(self.sys, &self.problem.x0, &self.pwc(p), self.method)?;
+        Ok((self.miss(&x_final), steps))
+    }
+
+    fn evaluation(&mut self, p: &[f64]) -> Result<ceiling::Evaluation> {
+        match self.kept.take() {
+            Some((q, e)) if q == p => Ok(e),
+            _ => self.evaluate(p),
+        }
+    }
+}
+
+impl<S: System + ?Sized> Residuals for StartObjective<'_, S> {
+    fn residuals(&mut self, p: &[f64]) -> Result<DVector<f64>> {
+        self.residual_track(p).map(|(r, _)| r)
+    }
+    fn jacobian(&mut self, p: &[f64]) -> Result<(DVector<f64>, DMatrix<f64>)> {
+        self.evaluation(p).map(|(r, j, _)| (r, j))
+    }
+}
+
 /// Optimises one start. Returns the optimised control, its weighted cost and iterations.
 fn optimise_start<S: System + ?Sized>(
     sys: &S,
@@ -74,69 +165,23 @@ fn optimise_start<S: System + ?Sized>(
     nlp: &dyn LsqSolver,
     max_iter: usize,
 ) -> Result<(Pwc, f64, usize)> {
-    let (sigma, m) = (problem.sigma, problem.lower.len());
-    let w = DVector::from_column_slice(&problem.weights);
-    let bounds = nlp_bounds(problem, m);
-    let miss = |x_final: &DVector<f64>| (x_final - x_ref_t).component_mul(&w);
-    // Accepted points: with the exact Jacobian W dx(T)/dp.
-    let evaluate = |p: &[f64]| -> Result<ceiling::Evaluation> {
-        let pwc = unpack(p, sigma, m, problem.horizon_s);
-        let s = final_sensitivities(sys, &problem.x0, &pwc, method)?;
-        let r = miss(&s.x_final);
-        let mut j = DMatrix::zeros(r.len(), p.len());
-        j.columns_mut(0, sigma).copy_from(&s.d_times);
-        j.columns_mut(sigma, (sigma + 1) * m).copy_from(&s.d_values);
-        for i in 0..r.len() {
-            j.row_mut(i).scale_mut(w[i]);
-        }
-        Ok((r, j, s.steps))
-    };
-    // Where no plain simulation is cheaper than the sensitivities (linear models: their exact
-    // sensitivities are the simulation; adaptive steps: chosen on the augmented state,
-    // [`final_state`]), a trial point computes them once and keeps them for the Jacobian at
-    // the same point, which is what an accepted trial asks for next.
-    let no_cheap_state = !has_cheap_final_state(sys, method);
-    let kept: RefCell<Option<(Vec<f64>, ceiling::Evaluation)>> = RefCell::new(None);
-    // Trial points: the residuals alone (a plain simulation).
-    let fr = |p: &[f64]| -> Result<ceiling::ResidualTrack> {
-        if no_cheap_state {
-            let e = evaluate(p)?;
-            let out = (e.0.clone(), e.2.clone());
-            *kept.borrow_mut() = Some((p.to_vec(), e));
-            return Ok(out);
-        }
-        let pwc = unpack(p, sigma, m, problem.horizon_s);
-        let (x_final, steps) = final_state(sys, &problem.x0, &pwc, method)?;
-        Ok((miss(&x_final), steps))
-    };
-    let fj = |p: &[f64]| -> Result<ceiling::Evaluation> {
-        match kept.borrow_mut().take() {
-            Some((q, e)) if q == p => Ok(e),
-            _ => evaluate(p),
-        }
-    };
+    let objective = RefCell::new(StartObjective::new(sys, problem, x_ref_t, method));
+    let layout = objective.borrow().layout();
+    let bounds = nlp_bounds(problem, layout.m);
     // The values under the model's state-dependent ceilings (the float's sea floor), if any.
-    let layout = ceiling::Layout {
-        sigma,
-        m,
-        horizon_s: problem.horizon_s,
-    };
     let out = ceiling::minimize(
         sys,
         &problem.x0,
         nlp,
-        fr,
-        fj,
+        |p: &[f64]| objective.borrow_mut().residual_track(p),
+        |p: &[f64]| objective.borrow_mut().evaluation(p),
         &pack(start),
         &bounds,
         layout,
         max_iter,
     )?;
-    Ok((
-        unpack(&out.p, sigma, m, problem.horizon_s),
-        out.cost,
-        out.iterations,
-    ))
+    let pwc = objective.borrow().pwc(&out.p);
+    Ok((pwc, out.cost, out.iterations))
 }
 
 /// Euclidean norm of x(T; pwc) - x*(T).
@@ -169,6 +214,9 @@ pub(super) struct Racer<'a, S: System + ?Sized> {
     x_ref_t: &'a DVector<f64>,
     method: Method,
     race: Race,
+    /// The best own start is never dropped by the racing (a sweep reuses its result as the
+    /// nested solve of the count below: [`super::sweep`]).
+    protect_own: bool,
 }
 
 impl<'a, S: System + ?Sized> Racer<'a, S> {
@@ -194,6 +242,15 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
             x_ref_t,
             method,
             race,
+            protect_own: false,
+        }
+    }
+
+    /// The racing never drops the best own start (see the field).
+    pub fn protecting_own(self) -> Self {
+        Racer {
+            protect_own: true,
+            ..self
         }
     }
 
@@ -242,14 +299,157 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
         self.race.screen(list, &initial, &phase, done, progress)
     }
 
-    /// The best screened starts continued ([`Race::finish`]): every outcome and the best's index.
+    /// The best screened starts continued ([`Race::chosen`]), in rounds with the poor ones
+    /// dropped between them (`SolveSettings::race_round`; in one go as [`Race::finish`] where
+    /// that is off or the model has ceilings): every outcome and the best's index.
     pub fn finish(
         &self,
-        outcomes: Vec<StartOutcome>,
+        mut outcomes: Vec<StartOutcome>,
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<(Vec<StartOutcome>, usize)> {
-        let phase = |o: &mut _, f: &_, i| self.phase(o, f, i);
-        self.race.finish(outcomes, &phase, progress)
+        let st = self.settings;
+        let rest = self.race.max_iter.saturating_sub(self.race.screen);
+        let ceilings = self.sys.control_ceiling(&self.problem.x0, 0.0).is_some();
+        if st.race_round == 0 || st.drop_ratio.is_nan() || ceilings || rest == 0 {
+            let phase = |o: &mut _, f: &_, i| self.phase(o, f, i);
+            return self.race.finish(outcomes, &phase, progress);
+        }
+        let order = self.race.chosen(&outcomes);
+        let protected = if self.protect_own {
+            best_own(&outcomes, is_own)
+        } else {
+            None
+        };
+        let mut laps: Vec<Lap<S>> = order
+            .iter()
+            .map(|&i| Lap {
+                index: i,
+                outcome: outcomes[i].clone(),
+                objective: StartObjective::new(self.sys, self.problem, self.x_ref_t, self.method),
+                run: None,
+                protected: Some(i) == protected,
+                stopped: false,
+            })
+            .collect();
+        let bounds = nlp_bounds(self.problem, self.problem.lower.len());
+        let lsq = &st.nlp.0;
+        let mut k = 0;
+        while k < rest && laps.iter().any(|l| !l.stopped) {
+            k = (k + st.race_round).min(rest);
+            let lap = |l: &mut Lap<S>| l.advance(&bounds, lsq, k);
+            if self.race.parallel {
+                laps.par_iter_mut().filter(|l| !l.stopped).for_each(lap);
+            } else {
+                laps.iter_mut().filter(|l| !l.stopped).for_each(lap);
+            }
+            drop_behind(&mut laps, st.drop_ratio * st.drop_ratio);
+        }
+        let close = |mut l: Lap<S>| -> (usize, StartOutcome) {
+            l.close(self);
+            let o = &l.outcome;
+            progress(Progress {
+                done: outcomes.len(),
+                total: outcomes.len(),
+                message: format!(
+                    "start {}: final {} {:.4e} ({} iterations{})",
+                    o.label,
+                    self.race.what,
+                    o.final_error_norm,
+                    o.iterations,
+                    if o.dropped {
+                        ", dropped behind the best"
+                    } else {
+                        ""
+                    }
+                ),
+            });
+            (l.index, l.outcome)
+        };
+        let closed: Vec<(usize, StartOutcome)> = if self.race.parallel {
+            laps.into_par_iter().map(close).collect()
+        } else {
+            laps.into_iter().map(close).collect()
+        };
+        for (i, o) in closed {
+            outcomes[i] = o;
+        }
+        let best = Race::best(&outcomes)?;
+        Ok((outcomes, best))
+    }
+}
+
+/// One continued start of [`Racer::finish`]: its outcome so far, objective and paused run.
+struct Lap<'a, S: System + ?Sized> {
+    index: usize,
+    outcome: StartOutcome,
+    objective: StartObjective<'a, S>,
+    /// None before the first round (or if the start could not be evaluated).
+    run: Option<LmRun>,
+    protected: bool,
+    /// Converged, failed or dropped.
+    stopped: bool,
+}
+
+impl<S: System + ?Sized> Lap<'_, S> {
+    /// The run resumed (started in the first round) up to `until` iterations of this phase.
+    fn advance(&mut self, bounds: &Bounds, lsq: &LsqSettings, until: usize) {
+        let t0 = Instant::now();
+        if self.run.is_none() {
+            let p0 = pack(
+                self.outcome
+                    .pwc
+                    .as_ref()
+                    .expect("a screened start has a control"),
+            );
+            self.outcome.continued = true;
+            match LmRun::new(&mut self.objective, &p0, bounds, lsq) {
+                Ok(run) => self.run = Some(run),
+                // A failed continuation keeps what screening found (and its cost).
+                Err(e) => {
+                    self.outcome.error = Some(e.to_string());
+                    self.stopped = true;
+                }
+            }
+        }
+        if let Some(run) = &mut self.run {
+            run.advance(&mut self.objective, bounds, until);
+            self.stopped |= run.done() || run.iterations() < until;
+        }
+        self.outcome.seconds += t0.elapsed().as_secs_f64();
+    }
+
+    /// The weighted cost where the run stands (the screened one before it started).
+    fn cost(&self) -> f64 {
+        self.run.as_ref().map_or(self.outcome.cost, |r| r.cost())
+    }
+
+    /// The outcome of the run where it stands, with its final error.
+    fn close<T: System + ?Sized>(&mut self, racer: &Racer<T>) {
+        let t0 = Instant::now();
+        if let Some(run) = self.run.take() {
+            let out = run.outcome();
+            let pwc = self.objective.pwc(&out.p);
+            let o = &mut self.outcome;
+            o.final_error_norm =
+                error_norm(racer.sys, racer.problem, racer.x_ref_t, &pwc, racer.method)
+                    .unwrap_or(f64::NAN);
+            o.cost = out.cost;
+            o.iterations += out.iterations;
+            o.pwc = Some(pwc);
+        }
+        self.outcome.seconds += t0.elapsed().as_secs_f64();
+    }
+}
+
+/// The racing's rule after a round: every start still running, not protected, whose cost
+/// exceeds `cost_ratio` times the least cost of the round's starts (running or not) stops.
+fn drop_behind<S: System + ?Sized>(laps: &mut [Lap<S>], cost_ratio: f64) {
+    let least = laps.iter().map(Lap::cost).fold(f64::INFINITY, f64::min);
+    for l in laps.iter_mut() {
+        if !l.stopped && !l.protected && l.cost() > cost_ratio * least {
+            l.stopped = true;
+            l.outcome.dropped = true;
+        }
     }
 }
 
@@ -328,6 +528,7 @@ impl Race {
                 cost: f64::INFINITY,
                 screened_cost: f64::INFINITY,
                 continued: false,
+                dropped: false,
             };
             match start {
                 Ok(st) => {
@@ -352,8 +553,26 @@ impl Race {
         }
     }
 
-    /// The racing of [`Race::run`] after screening: the best `keep` (and the best own) go on to
-    /// `max_iter`; every outcome and the index of the best.
+    /// The starts that go on after screening: the best `keep` by cost (and the best own, see
+    /// [`Race::own`]), best first.
+    pub fn chosen(&self, outcomes: &[StartOutcome]) -> Vec<usize> {
+        let mut order: Vec<usize> = (0..outcomes.len())
+            .filter(|&i| outcomes[i].cost.is_finite())
+            .collect();
+        order.sort_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost));
+        order.truncate(self.keep.max(1));
+        if let Some(own) = self.own {
+            if let Some(i) = best_own(outcomes, own) {
+                if !order.contains(&i) {
+                    order.push(i);
+                }
+            }
+        }
+        order
+    }
+
+    /// The racing of [`Race::run`] after screening: the [`Race::chosen`] go on to `max_iter`;
+    /// every outcome and the index of the best.
     pub fn finish(
         &self,
         mut outcomes: Vec<StartOutcome>,
@@ -361,19 +580,7 @@ impl Race {
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<(Vec<StartOutcome>, usize)> {
         let (what, total) = (&self.what, outcomes.len());
-        // The best `keep` go on.
-        let mut order: Vec<usize> = (0..outcomes.len())
-            .filter(|&i| outcomes[i].cost.is_finite())
-            .collect();
-        order.sort_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost));
-        order.truncate(self.keep.max(1));
-        if let Some(own) = self.own {
-            if let Some(i) = best_own(&outcomes, own) {
-                if !order.contains(&i) {
-                    order.push(i);
-                }
-            }
-        }
+        let order = self.chosen(&outcomes);
         let rest = self.max_iter.saturating_sub(self.screen);
         if rest > 0 {
             let finish = |mut o: StartOutcome| -> StartOutcome {
@@ -400,7 +607,14 @@ impl Race {
                 outcomes[i] = o;
             }
         }
-        let best = (0..outcomes.len())
+        let best = Race::best(&outcomes)?;
+        Ok((outcomes, best))
+    }
+
+    /// The index of the outcome of least cost (the first of equals); an error if every start
+    /// failed.
+    pub fn best(outcomes: &[StartOutcome]) -> Result<usize> {
+        (0..outcomes.len())
             .filter(|&i| outcomes[i].pwc.is_some() && outcomes[i].cost.is_finite())
             .min_by(|&a, &b| outcomes[a].cost.total_cmp(&outcomes[b].cost))
             .ok_or_else(|| {
@@ -411,8 +625,7 @@ impl Race {
                         .find_map(|o| o.error.clone())
                         .unwrap_or_else(|| "no start reached a finite cost (the weighted final error overflowed or became NaN): check objective.weights and the scale of the states".into())
                 ))
-            })?;
-        Ok((outcomes, best))
+            })
     }
 }
 

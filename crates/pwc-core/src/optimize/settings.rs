@@ -16,6 +16,18 @@ pub struct SolveSettings {
     pub screen_iter: usize,
     /// How many starts go on after screening.
     pub keep: usize,
+    /// The continued starts race in rounds of this many iterations (0: each in one go); after
+    /// each round a start whose weighted final error exceeds `drop_ratio` times the best one's
+    /// (among the continued starts, at the same iteration count) is dropped: it keeps where it
+    /// stands and stops. The others take exactly the steps they would have taken uninterrupted
+    /// ([`crate::lsq::LmRun`]), so a drop changes a result only where the dropped start would
+    /// have overtaken the best by more than that factor. Models with state-dependent ceilings
+    /// (the float) continue in one go.
+    pub race_round: usize,
+    /// See `race_round` (a ratio of weighted error norms, >= 1; infinite: no start dropped).
+    /// Measured on the ODIN sweep 1..12 and solves of 2 and 10 switchings: the start that ended
+    /// best was never more than 1.06x the best error after any round of 10 (cost ratio 1.12).
+    pub drop_ratio: f64,
     /// Also start from every coarsening of the best control with sigma + 1 switchings, found
     /// the same way with one level less (0: off). One level costs about one more solve.
     pub coarsen_levels: usize,
@@ -53,6 +65,8 @@ impl Default for SolveSettings {
             max_iter: 300,
             screen_iter: 15,
             keep: 3,
+            race_round: 10,
+            drop_ratio: 1.25,
             coarsen_levels: 1,
             random_starts: 2,
             seed: 1,
@@ -116,4 +130,8 @@ pub struct StartOutcome {
     pub screened_cost: f64,
     /// True if the start survived screening and was optimised to the end.
     pub continued: bool,
+    /// True if it was continued but dropped by the racing (`SolveSettings::race_round`): it
+    /// stopped where it stood, behind the best.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub dropped: bool,
 }

@@ -230,7 +230,8 @@ impl Staged {
     ) -> Result<Solved> {
         let clock = Instant::now();
         let (x_aim, method) = (&self.x_aim, self.method);
-        let racer = Racer::new(sys, problem, settings, x_aim, method);
+        // A sweep reuses its best own start's result as the nested solve of the count below.
+        let racer = Racer::new(sys, problem, settings, x_aim, method).protecting_own();
         let mut outcomes = self.outcomes;
         if !self.whole {
             let above = nested.cloned().or_else(|| {
