@@ -159,6 +159,9 @@ pub fn settings_of(p: &Problem) -> SolveSettings {
     if let Some(n) = p.solver.bound_tube_pieces {
         s.bound_tube_pieces = n;
     }
+    if let Some(q) = p.solver.step_qp {
+        s.nlp.0.step_qp = q;
+    }
     s
 }
 

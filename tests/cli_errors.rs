@@ -133,6 +133,19 @@ fn unknown_key_gets_a_hint() {
 }
 
 #[test]
+fn unknown_step_qp_lists_the_choices() {
+    bad_input(
+        "step-qp",
+        &DI.replace("step_s = 0.02", "step_s = 0.02\nstep_qp = \"fast\""),
+        &[
+            "step_qp",
+            "unknown variant `fast`",
+            "`refactored` or `updated`",
+        ],
+    );
+}
+
+#[test]
 fn wrong_vector_lengths_name_key_and_length() {
     bad_input(
         "x0-len",
@@ -407,4 +420,38 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
     );
     assert!(!d.join("out").exists(), "no output folder for bad input");
     std::fs::remove_dir_all(&d).unwrap();
+}
+
+/// `[solver] step_qp = "updated"` (the active-set QP with factor updates, rows included) runs
+/// from the command line and ends on an easy problem where the default does.
+#[test]
+fn step_qp_updated_solves_what_the_default_solves() {
+    let mut errors = vec![];
+    for (name, extra) in [
+        ("qp-refactored", ""),
+        ("qp-updated", "\nstep_qp = \"updated\""),
+    ] {
+        let (d, p) = problem(
+            name,
+            &DI.replace("step_s = 0.02", &format!("step_s = 0.02{extra}")),
+        );
+        let json = d.join("report.json");
+        let o = run(&[
+            "solve",
+            p.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{name}: {}", stderr(&o));
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        errors.push(r["final_error_norm"].as_f64().unwrap());
+        std::fs::remove_dir_all(&d).unwrap();
+    }
+    let (a, b) = (errors[0], errors[1]);
+    assert!(
+        (a - b).abs() <= 1e-6 * (a + 1e-9),
+        "refactored {a} vs updated {b}"
+    );
 }

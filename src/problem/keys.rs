@@ -88,6 +88,7 @@ const SOLVER_KEYS: &[&str] = &[
     "seed",
     "bound_full_matrix",
     "bound_tube_pieces",
+    "step_qp",
 ];
 
 /// Checks the top-level keys and the sections' keys; returns the `[model]` table.

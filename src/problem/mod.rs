@@ -26,6 +26,7 @@
 //! seed = 1
 //! bound_full_matrix = 4                # Theorem 1 also with a full weighting P on 4 segments
 //! bound_tube_pieces = 32               # the tube bound refined (default 1: its first pass)
+//! step_qp = "updated"                  # the NLP steps' QP by factor updates (default "refactored")
 //! ```
 //!
 //! [`Problem::load`] reads, checks and resolves a file: unknown keys are errors with a

@@ -21,6 +21,9 @@ pub struct SolverSection {
     /// The tube bound refined with at most this many pieces per step (absent, 0 or 1: first
     /// pass only).
     pub bound_tube_pieces: Option<usize>,
+    /// How the NLP's constrained steps solve their QP (`"refactored"`, the default, or
+    /// `"updated"`: [`crate::lsq::StepQp`]).
+    pub step_qp: Option<crate::lsq::StepQp>,
 }
 
 #[derive(Debug, Clone, Deserialize)]

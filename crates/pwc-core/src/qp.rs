@@ -9,7 +9,7 @@
 
 mod active_set;
 
-pub use active_set::dense_qp;
+pub use active_set::{dense_qp, Factor};
 
 use crate::error::{Error, Result};
 use clarabel::algebra::CscMatrix;
@@ -158,7 +158,8 @@ pub fn box_qp(
     g: &nalgebra::DVector<f64>,
     lo: &[f64],
     hi: &[f64],
+    factor: Factor,
 ) -> Option<Vec<f64>> {
     let x0: Vec<f64> = (0..g.len()).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
-    dense_qp(h, g, lo, hi, &[], &x0)
+    dense_qp(h, g, lo, hi, &[], &x0, factor)
 }

@@ -1,7 +1,7 @@
 //! The dense active-set QPs (box only, box and rows) against the interior-point QP on random
 //! problems.
 use nalgebra::{DMatrix, DVector};
-use pwc::qp::{box_qp, dense_qp, solve_qp, Qp};
+use pwc::qp::{box_qp, dense_qp, solve_qp, Factor, Qp};
 use pwc_core as pwc;
 
 /// min 0.5 x' H x + g' x over lo <= x <= hi as Clarabel's [`Qp`] (the upper triangle of H):
@@ -43,7 +43,19 @@ fn box_qp_matches_clarabel_on_random_problems() {
             let g = DVector::from_fn(n, |_, _| 5.0 * rnd());
             let lo: Vec<f64> = (0..n).map(|_| -rnd().abs()).collect();
             let hi: Vec<f64> = (0..n).map(|_| rnd().abs()).collect();
-            let x = box_qp(&h, &g, &lo, &hi).expect("box_qp failed");
+            // Factor updates (the ODIN steps' way) and refactorization: the same minimiser.
+            let x = box_qp(&h, &g, &lo, &hi, Factor::Updated).expect("box_qp failed");
+            let x_ref = box_qp(&h, &g, &lo, &hi, Factor::Refactored).expect("box_qp failed");
+            let dx = x
+                .iter()
+                .zip(&x_ref)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let size = x_ref.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            assert!(
+                dx <= 1e-9 * size,
+                "n {n}: the factors' minimisers differ by {dx}"
+            );
             let qp = clarabel_box_qp(&h, &g, &lo, &hi);
             let y = solve_qp(&qp).unwrap();
             let obj = |v: &[f64]| {
@@ -118,7 +130,20 @@ fn dense_qp_with_order_rows_matches_clarabel() {
                 (1..sigma).map(|i| vec![(i - 1, 1.0), (i, -1.0)]).collect();
             let rows: Vec<(&[(usize, f64)], f64)> = coeffs.iter().map(|c| (&c[..], 0.9)).collect();
             let x0 = vec![0.0; n];
-            let x = dense_qp(&h, &g, &lo, &hi, &rows, &x0).expect("dense_qp failed");
+            let x =
+                dense_qp(&h, &g, &lo, &hi, &rows, &x0, Factor::Updated).expect("dense_qp failed");
+            let x_ref = dense_qp(&h, &g, &lo, &hi, &rows, &x0, Factor::Refactored)
+                .expect("dense_qp failed");
+            let dx = x
+                .iter()
+                .zip(&x_ref)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let size = x_ref.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+            assert!(
+                dx <= 1e-9 * size,
+                "n {n}: the factors' minimisers differ by {dx}"
+            );
             let mut qp = clarabel_box_qp(&h, &g, &lo, &hi);
             for c in &coeffs {
                 qp.ineq.push((c.clone(), 0.9));

@@ -87,6 +87,31 @@ pub struct LsqSettings {
     /// J'J + S is not positive definite). There the full BFGS matrix keeps a stale J'J and
     /// crawled into the 300-iteration cap (n = 16: 0.3 s per start for a 5x larger error).
     pub hybrid: bool,
+    /// How a hybrid step's QP is solved when the unconstrained step leaves the feasible set.
+    pub step_qp: StepQp,
+}
+
+/// The QP of a constrained step of the hybrid method ([`LsqSettings::hybrid`]): min g'dp +
+/// 0.5 dp'(B + lambda D^2) dp over the box and the linear rows (the switching times' order).
+/// Both are exact for the box; they differ in the rows and in the last digits of every step,
+/// and a multi-start NLP amplifies such digits into other local minima, either way.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StepQp {
+    /// The box by the active-set method with the free block refactored at every change of the
+    /// working set (O(n^3) each), and, should that step cross a row, the rows by the
+    /// interior-point QP (Clarabel): the method of earlier versions, whose results it keeps to
+    /// the bit.
+    #[default]
+    Refactored,
+    /// Box and rows by the active-set method ([`crate::qp::dense_qp`]) with the free block's
+    /// Cholesky factor updated at every change (O(n^2) each; Clarabel only if that fails):
+    /// exact where the interior-point QP is approximate. ODIN with 10 switchings (98
+    /// parameters), where the QP was 77% of the instructions (Clarabel 57%): 1.45 -> 0.71 s,
+    /// final error 0.02775 -> 0.02697; the sweep 1..12 8.5 -> 5.6 s with 3 counts better than
+    /// before (3-8%), 2 worse (9 switchings 0.0257 -> 0.0516, 12: 0.0155 -> 0.0179) and the
+    /// others within 2% (see docs/method.md).
+    Updated,
 }
 
 impl Default for LsqSettings {
@@ -97,6 +122,7 @@ impl Default for LsqSettings {
             xtol: 1e-10,
             lambda0: 1e-3,
             hybrid: false,
+            step_qp: StepQp::Refactored,
         }
     }
 }
@@ -409,7 +435,7 @@ impl LmRun {
                 _ => &*bm,
             };
             let step = if settings.hybrid {
-                dense_step(model, grad, d2, *lambda, p, bounds)
+                dense_step(model, grad, d2, *lambda, p, bounds, settings.step_qp)
             } else {
                 lm_step(j, r, d2, *lambda, p, bounds)
             };

@@ -4,9 +4,9 @@
 //! many residuals as parameters).
 
 use super::box_step::{box_step_warm, BoxMethod};
-use super::Bounds;
+use super::{Bounds, StepQp};
 use crate::error::Result;
-use crate::qp::{box_qp, solve_qp, Qp, Row};
+use crate::qp::{box_qp, dense_qp, solve_qp, Factor, Qp, Row};
 use nalgebra::{DMatrix, DVector};
 
 /// The constrained LM step (see the module doc).
@@ -126,7 +126,7 @@ pub fn box_step_qp(
 }
 
 /// The damped step of the hybrid method: min g' dp + 0.5 dp' (B + lambda D^2) dp over the
-/// feasible set at p + dp.
+/// feasible set at p + dp, its QP solved as `qp` says.
 pub(super) fn dense_step(
     bm: &DMatrix<f64>,
     g: &DVector<f64>,
@@ -134,6 +134,7 @@ pub(super) fn dense_step(
     lambda: f64,
     p: &[f64],
     b: &Bounds,
+    qp: StepQp,
 ) -> Result<DVector<f64>> {
     let np = p.len();
     let mut h = bm.clone();
@@ -150,9 +151,30 @@ pub(super) fn dense_step(
     // Box only (the time-ordering rows are rarely active): the exact active-set box QP.
     let lo: Vec<f64> = (0..np).map(|c| b.lower[c] - p[c]).collect();
     let hi: Vec<f64> = (0..np).map(|c| b.upper[c] - p[c]).collect();
-    if let Some(dp) = box_qp(&h, g, &lo, &hi) {
+    let factor = match qp {
+        StepQp::Refactored => Factor::Refactored,
+        StepQp::Updated => Factor::Updated,
+    };
+    if let Some(dp) = box_qp(&h, g, &lo, &hi, factor) {
         let trial: Vec<f64> = (0..np).map(|c| p[c] + dp[c]).collect();
         if b.feasible(&trial, 1e-12) {
+            return Ok(DVector::from_vec(dp));
+        }
+    }
+    if qp == StepQp::Updated && !b.constraints.is_empty() {
+        // The rows too, exactly: the active-set QP from dp = 0 (feasible, since p is).
+        let rows: Vec<(Row, f64)> = b
+            .constraints
+            .iter()
+            .map(|c| {
+                let ap: f64 = c.coeffs.iter().map(|&(jj, a)| a * p[jj]).sum();
+                (c.coeffs.clone(), c.rhs - ap)
+            })
+            .collect();
+        let rows: Vec<(&[(usize, f64)], f64)> =
+            rows.iter().map(|(r, v)| (r.as_slice(), *v)).collect();
+        let x0: Vec<f64> = (0..np).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
+        if let Some(dp) = dense_qp(&h, g, &lo, &hi, &rows, &x0, Factor::Updated) {
             return Ok(DVector::from_vec(dp));
         }
     }

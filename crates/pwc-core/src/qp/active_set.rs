@@ -1,25 +1,26 @@
 //! Dense strictly convex QPs with a box and a few sparse inequality rows,
 //!   min 0.5 x' H x + g' x  s.t.  lo <= x <= hi,  a_k' x <= b_k,
 //! by the primal active-set method (Nocedal and Wright, Alg. 16.3). [`super::box_qp`] (the box
-//! alone) is the hybrid NLP step's QP ([`crate::lsq`]). With the rows (the switching times' order
-//! with the dwell) it is exact where the interior-point solve of that step is approximate and
-//! ~3x faster on ODIN with 10 switchings (98 variables), but the step it gives differs from the
-//! interior-point one in the last digits, which sends the multi-start NLP to other local minima:
-//! on the ODIN sweep 1..12 five counts ended 1-7% worse (and 10 switchings alone 5% better), so
-//! the NLP does not use it yet. Re-measured on session 6's main (d737bf3, the rows by this method
-//! before the interior-point fall-back): the same five counts, 7, 9, 10, 11 and 12 switchings,
-//! ended 0.9%, 2.2%, 4.5%, 3.2% and 6.7% worse (0.075702 against 0.075057, 0.026242 / 0.025689,
-//! 0.025097 / 0.024024, 0.024118 / 0.023379, 0.016547 / 0.015515), the other seven equal, at
-//! 26% less CPU for the sweep (under load); ODIN 10 switchings alone 0.026472 (4.6% better), 2
-//! equal; the float's errors (~1e-8 m, solver noise) moved both ways. On the float (8 switchings) the interior-point QP is ~5e6
-//! instructions a call (39% of the NLP's) against ~5e4 for this method on the box alone.
+//! alone) is the hybrid NLP step's QP ([`crate::lsq`]); with `lsq::StepQp::Updated` the rows
+//! (the switching times' order with the dwell) are solved here too, exactly, where by default
+//! the interior-point QP (Clarabel) takes them. The free block's Cholesky factor is either
+//! rebuilt at every change of the working set or updated ([`Factor`]).
+//!
+//! Measured on the ODIN NLP with 10 switchings (98 parameters; callgrind, one thread): the
+//! step QPs were 77% of the solve's 23.8e9 instructions, Clarabel 57% (its LDL factorizations
+//! of the lifted KKT system 24%), this method with a new factorization per change 18%. Both
+//! together by this method with factor updates: 1.45 -> 0.71 s. The steps differ from the
+//! default's in the last digits, which sends the multi-start NLP to other local minima (on the
+//! ODIN sweep 1..12 most counts end better, two worse: docs/method.md), so it is opt-in. On the
+//! float (8 switchings) the interior-point QP is ~5e6 instructions a call (39% of the NLP's)
+//! against ~5e4 for this method on the box alone.
 //!
 //! Each iteration solves the equality-constrained QP of the working set (bounds held fix their
 //! variables; active rows by the Schur complement S = A_F H_FF^-1 A_F' of the free block), steps
 //! to the first blocking bound or row, or, at the subspace minimum, drops the bound or row with
 //! the most wrong-signed multiplier. Exact and finite.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{Cholesky, DMatrix, DVector, Dyn};
 
 /// A sparse row a' x (pairs of index and coefficient).
 type SparseRow = [(usize, f64)];
@@ -33,8 +34,9 @@ enum Held {
 }
 
 /// The QP of the module doc from the feasible start `x0` (inside the box and the rows; the
-/// bounds it lies on start in the working set). Returns None if H is not positive definite on a
-/// free block, the start is infeasible or the iteration limit is reached.
+/// bounds it lies on start in the working set), the free block's factor kept as `how` says.
+/// Returns None if H is not positive definite on a free block, the start is infeasible or the
+/// iteration limit is reached.
 pub fn dense_qp(
     h: &DMatrix<f64>,
     g: &DVector<f64>,
@@ -42,6 +44,7 @@ pub fn dense_qp(
     hi: &[f64],
     rows: &[(&SparseRow, f64)],
     x0: &[f64],
+    how: Factor,
 ) -> Option<Vec<f64>> {
     let n = g.len();
     let mut x = x0.to_vec();
@@ -71,10 +74,12 @@ pub fn dense_qp(
         .fold(0.0, f64::max)
         .max(1e-300);
     let gscale = g.amax().max(1e-300);
+    let free = (0..n).filter(|&i| held[i] == Held::Free).collect();
+    let mut factor = FreeFactor::new(h, free, how == Factor::Updated)?;
     for _ in 0..(10 * (n + rows.len()) + 50) {
-        let free: Vec<usize> = (0..n).filter(|&i| held[i] == Held::Free).collect();
         let w: Vec<usize> = (0..rows.len()).filter(|&k| active[k]).collect();
-        let (target, lambda) = subspace_minimum(h, g, &x, &held, &free, rows, &w)?;
+        let (target, lambda) = subspace_minimum(h, g, &x, &held, &factor, rows, &w)?;
+        let free = &factor.free;
         // Step towards the subspace minimum, stopping at the first blocking bound or row.
         let mut d = vec![0.0; n];
         for (a, &i) in free.iter().enumerate() {
@@ -82,7 +87,7 @@ pub fn dense_qp(
         }
         let mut alpha = 1.0;
         let mut block: Option<Block> = None;
-        for &i in &free {
+        for &i in free {
             if d[i] < 0.0 && x[i] + d[i] < lo[i] {
                 let s = (lo[i] - x[i]) / d[i];
                 if s < alpha {
@@ -104,13 +109,14 @@ pub fn dense_qp(
                 }
             }
         }
-        for &i in &free {
+        for &i in free {
             x[i] += alpha * d[i];
         }
         match block {
             Some(Block::Bound(i, side)) => {
                 x[i] = if side == Held::Lower { lo[i] } else { hi[i] };
                 held[i] = side;
+                factor.remove(h, i)?;
                 continue;
             }
             Some(Block::Row(k)) => {
@@ -147,12 +153,100 @@ pub fn dense_qp(
             consider(Drop::Row(k), -lambda[a], x_scale(&x));
         }
         match worst {
-            Some((Drop::Bound(i), _)) => held[i] = Held::Free,
+            Some((Drop::Bound(i), _)) => {
+                held[i] = Held::Free;
+                factor.insert(h, i)?;
+            }
             Some((Drop::Row(k), _)) => active[k] = false,
             None => return Some(x),
         }
     }
     None
+}
+
+/// How [`dense_qp`] keeps the Cholesky factor of the free block H_FF through the working set's
+/// changes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Factor {
+    /// A new factorization at every change (O(n^3) each).
+    Refactored,
+    /// Updated (O(n^2) per change): a variable fixed at a bound removes its row and column, a
+    /// freed one inserts them (nalgebra's `Cholesky::remove_column`, `insert_column`). The same
+    /// minimiser, other rounding.
+    Updated,
+}
+
+/// The Cholesky factor of H_FF over the free variables `free` (ascending), as [`Factor`] says.
+/// An update that loses positive definiteness falls back on a new factorization; None if that
+/// fails too.
+struct FreeFactor {
+    free: Vec<usize>,
+    chol: Option<Cholesky<f64, Dyn>>,
+    update: bool,
+}
+
+impl FreeFactor {
+    fn new(h: &DMatrix<f64>, free: Vec<usize>, update: bool) -> Option<FreeFactor> {
+        let mut f = FreeFactor {
+            free,
+            chol: None,
+            update,
+        };
+        f.refactor(h)?;
+        Some(f)
+    }
+
+    fn refactor(&mut self, h: &DMatrix<f64>) -> Option<()> {
+        let free = &self.free;
+        self.chol = if free.is_empty() {
+            None
+        } else {
+            Some(
+                DMatrix::from_fn(free.len(), free.len(), |a, b| h[(free[a], free[b])])
+                    .cholesky()?,
+            )
+        };
+        Some(())
+    }
+
+    /// Whether the factor's diagonal is positive and finite (else it is rebuilt).
+    fn sound(&self) -> bool {
+        self.chol.as_ref().is_none_or(|c| {
+            let l = c.l_dirty();
+            (0..l.nrows()).all(|a| l[(a, a)].is_finite() && l[(a, a)] > 0.0)
+        })
+    }
+
+    fn remove(&mut self, h: &DMatrix<f64>, i: usize) -> Option<()> {
+        let a = self.free.binary_search(&i).ok()?;
+        self.free.remove(a);
+        self.chol = match self.chol.take() {
+            Some(c) if self.update && c.l_dirty().nrows() > 1 => Some(c.remove_column(a)),
+            _ => None,
+        };
+        if !self.update || !self.sound() {
+            self.refactor(h)?;
+        }
+        Some(())
+    }
+
+    fn insert(&mut self, h: &DMatrix<f64>, i: usize) -> Option<()> {
+        let a = self.free.binary_search(&i).err()?;
+        self.free.insert(a, i);
+        let free = &self.free;
+        self.chol = match self.chol.take() {
+            Some(c) if self.update => {
+                let col = DVector::from_fn(free.len(), |b, _| h[(free[b], i)]);
+                // insert_column needs a positive pivot: h_ii > |l_i|^2 (else it takes a NaN root).
+                Some(c.insert_column(a, col))
+            }
+            _ => None,
+        };
+        if self.chol.is_none() || !self.sound() {
+            self.refactor(h)?;
+        }
+        Some(())
+    }
 }
 
 /// What blocks a step.
@@ -182,15 +276,15 @@ fn subspace_minimum(
     g: &DVector<f64>,
     x: &[f64],
     held: &[Held],
-    free: &[usize],
+    factor: &FreeFactor,
     rows: &[(&SparseRow, f64)],
     w: &[usize],
 ) -> Option<(Vec<f64>, Vec<f64>)> {
-    let (n, nf) = (x.len(), free.len());
-    if nf == 0 {
+    let (n, free) = (x.len(), &factor.free);
+    let nf = free.len();
+    let Some(ch) = &factor.chol else {
         return Some((vec![], vec![0.0; w.len()]));
-    }
-    let hff = DMatrix::from_fn(nf, nf, |a, b| h[(free[a], free[b])]);
+    };
     let rhs = DVector::from_fn(nf, |a, _| {
         let i = free[a];
         -(g[i]
@@ -199,7 +293,6 @@ fn subspace_minimum(
                 .map(|j| h[(i, j)] * x[j])
                 .sum::<f64>())
     });
-    let ch = hff.cholesky()?;
     let y = ch.solve(&rhs);
     if w.is_empty() {
         return Some((y.as_slice().to_vec(), vec![]));
