@@ -108,9 +108,9 @@ pub enum StepQp {
     /// Cholesky factor updated at every change (O(n^2) each; Clarabel only if that fails):
     /// exact where the interior-point QP is approximate. ODIN with 10 switchings (98
     /// parameters), where the QP was 77% of the instructions (Clarabel 57%): 1.45 -> 0.71 s,
-    /// final error 0.02775 -> 0.02697; the sweep 1..12 8.5 -> 5.6 s with 3 counts better than
-    /// before (3-8%), 2 worse (9 switchings 0.0257 -> 0.0516, 12: 0.0155 -> 0.0179) and the
-    /// others within 2% (see docs/method.md).
+    /// final error 0.02775 -> 0.02697; the sweep 1..12 8.5 -> 5.7 s with counts 3, 4, 8, 10
+    /// and 11 5-9% better than the default's, 5-7 and 1 within 1%, and 2, 9 and 12 worse
+    /// (0.2147 -> 0.2216, 0.0257 -> 0.0516, 0.0155 -> 0.0179; see docs/method.md).
     Updated,
 }
 
