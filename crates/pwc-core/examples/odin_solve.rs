@@ -3,7 +3,7 @@
 //! solves sigma = 2, `-- sweep 1 12` sweeps 1..=12. Prints per start: label, initial error,
 //! screened cost, final error, iterations, whether continued (C) and dropped by the racing (d),
 //! seconds. Env knobs: PWC_SCREEN, PWC_MAXITER, PWC_KEEP, PWC_FTOL, PWC_ROUND, PWC_DROP (the
-//! `SolveSettings` fields).
+//! `SolveSettings` fields), PWC_QP=updated (`lsq::StepQp::Updated`).
 
 use pwc_core::integrate::Method;
 use pwc_core::models::odin::Odin;
@@ -61,6 +61,10 @@ fn main() {
             ftol: std::env::var("PWC_FTOL")
                 .ok()
                 .map_or(d.nlp.0.ftol, |v| v.parse().unwrap()),
+            step_qp: match std::env::var("PWC_QP").as_deref() {
+                Ok("updated") => pwc_core::lsq::StepQp::Updated,
+                _ => d.nlp.0.step_qp,
+            },
             ..d.nlp.0.clone()
         }),
         ..d.clone()

@@ -23,6 +23,20 @@ fn clarabel_box_qp(h: &DMatrix<f64>, g: &DVector<f64>, lo: &[f64], hi: &[f64]) -
     qp
 }
 
+/// The minimisers by factor updates and by refactorization agree to rounding.
+fn same_minimiser(x: &[f64], x_ref: &[f64], n: usize) {
+    let dx = x
+        .iter()
+        .zip(x_ref)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    let size = x_ref.iter().fold(1.0f64, |m, v| m.max(v.abs()));
+    assert!(
+        dx <= 1e-9 * size,
+        "n {n}: the factors' minimisers differ by {dx}"
+    );
+}
+
 #[test]
 fn box_qp_matches_clarabel_on_random_problems() {
     let mut seed = 12345u64;
@@ -46,16 +60,7 @@ fn box_qp_matches_clarabel_on_random_problems() {
             // Factor updates (the ODIN steps' way) and refactorization: the same minimiser.
             let x = box_qp(&h, &g, &lo, &hi, Factor::Updated).expect("box_qp failed");
             let x_ref = box_qp(&h, &g, &lo, &hi, Factor::Refactored).expect("box_qp failed");
-            let dx = x
-                .iter()
-                .zip(&x_ref)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            let size = x_ref.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-            assert!(
-                dx <= 1e-9 * size,
-                "n {n}: the factors' minimisers differ by {dx}"
-            );
+            same_minimiser(&x, &x_ref, n);
             let qp = clarabel_box_qp(&h, &g, &lo, &hi);
             let y = solve_qp(&qp).unwrap();
             let obj = |v: &[f64]| {
@@ -134,16 +139,7 @@ fn dense_qp_with_order_rows_matches_clarabel() {
                 dense_qp(&h, &g, &lo, &hi, &rows, &x0, Factor::Updated).expect("dense_qp failed");
             let x_ref = dense_qp(&h, &g, &lo, &hi, &rows, &x0, Factor::Refactored)
                 .expect("dense_qp failed");
-            let dx = x
-                .iter()
-                .zip(&x_ref)
-                .map(|(a, b)| (a - b).abs())
-                .fold(0.0, f64::max);
-            let size = x_ref.iter().fold(1.0f64, |m, v| m.max(v.abs()));
-            assert!(
-                dx <= 1e-9 * size,
-                "n {n}: the factors' minimisers differ by {dx}"
-            );
+            same_minimiser(&x, &x_ref, n);
             let mut qp = clarabel_box_qp(&h, &g, &lo, &hi);
             for c in &coeffs {
                 qp.ineq.push((c.clone(), 0.9));

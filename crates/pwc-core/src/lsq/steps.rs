@@ -58,15 +58,18 @@ pub(super) fn lm_step(
             return Ok(dp);
         }
     }
-    let ineq: Vec<(Row, f64)> = b
-        .constraints
+    lifted_qp_step(j, r, d2, lambda, &lo, &hi, &rows_for_step(b, p))
+}
+
+/// The linear rows a'p <= rhs of `b` written for the step from p: a'dp <= rhs - a'p.
+fn rows_for_step(b: &Bounds, p: &[f64]) -> Vec<(Row, f64)> {
+    b.constraints
         .iter()
         .map(|c| {
             let ap: f64 = c.coeffs.iter().map(|&(jj, a)| a * p[jj]).sum();
             (c.coeffs.clone(), c.rhs - ap)
         })
-        .collect();
-    lifted_qp_step(j, r, d2, lambda, &lo, &hi, &ineq)
+        .collect()
 }
 
 /// The damped step by Clarabel:
@@ -163,14 +166,7 @@ pub(super) fn dense_step(
     }
     if qp == StepQp::Updated && !b.constraints.is_empty() {
         // The rows too, exactly: the active-set QP from dp = 0 (feasible, since p is).
-        let rows: Vec<(Row, f64)> = b
-            .constraints
-            .iter()
-            .map(|c| {
-                let ap: f64 = c.coeffs.iter().map(|&(jj, a)| a * p[jj]).sum();
-                (c.coeffs.clone(), c.rhs - ap)
-            })
-            .collect();
+        let rows = rows_for_step(b, p);
         let rows: Vec<(&[(usize, f64)], f64)> =
             rows.iter().map(|(r, v)| (r.as_slice(), *v)).collect();
         let x0: Vec<f64> = (0..np).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
@@ -198,10 +194,7 @@ pub(super) fn dense_step(
             }
         }
     }
-    for c in &b.constraints {
-        let ap: f64 = c.coeffs.iter().map(|&(jj, a)| a * p[jj]).sum();
-        qp.ineq.push((c.coeffs.clone(), c.rhs - ap));
-    }
+    qp.ineq = rows_for_step(b, p);
     Ok(DVector::from_vec(solve_qp(&qp)?))
 }
 
