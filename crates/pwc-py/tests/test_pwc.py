@@ -114,6 +114,12 @@ def test_settings_and_sweep():
     assert all(s[k].ok for k in (1, 2, 3))
     with pytest.raises(ValueError, match="solver.setp_s"):
         pwc.solve(p, setp_s=0.1)
+    # The step QP by factor updates ends where the default does on this easy problem.
+    q = pwc.solve(p, switchings=2, step_qp="updated").report
+    d = pwc.solve(p, switchings=2).report
+    assert abs(q["final_error_norm"] - d["final_error_norm"]) <= 1e-6 * d["final_error_norm"]
+    with pytest.raises(ValueError, match="unknown variant"):
+        pwc.solve(p, switchings=2, step_qp="fast")
 
 
 @pytest.mark.parametrize(

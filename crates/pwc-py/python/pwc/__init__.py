@@ -44,7 +44,7 @@ __all__ = [
     "load_manifest",
 ]
 
-_SOLVER_KEYS = ("step_s", "starts", "max_iter", "seed")
+_SOLVER_KEYS = ("step_s", "starts", "max_iter", "seed", "step_qp")
 
 
 class Trajectory(NamedTuple):
@@ -197,7 +197,8 @@ class Problem:
         return p
 
     def with_settings(self, **settings: Any) -> "Problem":
-        """The same problem with ``[solver]`` keys (step_s, starts, max_iter, seed) replaced."""
+        """The same problem with ``[solver]`` keys (step_s, starts, max_iter, seed, step_qp)
+        replaced (``step_qp="updated"``: the faster step QP of docs/method.md)."""
         unknown = [k for k in settings if k not in _SOLVER_KEYS]
         if unknown:
             raise ValueError(
