@@ -523,8 +523,8 @@ pub fn has_cheap_final_state<S: System + ?Sized>(sys: &S, method: Method) -> boo
 /// number of no tangent lanes, [`crate::system::lanes::Primal`]: num-dual's rounding, e.g. a / b
 /// as a * (1 / b), without computing any derivative), so x(T) and the track are bit-identical to
 /// its `x_final` and `steps`, at a fraction of the cost (one evaluation of F's values per stage
-/// against ceil((n + m) / 8) of 8 lanes each; ODIN's trial point: 1.78e6 instructions, 2.76e6
-/// with num-dual's scalar dual and a zero tangent). With RK4 only:
+/// against the ceil((n + m) / 9) dual evaluations of [`crate::system::lane_chunks`]; ODIN's trial
+/// point: 1.78e6 instructions, 2.76e6 with num-dual's scalar dual and a zero tangent). With RK4 only:
 /// adaptive steps ([`Method::Dopri`]) are chosen on the error of the whole augmented state, and
 /// linear time-invariant models take their own path ([`linear`]); both go through
 /// [`final_sensitivities`] itself.

@@ -14,7 +14,9 @@ use nalgebra::{DMatrix, DVector};
 use num_dual::{Dual64, DualNum};
 
 pub mod lanes;
-use lanes::{Lanes, Tangent, LANES};
+pub use lanes::MAX_LANES;
+use lanes::{Lanes, Lanes9, LANES};
+use std::ops::Range;
 
 /// The scalar types a model is evaluated with: `f64`, the dual numbers used for Jacobians and
 /// the interval enclosures of [`crate::interval`].
@@ -199,12 +201,143 @@ pub fn eval<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result
     Ok(DVector::from_vec(dx))
 }
 
-/// The dual number of [`jacobians`] and [`tangents`]: [`LANES`] directions at once.
-type Lanes8 = Lanes<f64, LANES>;
+/// The lanes one dual evaluation of a chunk of `k` directions computes: num-dual's scalar dual
+/// for one, a [`Lanes`] of nine for nine and of eight (the unused ones zero) otherwise. Its cost
+/// is about a fixed part (the model's arithmetic on the values, a few f64 evaluations) plus a
+/// part per lane computed (ODIN: ~3,300 + ~220 Ir per lane).
+fn lanes_computed(k: usize) -> usize {
+    match k {
+        1 => 1,
+        MAX_LANES => MAX_LANES,
+        _ => LANES,
+    }
+}
+
+/// `count` directions (0..count) in consecutive chunks of at most [`MAX_LANES`], one dual
+/// evaluation each: the fewest evaluations (ceil(count / 9), at least one, which gives F), and
+/// among the plans with that many the fewest lanes computed ([`lanes_computed`]): the nines
+/// first, then the chunks of 2..=8 (as even as can be), then those of one. E.g. ODIN's 17
+/// integrated directions as 9 + 8, its 9 columns of A in one, 16 as 8 + 8, 10 as 9 + 1, 20 as
+/// 7 + 7 + 6. Every lane is computed on its own, so any plan gives bitwise the same columns.
+pub fn lane_chunks(count: usize) -> impl Iterator<Item = Range<usize>> + Clone {
+    let chunks = count.div_ceil(MAX_LANES).max(1);
+    // (nines, chunks of 2..=8, ones) with the fewest lanes computed; count = 0: one empty chunk.
+    let mut plan = (0, 1, 0);
+    let mut fewest = usize::MAX;
+    for nines in 0..=chunks {
+        for ones in 0..=chunks - nines {
+            let eights = chunks - nines - ones;
+            let Some(rest) = count.checked_sub(MAX_LANES * nines + ones) else {
+                continue;
+            };
+            let fits = if eights == 0 {
+                rest == 0
+            } else {
+                (2 * eights..=LANES * eights).contains(&rest)
+            };
+            let lanes = MAX_LANES * nines + LANES * eights + ones;
+            if fits && lanes < fewest {
+                (plan, fewest) = ((nines, eights, ones), lanes);
+            }
+        }
+    }
+    let (nines, eights, _) = plan;
+    let rest = count.saturating_sub(MAX_LANES * nines + plan.2);
+    let width = move |c: usize| match c.checked_sub(nines) {
+        None => MAX_LANES,
+        Some(e) if e < eights => rest / eights + usize::from(e < rest % eights),
+        Some(_) => 1,
+    };
+    (0..chunks).scan(0, move |start, c| {
+        let r = *start..*start + width(c);
+        *start = r.end;
+        Some(r)
+    })
+}
+
+/// A dual number whose tangent is a fixed number of f64 lanes: num-dual's scalar dual (one) and
+/// [`Lanes`], the types of the chunks of [`lane_chunks`].
+trait LaneDual: Scalar {
+    /// The value and the lanes.
+    fn parts(&self) -> (f64, &[f64]);
+    /// The value and the lanes, to seed in place (a fresh dual per entry cost as much as the
+    /// model's own arithmetic on ODIN).
+    fn parts_mut(&mut self) -> (&mut f64, &mut [f64]);
+}
+
+impl LaneDual for Dual64 {
+    fn parts(&self) -> (f64, &[f64]) {
+        (self.re, std::slice::from_ref(&self.eps))
+    }
+    fn parts_mut(&mut self) -> (&mut f64, &mut [f64]) {
+        (&mut self.re, std::slice::from_mut(&mut self.eps))
+    }
+}
+
+impl<const L: usize> LaneDual for Lanes<f64, L>
+where
+    Lanes<f64, L>: Scalar,
+{
+    fn parts(&self) -> (f64, &[f64]) {
+        (self.re, &self.eps.0)
+    }
+    fn parts_mut(&mut self) -> (&mut f64, &mut [f64]) {
+        (&mut self.re, &mut self.eps.0)
+    }
+}
+
+/// The dual numbers of one lane width: the state, the controls and F.
+struct LaneBuffers<D> {
+    x: Vec<D>,
+    u: Vec<D>,
+    res: Vec<D>,
+}
+
+impl<D> Default for LaneBuffers<D> {
+    fn default() -> Self {
+        LaneBuffers {
+            x: vec![],
+            u: vec![],
+            res: vec![],
+        }
+    }
+}
+
+/// The dual-number buffers of [`tangents_in`], [`tangents_lanes`] and [`jacobian_columns`], one
+/// set per lane width of [`lane_chunks`], allocated on first use and reused by every call (the
+/// integrators' stages call them four times per step).
+#[derive(Default)]
+pub struct TangentWork {
+    one: LaneBuffers<Dual64>,
+    eight: LaneBuffers<Lanes<f64, LANES>>,
+    nine: LaneBuffers<Lanes9<f64>>,
+}
+
+/// `$body` with `$b` the buffers of `$work` of the lane width of a chunk of `$k` directions
+/// ([`lanes_computed`]): one piece of code, compiled for each width.
+macro_rules! with_lanes {
+    ($work:expr, $k:expr, $b:ident => $body:expr) => {
+        match lanes_computed($k) {
+            1 => {
+                let $b = &mut $work.one;
+                $body
+            }
+            MAX_LANES => {
+                let $b = &mut $work.nine;
+                $body
+            }
+            _ => {
+                let $b = &mut $work.eight;
+                $body
+            }
+        }
+    };
+}
 
 /// F(x, u, t) and its exact Jacobians A = dF/dx (n x n) and B = dF/du (n x m), by forward-mode
-/// vector dual numbers: one evaluation per 8 input directions (ceil((n + m) / 8) evaluations,
-/// against n + m with scalar duals: 3 instead of 20 for ODIN).
+/// vector dual numbers: the n + m input directions in the chunks of [`lane_chunks`], one
+/// evaluation each (ceil((n + m) / 9) evaluations, against n + m with scalar duals: 3 instead
+/// of 20 for ODIN).
 pub fn jacobians<S: System + ?Sized>(
     sys: &S,
     x: &[f64],
@@ -216,15 +349,15 @@ pub fn jacobians<S: System + ?Sized>(
 
 /// F(x, u, t) and the columns `dirs` of [A B] (input j < n: column j of A = dF/dx, else column
 /// j - n of B = dF/du), the others zero (a linear time-invariant model gives all, free): the
-/// requested inputs packed 8 to a dual evaluation (A alone for ODIN: 2 evaluations instead of
-/// the 3 of [`jacobians`]). Every lane is computed independently, so each column is bitwise the
-/// one [`jacobians`] gives.
+/// requested inputs in the chunks of [`lane_chunks`], one dual evaluation each (A alone for
+/// ODIN, 12 columns: 2 evaluations instead of the 3 of [`jacobians`]). Every lane is computed
+/// independently, so each column is bitwise the one [`jacobians`] gives.
 pub fn jacobian_columns<S: System + ?Sized>(
     sys: &S,
     x: &[f64],
     u: &[f64],
     t: f64,
-    dirs: std::ops::Range<usize>,
+    dirs: Range<usize>,
 ) -> Result<(DVector<f64>, DMatrix<f64>, DMatrix<f64>)> {
     if let Some((a, b)) = sys.lti_matrices() {
         // Linear time-invariant: the Jacobians are the model's matrices.
@@ -233,46 +366,62 @@ pub fn jacobian_columns<S: System + ?Sized>(
     }
     let (n, m) = (x.len(), u.len());
     let dirs = dirs.start.min(n + m)..dirs.end.min(n + m);
-    let mut f = DVector::zeros(n);
-    let mut a = DMatrix::zeros(n, n);
-    let mut b = DMatrix::zeros(n, m);
-    let mut xd: Vec<Lanes8> = x.iter().map(|&v| Lanes8::from_re(v)).collect();
-    let mut ud: Vec<Lanes8> = u.iter().map(|&v| Lanes8::from_re(v)).collect();
-    let mut out = vec![Lanes8::from_re(0.0); n];
-    let chunks = dirs.len().div_ceil(LANES).max(1);
-    for c in 0..chunks {
-        // Input j is lane (j - dirs.start) % LANES of chunk (j - dirs.start) / LANES.
-        let first = dirs.start + c * LANES;
-        let seed = |j: usize| Tangent(std::array::from_fn(|l| f64::from(j == first + l)));
-        for (j, v) in xd.iter_mut().enumerate() {
-            v.eps = seed(j);
-        }
-        for (j, v) in ud.iter_mut().enumerate() {
-            v.eps = seed(n + j);
-        }
-        sys.rhs(&xd, &ud, t, &mut out)?;
-        for i in 0..n {
-            f[i] = out[i].re;
-            let d = &out[i].eps.0;
-            for (k, dk) in d.iter().enumerate() {
-                let j = first + k;
-                if j >= dirs.end {
-                    break;
-                }
-                if j < n {
-                    a[(i, j)] = *dk;
-                } else {
-                    b[(i, j - n)] = *dk;
-                }
+    let mut fab = (
+        DVector::zeros(n),
+        DMatrix::zeros(n, n),
+        DMatrix::zeros(n, m),
+    );
+    let mut work = TangentWork::default();
+    for c in lane_chunks(dirs.len()) {
+        let inputs = dirs.start + c.start..dirs.start + c.end;
+        with_lanes!(work, c.len(), b => jacobian_chunk(b, sys, x, u, t, inputs, &mut fab))?;
+    }
+    Ok(fab)
+}
+
+/// The columns `inputs` (at most the lanes of `D`) of [A B] into `a` and `b` of `fab` =
+/// (F, A, B), and F(x, u, t) into its F: input `inputs.start + l` is lane l.
+fn jacobian_chunk<D: LaneDual, S: System + ?Sized>(
+    bufs: &mut LaneBuffers<D>,
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+    inputs: Range<usize>,
+    (f, a, b): &mut (DVector<f64>, DMatrix<f64>, DMatrix<f64>),
+) -> Result<()> {
+    let n = x.len();
+    let unit = |v: &mut Vec<D>, values: &[f64], offset: usize| {
+        v.clear();
+        v.extend(values.iter().enumerate().map(|(j, &vj)| {
+            let mut d = D::from(vj);
+            if inputs.contains(&(offset + j)) {
+                d.parts_mut().1[offset + j - inputs.start] = 1.0;
+            }
+            d
+        }));
+    };
+    unit(&mut bufs.x, x, 0);
+    unit(&mut bufs.u, u, n);
+    bufs.res.resize(n, D::from(0.0));
+    sys.rhs(&bufs.x, &bufs.u, t, &mut bufs.res)?;
+    for (i, r) in bufs.res.iter().enumerate() {
+        let (re, eps) = r.parts();
+        f[i] = re;
+        for (j, &e) in inputs.clone().zip(eps) {
+            if j < n {
+                a[(i, j)] = e;
+            } else {
+                b[(i, j - n)] = e;
             }
         }
     }
-    Ok((f, a, b))
+    Ok(())
 }
 
 /// F(x, u, t) and the directional derivatives A dx_k + B du_k for k directions, by the same
-/// 8-lane dual numbers as [`jacobians`] but seeded with the directions themselves, so the
-/// variational equations Phi' = A Phi, Psi' = A Psi + B need no Jacobian and no matrix product.
+/// dual numbers as [`jacobians`] but seeded with the directions themselves, so the variational
+/// equations Phi' = A Phi, Psi' = A Psi + B need no Jacobian and no matrix product.
 /// `dx` is n x k and `du` is m x k, both column-major; `out` receives n x k, column-major.
 #[allow(clippy::too_many_arguments)]
 pub fn tangents<S: System + ?Sized>(
@@ -288,21 +437,8 @@ pub fn tangents<S: System + ?Sized>(
     tangents_in(&mut TangentWork::default(), sys, x, u, t, dx, du, f, out)
 }
 
-/// The dual-number buffers of [`tangents_in`], allocated on first use and reused by every call
-/// (the integrators' stages call it four times per step).
-#[derive(Default)]
-pub struct TangentWork {
-    xd: Vec<Lanes8>,
-    ud: Vec<Lanes8>,
-    res: Vec<Lanes8>,
-    // One direction ([`tangents_lanes`] with k = 1): num-dual's scalar dual, the same rounding
-    // as one lane of [`Lanes8`] at a fraction of its cost.
-    x1: Vec<Dual64>,
-    u1: Vec<Dual64>,
-    res1: Vec<Dual64>,
-}
-
-/// [`tangents`] with the buffers of `work`: no allocation once they have the model's sizes.
+/// [`tangents`] with the buffers of `work`: no allocation once they have the model's sizes. The
+/// directions in the chunks of [`lane_chunks`], one dual evaluation each.
 #[allow(clippy::too_many_arguments)]
 pub fn tangents_in<S: System + ?Sized>(
     work: &mut TangentWork,
@@ -315,65 +451,89 @@ pub fn tangents_in<S: System + ?Sized>(
     f: &mut [f64],
     out: &mut [f64],
 ) -> Result<()> {
-    let (n, m) = (x.len(), u.len());
-    let k = dx.len().checked_div(n).unwrap_or(0);
-    let TangentWork { xd, ud, res, .. } = work;
-    for (buf, v) in [(&mut *xd, x), (&mut *ud, u)] {
-        buf.resize(v.len(), Lanes8::from_re(0.0));
-        for (d, &vi) in buf.iter_mut().zip(v) {
-            d.re = vi;
-        }
+    let k = dx.len().checked_div(x.len()).unwrap_or(0);
+    for dirs in lane_chunks(k) {
+        with_lanes!(work, dirs.len(), b => tangents_chunk(b, sys, x, u, t, (dx, du), dirs, f, out))?;
     }
-    res.resize(n, Lanes8::from_re(0.0));
-    for c in 0..k.div_ceil(LANES).max(1) {
-        let first = c * LANES;
-        let lanes = (k - first.min(k)).min(LANES);
-        // Direction first + l is lane l; written in place (a fresh dual per entry cost as much
-        // as the model's own arithmetic on ODIN).
-        seed_lanes(xd, dx, n, first, lanes);
-        seed_lanes(ud, du, m, first, lanes);
-        sys.rhs(xd, ud, t, res)?;
-        for (i, r) in res.iter().enumerate() {
-            f[i] = r.re;
-            for (l, &e) in r.eps.0[..lanes].iter().enumerate() {
-                out[(first + l) * n + i] = e;
-            }
+    Ok(())
+}
+
+/// The chunk `dirs` of [`tangents_in`]: direction `dirs.start + l` is lane l.
+#[allow(clippy::too_many_arguments)]
+fn tangents_chunk<D: LaneDual, S: System + ?Sized>(
+    bufs: &mut LaneBuffers<D>,
+    sys: &S,
+    x: &[f64],
+    u: &[f64],
+    t: f64,
+    (dx, du): (&[f64], &[f64]),
+    dirs: Range<usize>,
+    f: &mut [f64],
+    out: &mut [f64],
+) -> Result<()> {
+    let n = x.len();
+    seed_column_major(&mut bufs.x, x, dx, dirs.clone());
+    seed_column_major(&mut bufs.u, u, du, dirs.clone());
+    bufs.res.resize(n, D::from(0.0));
+    sys.rhs(&bufs.x, &bufs.u, t, &mut bufs.res)?;
+    for (i, r) in bufs.res.iter().enumerate() {
+        let (re, eps) = r.parts();
+        f[i] = re;
+        for (j, &e) in dirs.clone().zip(eps) {
+            out[j * n + i] = e;
         }
     }
     Ok(())
 }
 
-impl TangentWork {
-    /// Seeds the controls of the following [`tangents_lanes`] calls: the value u and k <= [`LANES`]
-    /// directions du, lane-major (`du[j * k + l]`: control j in direction l), the other lanes 0.
-    /// Set once per piece of a PWC control, where u and the directions stay the same.
-    pub fn set_controls(&mut self, u: &[f64], du: &[f64], k: usize) {
-        if k == 1 {
-            self.u1 = u.iter().zip(du).map(|(&v, &e)| Dual64::new(v, e)).collect();
-            return;
-        }
-        self.ud.resize(u.len(), Lanes8::from_re(0.0));
-        for (j, d) in self.ud.iter_mut().enumerate() {
-            *d = Lanes8::new(u[j], lanes_of(&du[j * k..(j + 1) * k]));
+/// `v[i]` = values[i] with lanes 0..dirs.len() from directions `dirs` of `dir` (dim x k,
+/// column-major: `dir[j * dim + i]`), the other lanes 0.
+fn seed_column_major<D: LaneDual>(v: &mut Vec<D>, values: &[f64], dir: &[f64], dirs: Range<usize>) {
+    let dim = values.len();
+    v.resize(dim, D::from(0.0));
+    for (i, vi) in v.iter_mut().enumerate() {
+        let (re, eps) = vi.parts_mut();
+        *re = values[i];
+        for (l, e) in eps.iter_mut().enumerate() {
+            *e = if l < dirs.len() {
+                dir[(dirs.start + l) * dim + i]
+            } else {
+                0.0
+            };
         }
     }
 }
 
-/// A tangent from k <= [`LANES`] values, the other lanes 0.
+/// `v[i]` = values[i] with lanes 0..k from `dir` (lane-major: `dir[i * k + l]`), the other
+/// lanes 0.
 #[inline(always)]
-fn lanes_of(v: &[f64]) -> Tangent<f64> {
-    let mut e = [0.0; LANES];
-    e[..v.len()].copy_from_slice(v);
-    Tangent(e)
+fn seed_lane_major<D: LaneDual>(v: &mut Vec<D>, values: &[f64], dir: &[f64], k: usize) {
+    v.resize(values.len(), D::from(0.0));
+    for (i, vi) in v.iter_mut().enumerate() {
+        let (re, eps) = vi.parts_mut();
+        *re = values[i];
+        eps[..k].copy_from_slice(&dir[i * k..(i + 1) * k]);
+        eps[k..].fill(0.0);
+    }
 }
 
-/// F(x, u, t) into `f` and the k = `dx.len() / n` <= [`LANES`] directional derivatives
+impl TangentWork {
+    /// Seeds the controls of the following [`tangents_lanes`] calls: the value u and k <=
+    /// [`MAX_LANES`] directions du, lane-major (`du[j * k + l]`: control j in direction l), the
+    /// other lanes 0. Set once per piece of a PWC control, where u and the directions stay the
+    /// same.
+    pub fn set_controls(&mut self, u: &[f64], du: &[f64], k: usize) {
+        with_lanes!(self, k, b => seed_lane_major(&mut b.u, u, du, k))
+    }
+}
+
+/// F(x, u, t) into `f` and the k = `dx.len() / n` <= [`MAX_LANES`] directional derivatives
 /// A dx_l + B du_l into `out`, the directions lane-major (`dx[i * k + l]`, `out[i * k + l]`:
-/// component i of direction l), with u and du from [`TangentWork::set_controls`]. The same
-/// dual-number evaluation as [`tangents_in`] (bitwise the same results), without its strided
-/// gathers and scatters: each component's lanes are contiguous, for the variational equations
-/// of [`crate::integrate::final_sensitivities`]. One direction (k = 1) is evaluated with
-/// num-dual's scalar dual, whose rounding is that of one lane (the same chain rules).
+/// component i of direction l), with u and du from [`TangentWork::set_controls`]: one dual
+/// evaluation of the width of [`lanes_computed`] (one direction: num-dual's scalar dual, whose
+/// rounding is that of one lane, the same chain rules). The same evaluation as [`tangents_in`]
+/// (bitwise the same results), without its strided gathers and scatters: each component's lanes
+/// are contiguous, for the variational equations of [`crate::integrate::final_sensitivities`].
 pub fn tangents_lanes<S: System + ?Sized>(
     work: &mut TangentWork,
     sys: &S,
@@ -385,43 +545,33 @@ pub fn tangents_lanes<S: System + ?Sized>(
 ) -> Result<()> {
     let n = x.len();
     let k = dx.len().checked_div(n).unwrap_or(0);
-    debug_assert!(k <= LANES);
-    if k == 1 {
-        let TangentWork { x1, u1, res1, .. } = work;
-        x1.clear();
-        x1.extend(x.iter().zip(dx).map(|(&v, &e)| Dual64::new(v, e)));
-        res1.resize(n, Dual64::from(0.0));
-        sys.rhs(x1, u1, t, res1)?;
-        for (i, r) in res1.iter().enumerate() {
-            (f[i], out[i]) = (r.re, r.eps);
-        }
-        return Ok(());
-    }
-    let TangentWork { xd, ud, res, .. } = work;
-    xd.resize(n, Lanes8::from_re(0.0));
-    for (i, d) in xd.iter_mut().enumerate() {
-        *d = Lanes8::new(x[i], lanes_of(&dx[i * k..(i + 1) * k]));
-    }
-    res.resize(n, Lanes8::from_re(0.0));
-    sys.rhs(xd, ud, t, res)?;
-    for (i, r) in res.iter().enumerate() {
-        f[i] = r.re;
-        out[i * k..(i + 1) * k].copy_from_slice(&r.eps.0[..k]);
-    }
-    Ok(())
+    debug_assert!(k <= MAX_LANES);
+    with_lanes!(work, k, b => lanes_chunk(b, sys, x, t, dx, k, f, out))
 }
 
-/// Lanes 0..lanes of `v[i]` from directions first.. of `dir` (dim x k, column-major), the rest 0.
-fn seed_lanes(v: &mut [Lanes8], dir: &[f64], dim: usize, first: usize, lanes: usize) {
-    for (i, vi) in v.iter_mut().enumerate() {
-        for (l, e) in vi.eps.0.iter_mut().enumerate() {
-            *e = if l < lanes {
-                dir[(first + l) * dim + i]
-            } else {
-                0.0
-            };
-        }
+/// [`tangents_lanes`] in the buffers of its width.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn lanes_chunk<D: LaneDual, S: System + ?Sized>(
+    bufs: &mut LaneBuffers<D>,
+    sys: &S,
+    x: &[f64],
+    t: f64,
+    dx: &[f64],
+    k: usize,
+    f: &mut [f64],
+    out: &mut [f64],
+) -> Result<()> {
+    let n = x.len();
+    seed_lane_major(&mut bufs.x, x, dx, k);
+    bufs.res.resize(n, D::from(0.0));
+    sys.rhs(&bufs.x, &bufs.u, t, &mut bufs.res)?;
+    for (i, r) in bufs.res.iter().enumerate() {
+        let (re, eps) = r.parts();
+        f[i] = re;
+        out[i * k..(i + 1) * k].copy_from_slice(&eps[..k]);
     }
+    Ok(())
 }
 
 /// Checks the structure a model declares ([`System::states_absent_from_rhs`],
@@ -533,4 +683,138 @@ pub fn check_box(lower: &[f64], upper: &[f64], m: usize) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::models::odin::Odin;
+
+    #[test]
+    fn lane_chunks_take_the_fewest_evaluations_then_the_fewest_lanes() {
+        let plan = |count| lane_chunks(count).collect::<Vec<_>>();
+        // ODIN: its 17 integrated directions, its 9 columns of A beyond the positions, A, [A B].
+        assert_eq!(plan(17), [0..9, 9..17]);
+        assert_eq!(plan(9), [0..9]);
+        assert_eq!(plan(12), [0..6, 6..12]);
+        assert_eq!(plan(20), [0..7, 7..14, 14..20]);
+        assert_eq!(plan(16), [0..8, 8..16]);
+        assert_eq!(plan(10), [0..9, 9..10]);
+        assert_eq!(plan(1), [0..1]);
+        assert_eq!(plan(0), [0..0]);
+        for count in 0..=40 {
+            let p = plan(count);
+            assert_eq!(p.len(), count.div_ceil(MAX_LANES).max(1), "{count}");
+            assert_eq!((p[0].start, p[p.len() - 1].end), (0, count));
+            assert!(p.windows(2).all(|w| w[0].end == w[1].start));
+            assert!(p.iter().all(|c| c.len() <= MAX_LANES));
+            // No composition of count into as many chunks computes fewer lanes.
+            let lanes = |widths: &mut dyn Iterator<Item = usize>| -> usize {
+                widths.map(lanes_computed).sum()
+            };
+            let planned = lanes(&mut p.iter().map(|c| c.len()));
+            let mut widths = vec![1; p.len()];
+            loop {
+                if count > 0 && widths.iter().sum::<usize>() == count {
+                    assert!(
+                        planned <= lanes(&mut widths.iter().copied()),
+                        "{count}: {widths:?}"
+                    );
+                }
+                let Some(i) = widths.iter().position(|&w| w < MAX_LANES) else {
+                    break;
+                };
+                widths[..i].fill(1);
+                widths[i] += 1;
+            }
+        }
+    }
+
+    /// A derivative is bitwise the same whatever chunk computes it: alone (num-dual's scalar
+    /// dual), among 8 or 9 lanes, by [`tangents_in`], [`tangents_lanes`] or
+    /// [`jacobian_columns`], at ODIN states and controls across its range.
+    #[test]
+    fn every_lane_width_gives_bitwise_the_same_derivatives() {
+        let odin = Odin::default();
+        let (n, m) = (odin.n_states(), odin.n_controls());
+        let tmax = odin.control_bounds().1[0];
+        let mut seed = 0x2545_f491_4f6c_dd1du64;
+        let mut next = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let bits = |v: &[f64]| v.iter().map(|e| e.to_bits()).collect::<Vec<_>>();
+        for _ in 0..50 {
+            let x: Vec<f64> = (0..n)
+                .map(|i| next() * if (3..6).contains(&i) { 1.4 } else { 3.0 })
+                .collect();
+            let u: Vec<f64> = (0..m).map(|_| next() * tmax).collect();
+            // Nine directions, column-major, and each alone.
+            let (dx, du): (Vec<f64>, Vec<f64>) = (
+                (0..9 * n).map(|_| next()).collect(),
+                (0..9 * m).map(|_| next()).collect(),
+            );
+            let mut alone = vec![0.0; 9 * n];
+            let mut f1 = vec![0.0; n];
+            for l in 0..9 {
+                let (dxl, dul) = (&dx[l * n..(l + 1) * n], &du[l * m..(l + 1) * m]);
+                tangents(
+                    &odin,
+                    &x,
+                    &u,
+                    0.0,
+                    dxl,
+                    dul,
+                    &mut f1,
+                    &mut alone[l * n..(l + 1) * n],
+                )
+                .unwrap();
+            }
+            for k in [8, 9] {
+                let (mut f, mut out) = (vec![0.0; n], vec![0.0; k * n]);
+                tangents(
+                    &odin,
+                    &x,
+                    &u,
+                    0.0,
+                    &dx[..k * n],
+                    &du[..k * m],
+                    &mut f,
+                    &mut out,
+                )
+                .unwrap();
+                assert_eq!(
+                    (bits(&f), bits(&out)),
+                    (bits(&f1), bits(&alone[..k * n])),
+                    "{k}"
+                );
+                // The same lane-major.
+                let major = |d: &[f64], dim: usize| -> Vec<f64> {
+                    (0..dim * k).map(|r| d[(r % k) * dim + r / k]).collect()
+                };
+                let mut work = TangentWork::default();
+                work.set_controls(&u, &major(&du, m), k);
+                tangents_lanes(&mut work, &odin, &x, 0.0, &major(&dx, n), &mut f, &mut out)
+                    .unwrap();
+                assert_eq!((bits(&f), bits(&out)), (bits(&f1), bits(&major(&alone, n))));
+            }
+            // [A B] in chunks of 7, 7, 6; the 9 columns of A beyond the positions in one;
+            // each column alone.
+            let (f, a, b) = jacobians(&odin, &x, &u, 0.0).unwrap();
+            assert_eq!(bits(f.as_slice()), bits(&f1));
+            let (_, a9, _) = jacobian_columns(&odin, &x, &u, 0.0, 3..12).unwrap();
+            assert_eq!(bits(&a.as_slice()[3 * n..]), bits(&a9.as_slice()[3 * n..]));
+            for j in 0..n + m {
+                let (_, aj, bj) = jacobian_columns(&odin, &x, &u, 0.0, j..j + 1).unwrap();
+                let (col, colj) = if j < n {
+                    (a.column(j), aj.column(j))
+                } else {
+                    (b.column(j - n), bj.column(j - n))
+                };
+                assert_eq!(bits(col.as_slice()), bits(colj.as_slice()), "column {j}");
+            }
+        }
+    }
 }

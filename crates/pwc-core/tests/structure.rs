@@ -221,8 +221,8 @@ fn odin_sensitivities_with_structure_equal_the_plain_ones() {
     let method = Method::Rk4 { step_s: 0.05 };
     let (x0, pwc) = (odin_x0(), odin_pwc());
     let slow = final_sensitivities(&plain(Odin::default()), &x0, &pwc, method).unwrap();
-    // ODIN as built: its positions absent, 17 directions (8 + 8 lanes and one scalar dual),
-    // bit for bit the plain 20.
+    // ODIN as built: its positions absent, 17 directions (9 + 8 lanes), bit for bit the plain
+    // 20 (7 + 7 + 6).
     let fast = final_sensitivities(&Odin::default(), &x0, &pwc, method).unwrap();
     assert_eq!(fast.x_final, slow.x_final);
     assert_eq!(fast.steps, slow.steps);

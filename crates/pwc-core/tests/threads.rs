@@ -1,7 +1,7 @@
 //! Results do not depend on the number of threads: the sensitivities' lane chunks
-//! ([`pwc::integrate::final_sensitivities`] on a model with more than 8 directions per piece),
-//! a solve with its nested solve and racing, and a sweep's pipelined counts give bitwise the same
-//! numbers on one thread and on two.
+//! ([`pwc::integrate::final_sensitivities`] on a model with more than 9 directions per piece:
+//! ODIN's 17 as 9 + 8), a solve with its nested solve and racing, and a sweep's pipelined counts
+//! give bitwise the same numbers on one thread and on two.
 use pwc::integrate::{final_sensitivities, Method};
 use pwc::models::odin::Odin;
 use pwc::optimize::{solve, sweep, PwcProblem, Solution, SolveSettings};

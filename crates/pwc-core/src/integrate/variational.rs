@@ -1,15 +1,17 @@
 //! The variational equations of [`super::final_sensitivities`] for a general model, integrated
 //! in lane chunks that run in parallel: on piece i (constant u_i) Phi' = A Phi, Psi' = A Psi + B,
-//! whose columns (Phi | Psi) the 8-lane dual numbers of [`crate::system::tangents_lanes`] evaluate
-//! [`LANES`] at a time. Only the columns [`Directions`] names are integrated (n + m, fewer
-//! where the model declares structure: ODIN 17 of 20); the others are formed from them. A
-//! chunk of one direction is a scalar dual (see [`crate::system::tangents_lanes`]).
+//! whose columns (Phi | Psi) the dual numbers of [`crate::system::tangents_lanes`] evaluate up
+//! to [`crate::system::MAX_LANES`] at a time. Only the columns [`Directions`] names are
+//! integrated (n + m, fewer where the model declares structure: ODIN 17 of 20); the others are
+//! formed from them.
 //!
-//! Chunk c integrates the state x together with directions c LANES .. (c + 1) LANES of those
-//! only. The lanes of a dual number never mix and the primal part of every chunk's evaluation is the same
-//! F(x, u, t), so each chunk gives bitwise the x and the columns that integrating the whole
-//! augmented state (x, vec Phi, vec Psi) gives: the chunks are independent integrations, and the
-//! result does not depend on how many threads run them.
+//! The integrated columns are split as [`lane_chunks`] plans (the fewest dual evaluations:
+//! ODIN's 17 as 9 + 8, two per stage; a chunk of one direction is a scalar dual), and chunk c
+//! integrates the state x together with its directions only. The lanes of a dual number never
+//! mix and the primal part of every chunk's evaluation is the same F(x, u, t), so each chunk
+//! gives bitwise the x and the columns that integrating the whole augmented state (x, vec Phi,
+//! vec Psi) gives: the chunks are independent integrations, and the result depends neither on
+//! the plan nor on how many threads run them.
 //!
 //! Chunk 0 runs on the calling thread piece after piece (it records the steps and the state at
 //! every knot); the other chunks of a group of consecutive pieces are spawned (rayon) as soon as
@@ -20,8 +22,7 @@
 use super::directions::Directions;
 use super::{check_finite, integrate_segment, Method};
 use crate::error::Result;
-use crate::system::lanes::LANES;
-use crate::system::{tangents_lanes, System, TangentWork};
+use crate::system::{lane_chunks, tangents_lanes, System, TangentWork};
 use std::ops::Range;
 use std::sync::Mutex;
 
@@ -40,11 +41,6 @@ pub(super) struct PieceSensitivities {
 /// What one chunk gives over a run of pieces: per piece, its columns (n x lanes, column-major)
 /// and the state at the piece's end.
 type ChunkRun = Vec<(Vec<f64>, Vec<f64>)>;
-
-/// The directions of chunk `c` of `count`: their range among the integrated columns.
-fn chunk_columns(c: usize, count: usize) -> Range<usize> {
-    c * LANES..((c + 1) * LANES).min(count)
-}
 
 /// The pieces (indices into the knots' intervals) in groups of consecutive pieces, each spanning
 /// at least horizon / [`GROUPS_PER_HORIZON`] (the last whatever is left).
@@ -149,8 +145,9 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
     #[cfg(debug_assertions)]
     crate::system::check_structure(sys, x0, &values[0], knots[0])?;
     let count = dirs.integrated.len();
-    let cols = |c: usize| &dirs.integrated[chunk_columns(c, count)];
-    let chunks = count.div_ceil(LANES).max(1);
+    let plan: Vec<Range<usize>> = lane_chunks(count).collect();
+    let cols = |c: usize| &dirs.integrated[plan[c].clone()];
+    let chunks = plan.len();
     let groups = piece_groups(knots);
     // slots[g][c - 1]: chunk c >= 1 over group g.
     let slots: Vec<Vec<Mutex<Option<Result<ChunkRun>>>>> = groups
@@ -232,14 +229,5 @@ mod tests {
             assert!(knots[r.end] - knots[r.start] >= 1.0);
         }
         assert_eq!(piece_groups(&[0.0, 5.0]), vec![0..1]);
-    }
-
-    #[test]
-    fn chunks_split_the_directions() {
-        // 20 directions (12 states and 8 controls) in chunks of 8, 8, 4; ODIN's 15 in 8, 7.
-        assert_eq!(chunk_columns(0, 20), 0..8);
-        assert_eq!(chunk_columns(1, 20), 8..16);
-        assert_eq!(chunk_columns(2, 20), 16..20);
-        assert_eq!(chunk_columns(1, 15), 8..15);
     }
 }

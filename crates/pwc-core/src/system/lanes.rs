@@ -1,4 +1,5 @@
-//! A forward-mode vector dual number with dense tangent lanes (eight by default), [`Lanes`]: what
+//! A forward-mode vector dual number with dense tangent lanes (eight by default, nine:
+//! [`Lanes9`]), [`Lanes`]: what
 //! [`super::jacobians`] and [`super::tangents`] evaluate models with (the Jacobians A = dF/dx and
 //! B = dF/du of eq. 1 and the variational equations of [`crate::integrate`]).
 //!
@@ -27,8 +28,11 @@ use std::ops::{
     Add, AddAssign, Div, DivAssign, Mul, MulAssign, Neg, Rem, RemAssign, Sub, SubAssign,
 };
 
-/// Number of tangent lanes of [`Lanes`].
+/// Number of tangent lanes of [`Lanes`] by default.
 pub const LANES: usize = 8;
+
+/// Number of tangent lanes of [`Lanes9`], the widest chunk of [`crate::system::lane_chunks`].
+pub const MAX_LANES: usize = 9;
 
 /// The tangent part of [`Lanes`]: one derivative per lane (L lanes; [`Primal`]: none).
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -134,7 +138,7 @@ impl<T: DualNum, const L: usize> DivAssign<T> for Tangent<T, L> {
     }
 }
 
-/// A dual number with eight dense tangent lanes (see the module doc); with L = 0 lanes
+/// A dual number with L dense tangent lanes (see the module doc); with L = 0 lanes
 /// ([`Primal`]) the value alone, computed by the same operations.
 #[derive(Clone, Copy, Debug)]
 pub struct Lanes<T, const L: usize = LANES> {
@@ -147,6 +151,10 @@ pub struct Lanes<T, const L: usize = LANES> {
 /// [`Lanes`] without tangent lanes: the value of every operation exactly as a dual number
 /// computes it (num-dual's rounding, e.g. a / b as a * (1 / b)), at the cost of the value alone.
 pub type Primal<T> = Lanes<T, 0>;
+
+/// [`Lanes`] with [`MAX_LANES`] lanes (num-dual's macros implement its traits for a type of the
+/// one parameter T, hence one alias per lane count).
+pub type Lanes9<T> = Lanes<T, MAX_LANES>;
 
 impl<T: DualNum, const L: usize> Lanes<T, L> {
     /// A dual number from its value and derivatives.
@@ -207,6 +215,8 @@ impl<T: DualNum, const L: usize> fmt::Display for Lanes<T, L> {
 
 impl_first_derivatives!(Lanes, [eps]);
 impl_dual!(Lanes, [eps]);
+impl_first_derivatives!(Lanes9, [eps]);
+impl_dual!(Lanes9, [eps]);
 impl_first_derivatives!(Primal, [eps]);
 impl_dual!(Primal, [eps]);
 
