@@ -693,15 +693,17 @@ mod tests {
     #[test]
     fn lane_chunks_take_the_fewest_evaluations_then_the_fewest_lanes() {
         let plan = |count| lane_chunks(count).collect::<Vec<_>>();
+        let widths = |count| lane_chunks(count).map(|c| c.len()).collect::<Vec<_>>();
         // ODIN: its 17 integrated directions, its 9 columns of A beyond the positions, A, [A B].
-        assert_eq!(plan(17), [0..9, 9..17]);
-        assert_eq!(plan(9), [0..9]);
-        assert_eq!(plan(12), [0..6, 6..12]);
-        assert_eq!(plan(20), [0..7, 7..14, 14..20]);
-        assert_eq!(plan(16), [0..8, 8..16]);
-        assert_eq!(plan(10), [0..9, 9..10]);
-        assert_eq!(plan(1), [0..1]);
-        assert_eq!(plan(0), [0..0]);
+        assert_eq!(widths(17), [9, 8]);
+        assert_eq!(widths(9), [9]);
+        assert_eq!(widths(12), [6, 6]);
+        assert_eq!(widths(20), [7, 7, 6]);
+        assert_eq!(widths(16), [8, 8]);
+        assert_eq!(widths(10), [9, 1]);
+        assert_eq!(widths(19), [9, 9, 1]);
+        assert_eq!(widths(1), [1]);
+        assert_eq!(widths(0), [0]);
         for count in 0..=40 {
             let p = plan(count);
             assert_eq!(p.len(), count.div_ceil(MAX_LANES).max(1), "{count}");
