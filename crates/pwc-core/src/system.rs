@@ -203,8 +203,8 @@ pub fn eval<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result
 
 /// The lanes one dual evaluation of a chunk of `k` directions computes: num-dual's scalar dual
 /// for one, a [`Lanes`] of nine for nine and of eight (the unused ones zero) otherwise. Its cost
-/// is about a fixed part (the model's arithmetic on the values, a few f64 evaluations) plus a
-/// part per lane computed (ODIN: ~3,300 + ~220 Ir per lane).
+/// is about a fixed part plus a part per lane computed (ODIN's rhs alone, callgrind: 1,485 Ir
+/// with the scalar dual, 4,805 with 8 lanes, 5,089 with 9, 8,374 with 16, 9,021 with 17).
 fn lanes_computed(k: usize) -> usize {
     match k {
         1 => 1,
