@@ -205,7 +205,7 @@ pub fn eval<S: System + ?Sized>(sys: &S, x: &[f64], u: &[f64], t: f64) -> Result
 /// for one, a [`Lanes`] of nine for nine and of eight (the unused ones zero) otherwise. Its cost
 /// is about a fixed part plus a part per lane computed (ODIN's rhs alone, callgrind: 1,485 Ir
 /// with the scalar dual, 4,805 with 8 lanes, 5,089 with 9, 8,374 with 16, 9,021 with 17).
-fn lanes_computed(k: usize) -> usize {
+pub fn lanes_computed(k: usize) -> usize {
     match k {
         1 => 1,
         MAX_LANES => MAX_LANES,
