@@ -281,6 +281,27 @@ fn figures(filter: &str) -> Vec<Figure> {
             }
         }
     }
+    // The opt-in step QP by factor updates (`[solver] step_qp = "updated"`, lsq::StepQp): what
+    // it would gain as the default (its results differ: docs/method.md).
+    let updated = || {
+        let mut s = odin_settings();
+        s.nlp.0.step_qp = pwc::lsq::StepQp::Updated;
+        s
+    };
+    let name = "odin sigma=10 step_qp=updated".to_string();
+    if wanted(&name) {
+        let p = odin_problem(10);
+        add(name, "issue 16", 2, 2, Noise::Relative, &mut || {
+            solved(&solve(&odin, &p, &updated(), &|_| {}).unwrap())
+        });
+    }
+    let name = "odin sweep 1..12 step_qp=updated".to_string();
+    if wanted(&name) {
+        let (p, sigmas): (_, Vec<usize>) = (odin_problem(2), (1..=12).collect());
+        add(name, "issue 16", 1, 2, Noise::Relative, &mut || {
+            swept(&sweep(&odin, &p, &sigmas, &updated(), &|_| {}))
+        });
+    }
     // The bounds of a solved control alone (issue 14): `evaluate` integrates the reference and
     // the control and computes every bound; the bounds are nearly all of it.
     if wanted("bounds odin sigma=2") {
