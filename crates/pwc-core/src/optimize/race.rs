@@ -342,7 +342,9 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
             } else {
                 laps.iter_mut().filter(|l| !l.stopped).for_each(lap);
             }
-            drop_behind(&mut laps, st.drop_ratio * st.drop_ratio);
+            // A ratio below 1 would drop the best too.
+            let ratio = st.drop_ratio.max(1.0);
+            drop_behind(&mut laps, ratio * ratio);
         }
         let close = |mut l: Lap<S>| -> (usize, StartOutcome) {
             l.close(self);
@@ -395,14 +397,12 @@ impl<S: System + ?Sized> Lap<'_, S> {
     fn advance(&mut self, bounds: &Bounds, lsq: &LsqSettings, until: usize) {
         let t0 = Instant::now();
         if self.run.is_none() {
-            let p0 = pack(
-                self.outcome
-                    .pwc
-                    .as_ref()
-                    .expect("a screened start has a control"),
-            );
             self.outcome.continued = true;
-            match LmRun::new(&mut self.objective, &p0, bounds, lsq) {
+            let Some(from) = &self.outcome.pwc else {
+                self.stopped = true;
+                return;
+            };
+            match LmRun::new(&mut self.objective, &pack(from), bounds, lsq) {
                 Ok(run) => self.run = Some(run),
                 // A failed continuation keeps what screening found (and its cost).
                 Err(e) => {

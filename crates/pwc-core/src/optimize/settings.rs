@@ -24,7 +24,8 @@ pub struct SolveSettings {
     /// have overtaken the best by more than that factor. Models with state-dependent ceilings
     /// (the float) continue in one go.
     pub race_round: usize,
-    /// See `race_round` (a ratio of weighted error norms, >= 1; infinite: no start dropped).
+    /// See `race_round` (a ratio of weighted error norms; below 1 it counts as 1, infinite or
+    /// NaN drops none).
     /// Measured on the ODIN sweep 1..12 and solves of 2 and 10 switchings: the start that ended
     /// best was never more than 1.06x the best error after any round of 10 (cost ratio 1.12).
     pub drop_ratio: f64,
