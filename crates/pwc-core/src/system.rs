@@ -740,13 +740,8 @@ mod tests {
         let odin = Odin::default();
         let (n, m) = (odin.n_states(), odin.n_controls());
         let tmax = odin.control_bounds().1[0];
-        let mut seed = 0x2545_f491_4f6c_dd1du64;
-        let mut next = move || {
-            seed ^= seed << 13;
-            seed ^= seed >> 7;
-            seed ^= seed << 17;
-            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
-        };
+        let mut rng = crate::optimize::SplitMix(0x2545_f491_4f6c_dd1d);
+        let mut next = move || rng.next_f64() * 2.0 - 1.0;
         let bits = |v: &[f64]| v.iter().map(|e| e.to_bits()).collect::<Vec<_>>();
         for _ in 0..50 {
             let x: Vec<f64> = (0..n)
