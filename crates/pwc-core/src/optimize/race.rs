@@ -267,17 +267,21 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
             &self.settings.nlp,
             iters,
         ) {
-            Ok((pwc, cost, it)) => {
-                o.final_error_norm =
-                    error_norm(sys, problem, x_ref_t, &pwc, method).unwrap_or(f64::NAN);
-                o.cost = cost;
-                o.iterations += it;
-                o.pwc = Some(pwc);
-            }
+            Ok((pwc, cost, it)) => self.record(o, pwc, cost, it),
             // A failed continuation keeps what screening found (and its cost).
             Err(e) => o.error = Some(e.to_string()),
         }
         o.seconds += t0.elapsed().as_secs_f64();
+    }
+
+    /// A phase's result in the start's outcome: its control, cost and error, and `iterations`
+    /// more.
+    fn record(&self, o: &mut StartOutcome, pwc: Pwc, cost: f64, iterations: usize) {
+        o.final_error_norm =
+            error_norm(self.sys, self.problem, self.x_ref_t, &pwc, self.method).unwrap_or(f64::NAN);
+        o.cost = cost;
+        o.iterations += iterations;
+        o.pwc = Some(pwc);
     }
 
     /// The error of a start before optimisation.
@@ -429,13 +433,7 @@ impl<S: System + ?Sized> Lap<'_, S> {
         if let Some(run) = self.run.take() {
             let out = run.outcome();
             let pwc = self.objective.pwc(&out.p);
-            let o = &mut self.outcome;
-            o.final_error_norm =
-                error_norm(racer.sys, racer.problem, racer.x_ref_t, &pwc, racer.method)
-                    .unwrap_or(f64::NAN);
-            o.cost = out.cost;
-            o.iterations += out.iterations;
-            o.pwc = Some(pwc);
+            racer.record(&mut self.outcome, pwc, out.cost, out.iterations);
         }
         self.outcome.seconds += t0.elapsed().as_secs_f64();
     }
