@@ -170,7 +170,7 @@ pub(super) fn dense_step(
         let rows: Vec<(&[(usize, f64)], f64)> =
             rows.iter().map(|(r, v)| (r.as_slice(), *v)).collect();
         let x0: Vec<f64> = (0..np).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
-        if let Some(dp) = dense_qp(&h, g, &lo, &hi, &rows, &x0, Factor::Updated) {
+        if let Some(dp) = dense_qp(&h, g, &lo, &hi, &rows, &x0, factor) {
             return Ok(DVector::from_vec(dp));
         }
     }

@@ -353,22 +353,7 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
         let close = |mut l: Lap<S>| -> (usize, StartOutcome) {
             l.close(self);
             let o = &l.outcome;
-            progress(Progress {
-                done: outcomes.len(),
-                total: outcomes.len(),
-                message: format!(
-                    "start {}: final {} {:.4e} ({} iterations{})",
-                    o.label,
-                    self.race.what,
-                    o.final_error_norm,
-                    o.iterations,
-                    if o.dropped {
-                        ", dropped behind the best"
-                    } else {
-                        ""
-                    }
-                ),
-            });
+            progress(self.race.finished(o, outcomes.len()));
             (l.index, l.outcome)
         };
         let closed: Vec<(usize, StartOutcome)> = if self.race.parallel {
@@ -417,7 +402,8 @@ impl<S: System + ?Sized> Lap<'_, S> {
         }
         if let Some(run) = &mut self.run {
             run.advance(&mut self.objective, bounds, until);
-            self.stopped |= run.done() || run.iterations() < until;
+            // Short of `until` only when done.
+            self.stopped |= run.done();
         }
         self.outcome.seconds += t0.elapsed().as_secs_f64();
     }
@@ -577,7 +563,7 @@ impl Race {
         phase: &(dyn Fn(&mut StartOutcome, &Pwc, usize) + Sync),
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Result<(Vec<StartOutcome>, usize)> {
-        let (what, total) = (&self.what, outcomes.len());
+        let total = outcomes.len();
         let order = self.chosen(&outcomes);
         let rest = self.max_iter.saturating_sub(self.screen);
         if rest > 0 {
@@ -585,14 +571,7 @@ impl Race {
                 let from = o.pwc.clone().unwrap();
                 o.continued = true;
                 phase(&mut o, &from, rest);
-                progress(Progress {
-                    done: total,
-                    total,
-                    message: format!(
-                        "start {}: final {what} {:.4e} ({} iterations)",
-                        o.label, o.final_error_norm, o.iterations
-                    ),
-                });
+                progress(self.finished(&o, total));
                 o
             };
             let chosen: Vec<StartOutcome> = order.iter().map(|&i| outcomes[i].clone()).collect();
@@ -607,6 +586,26 @@ impl Race {
         }
         let best = Race::best(&outcomes)?;
         Ok((outcomes, best))
+    }
+
+    /// The progress message of a start that went on, once it ended (of `total` starts).
+    fn finished(&self, o: &StartOutcome, total: usize) -> Progress {
+        Progress {
+            done: total,
+            total,
+            message: format!(
+                "start {}: final {} {:.4e} ({} iterations{})",
+                o.label,
+                self.what,
+                o.final_error_norm,
+                o.iterations,
+                if o.dropped {
+                    ", dropped behind the best"
+                } else {
+                    ""
+                }
+            ),
+        }
     }
 
     /// The index of the outcome of least cost (the first of equals); an error if every start

@@ -75,7 +75,7 @@ pub fn dense_qp(
         .max(1e-300);
     let gscale = g.amax().max(1e-300);
     let free = (0..n).filter(|&i| held[i] == Held::Free).collect();
-    let mut factor = FreeFactor::new(h, free, how == Factor::Updated)?;
+    let mut factor = FreeFactor::new(h, free, how)?;
     for _ in 0..(10 * (n + rows.len()) + 50) {
         let w: Vec<usize> = (0..rows.len()).filter(|&k| active[k]).collect();
         let (target, lambda) = subspace_minimum(h, g, &x, &held, &factor, rows, &w)?;
@@ -182,15 +182,15 @@ pub enum Factor {
 struct FreeFactor {
     free: Vec<usize>,
     chol: Option<Cholesky<f64, Dyn>>,
-    update: bool,
+    how: Factor,
 }
 
 impl FreeFactor {
-    fn new(h: &DMatrix<f64>, free: Vec<usize>, update: bool) -> Option<FreeFactor> {
+    fn new(h: &DMatrix<f64>, free: Vec<usize>, how: Factor) -> Option<FreeFactor> {
         let mut f = FreeFactor {
             free,
             chol: None,
-            update,
+            how,
         };
         f.refactor(h)?;
         Some(f)
@@ -221,10 +221,12 @@ impl FreeFactor {
         let a = self.free.binary_search(&i).ok()?;
         self.free.remove(a);
         self.chol = match self.chol.take() {
-            Some(c) if self.update && c.l_dirty().nrows() > 1 => Some(c.remove_column(a)),
+            Some(c) if self.how == Factor::Updated && c.l_dirty().nrows() > 1 => {
+                Some(c.remove_column(a))
+            }
             _ => None,
         };
-        if !self.update || !self.sound() {
+        if self.how == Factor::Refactored || !self.sound() {
             self.refactor(h)?;
         }
         Some(())
@@ -235,7 +237,7 @@ impl FreeFactor {
         self.free.insert(a, i);
         let free = &self.free;
         self.chol = match self.chol.take() {
-            Some(c) if self.update => {
+            Some(c) if self.how == Factor::Updated => {
                 let col = DVector::from_fn(free.len(), |b, _| h[(free[b], i)]);
                 // insert_column needs a positive pivot: h_ii > |l_i|^2 (else it takes a NaN root).
                 Some(c.insert_column(a, col))
