@@ -183,6 +183,7 @@ impl Rk4Work {
 
 /// One classical RK4 step of y' = rhs(t, y) from (t, y) with step h, in place: `k1` is
 /// rhs(t, y) already computed; y becomes y(t + h). No allocation (the stages live in `w`).
+#[inline(always)]
 fn rk4_step<R>(
     rhs: &mut R,
     t: f64,
@@ -296,8 +297,48 @@ where
 }
 
 /// Integrates y' = rhs(t, y) over [a, b] (one control segment) with `method`, calling
-/// `record(t, y, f_end_of_step)` after every step. Returns y(b).
+/// `record(t, y, f_end_of_step)` after every step. Returns y(b). Compiled for AVX2 too, used
+/// where the processor has it (the stages' axpy loops 4 to an instruction; the same numbers, as
+/// in [`crate::models::odin::Odin`]'s rhs).
 fn integrate_segment<R, C>(
+    rhs: &mut R,
+    a: f64,
+    b: f64,
+    y0: Vec<f64>,
+    method: Method,
+    record: C,
+) -> Result<Vec<f64>>
+where
+    R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
+    C: FnMut(f64, &[f64], &[f64]) -> Result<()>,
+{
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the processor has AVX2 (tested just above).
+        return unsafe { integrate_segment_avx2(rhs, a, b, y0, method, record) };
+    }
+    integrate_segment_portable(rhs, a, b, y0, method, record)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn integrate_segment_avx2<R, C>(
+    rhs: &mut R,
+    a: f64,
+    b: f64,
+    y0: Vec<f64>,
+    method: Method,
+    record: C,
+) -> Result<Vec<f64>>
+where
+    R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
+    C: FnMut(f64, &[f64], &[f64]) -> Result<()>,
+{
+    integrate_segment_portable(rhs, a, b, y0, method, record)
+}
+
+#[inline(always)]
+fn integrate_segment_portable<R, C>(
     rhs: &mut R,
     a: f64,
     b: f64,
@@ -661,4 +702,45 @@ pub fn final_sensitivities<S: System + ?Sized>(
         x_knots,
         steps,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The AVX2 build of [`integrate_segment`] (where the processor has it) gives the portable
+    /// build's numbers to the bit, for both methods.
+    #[test]
+    fn integrate_segment_builds_agree_bitwise() {
+        let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
+            for i in 0..y.len() {
+                dy[i] = (y[(i + 1) % y.len()] * 1.3 + t).sin() - 0.1 * y[i] * y[i];
+            }
+            Ok(())
+        };
+        let y0: Vec<f64> = (0..13).map(|i| 0.1 * i as f64 - 0.4).collect();
+        for method in [
+            Method::Rk4 { step_s: 0.013 },
+            Method::Dopri {
+                rtol: 1e-9,
+                atol: 1e-12,
+                max_step_s: 0.5,
+            },
+        ] {
+            let (mut seen_a, mut seen_b) = (vec![], vec![]);
+            let a = integrate_segment(&mut rhs, 0.2, 3.1, y0.clone(), method, |t, y, _| {
+                seen_a.push((t, y.to_vec()));
+                Ok(())
+            })
+            .unwrap();
+            let b =
+                integrate_segment_portable(&mut rhs, 0.2, 3.1, y0.clone(), method, |t, y, _| {
+                    seen_b.push((t, y.to_vec()));
+                    Ok(())
+                })
+                .unwrap();
+            assert_eq!(a, b);
+            assert_eq!(seen_a, seen_b);
+        }
+    }
 }

@@ -162,6 +162,7 @@ pub struct Odin {
 /// Below this |cos(theta)| the Euler kinematics T_zyx are treated as singular (pitch near +-90 deg).
 const COS_PITCH_MIN: f64 = 1e-6;
 
+#[inline(always)]
 fn cross<D: Scalar>(a: [D; 3], b: [D; 3]) -> [D; 3] {
     [
         a[1] * b[2] - a[2] * b[1],
@@ -170,6 +171,7 @@ fn cross<D: Scalar>(a: [D; 3], b: [D; 3]) -> [D; 3] {
     ]
 }
 
+#[inline(always)]
 fn mat_vec<D: Scalar>(a: &[[D; 3]; 3], v: [D; 3]) -> [D; 3] {
     [
         a[0][0] * v[0] + a[0][1] * v[1] + a[0][2] * v[2],
@@ -179,6 +181,7 @@ fn mat_vec<D: Scalar>(a: &[[D; 3]; 3], v: [D; 3]) -> [D; 3] {
 }
 
 /// R_zyx(phi, theta, psi) (angles in rad): the rotation body -> inertial (Fossen eq. 2.18).
+#[inline(always)]
 pub fn rotation<D: Scalar>(phi: D, theta: D, psi: D) -> [[D; 3]; 3] {
     let (sphi, cphi) = phi.sin_cos();
     let (sth, cth) = theta.sin_cos();
@@ -200,6 +203,7 @@ pub fn rotation<D: Scalar>(phi: D, theta: D, psi: D) -> [[D; 3]; 3] {
 
 /// T_zyx(phi, theta) (angles in rad): body angular velocity (rad/s) -> Euler-angle rates (rad/s).
 /// Singular at theta = +-90 deg (the caller checks cos(theta)).
+#[inline(always)]
 pub fn euler_rates<D: Scalar>(phi: D, theta: D) -> [[D; 3]; 3] {
     let (sphi, cphi) = phi.sin_cos();
     let cth = theta.cos();
@@ -215,6 +219,7 @@ pub fn euler_rates<D: Scalar>(phi: D, theta: D) -> [[D; 3]; 3] {
 /// g(eta) (N, N m), Fossen's restoring forces with r_G = 0 and r_B = (0, 0, zb):
 /// g1 = (W-B) s(theta), g2 = -(W-B) c(theta) s(phi), g3 = -(W-B) c(theta) c(phi),
 /// g4 = -zb B c(theta) s(phi), g5 = -zb B s(theta), g6 = 0.
+#[inline(always)]
 pub fn restoring<D: Scalar>(p: &OdinParams, phi: D, theta: D) -> [D; 6] {
     let (sphi, cphi) = phi.sin_cos();
     let (sth, cth) = theta.sin_cos();
@@ -231,6 +236,7 @@ pub fn restoring<D: Scalar>(p: &OdinParams, phi: D, theta: D) -> [D; 6] {
 }
 
 /// D(nu) nu (N, N m): [(dl + dq |v_i|) v_i; (dwl + dwq |w_i|) w_i], nu = (v [m/s], w [rad/s]).
+#[inline(always)]
 pub fn damping<D: Scalar>(p: &OdinParams, nu: &[D; 6]) -> [D; 6] {
     let mut out = [D::from(0.0); 6];
     for i in 0..3 {
@@ -242,6 +248,7 @@ pub fn damping<D: Scalar>(p: &OdinParams, nu: &[D; 6]) -> [D; 6] {
 
 /// C(nu) nu (N, N m) = [(m + ma) w x v; w x (I w)]: rigid body plus isotropic added mass (the
 /// added-mass moment term vanishes for a sphere), nu = (v [m/s], w [rad/s]).
+#[inline(always)]
 pub fn coriolis<D: Scalar>(p: &OdinParams, nu: &[D; 6]) -> [D; 6] {
     let v = [nu[0], nu[1], nu[2]];
     let w = [nu[3], nu[4], nu[5]];
@@ -324,6 +331,7 @@ impl Odin {
     }
 
     /// The diagonal of M (kg, kg, kg, kg m^2, kg m^2, kg m^2).
+    #[inline(always)]
     pub fn mass_diagonal(&self) -> [f64; 6] {
         let p = &self.params;
         let mt = p.m + p.ma;
@@ -385,6 +393,30 @@ impl System for Odin {
     // (sigma = 9: 0.0462 against 0.0257; others better): not worth it until the NLP is robust to
     // rounding in its Jacobian.
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (tested just above).
+            return unsafe { self.rhs_avx2(x, u, t, dx) };
+        }
+        self.rhs_portable(x, u, t, dx)
+    }
+}
+
+impl Odin {
+    /// [`Odin::rhs_portable`] compiled for AVX2: the lanes of the dual numbers 4 to an
+    /// instruction instead of 2. No fused multiply-add (Rust never contracts a * b + c), so both
+    /// give the same numbers to the bit (tests: `avx2_rhs_is_the_portable_rhs`); 0.8x the
+    /// instructions of an ODIN solve.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn rhs_avx2<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
+        self.rhs_portable(x, u, t, dx)
+    }
+
+    /// Eq. (20): eta' = J(eta) nu, M nu' = B T - C(nu) nu - D(nu) nu - g(eta). Inlined into
+    /// each compiled version of [`System::rhs`], with the terms' functions.
+    #[inline(always)]
+    fn rhs_portable<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
         if x.len() != 12 || u.len() != 8 || dx.len() != 12 {
             return Err(Error::Model(format!(
                 "odin has 12 states and 8 thrusters, got {} states, {} controls, {} derivatives",
@@ -426,6 +458,67 @@ impl System for Odin {
 mod tests {
     use super::*;
     use crate::system::{eval, jacobians};
+
+    /// ODIN with its rhs always the portable code (what a processor without AVX2 runs).
+    struct Portable(Odin);
+
+    impl System for Portable {
+        fn name(&self) -> String {
+            self.0.name()
+        }
+        fn states(&self) -> Vec<Quantity> {
+            self.0.states()
+        }
+        fn controls(&self) -> Vec<Quantity> {
+            self.0.controls()
+        }
+        fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+            self.0.control_bounds()
+        }
+        fn states_absent_from_rhs(&self) -> Vec<usize> {
+            self.0.states_absent_from_rhs()
+        }
+        fn rhs<D: Scalar>(&self, x: &[D], u: &[D], t: f64, dx: &mut [D]) -> Result<()> {
+            self.0.rhs_portable(x, u, t, dx)
+        }
+    }
+
+    /// The rhs this processor runs (AVX2 where it has it) gives the portable code's numbers to
+    /// the bit: F, its Jacobians (the lane duals) and a whole PWC solve's sensitivities.
+    #[test]
+    fn avx2_rhs_is_the_portable_rhs() {
+        let (odin, portable) = (Odin::default(), Portable(Odin::default()));
+        let mut rng = crate::optimize::SplitMix(7);
+        let mut draw = |scale: f64| scale * (2.0 * rng.next_f64() - 1.0);
+        for _ in 0..50 {
+            let x: Vec<f64> = (0..12)
+                .map(|i| draw(if i < 6 { 1.2 } else { 0.8 }))
+                .collect();
+            let u: Vec<f64> = (0..8).map(|_| draw(5.83)).collect();
+            let t = draw(10.0).abs();
+            assert_eq!(
+                eval(&odin, &x, &u, t).unwrap(),
+                eval(&portable, &x, &u, t).unwrap()
+            );
+            assert_eq!(
+                jacobians(&odin, &x, &u, t).unwrap(),
+                jacobians(&portable, &x, &u, t).unwrap()
+            );
+        }
+        let values: Vec<Vec<f64>> = (0..3)
+            .map(|_| (0..8).map(|_| draw(5.83)).collect())
+            .collect();
+        let pwc = crate::signal::Pwc::new(vec![4.0, 11.0], values, 17.0).unwrap();
+        let method = crate::integrate::Method::Rk4 { step_s: 0.1 };
+        let (a, b) = (
+            crate::integrate::final_sensitivities(&odin, &[0.0; 12], &pwc, method).unwrap(),
+            crate::integrate::final_sensitivities(&portable, &[0.0; 12], &pwc, method).unwrap(),
+        );
+        assert_eq!(
+            (a.x_final, a.d_times, a.d_values),
+            (b.x_final, b.d_times, b.d_values)
+        );
+    }
 
     fn close(a: f64, b: f64, tol: f64) {
         assert!((a - b).abs() <= tol, "{a} vs {b} (tol {tol})");
