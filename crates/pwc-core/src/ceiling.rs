@@ -48,6 +48,12 @@ pub struct Layout {
     pub horizon_s: f64,
 }
 
+/// True if [`minimize`] keeps the values under ceilings (the model has them at x0, t = 0);
+/// otherwise it never reads the tracks its residuals give.
+pub fn has_ceilings<S: System + ?Sized>(sys: &S, x0: &[f64]) -> bool {
+    sys.control_ceiling(x0, 0.0).is_some()
+}
+
 /// Minimises with `nlp` from `p0` over `bounds` (parameters as [`Layout`]), the values kept
 /// under the ceilings of `sys` as the module doc says; without ceilings (tested at x0, t = 0)
 /// exactly `nlp.minimize`. `fr(p)` gives the residuals and the track at p, `fj(p)` the same with
@@ -73,7 +79,7 @@ where
 {
     let pwc_of = |p: &[f64]| crate::optimize::unpack(p, layout.sigma, layout.m, layout.horizon_s);
     let (fr, fj) = (RefCell::new(fr), RefCell::new(fj));
-    if sys.control_ceiling(x0, 0.0).is_none() {
+    if !has_ceilings(sys, x0) {
         let mut split = Split(
             |p: &[f64]| (fr.borrow_mut())(p).map(|(r, _)| r),
             |p: &[f64]| (fj.borrow_mut())(p).map(|(r, j, _)| (r, j)),

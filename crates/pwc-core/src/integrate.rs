@@ -162,39 +162,62 @@ fn check_finite(
     Ok(())
 }
 
-/// The stage buffers of [`rk4_step`], allocated once per segment and reused by every step.
-struct Rk4Work {
+/// The buffers of [`integrate_segment`] (OpEn's cache pattern): built once per simulation (or
+/// per chunk of the variational equations) and reused by every segment and step, so the
+/// per-step work allocates nothing once they have the state's size. `f` is F at the current
+/// step point, `next` the state at the step's end (swapped with the caller's state after each
+/// step, which keeps the state at its start for the caller's checks without a copy), and
+/// `k2`, `k3`, `k4`, `tmp` the stages of [`rk4_step`].
+#[derive(Debug, Default)]
+pub(crate) struct SegmentWork {
+    f: Vec<f64>,
+    next: Vec<f64>,
     k2: Vec<f64>,
     k3: Vec<f64>,
     k4: Vec<f64>,
     tmp: Vec<f64>,
 }
 
-impl Rk4Work {
-    fn new(d: usize) -> Self {
-        Rk4Work {
-            k2: vec![0.0; d],
-            k3: vec![0.0; d],
-            k4: vec![0.0; d],
-            tmp: vec![0.0; d],
+impl SegmentWork {
+    /// Every buffer of length `d` (allocates only when `d` grows past the buffers' capacity).
+    fn fit(&mut self, d: usize) {
+        for v in [
+            &mut self.f,
+            &mut self.next,
+            &mut self.k2,
+            &mut self.k3,
+            &mut self.k4,
+            &mut self.tmp,
+        ] {
+            v.resize(d, 0.0);
         }
     }
 }
 
-/// One classical RK4 step of y' = rhs(t, y) from (t, y) with step h, in place: `k1` is
-/// rhs(t, y) already computed; y becomes y(t + h). No allocation (the stages live in `w`).
+/// The stage buffers of one RK4 step (borrowed from a [`SegmentWork`]).
+struct Rk4Stages<'a> {
+    k2: &'a mut [f64],
+    k3: &'a mut [f64],
+    k4: &'a mut [f64],
+    tmp: &'a mut [f64],
+}
+
+/// One classical RK4 step of y' = rhs(t, y) from (t, y) with step h: `k1` is rhs(t, y)
+/// already computed; `out` becomes y(t + h) (the arithmetic of y += h/6 (k1 + 2 k2 + 2 k3 + k4)
+/// written into `out`). No allocation (the stages live in `w`).
 fn rk4_step<R>(
     rhs: &mut R,
     t: f64,
-    y: &mut [f64],
+    y: &[f64],
     k1: &[f64],
     h: f64,
-    w: &mut Rk4Work,
+    w: Rk4Stages<'_>,
+    out: &mut [f64],
 ) -> Result<()>
 where
     R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
 {
-    let Rk4Work { k2, k3, k4, tmp } = w;
+    let Rk4Stages { k2, k3, k4, tmp } = w;
     for i in 0..y.len() {
         tmp[i] = y[i] + 0.5 * h * k1[i];
     }
@@ -208,7 +231,7 @@ where
     }
     rhs(t + h, tmp, k4)?;
     for i in 0..y.len() {
-        y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+        out[i] = y[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
     Ok(())
 }
@@ -295,35 +318,44 @@ where
     Ok((tmp, k.pop().unwrap(), err))
 }
 
-/// Integrates y' = rhs(t, y) over [a, b] (one control segment) with `method`, calling
-/// `record(t, y, f_end_of_step)` after every step. Returns y(b).
+/// Integrates y' = rhs(t, y) over [a, b] (one control segment) with `method` from y = y(a),
+/// in place (y becomes y(b)), the buffers in `work`, calling `record(t, y, f_end_of_step,
+/// y_at_step_start)` after every step. RK4 allocates nothing once `work` has y's size.
 fn integrate_segment<R, C>(
     rhs: &mut R,
     a: f64,
     b: f64,
-    y0: Vec<f64>,
+    y: &mut Vec<f64>,
     method: Method,
+    work: &mut SegmentWork,
     mut record: C,
-) -> Result<Vec<f64>>
+) -> Result<()>
 where
     R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
-    C: FnMut(f64, &[f64], &[f64]) -> Result<()>,
+    C: FnMut(f64, &[f64], &[f64], &[f64]) -> Result<()>,
 {
-    let d = y0.len();
-    let mut y = y0;
-    let mut f = vec![0.0; d];
-    rhs(a, &y, &mut f)?;
+    work.fit(y.len());
+    rhs(a, y, &mut work.f)?;
     match method {
         Method::Rk4 { step_s } => {
             // Steps on the global grid k * step_s, cut at the segment's ends: as a knot moves,
             // the two steps beside it change length continuously (a step shrinking to zero
             // vanishes), so the discrete map is continuous in the switching times; equal steps
             // per segment would jump whenever their count changed.
-            let mut work = Rk4Work::new(d);
+            let SegmentWork {
+                f,
+                next,
+                k2,
+                k3,
+                k4,
+                tmp,
+            } = work;
             for (t, t1) in Rk4Grid::new(a, b, step_s) {
-                rk4_step(rhs, t, &mut y, &f, t1 - t, &mut work)?;
-                rhs(t1, &y, &mut f)?;
-                record(t1, &y, &f)?;
+                let stages = Rk4Stages { k2, k3, k4, tmp };
+                rk4_step(rhs, t, y, f, t1 - t, stages, next)?;
+                std::mem::swap(y, next);
+                rhs(t1, y, f)?;
+                record(t1, y, f, next)?;
             }
         }
         Method::Dopri {
@@ -337,7 +369,7 @@ where
             while t < b {
                 let last = t + h >= b - 1e-12 * b.abs().max(1.0);
                 let hh = if last { b - t } else { h };
-                let (yn, fnew, err) = dopri_try(rhs, t, &y, &f, hh, rtol, atol)?;
+                let (yn, fnew, err) = dopri_try(rhs, t, y, &work.f, hh, rtol, atol)?;
                 let fac = if !err.is_finite() {
                     0.2
                 } else if err > 0.0 {
@@ -347,9 +379,9 @@ where
                 };
                 if (err.is_finite() && err <= 1.0) || hh < 1e-12 * (b - a).max(1.0) {
                     t = if last { b } else { t + hh };
-                    y = yn;
-                    f = fnew;
-                    record(t, &y, &f)?;
+                    let previous = std::mem::replace(y, yn);
+                    work.f = fnew;
+                    record(t, y, &work.f, &previous)?;
                     h = (hh * fac).min(max_step_s);
                     rejects = 0;
                 } else {
@@ -364,15 +396,18 @@ where
             }
         }
     }
-    Ok(y)
+    Ok(())
 }
 
-fn state_namer<S: System + ?Sized>(sys: &S) -> impl Fn(usize) -> String {
-    let names: Vec<String> = sys.states().into_iter().map(|q| q.name).collect();
+/// The name of component i of a state (beyond the model's states: "sensitivity component i"),
+/// for an error message: the model's names are built only when one is asked for, not at every
+/// simulation.
+fn state_namer<S: System + ?Sized>(sys: &S) -> impl Fn(usize) -> String + '_ {
     move |i| {
-        names
-            .get(i)
-            .cloned()
+        sys.states()
+            .into_iter()
+            .nth(i)
+            .map(|q| q.name)
             .unwrap_or_else(|| format!("sensitivity component {i}"))
     }
 }
@@ -436,6 +471,7 @@ where
     let mut tr = Trajectory::default();
     let mut x = x0.to_vec();
     let mut uv = vec![0.0; m];
+    let mut work = SegmentWork::default();
     for (k, &(a, b)) in spans.iter().enumerate() {
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| {
             control(k, t, &mut uv);
@@ -451,14 +487,22 @@ where
         } else {
             *tr.f_start.last_mut().unwrap() = f0;
         }
-        x = integrate_segment(&mut rhs, a, b, x, method, |t, y, f| {
-            check_finite(y, n, t, &names, tr.x.last().map_or(&[][..], |v| v))?;
-            tr.t.push(t);
-            tr.x.push(y.to_vec());
-            tr.f_start.push(f.to_vec());
-            tr.f_end.push(f.to_vec());
-            Ok(())
-        })?;
+        integrate_segment(
+            &mut rhs,
+            a,
+            b,
+            &mut x,
+            method,
+            &mut work,
+            |t, y, f, previous| {
+                check_finite(y, n, t, &names, previous)?;
+                tr.t.push(t);
+                tr.x.push(y.to_vec());
+                tr.f_start.push(f.to_vec());
+                tr.f_end.push(f.to_vec());
+                Ok(())
+            },
+        )?;
     }
     Ok(tr)
 }
@@ -534,6 +578,29 @@ pub fn final_state<S: System + ?Sized>(
     pwc: &Pwc,
     method: Method,
 ) -> Result<FinalState> {
+    final_state_tracked(sys, x0, pwc, method, true)
+}
+
+/// x(T) of the PWC control `pwc` from x0 alone: [`final_state`] without its track (the same
+/// x(T) to the bit, without a state kept per step), for a residual that needs nothing else
+/// (the time-optimal reference's trial points, the NLP's where the model has no ceilings).
+pub fn final_point<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    pwc: &Pwc,
+    method: Method,
+) -> Result<DVector<f64>> {
+    Ok(final_state_tracked(sys, x0, pwc, method, false)?.0)
+}
+
+/// [`final_state`], the track recorded only if `track` (else empty).
+fn final_state_tracked<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    pwc: &Pwc,
+    method: Method,
+    track: bool,
+) -> Result<FinalState> {
     check_pwc_inputs(sys, x0, pwc, method)?;
     if !has_cheap_final_state(sys, method) {
         let s = final_sensitivities(sys, x0, pwc, method)?;
@@ -543,22 +610,25 @@ pub fn final_state<S: System + ?Sized>(
     if let Some(limits) = sys.rate_limits() {
         let ap = rate_limited::applied(&pwc.knots(), &pwc.values, &limits);
         let spans: Vec<(f64, f64)> = ap.stretches.iter().map(|s| (s.a, s.b)).collect();
-        return final_state_spans(sys, x0, &spans, method, |k, t, u| ap.stretches[k].at(t, u));
+        return final_state_spans(sys, x0, &spans, method, track, |k, t, u| {
+            ap.stretches[k].at(t, u)
+        });
     }
     let spans: Vec<(f64, f64)> = pwc.knots().windows(2).map(|w| (w[0], w[1])).collect();
     debug_assert!(pwc.values.iter().all(|v| v.len() == m));
-    final_state_spans(sys, x0, &spans, method, |k, _, u| {
+    final_state_spans(sys, x0, &spans, method, track, |k, _, u| {
         u.copy_from_slice(&pwc.values[k])
     })
 }
 
 /// [`final_state`] over consecutive spans [a, b], the control on span k at time t given by
-/// `control(k, t, u)`.
+/// `control(k, t, u)`; the track only if `track`.
 fn final_state_spans<S, U>(
     sys: &S,
     x0: &[f64],
     spans: &[(f64, f64)],
     method: Method,
+    track: bool,
     control: U,
 ) -> Result<FinalState>
 where
@@ -568,12 +638,16 @@ where
     use crate::system::lanes::Primal;
     let (n, m) = (sys.n_states(), sys.n_controls());
     let names = state_namer(sys);
-    let mut steps = vec![(0.0, x0.to_vec())];
+    let mut steps = if track {
+        vec![(0.0, x0.to_vec())]
+    } else {
+        vec![]
+    };
     let mut x = x0.to_vec();
     let zero = Primal::from_re(0.0);
     let (mut uv, mut ud) = (vec![0.0; m], vec![zero; m]);
     let (mut xd, mut fd) = (vec![zero; n], vec![zero; n]);
-    let mut previous = x.clone();
+    let mut work = SegmentWork::default();
     for (k, &(a, b)) in spans.iter().enumerate() {
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
             control(k, t, &mut uv);
@@ -589,12 +663,21 @@ where
             }
             Ok(())
         };
-        x = integrate_segment(&mut rhs, a, b, x, method, |t, y, _| {
-            check_finite(y, n, t, &names, &previous)?;
-            previous.copy_from_slice(y);
-            steps.push((t, y.to_vec()));
-            Ok(())
-        })?;
+        integrate_segment(
+            &mut rhs,
+            a,
+            b,
+            &mut x,
+            method,
+            &mut work,
+            |t, y, _, previous| {
+                check_finite(y, n, t, &names, previous)?;
+                if track {
+                    steps.push((t, y.to_vec()));
+                }
+                Ok(())
+            },
+        )?;
     }
     Ok((DVector::from_vec(x), steps))
 }

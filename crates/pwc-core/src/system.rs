@@ -172,11 +172,13 @@ pub trait System: Sync {
         None
     }
 
-    /// Number of states n.
+    /// Number of states n. The default builds [`System::states`] (names and units) to count
+    /// them: the integrators and the NLP ask at every residual, so every built-in model gives its
+    /// count directly (no allocation); a model must keep the two consistent.
     fn n_states(&self) -> usize {
         self.states().len()
     }
-    /// Number of controls m.
+    /// Number of controls m (the default builds [`System::controls`]; see [`System::n_states`]).
     fn n_controls(&self) -> usize {
         self.controls().len()
     }

@@ -281,6 +281,14 @@ impl<C: CurrentField> System for Float<C> {
     fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
         (vec![self.depth_min_m], vec![self.depth_max_m])
     }
+    /// The two horizontal coordinates (x, y or lon, lat).
+    fn n_states(&self) -> usize {
+        2
+    }
+    /// The depth.
+    fn n_controls(&self) -> usize {
+        1
+    }
     fn rate_limits(&self) -> Option<RateLimits> {
         self.w_max_m_s.is_finite().then(|| RateLimits {
             rates: vec![self.w_max_m_s],

@@ -123,6 +123,11 @@ fn the_floats_drift_at_many_depths_is_its_rhs_at_each() {
     let field = lonlat_field();
     check_field(&field, [10.0, 11.5], [68.0, 68.4], 3);
     let float = Float::new(field, 0.0).unwrap();
+    // The counts it gives directly are those of its names.
+    assert_eq!(
+        (float.n_states(), float.n_controls()),
+        (float.states().len(), float.controls().len())
+    );
     let mut rnd = uniform(4);
     let (mut with, mut without) = (0, 0);
     for _ in 0..40 {

@@ -34,7 +34,7 @@
 //! state (exact in the values on the hold; to the integration error elsewhere, like the switching
 //! times of the instantaneous model).
 
-use super::{check_finite, integrate_segment, state_namer, Method, Sensitivity};
+use super::{check_finite, integrate_segment, state_namer, Method, SegmentWork, Sensitivity};
 use crate::error::Result;
 use crate::signal::Pwc;
 use crate::system::{tangents_in, RateLimits, System, TangentWork};
@@ -218,6 +218,7 @@ pub fn final_sensitivities<S: System + ?Sized>(
     let mut transfer = Vec::with_capacity(pieces);
     let mut stretches = ap.stretches.iter().peekable();
     let mut work = TangentWork::default();
+    let mut segment = SegmentWork::default();
     for _ in 0..pieces {
         // Augmented state y = (x, Phi, Psiz, Psiu), column-major, restarted at each piece.
         let mut y = vec![0.0; d];
@@ -239,13 +240,19 @@ pub fn final_sensitivities<S: System + ?Sized>(
                 let (head, tail) = dy.split_at_mut(n);
                 tangents_in(&mut work, sys, &y[..n], &u, t, &y[n..], &du, head, tail)
             };
-            let mut previous = y.clone();
-            y = integrate_segment(&mut rhs, st.a, st.b, y, method, |t, y, _| {
-                check_finite(y, d, t, &names, &previous)?;
-                previous.copy_from_slice(y);
-                steps.push((t, y[..n].to_vec()));
-                Ok(())
-            })?;
+            integrate_segment(
+                &mut rhs,
+                st.a,
+                st.b,
+                &mut y,
+                method,
+                &mut segment,
+                |t, y, _, previous| {
+                    check_finite(y, d, t, &names, previous)?;
+                    steps.push((t, y[..n].to_vec()));
+                    Ok(())
+                },
+            )?;
         }
         x.copy_from_slice(&y[..n]);
         x_knots.push(DVector::from_column_slice(&x));

@@ -20,7 +20,7 @@
 //! of a phase of a multi-start solve with fewer starts than cores) takes them.
 
 use super::directions::Directions;
-use super::{check_finite, integrate_segment, Method};
+use super::{check_finite, integrate_segment, Method, SegmentWork};
 use crate::error::Result;
 use crate::system::{lane_chunks, tangents_lanes, System, TangentWork};
 use std::ops::Range;
@@ -94,30 +94,37 @@ fn run_chunk<S: System + ?Sized>(
         }
     }
     let mut work = TangentWork::default();
-    let mut x = x.to_vec();
+    let mut segment = SegmentWork::default();
+    // The augmented state, restarted at each piece; its x part carries over.
+    let mut y = vec![0.0; d];
+    y[..n].copy_from_slice(x);
     let mut out = Vec::with_capacity(run.len());
     for i in run {
         let (a, b, ui) = (knots[i], knots[i + 1], &values[i]);
         work.set_controls(ui, &du, k);
-        let mut y0 = vec![0.0; d];
-        y0[..n].copy_from_slice(&x);
+        y[n..].fill(0.0);
         for (l, &j) in cols.iter().enumerate() {
             if j < n {
-                y0[n + j * k + l] = 1.0;
+                y[n + j * k + l] = 1.0;
             }
         }
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
             let (head, tail) = dy.split_at_mut(n);
             tangents_lanes(&mut work, sys, &y[..n], t, &y[n..], head, tail)
         };
-        let mut previous = y0.clone();
-        let y = integrate_segment(&mut rhs, a, b, y0, method, |t, y, _| {
-            check_finite(y, d, t, &name, &previous)?;
-            previous.copy_from_slice(y);
-            record(t, &y[..n]);
-            Ok(())
-        })?;
-        x.copy_from_slice(&y[..n]);
+        integrate_segment(
+            &mut rhs,
+            a,
+            b,
+            &mut y,
+            method,
+            &mut segment,
+            |t, y, _, previous| {
+                check_finite(y, d, t, &name, previous)?;
+                record(t, &y[..n]);
+                Ok(())
+            },
+        )?;
         // The columns column-major (n x k), as the blocks hold them.
         let mut columns = vec![0.0; n * k];
         for (r, lanes) in y[n..].chunks_exact(k.max(1)).enumerate() {
@@ -125,7 +132,7 @@ fn run_chunk<S: System + ?Sized>(
                 columns[l * n + r] = v;
             }
         }
-        out.push((columns, x.clone()));
+        out.push((columns, y[..n].to_vec()));
     }
     Ok(out)
 }

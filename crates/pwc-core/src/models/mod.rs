@@ -90,6 +90,12 @@ impl System for Linear {
     fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
         (self.lower.clone(), self.upper.clone())
     }
+    fn n_states(&self) -> usize {
+        self.a.nrows()
+    }
+    fn n_controls(&self) -> usize {
+        self.b.ncols()
+    }
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], _t: f64, dx: &mut [D]) -> Result<()> {
         let (n, m) = (self.a.nrows(), self.b.ncols());
         for i in 0..n {
@@ -162,6 +168,12 @@ impl System for Pendulum {
     fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
         (vec![-self.umax], vec![self.umax])
     }
+    fn n_states(&self) -> usize {
+        2
+    }
+    fn n_controls(&self) -> usize {
+        1
+    }
     fn rhs<D: Scalar>(&self, x: &[D], u: &[D], _t: f64, dx: &mut [D]) -> Result<()> {
         dx[0] = x[1];
         dx[1] = -x[0].sin() * self.g_over_l - x[1] * self.damping + u[0];
@@ -176,5 +188,22 @@ impl System for Pendulum {
     }
     fn interval_exact(&self) -> bool {
         true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The counts each model gives directly are those of its named states and controls.
+    #[test]
+    fn counts_match_the_names() {
+        fn check<S: System>(sys: &S) {
+            assert_eq!(sys.n_states(), sys.states().len(), "{}", sys.name());
+            assert_eq!(sys.n_controls(), sys.controls().len(), "{}", sys.name());
+        }
+        check(&Linear::double_integrator());
+        check(&Pendulum::default());
+        check(&odin::Odin::default());
     }
 }

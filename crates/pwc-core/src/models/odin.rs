@@ -366,6 +366,14 @@ impl System for Odin {
     fn control_bounds(&self) -> (Vec<f64>, Vec<f64>) {
         (vec![-self.params.tmax; 8], vec![self.params.tmax; 8])
     }
+    /// 12: positions, Euler angles, linear and angular velocities (eq. 20).
+    fn n_states(&self) -> usize {
+        12
+    }
+    /// 8 thrusters.
+    fn n_controls(&self) -> usize {
+        8
+    }
     fn is_control_affine(&self) -> bool {
         true
     }

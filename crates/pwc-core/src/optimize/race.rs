@@ -5,7 +5,9 @@
 use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
 use crate::ceiling;
 use crate::error::{Error, Result};
-use crate::integrate::{final_sensitivities, final_state, has_cheap_final_state, simulate, Method};
+use crate::integrate::{
+    final_point, final_sensitivities, final_state, has_cheap_final_state, simulate, Method,
+};
 use crate::lsq::{Bounds, LinearConstraint, LmRun, LsqSettings, LsqSolver, Residuals};
 use crate::signal::Pwc;
 use crate::system::System;
@@ -78,6 +80,9 @@ struct StartObjective<'a, S: System + ?Sized> {
     /// [`final_state`]), a trial point computes them once and keeps them for the Jacobian at
     /// the same point, which is what an accepted trial asks for next.
     no_cheap_state: bool,
+    /// False where [`ceiling::minimize`] never reads the trial points' tracks (no ceilings):
+    /// their plain simulations then keep no state per step ([`final_point`]).
+    track: bool,
     kept: Option<(Vec<f64>, ceiling::Evaluation)>,
 }
 
@@ -90,6 +95,7 @@ impl<'a, S: System + ?Sized> StartObjective<'a, S> {
             method,
             w: DVector::from_column_slice(&problem.weights),
             no_cheap_state: !has_cheap_final_state(sys, method),
+            track: ceiling::has_ceilings(sys, &problem.x0),
             kept: None,
         }
     }
@@ -134,7 +140,12 @@ impl<'a, S: System + ?Sized> StartObjective<'a, S> {
             self.kept = Some((p.to_vec(), e));
             return Ok(out);
         }
-        let (x_final, steps) = final_state(self.sys, &self.problem.x0, &self.pwc(p), self.method)?;
+        let (x0, pwc) = (&self.problem.x0, self.pwc(p));
+        let (x_final, steps) = if self.track {
+            final_state(self.sys, x0, &pwc, self.method)?
+        } else {
+            (final_point(self.sys, x0, &pwc, self.method)?, vec![])
+        };
         Ok((self.miss(&x_final), steps))
     }
 

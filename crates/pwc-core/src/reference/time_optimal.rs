@@ -61,7 +61,7 @@
 //! the target is met to the least-squares tolerance, not to an NLP's constraint tolerance.
 
 use crate::error::{Error, Result};
-use crate::integrate::{final_sensitivities, final_state, simulate, Method};
+use crate::integrate::{final_point, final_sensitivities, simulate, Method};
 use crate::lsq::{solve_lsq, Bounds, LsqSettings, Split};
 use crate::models::odin::Odin;
 use crate::signal::{Pwc, Signal};
@@ -220,11 +220,11 @@ impl<S: System> Problem<'_, S> {
         Ok((r, jac))
     }
 
-    /// The weighted final-state error alone, by a plain simulation ([`final_state`]: the same
+    /// The weighted final-state error alone, by a plain simulation ([`final_point`]: the same
     /// x(T), bit for bit, as [`Self::residual_and_jacobian`]'s sensitivities, at a fraction of
     /// their cost): what a trial point of the least squares needs.
     fn residual(&self, t: f64, p: &[f64]) -> Result<DVector<f64>> {
-        let (x_final, _) = final_state(self.sys, self.x0, &self.pwc(t, p), self.method(t))?;
+        let x_final = final_point(self.sys, self.x0, &self.pwc(t, p), self.method(t))?;
         Ok(self.weighted_error(&x_final))
     }
 
