@@ -514,8 +514,22 @@ fn seed_lane_major<D: LaneDual>(v: &mut Vec<D>, values: &[f64], dir: &[f64], k: 
     for (i, vi) in v.iter_mut().enumerate() {
         let (re, eps) = vi.parts_mut();
         *re = values[i];
-        eps[..k].copy_from_slice(&dir[i * k..(i + 1) * k]);
-        eps[k..].fill(0.0);
+        copy_lanes(eps, &dir[i * k..(i + 1) * k]);
+    }
+}
+
+/// `lanes[..k]` = `src` (k = src.len() <= lanes.len()), the other lanes 0. A full chunk (k the
+/// lanes' width, as [`lane_chunks`] mostly plans) copies a length known at compile time, which
+/// the compiler inlines: `copy_from_slice` of the run-time k is a call of memcpy per component,
+/// dearer than the copy itself (ODIN's `odin_solve 2`: 11.8e6 calls, 153e6 instructions).
+#[inline(always)]
+fn copy_lanes(lanes: &mut [f64], src: &[f64]) {
+    if src.len() == lanes.len() {
+        lanes.copy_from_slice(src);
+    } else {
+        let k = src.len();
+        lanes[..k].copy_from_slice(src);
+        lanes[k..].fill(0.0);
     }
 }
 
@@ -571,7 +585,13 @@ fn lanes_chunk<D: LaneDual, S: System + ?Sized>(
     for (i, r) in bufs.res.iter().enumerate() {
         let (re, eps) = r.parts();
         f[i] = re;
-        out[i * k..(i + 1) * k].copy_from_slice(&eps[..k]);
+        let w = eps.len();
+        if k == w {
+            // A full chunk: a copy of a compile-time length ([`copy_lanes`]).
+            out[i * w..(i + 1) * w].copy_from_slice(eps);
+        } else {
+            out[i * k..(i + 1) * k].copy_from_slice(&eps[..k]);
+        }
     }
     Ok(())
 }
