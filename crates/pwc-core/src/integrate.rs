@@ -24,8 +24,8 @@
 
 use crate::error::{Error, Result};
 use crate::signal::{Pwc, Signal};
-use crate::system::{eval, System};
-use nalgebra::{DMatrix, DVector};
+use crate::system::System;
+use nalgebra::{DMatrix, DMatrixView, DVector};
 
 mod directions;
 mod grid;
@@ -578,7 +578,7 @@ pub fn final_state<S: System + ?Sized>(
     pwc: &Pwc,
     method: Method,
 ) -> Result<FinalState> {
-    final_state_tracked(sys, x0, pwc, method, true)
+    final_state_with(sys, x0, pwc, method, true)
 }
 
 /// x(T) of the PWC control `pwc` from x0 alone: [`final_state`] without its track (the same
@@ -590,11 +590,12 @@ pub fn final_point<S: System + ?Sized>(
     pwc: &Pwc,
     method: Method,
 ) -> Result<DVector<f64>> {
-    Ok(final_state_tracked(sys, x0, pwc, method, false)?.0)
+    Ok(final_state_with(sys, x0, pwc, method, false)?.0)
 }
 
-/// [`final_state`], the track recorded only if `track` (else empty).
-fn final_state_tracked<S: System + ?Sized>(
+/// [`final_state`] with the track only if `track` (else empty): the same x(T) to the bit,
+/// without a state kept per step where the caller needs none.
+pub fn final_state_with<S: System + ?Sized>(
     sys: &S,
     x0: &[f64],
     pwc: &Pwc,
@@ -603,7 +604,7 @@ fn final_state_tracked<S: System + ?Sized>(
 ) -> Result<FinalState> {
     check_pwc_inputs(sys, x0, pwc, method)?;
     if !has_cheap_final_state(sys, method) {
-        let s = final_sensitivities(sys, x0, pwc, method)?;
+        let s = final_sensitivities_with(sys, x0, pwc, method, track)?;
         return Ok((s.x_final, s.steps));
     }
     let m = sys.n_controls();
@@ -689,52 +690,82 @@ pub fn final_sensitivities<S: System + ?Sized>(
     pwc: &Pwc,
     method: Method,
 ) -> Result<Sensitivity> {
+    final_sensitivities_with(sys, x0, pwc, method, true)
+}
+
+/// [`final_sensitivities`] with the track `steps` only if `track` (else empty): the same x(T)
+/// and derivatives to the bit, without a state kept per step, for a caller that needs no track
+/// (the time-optimal reference's Jacobians, the NLP's where the model has no ceilings).
+pub fn final_sensitivities_with<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    pwc: &Pwc,
+    method: Method,
+    track: bool,
+) -> Result<Sensitivity> {
     check_pwc_inputs(sys, x0, pwc, method)?;
+    let mut s = if let Some(limits) = sys.rate_limits() {
+        rate_limited::final_sensitivities(sys, x0, pwc, method, &limits)?
+    } else if let (Some((a, b)), Method::Rk4 { step_s }) = (sys.lti_matrices(), method) {
+        linear::final_sensitivities(sys, a, b, x0, pwc, step_s)?
+    } else {
+        return variational_sensitivities(sys, x0, pwc, method, track);
+    };
+    if !track {
+        s.steps = vec![];
+    }
+    Ok(s)
+}
+
+/// [`final_sensitivities_with`] of a general model: the variational equations piece by piece
+/// ([`variational`]), then the chain of the module doc backwards from T, the products written
+/// into kept matrices (nalgebra's `mul_to`, the arithmetic of its `*`).
+fn variational_sensitivities<S: System + ?Sized>(
+    sys: &S,
+    x0: &[f64],
+    pwc: &Pwc,
+    method: Method,
+    track: bool,
+) -> Result<Sensitivity> {
     let (n, m) = (sys.n_states(), sys.n_controls());
-    if let Some(limits) = sys.rate_limits() {
-        return rate_limited::final_sensitivities(sys, x0, pwc, method, &limits);
-    }
-    if let (Some((a, b)), Method::Rk4 { step_s }) = (sys.lti_matrices(), method) {
-        return linear::final_sensitivities(sys, a, b, x0, pwc, step_s);
-    }
     let knots = pwc.knots();
     let pieces = pwc.values.len();
-    let v = variational::piece_sensitivities(sys, x0, &knots, &pwc.values, method)?;
-    let phis: Vec<DMatrix<f64>> = v
-        .blocks
-        .iter()
-        .map(|b| DMatrix::from_column_slice(n, n, &b[..n * n]))
-        .collect();
-    let psis: Vec<DMatrix<f64>> = v
-        .blocks
-        .iter()
-        .map(|b| DMatrix::from_column_slice(n, m, &b[n * n..]))
-        .collect();
-    // The jumps F(x(t_i), u_{i-1}, t_i) - F(x(t_i), u_i, t_i) at the switching times.
-    let jumps = (1..pieces)
-        .map(|i| {
-            let x = &v.x_knots[i];
-            Ok(eval(sys, x, &pwc.values[i - 1], knots[i])?
-                - eval(sys, x, &pwc.values[i], knots[i])?)
-        })
-        .collect::<Result<Vec<DVector<f64>>>>()?;
-    let x_knots: Vec<DVector<f64>> = v
-        .x_knots
-        .iter()
-        .map(|x| DVector::from_column_slice(x))
-        .collect();
-    let x = x_knots[pieces].clone();
-    let steps = v.steps;
-    // Backward pass: P = Phi(T, t_{i+1}).
+    let v = variational::piece_sensitivities(sys, x0, &knots, &pwc.values, method, track)?;
+    // Phi_i and Psi_i: views of piece i's block (Phi | Psi).
+    let block = |i: usize| &v.blocks[i * n * (n + m)..(i + 1) * n * (n + m)];
+    let phi = |i: usize| DMatrixView::from_slice(&block(i)[..n * n], n, n);
+    let psi = |i: usize| DMatrixView::from_slice(&block(i)[n * n..], n, m);
     let sigma = pieces - 1;
+    // Column i - 1: the jump F(x(t_i), u_{i-1}, t_i) - F(x(t_i), u_i, t_i) at switching time i.
+    let mut jumps = DMatrix::zeros(n, sigma);
+    let (mut before, mut after) = (vec![0.0; n], vec![0.0; n]);
+    for i in 1..pieces {
+        let x = v.x_knots[i].as_slice();
+        before.fill(0.0);
+        sys.rhs(x, &pwc.values[i - 1], knots[i], &mut before)?;
+        after.fill(0.0);
+        sys.rhs(x, &pwc.values[i], knots[i], &mut after)?;
+        for (j, (b, a)) in jumps
+            .column_mut(i - 1)
+            .iter_mut()
+            .zip(before.iter().zip(&after))
+        {
+            *j = b - a;
+        }
+    }
+    let x = v.x_knots[pieces].clone();
+    let (x_knots, steps) = (v.x_knots, v.steps);
+    // Backward pass: P = Phi(T, t_{i+1}).
     let mut d_times = DMatrix::zeros(n, sigma);
     let mut d_values = DMatrix::zeros(n, pieces * m);
     let mut p = DMatrix::<f64>::identity(n, n);
+    let mut next = DMatrix::<f64>::zeros(n, n);
     for i in (0..pieces).rev() {
-        d_values.columns_mut(i * m, m).copy_from(&(&p * &psis[i]));
-        p = &p * &phis[i];
+        p.mul_to(&psi(i), &mut d_values.columns_mut(i * m, m));
+        p.mul_to(&phi(i), &mut next);
+        std::mem::swap(&mut p, &mut next);
         if i >= 1 {
-            d_times.set_column(i - 1, &(&p * &jumps[i - 1]));
+            p.mul_to(&jumps.column(i - 1), &mut d_times.column_mut(i - 1));
         }
     }
     Ok(Sensitivity {

@@ -120,10 +120,15 @@ impl Directions {
         }
     }
 
-    /// The whole n x (n + m) block (Phi | Psi), column-major, from the integrated columns
-    /// (n x integrated.len(), column-major, in the order of [`Directions::integrated`]).
-    pub fn assemble(&self, n: usize, computed: &[f64]) -> Vec<f64> {
-        let mut out = vec![0.0; n * self.columns.len()];
+    /// The number of columns of (Phi | Psi): n + m.
+    pub fn width(&self) -> usize {
+        self.columns.len()
+    }
+
+    /// The whole n x (n + m) block (Phi | Psi), column-major, into `out` (zero on entry), from
+    /// the integrated columns (n x integrated.len(), column-major, in the order of
+    /// [`Directions::integrated`]).
+    pub fn assemble(&self, n: usize, computed: &[f64], out: &mut [f64]) {
         for (col, rule) in out.chunks_exact_mut(n).zip(&self.columns) {
             match rule {
                 Column::Unit(j) => col[*j] = 1.0,
@@ -137,7 +142,6 @@ impl Directions {
                 }
             }
         }
-        out
     }
 }
 
@@ -257,7 +261,8 @@ mod tests {
         let d = Directions::from_parts(2, &[1], &c);
         assert_eq!(d.integrated, vec![0, 2, 5]);
         // Columns: Phi e0 = (1, 2), Psi g0-column = (3, 4), Psi g3-column = (5, 6).
-        let block = d.assemble(2, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0]);
+        let mut block = vec![0.0; 2 * d.width()];
+        d.assemble(2, &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0], &mut block);
         assert_eq!(
             block,
             vec![1.0, 2.0, 0.0, 1.0, 3.0, 4.0, 0.0, 0.0, 6.0, 8.0, 5.0, 6.0]

@@ -23,6 +23,7 @@ use super::directions::Directions;
 use super::{check_finite, integrate_segment, Method, SegmentWork};
 use crate::error::Result;
 use crate::system::{lane_chunks, tangents_lanes, System, TangentWork};
+use nalgebra::DVector;
 use std::ops::Range;
 use std::sync::Mutex;
 
@@ -31,16 +32,20 @@ use std::sync::Mutex;
 const GROUPS_PER_HORIZON: f64 = 8.0;
 
 /// The variational solution of every piece: (Phi_i, Psi_i) column by column as one n x (n + m)
-/// column-major block per piece, the state at every knot, and (t, x(t)) at every step.
+/// column-major block per piece, the blocks one after another (piece i at i n (n + m)), the
+/// state at every knot, and (t, x(t)) at every step.
 pub(super) struct PieceSensitivities {
-    pub blocks: Vec<Vec<f64>>,
-    pub x_knots: Vec<Vec<f64>>,
+    pub blocks: Vec<f64>,
+    pub x_knots: Vec<DVector<f64>>,
     pub steps: Vec<(f64, Vec<f64>)>,
 }
 
-/// What one chunk gives over a run of pieces: per piece, its columns (n x lanes, column-major)
-/// and the state at the piece's end.
-type ChunkRun = Vec<(Vec<f64>, Vec<f64>)>;
+/// What one chunk gives over a run of pieces, piece after piece: its k columns (n x k,
+/// column-major) and the state at the piece's end (n).
+struct ChunkRun {
+    columns: Vec<f64>,
+    x_ends: Vec<f64>,
+}
 
 /// The pieces (indices into the knots' intervals) in groups of consecutive pieces, each spanning
 /// at least horizon / [`GROUPS_PER_HORIZON`] (the last whatever is left).
@@ -98,7 +103,10 @@ fn run_chunk<S: System + ?Sized>(
     // The augmented state, restarted at each piece; its x part carries over.
     let mut y = vec![0.0; d];
     y[..n].copy_from_slice(x);
-    let mut out = Vec::with_capacity(run.len());
+    let mut out = ChunkRun {
+        columns: Vec::with_capacity(run.len() * n * k),
+        x_ends: Vec::with_capacity(run.len() * n),
+    };
     for i in run {
         let (a, b, ui) = (knots[i], knots[i + 1], &values[i]);
         work.set_controls(ui, &du, k);
@@ -126,26 +134,30 @@ fn run_chunk<S: System + ?Sized>(
             },
         )?;
         // The columns column-major (n x k), as the blocks hold them.
-        let mut columns = vec![0.0; n * k];
+        let start = out.columns.len();
+        out.columns.resize(start + n * k, 0.0);
+        let columns = &mut out.columns[start..];
         for (r, lanes) in y[n..].chunks_exact(k.max(1)).enumerate() {
             for (l, &v) in lanes.iter().enumerate() {
                 columns[l * n + r] = v;
             }
         }
-        out.push((columns, y[..n].to_vec()));
+        out.x_ends.extend_from_slice(&y[..n]);
     }
     Ok(out)
 }
 
 /// Phi_i and Psi_i of every piece of the PWC control (`knots`, `values`) from x0, the chunks in
-/// parallel (see the module doc). An error is the first in the order of the pieces (chunk 0
-/// before the others of a group): the same whatever thread ran what.
+/// parallel (see the module doc), the steps recorded only if `track` (else empty). An error is
+/// the first in the order of the pieces (chunk 0 before the others of a group): the same
+/// whatever thread ran what.
 pub(super) fn piece_sensitivities<S: System + ?Sized>(
     sys: &S,
     x0: &[f64],
     knots: &[f64],
     values: &[Vec<f64>],
     method: Method,
+    track: bool,
 ) -> Result<PieceSensitivities> {
     let n = sys.n_states();
     let dirs = Directions::of(sys)?;
@@ -161,12 +173,16 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
         .iter()
         .map(|_| (1..chunks).map(|_| Mutex::new(None)).collect())
         .collect();
-    let mut steps = vec![(0.0, x0.to_vec())];
-    let mut x_knots = vec![x0.to_vec()];
+    let mut steps = if track {
+        vec![(0.0, x0.to_vec())]
+    } else {
+        vec![]
+    };
+    let mut x_knots = vec![DVector::from_column_slice(x0)];
     let mut first: Vec<Result<ChunkRun>> = Vec::with_capacity(groups.len());
     rayon::scope(|scope| {
         for (g, run) in groups.iter().enumerate() {
-            let x = x_knots.last().unwrap().clone();
+            let x = x_knots.last().unwrap().as_slice().to_vec();
             for (c, slot) in (1..chunks).zip(&slots[g]) {
                 let (run, x, cols) = (run.clone(), x.clone(), cols(c));
                 scope.spawn(move |_| {
@@ -182,10 +198,14 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
                 cols(0),
                 run.clone(),
                 &x,
-                &mut |t, x| steps.push((t, x.to_vec())),
+                &mut |t, x| {
+                    if track {
+                        steps.push((t, x.to_vec()))
+                    }
+                },
             );
             if let Ok(r) = &r {
-                x_knots.extend(r.iter().map(|(_, x)| x.clone()));
+                x_knots.extend(r.x_ends.chunks_exact(n).map(DVector::from_column_slice));
             }
             let failed = r.is_err();
             first.push(r);
@@ -194,9 +214,10 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
             }
         }
     });
-    let mut computed: Vec<Vec<f64>> = (1..knots.len())
-        .map(|_| Vec::with_capacity(n * count))
-        .collect();
+    // Per piece: the integrated columns in order (each chunk's, chunk after chunk), then the block.
+    let block = n * dirs.width();
+    let mut blocks = Vec::with_capacity((knots.len() - 1) * block);
+    let mut computed = Vec::with_capacity(n * count);
     for (g, r0) in first.into_iter().enumerate() {
         let mut parts = vec![r0?];
         for slot in &slots[g] {
@@ -207,13 +228,17 @@ pub(super) fn piece_sensitivities<S: System + ?Sized>(
                     .expect("every spawned chunk ran")?,
             );
         }
-        for part in parts {
-            for (i, (cols, _)) in groups[g].clone().zip(part) {
-                computed[i].extend_from_slice(&cols);
+        for p in 0..groups[g].len() {
+            computed.clear();
+            for (part, c) in parts.iter().zip(&plan) {
+                let w = n * c.len();
+                computed.extend_from_slice(&part.columns[p * w..(p + 1) * w]);
             }
+            let start = blocks.len();
+            blocks.resize(start + block, 0.0);
+            dirs.assemble(n, &computed, &mut blocks[start..]);
         }
     }
-    let blocks = computed.iter().map(|c| dirs.assemble(n, c)).collect();
     Ok(PieceSensitivities {
         blocks,
         x_knots,

@@ -6,7 +6,7 @@ use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
 use crate::ceiling;
 use crate::error::{Error, Result};
 use crate::integrate::{
-    final_point, final_sensitivities, final_state, has_cheap_final_state, simulate, Method,
+    final_sensitivities_with, final_state_with, has_cheap_final_state, simulate, Method,
 };
 use crate::lsq::{Bounds, LinearConstraint, LmRun, LsqSettings, LsqSolver, Residuals};
 use crate::signal::Pwc;
@@ -80,8 +80,8 @@ struct StartObjective<'a, S: System + ?Sized> {
     /// [`final_state`]), a trial point computes them once and keeps them for the Jacobian at
     /// the same point, which is what an accepted trial asks for next.
     no_cheap_state: bool,
-    /// False where [`ceiling::minimize`] never reads the trial points' tracks (no ceilings):
-    /// their plain simulations then keep no state per step ([`final_point`]).
+    /// False where [`ceiling::minimize`] never reads the tracks (no ceilings): the simulations
+    /// then keep no state per step ([`final_state_with`], [`final_sensitivities_with`]).
     track: bool,
     kept: Option<(Vec<f64>, ceiling::Evaluation)>,
 }
@@ -120,7 +120,8 @@ impl<'a, S: System + ?Sized> StartObjective<'a, S> {
     /// Accepted points: with the exact Jacobian W dx(T)/dp.
     fn evaluate(&self, p: &[f64]) -> Result<ceiling::Evaluation> {
         let sigma = self.problem.sigma;
-        let s = final_sensitivities(self.sys, &self.problem.x0, &self.pwc(p), self.method)?;
+        let (x0, pwc) = (&self.problem.x0, self.pwc(p));
+        let s = final_sensitivities_with(self.sys, x0, &pwc, self.method, self.track)?;
         let r = self.miss(&s.x_final);
         let mut j = DMatrix::zeros(r.len(), p.len());
         j.columns_mut(0, sigma).copy_from(&s.d_times);
@@ -141,11 +142,7 @@ impl<'a, S: System + ?Sized> StartObjective<'a, S> {
             return Ok(out);
         }
         let (x0, pwc) = (&self.problem.x0, self.pwc(p));
-        let (x_final, steps) = if self.track {
-            final_state(self.sys, x0, &pwc, self.method)?
-        } else {
-            (final_point(self.sys, x0, &pwc, self.method)?, vec![])
-        };
+        let (x_final, steps) = final_state_with(self.sys, x0, &pwc, self.method, self.track)?;
         Ok((self.miss(&x_final), steps))
     }
 

@@ -61,7 +61,9 @@
 //! the target is met to the least-squares tolerance, not to an NLP's constraint tolerance.
 
 use crate::error::{Error, Result};
-use crate::integrate::{final_point, final_sensitivities, simulate, Method};
+use crate::integrate::{
+    final_point, final_sensitivities, final_sensitivities_with, simulate, Method,
+};
 use crate::lsq::{solve_lsq, Bounds, LsqSettings, Split};
 use crate::models::odin::Odin;
 use crate::signal::{Pwc, Signal};
@@ -210,7 +212,8 @@ impl<S: System> Problem<'_, S> {
         substeps: usize,
     ) -> Result<(DVector<f64>, DMatrix<f64>)> {
         let pwc = self.pwc(t, p);
-        let s = final_sensitivities(self.sys, self.x0, &pwc, self.method_with(t, substeps))?;
+        let method = self.method_with(t, substeps);
+        let s = final_sensitivities_with(self.sys, self.x0, &pwc, method, false)?;
         let n = self.x0.len();
         let r = self.weighted_error(&s.x_final);
         let mut jac = s.d_values;
