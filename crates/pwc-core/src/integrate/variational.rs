@@ -24,6 +24,7 @@ use super::{check_finite, integrate_segment, Method, SegmentWork};
 use crate::error::Result;
 use crate::system::{lane_chunks, tangents_lanes, System, TangentWork};
 use nalgebra::DVector;
+use std::cell::RefCell;
 use std::ops::Range;
 use std::sync::Mutex;
 
@@ -63,11 +64,49 @@ fn piece_groups(knots: &[f64]) -> Vec<Range<usize>> {
     groups
 }
 
+/// The buffers of [`run_chunk`]: the dual numbers, the integrator's stages, the chunk's
+/// directions in u and its augmented state. Every one is overwritten before it is read, so a
+/// kept one gives the same bits as a fresh one.
+#[derive(Default)]
+struct ChunkWork {
+    tangents: TangentWork,
+    segment: SegmentWork,
+    du: Vec<f64>,
+    y: Vec<f64>,
+}
+
+thread_local! {
+    /// This thread's [`ChunkWork`], kept across chunks, sensitivity integrations, starts and
+    /// counts (OpEn's cache pattern): the buffers are allocated once per thread.
+    static CHUNK_WORK: RefCell<ChunkWork> = RefCell::default();
+}
+
 /// Integrates the columns `cols` of (Phi | Psi) (indices into 0..n + m) from the state `x` at
 /// knot `run.start` through the pieces of `run` (each piece from Phi = I, Psi = 0 in its
-/// directions), calling `record(t, x)` after every step.
+/// directions), calling `record(t, x)` after every step, in this thread's [`ChunkWork`] (fresh
+/// buffers if it is in use: a model whose rhs integrates sensitivities itself).
 #[allow(clippy::too_many_arguments)]
 fn run_chunk<S: System + ?Sized>(
+    sys: &S,
+    knots: &[f64],
+    values: &[Vec<f64>],
+    method: Method,
+    cols: &[usize],
+    run: Range<usize>,
+    x: &[f64],
+    record: &mut dyn FnMut(f64, &[f64]),
+) -> Result<ChunkRun> {
+    let go = |w: &mut ChunkWork| run_chunk_in(w, sys, knots, values, method, cols, run, x, record);
+    CHUNK_WORK.with(|kept| match kept.try_borrow_mut() {
+        Ok(mut w) => go(&mut w),
+        Err(_) => go(&mut ChunkWork::default()),
+    })
+}
+
+/// [`run_chunk`] in the buffers `w`.
+#[allow(clippy::too_many_arguments)]
+fn run_chunk_in<S: System + ?Sized>(
+    w: &mut ChunkWork,
     sys: &S,
     knots: &[f64],
     values: &[Vec<f64>],
@@ -91,17 +130,23 @@ fn run_chunk<S: System + ?Sized>(
         };
         super::state_namer(sys)(whole.unwrap_or(d + i))
     };
+    let ChunkWork {
+        tangents: work,
+        segment,
+        du,
+        y,
+    } = w;
     // The chunk's directions in u, lane-major: column j of (0 | I) is e_{j - n} for j >= n.
-    let mut du = vec![0.0; m * k];
+    du.clear();
+    du.resize(m * k, 0.0);
     for (l, &j) in cols.iter().enumerate() {
         if j >= n {
             du[(j - n) * k + l] = 1.0;
         }
     }
-    let mut work = TangentWork::default();
-    let mut segment = SegmentWork::default();
     // The augmented state, restarted at each piece; its x part carries over.
-    let mut y = vec![0.0; d];
+    y.clear();
+    y.resize(d, 0.0);
     y[..n].copy_from_slice(x);
     let mut out = ChunkRun {
         columns: Vec::with_capacity(run.len() * n * k),
@@ -118,21 +163,13 @@ fn run_chunk<S: System + ?Sized>(
         }
         let mut rhs = |t: f64, y: &[f64], dy: &mut [f64]| -> Result<()> {
             let (head, tail) = dy.split_at_mut(n);
-            tangents_lanes(&mut work, sys, &y[..n], t, &y[n..], head, tail)
+            tangents_lanes(work, sys, &y[..n], t, &y[n..], head, tail)
         };
-        integrate_segment(
-            &mut rhs,
-            a,
-            b,
-            &mut y,
-            method,
-            &mut segment,
-            |t, y, _, previous| {
-                check_finite(y, d, t, &name, previous)?;
-                record(t, &y[..n]);
-                Ok(())
-            },
-        )?;
+        integrate_segment(&mut rhs, a, b, y, method, segment, |t, y, _, previous| {
+            check_finite(y, d, t, &name, previous)?;
+            record(t, &y[..n]);
+            Ok(())
+        })?;
         // The columns column-major (n x k), as the blocks hold them.
         let start = out.columns.len();
         out.columns.resize(start + n * k, 0.0);
