@@ -739,17 +739,16 @@ fn variational_sensitivities<S: System + ?Sized>(
     // Column i - 1: the jump F(x(t_i), u_{i-1}, t_i) - F(x(t_i), u_i, t_i) at switching time i.
     let mut jumps = DMatrix::zeros(n, sigma);
     let (mut before, mut after) = (vec![0.0; n], vec![0.0; n]);
-    for i in 1..pieces {
-        let x = v.x_knots[i].as_slice();
+    // The switching times t_i with x(t_i) and (u_{i-1}, u_i), i = 1..sigma.
+    let switchings = (knots[1..pieces].iter())
+        .zip(&v.x_knots[1..pieces])
+        .zip(pwc.values.windows(2));
+    for (mut jump, ((&t, x), u)) in jumps.column_iter_mut().zip(switchings) {
         before.fill(0.0);
-        sys.rhs(x, &pwc.values[i - 1], knots[i], &mut before)?;
+        sys.rhs(x.as_slice(), &u[0], t, &mut before)?;
         after.fill(0.0);
-        sys.rhs(x, &pwc.values[i], knots[i], &mut after)?;
-        for (j, (b, a)) in jumps
-            .column_mut(i - 1)
-            .iter_mut()
-            .zip(before.iter().zip(&after))
-        {
+        sys.rhs(x.as_slice(), &u[1], t, &mut after)?;
+        for (j, (b, a)) in jump.iter_mut().zip(before.iter().zip(&after)) {
             *j = b - a;
         }
     }

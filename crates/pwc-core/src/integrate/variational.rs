@@ -154,7 +154,7 @@ fn run_chunk_in<S: System + ?Sized>(
     };
     for i in run {
         let (a, b, ui) = (knots[i], knots[i + 1], &values[i]);
-        work.set_controls(ui, &du, k);
+        work.set_controls(ui, du, k);
         y[n..].fill(0.0);
         for (l, &j) in cols.iter().enumerate() {
             if j < n {
