@@ -5,7 +5,9 @@
 use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
 use crate::ceiling;
 use crate::error::{Error, Result};
-use crate::integrate::{final_sensitivities, final_state, has_cheap_final_state, simulate, Method};
+use crate::integrate::{
+    final_sensitivities_with, final_state_with, has_cheap_final_state, simulate, Method,
+};
 use crate::lsq::{Bounds, LinearConstraint, LmRun, LsqSettings, LsqSolver, Residuals};
 use crate::signal::Pwc;
 use crate::system::System;
@@ -78,6 +80,9 @@ struct StartObjective<'a, S: System + ?Sized> {
     /// [`final_state`]), a trial point computes them once and keeps them for the Jacobian at
     /// the same point, which is what an accepted trial asks for next.
     no_cheap_state: bool,
+    /// False where [`ceiling::minimize`] never reads the tracks (no ceilings): the simulations
+    /// then keep no state per step ([`final_state_with`], [`final_sensitivities_with`]).
+    track: bool,
     kept: Option<(Vec<f64>, ceiling::Evaluation)>,
 }
 
@@ -90,6 +95,7 @@ impl<'a, S: System + ?Sized> StartObjective<'a, S> {
             method,
             w: DVector::from_column_slice(&problem.weights),
             no_cheap_state: !has_cheap_final_state(sys, method),
+            track: ceiling::has_ceilings(sys, &problem.x0),
             kept: None,
         }
     }
@@ -114,7 +120,8 @@ impl<'a, S: System + ?Sized> StartObjective<'a, S> {
     /// Accepted points: with the exact Jacobian W dx(T)/dp.
     fn evaluate(&self, p: &[f64]) -> Result<ceiling::Evaluation> {
         let sigma = self.problem.sigma;
-        let s = final_sensitivities(self.sys, &self.problem.x0, &self.pwc(p), self.method)?;
+        let (x0, pwc) = (&self.problem.x0, self.pwc(p));
+        let s = final_sensitivities_with(self.sys, x0, &pwc, self.method, self.track)?;
         let r = self.miss(&s.x_final);
         let mut j = DMatrix::zeros(r.len(), p.len());
         j.columns_mut(0, sigma).copy_from(&s.d_times);
@@ -134,7 +141,8 @@ impl<'a, S: System + ?Sized> StartObjective<'a, S> {
             self.kept = Some((p.to_vec(), e));
             return Ok(out);
         }
-        let (x_final, steps) = final_state(self.sys, &self.problem.x0, &self.pwc(p), self.method)?;
+        let (x0, pwc) = (&self.problem.x0, self.pwc(p));
+        let (x_final, steps) = final_state_with(self.sys, x0, &pwc, self.method, self.track)?;
         Ok((self.miss(&x_final), steps))
     }
 
