@@ -264,6 +264,35 @@ mod tests {
         o[0]
     }
 
+    /// The AVX2 build of the tape (where the processor has it) gives the portable build's
+    /// numbers to the bit, in f64 and in the sensitivities' lane duals.
+    #[test]
+    fn avx2_tape_is_the_portable_tape() {
+        use crate::system::lanes::{Lanes, Tangent};
+        let src = ["v * cos(x) - k * x^3 / (1 + exp(-u)) + sqrt(abs(v) + t)".to_string()];
+        let tape = compile(&src, &names(), "e").unwrap();
+        let mut rng = crate::optimize::SplitMix(3);
+        let mut draw = || 4.0 * rng.next_f64() - 2.0;
+        for _ in 0..40 {
+            let (x, u, t) = ([draw(), draw()], [draw()], draw().abs());
+            let (mut a, mut b) = ([0.0], [0.0]);
+            tape.eval(&x, &u, t, &mut a);
+            tape.eval_portable(&x, &u, t, &mut b);
+            assert_eq!(a[0].to_bits(), b[0].to_bits());
+            let dual = |v: f64, l: usize| {
+                let mut eps = Tangent([0.0; 9]);
+                eps.0[l] = 1.0;
+                Lanes::new(v, eps)
+            };
+            let (xd, ud) = ([dual(x[0], 0), dual(x[1], 1)], [dual(u[0], 2)]);
+            let zero = Lanes::<f64, 9>::from_re(0.0);
+            let (mut a, mut b) = ([zero], [zero]);
+            tape.eval(&xd, &ud, t, &mut a);
+            tape.eval_portable(&xd, &ud, t, &mut b);
+            assert_eq!(format!("{:?}", a[0]), format!("{:?}", b[0]));
+        }
+    }
+
     #[test]
     fn precedence_and_assoc() {
         assert_eq!(ev("1 + 2 * 3", &[0.0, 0.0], &[0.0], 0.0), 7.0);

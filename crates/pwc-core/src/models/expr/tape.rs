@@ -172,6 +172,24 @@ impl Tape {
     /// little memory), on the heap beyond.
     #[inline]
     pub fn eval<D: Scalar>(&self, x: &[D], u: &[D], t: f64, out: &mut [D]) {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the processor has AVX2 (tested just above).
+            return unsafe { self.eval_avx2(x, u, t, out) };
+        }
+        self.eval_portable(x, u, t, out)
+    }
+
+    /// [`Tape::eval_portable`] compiled for AVX2 (the lane duals' arithmetic 4 lanes to an
+    /// instruction): the same numbers, as for ODIN's rhs (`models::odin`).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn eval_avx2<D: Scalar>(&self, x: &[D], u: &[D], t: f64, out: &mut [D]) {
+        self.eval_portable(x, u, t, out)
+    }
+
+    #[inline(always)]
+    pub(super) fn eval_portable<D: Scalar>(&self, x: &[D], u: &[D], t: f64, out: &mut [D]) {
         assert!(
             x.len() == self.n_states
                 && u.len() == self.n_controls
