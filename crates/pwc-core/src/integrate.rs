@@ -24,7 +24,7 @@
 
 use crate::error::{Error, Result};
 use crate::signal::{Pwc, Signal};
-use crate::system::System;
+use crate::system::{eval, System};
 use nalgebra::{DMatrix, DMatrixView, DVector};
 
 mod directions;
@@ -781,19 +781,9 @@ fn variational_sensitivities<S: System + ?Sized>(
     let sigma = pieces - 1;
     // Column i - 1: the jump F(x(t_i), u_{i-1}, t_i) - F(x(t_i), u_i, t_i) at switching time i.
     let mut jumps = DMatrix::zeros(n, sigma);
-    let (mut before, mut after) = (vec![0.0; n], vec![0.0; n]);
-    // The switching times t_i with x(t_i) and (u_{i-1}, u_i), i = 1..sigma.
-    let switchings = (knots[1..pieces].iter())
-        .zip(&v.x_knots[1..pieces])
-        .zip(pwc.values.windows(2));
-    for (mut jump, ((&t, x), u)) in jumps.column_iter_mut().zip(switchings) {
-        before.fill(0.0);
-        sys.rhs(x.as_slice(), &u[0], t, &mut before)?;
-        after.fill(0.0);
-        sys.rhs(x.as_slice(), &u[1], t, &mut after)?;
-        for (j, (b, a)) in jump.iter_mut().zip(before.iter().zip(&after)) {
-            *j = b - a;
-        }
+    for (i, mut jump) in jumps.column_iter_mut().enumerate() {
+        let (t, x) = (knots[i + 1], v.x_knots[i + 1].as_slice());
+        jump.copy_from(&(eval(sys, x, &pwc.values[i], t)? - eval(sys, x, &pwc.values[i + 1], t)?));
     }
     let x = v.x_knots[pieces].clone();
     let (x_knots, steps) = (v.x_knots, v.steps);
