@@ -71,6 +71,12 @@ macro_rules! any_model {
             fn lti_matrices(&self) -> Option<(&nalgebra::DMatrix<f64>, &nalgebra::DMatrix<f64>)> {
                 match self { $(AnyModel::$variant(m) => m.lti_matrices(),)* }
             }
+            fn states_absent_from_rhs(&self) -> Vec<usize> {
+                match self { $(AnyModel::$variant(m) => m.states_absent_from_rhs(),)* }
+            }
+            fn constant_input_matrix(&self) -> Option<nalgebra::DMatrix<f64>> {
+                match self { $(AnyModel::$variant(m) => m.constant_input_matrix(),)* }
+            }
             fn n_states(&self) -> usize {
                 match self { $(AnyModel::$variant(m) => m.n_states(),)* }
             }
@@ -136,5 +142,32 @@ impl AnyModel {
                 [k * lonlat[1].to_radians().cos(), k]
             }
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// [`AnyModel`] passes on the structure its models declare (a model run through the CLI or
+    /// Python integrates the same sensitivity directions as the library's: ODIN 17, not 20).
+    #[test]
+    fn any_model_passes_on_the_structure_declarations() {
+        fn same<S: System + Clone + Into<AnyModel>>(m: S) {
+            let any: AnyModel = m.clone().into();
+            assert_eq!(any.states_absent_from_rhs(), m.states_absent_from_rhs());
+            assert_eq!(any.constant_input_matrix(), m.constant_input_matrix());
+            assert_eq!(
+                (any.n_states(), any.n_controls()),
+                (m.n_states(), m.n_controls())
+            );
+        }
+        same(odin::Odin::default());
+        same(Pendulum::default());
+        same(Linear::double_integrator());
+        assert_eq!(
+            AnyModel::from(odin::Odin::default()).states_absent_from_rhs(),
+            vec![0, 1, 2]
+        );
     }
 }
