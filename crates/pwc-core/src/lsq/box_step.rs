@@ -76,6 +76,8 @@ struct BoxDual<'a> {
     p: usize,
     /// J column-major.
     jc: &'a [f64],
+    /// J row-major (J' column-major), for the products J'z of all p columns at once.
+    jt: Vec<f64>,
     r: &'a [f64],
     d2: &'a [f64],
     lambda: f64,
@@ -84,6 +86,28 @@ struct BoxDual<'a> {
 }
 
 impl BoxDual<'_> {
+    /// out = J'z (out_c = J_c'z, each summed over the rows in order from -0.0, the bits of
+    /// `J_c.iter().zip(z).map(|(a, b)| a * b).sum()`), with `abs`: |J|'z. By rows of J, so that
+    /// the p sums advance together in vector registers instead of one latency-bound sum per
+    /// column (the dual evaluations and the active-set multipliers of the time-optimal
+    /// reference's 640 parameters: most of its box steps' time).
+    fn jt_mul(&self, z: &[f64], abs: bool, out: &mut Vec<f64>) {
+        out.clear();
+        out.resize(self.p, -0.0);
+        for (i, &zi) in z.iter().enumerate().take(self.n) {
+            let row = &self.jt[i * self.p..(i + 1) * self.p];
+            if abs {
+                for (o, a) in out.iter_mut().zip(row) {
+                    *o += a.abs() * zi;
+                }
+            } else {
+                for (o, a) in out.iter_mut().zip(row) {
+                    *o += a * zi;
+                }
+            }
+        }
+    }
+
     fn eval(&self, z: Vec<f64>) -> DualPoint {
         let n = self.n;
         let mut grad: Vec<f64> = (0..n).map(|i| self.lambda * z[i] - self.r[i]).collect();
@@ -92,9 +116,11 @@ impl BoxDual<'_> {
             - (0..n).map(|i| self.r[i] * z[i]).sum::<f64>();
         let mut dp = vec![0.0; self.p];
         let mut piece = vec![0i8; self.p];
+        let mut jtz = Vec::new();
+        self.jt_mul(&z, false, &mut jtz);
         for c in 0..self.p {
             let col = &self.jc[c * n..(c + 1) * n];
-            let t: f64 = col.iter().zip(&z).map(|(a, b)| a * b).sum();
+            let t = jtz[c];
             let u = -t / self.d2[c];
             let v = if u <= self.lo[c] {
                 piece[c] = -1;
@@ -184,8 +210,8 @@ impl BoxDual<'_> {
             }
         }
         let col = |c: usize| &self.jc[c * n..(c + 1) * n];
-        let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
         let mut x = vec![0.0; p];
+        let (mut jtw, mut jtwa, mut jtz) = (Vec::new(), Vec::new(), Vec::new());
         for _ in 0..max_iter {
             let fi: Vec<usize> = (0..p).filter(|&c| state[c] == 0).collect();
             let mut rt = DVector::from_column_slice(self.r);
@@ -194,7 +220,7 @@ impl BoxDual<'_> {
                     rt[i] += a * dp[c];
                 }
             }
-            self.solve_free(&fi, &rt, &mut x)?;
+            self.solve_free(&fi, &rt, &mut x, &mut jtz)?;
             let mut alpha = 1.0;
             let mut hit = None;
             for &c in &fi {
@@ -238,12 +264,12 @@ impl BoxDual<'_> {
             }
             let mut worst = 0.0;
             let mut release = None;
-
+            self.jt_mul(&w, false, &mut jtw);
+            self.jt_mul(&wa, true, &mut jtwa);
             for c in (0..p).filter(|&c| state[c] != 0 && self.lo[c] < self.hi[c]) {
-                let jc = col(c);
                 let damp = self.lambda * self.d2[c] * dp[c];
-                let g = dot(jc, &w) + damp;
-                let size: f64 = jc.iter().zip(&wa).map(|(a, b)| a.abs() * b).sum::<f64>();
+                let g = jtw[c] + damp;
+                let size = jtwa[c];
                 let v = f64::from(state[c]) * g; // > 0: the cost falls moving inward
                 if v > 1e-13 * (size + damp.abs()) {
                     let v = v / self.d2[c].sqrt();
@@ -264,7 +290,13 @@ impl BoxDual<'_> {
     /// The minimiser x_F of 0.5 |J_F x + rt|^2 + 0.5 lambda |D_F x|^2 into `x`, by the smaller of
     /// the push-through system (lambda I + J_F D_F^-2 J_F') z = rt, x = -D_F^-2 J_F' z and the
     /// normal equations (J_F'J_F + lambda D_F^2) x = -J_F' rt, with one step of refinement.
-    fn solve_free(&self, fi: &[usize], rt: &DVector<f64>, x: &mut [f64]) -> Option<()> {
+    fn solve_free(
+        &self,
+        fi: &[usize],
+        rt: &DVector<f64>,
+        x: &mut [f64],
+        jtz: &mut Vec<f64>,
+    ) -> Option<()> {
         let n = self.n;
         let col = |c: usize| &self.jc[c * n..(c + 1) * n];
         let dot = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x * y).sum::<f64>();
@@ -274,16 +306,18 @@ impl BoxDual<'_> {
             for _ in 0..2 {
                 // The residual of K z = rt is rt + J_F x(z) - lambda z.
                 let mut res = rt - &z * self.lambda;
+                self.jt_mul(z.as_slice(), false, jtz);
                 for &c in fi {
-                    let u = -dot(col(c), z.as_slice()) / self.d2[c];
+                    let u = -jtz[c] / self.d2[c];
                     for (i, a) in col(c).iter().enumerate() {
                         res[i] += a * u;
                     }
                 }
                 z += ch.solve(&res);
             }
+            self.jt_mul(z.as_slice(), false, jtz);
             for &c in fi {
-                x[c] = -dot(col(c), z.as_slice()) / self.d2[c];
+                x[c] = -jtz[c] / self.d2[c];
             }
         } else {
             let m = fi.len();
@@ -346,6 +380,7 @@ pub(super) fn box_step_warm(
         n,
         p,
         jc: j.as_slice(),
+        jt: j.transpose().as_slice().to_vec(),
         r: r.as_slice(),
         d2,
         lambda,
@@ -466,5 +501,57 @@ impl BoxDual<'_> {
             cur = next;
         }
         Err(Some(cur))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::SplitMix;
+
+    /// J'z by rows has the bits of the per-column sums it replaced (in order from -0.0), with
+    /// signed zeros, subnormal and huge entries among the data.
+    #[test]
+    fn products_by_rows_are_the_column_sums_to_the_bit() {
+        let mut g = SplitMix(7);
+        for (n, p) in [(1, 1), (3, 7), (12, 640), (13, 5)] {
+            let mut v = |k: usize| -> f64 {
+                match k % 11 {
+                    0 => -0.0,
+                    1 => 0.0,
+                    2 => 1e-310 * (g.next_f64() - 0.5),
+                    3 => 1e300 * (g.next_f64() - 0.5),
+                    _ => g.next_f64() * 4.0 - 2.0,
+                }
+            };
+            let j = DMatrix::from_fn(n, p, |i, c| v(i * 31 + c * 7));
+            let z: Vec<f64> = (0..n).map(|i| v(i * 5 + 3)).collect();
+            let (r, d2, lo, hi) = (vec![0.0; n], vec![1.0; p], vec![-1.0; p], vec![1.0; p]);
+            let dual = BoxDual {
+                n,
+                p,
+                jc: j.as_slice(),
+                jt: j.transpose().as_slice().to_vec(),
+                r: &r,
+                d2: &d2,
+                lambda: 1.0,
+                lo: &lo,
+                hi: &hi,
+            };
+            let (mut plain, mut abs) = (vec![], vec![]);
+            dual.jt_mul(&z, false, &mut plain);
+            dual.jt_mul(&z, true, &mut abs);
+            for c in 0..p {
+                let col = &j.as_slice()[c * n..(c + 1) * n];
+                let want: f64 = col.iter().zip(&z).map(|(a, b)| a * b).sum();
+                let want_abs: f64 = col.iter().zip(&z).map(|(a, b)| a.abs() * b).sum();
+                assert_eq!(plain[c].to_bits(), want.to_bits(), "n {n} p {p} column {c}");
+                assert_eq!(
+                    abs[c].to_bits(),
+                    want_abs.to_bits(),
+                    "n {n} p {p} column {c}"
+                );
+            }
+        }
     }
 }
