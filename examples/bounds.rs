@@ -201,8 +201,7 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
                     bounds(
                         sys,
                         &Norm::Two,
-                        &xr,
-                        r,
+                        (&xr, r, None),
                         &xp,
                         &up,
                         &pwc.switching_times,
@@ -266,8 +265,7 @@ fn measure<S: System>(sys: &S, name: &str, r: &Signal, t: f64, x0: &[f64], pwc: 
     let b = bounds(
         sys,
         &Norm::Two,
-        &xr,
-        r,
+        (&xr, r, None),
         &xp,
         &up,
         &pwc.switching_times,

@@ -3,10 +3,11 @@
 //! exactly where every float is exact), on the pendulum and ODIN, on randomised linear and
 //! nonlinear systems (proptest); a trajectory that is not the integrator's (a perturbed state)
 //! is not enclosed; no bound for an adaptive method; not rigorous for a model that is not
-//! interval-exact.
+//! interval-exact. The reference's rounding enclosed beforehand (`validated_with`) gives the
+//! same bound to the bit.
 use nalgebra::DMatrix;
 use proptest::prelude::*;
-use pwc_core::bound::validated;
+use pwc_core::bound::{trajectory_rounding, validated, validated_with};
 use pwc_core::integrate::{simulate, Method, Trajectory};
 use pwc_core::lognorm::Norm;
 use pwc_core::models::odin::Odin;
@@ -52,6 +53,12 @@ fn check<S: System>(
     let actual = error(xp.final_state(), xr.final_state(), norm);
     let v = validated(sys, norm, method, (&xr, ur), (&xp, up)).unwrap();
     prop_assert!(v.rigorous && v.consistent, "{v:?}");
+    // The reference's rounding enclosed beforehand (as a solve does during its NLP and a sweep
+    // once for all counts) gives the same bound to the bit.
+    let reference = trajectory_rounding(sys, method, &xr, ur).unwrap();
+    let w = validated_with(sys, norm, method, (&xr, ur, Some(&reference)), (&xp, up)).unwrap();
+    prop_assert_eq!(w.bound.to_bits(), v.bound.to_bits());
+    prop_assert_eq!(format!("{:?}", w.enclosure), format!("{:?}", v.enclosure));
     prop_assert!(v.bound >= actual, "{} < {actual}", v.bound);
     let rounding = ulps_per_step * (v.steps as f64) * scale(&[&xr, &xp]) * f64::EPSILON;
     prop_assert!(

@@ -30,7 +30,9 @@ pub use eq16::{eq16, Eq16, Eq16Piece, Eq16Samples, ScaledEq16};
 pub use scaling::ScalingSettings;
 pub use sdp::{full_matrix_weighting, theorem1_full_matrix, FullMatrixTheorem1};
 pub use theorem1::{theorem1, ScaledTheorem1, Theorem1, Theorem1Samples};
-pub use validated::{validated, Validated};
+pub use validated::{
+    trajectory_rounding, validated, validated_with, TrajectoryRounding, Validated,
+};
 
 use crate::aposteriori::{aposteriori_with, Aposteriori, SECOND, TAIL};
 use crate::error::Result;
@@ -88,12 +90,13 @@ pub struct BoundSettings {
 /// Both bounds for a solve: unscaled in `norm`, and for the 2-norm also with the optimal
 /// diagonal scaling (the ones to report), the tube bound and the validated bound.
 /// `n_uniform`: Theorem-1 grid steps; `n_samples`: eq. (16) samples per piece.
+/// `reference_rounding`: the reference's enclosed rounding for the validated bound, if computed
+/// already ([`trajectory_rounding`]; None: here).
 #[allow(clippy::too_many_arguments)]
 pub fn bounds<S: System + ?Sized>(
     sys: &S,
     norm: &Norm,
-    xr: &Trajectory,
-    ur: &Signal,
+    (xr, ur, reference_rounding): (&Trajectory, &Signal, Option<&Result<TrajectoryRounding>>),
     xp: &Trajectory,
     up: &Signal,
     switching_times: &[f64],
@@ -136,7 +139,7 @@ pub fn bounds<S: System + ?Sized>(
     let tube = || aposteriori_with(sys, norm, xr, ur, xp, settings.tube_pieces, SECOND, TAIL);
     let valid = || {
         let m = settings.method?;
-        validated(sys, norm, m, (xr, ur), (xp, up))
+        validated_with(sys, norm, m, (xr, ur, reference_rounding), (xp, up))
     };
     let (s, (a, v)) = rayon::join(sampled, || rayon::join(tube, valid));
     let (theorem1, theorem1_unscaled, eq16, eq16_unscaled, theorem1_full_matrix) = s?;

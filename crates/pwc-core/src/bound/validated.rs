@@ -90,8 +90,11 @@ pub struct Validated {
     pub evaluations: usize,
 }
 
-/// The enclosed rounding D_K = Y_K - y_K of one trajectory, and what it took.
-struct Rounding {
+/// The enclosed rounding D_K = Y_K - y_K of one trajectory, and what it took: for the
+/// reference, a function of the reference alone, so a solve encloses it while its NLP runs and a
+/// sweep once for all its counts ([`trajectory_rounding`], [`validated_with`]).
+#[derive(Debug, Clone)]
+pub struct TrajectoryRounding {
     d: Vec<Interval>,
     undecided: bool,
     evaluations: usize,
@@ -100,9 +103,25 @@ struct Rounding {
     step_ulps: f64,
 }
 
+/// The enclosed rounding of the trajectory `tr` integrated by `method` under `u` (None unless
+/// `method` is fixed-step RK4; an error where a step's box leaves the model's domain): what
+/// [`validated_with`] takes for the reference.
+pub fn trajectory_rounding<S: System + ?Sized>(
+    sys: &S,
+    method: Method,
+    tr: &Trajectory,
+    u: &Signal,
+) -> Option<Result<TrajectoryRounding>> {
+    matches!(method, Method::Rk4 { .. }).then(|| rounding(sys, tr, u))
+}
+
 /// Encloses the rounding of the trajectory `tr` integrated under `u` (module doc: forward
 /// boxes, then the backward sum).
-fn rounding<S: System + ?Sized>(sys: &S, tr: &Trajectory, u: &Signal) -> Result<Rounding> {
+fn rounding<S: System + ?Sized>(
+    sys: &S,
+    tr: &Trajectory,
+    u: &Signal,
+) -> Result<TrajectoryRounding> {
     let ts = &tr.t;
     let n = tr.x[0].len();
     let k_steps = ts.len() - 1;
@@ -175,7 +194,7 @@ fn rounding<S: System + ?Sized>(sys: &S, tr: &Trajectory, u: &Signal) -> Result<
         });
     }
     let (sum, _, _) = propagate(&terms, &vec![Interval::ZERO; n]);
-    Ok(Rounding {
+    Ok(TrajectoryRounding {
         d: (0..n).map(|i| sum[i].intersect(d[i])).collect(),
         undecided,
         evaluations,
@@ -204,12 +223,34 @@ pub fn validated<S: System + ?Sized>(
     (xr, ur): (&Trajectory, &Signal),
     (xp, up): (&Trajectory, &Signal),
 ) -> Option<Validated> {
+    validated_with(sys, norm, method, (xr, ur, None), (xp, up))
+}
+
+/// [`validated`] with the reference's rounding enclosed already (`trajectory_rounding(sys,
+/// method, xr, ur)`; None: enclosed here, in parallel with the PWC trajectory's): the same
+/// bound to the bit.
+pub fn validated_with<S: System + ?Sized>(
+    sys: &S,
+    norm: &Norm,
+    method: Method,
+    (xr, ur, reference): (&Trajectory, &Signal, Option<&Result<TrajectoryRounding>>),
+    (xp, up): (&Trajectory, &Signal),
+) -> Option<Validated> {
     if !matches!(method, Method::Rk4 { .. }) {
         return None;
     }
     let n = xr.x[0].len();
     let steps = xr.t.len() + xp.t.len() - 2;
-    let (r, p) = rayon::join(|| rounding(sys, xr, ur), || rounding(sys, xp, up));
+    let (r, p) = match reference {
+        Some(r) => (
+            r.as_ref().ok().cloned().ok_or(()),
+            rounding(sys, xp, up).map_err(|_| ()),
+        ),
+        None => {
+            let (r, p) = rayon::join(|| rounding(sys, xr, ur), || rounding(sys, xp, up));
+            (r.map_err(|_| ()), p.map_err(|_| ()))
+        }
+    };
     // A step whose box leaves the model's domain has no enclosure: no bound.
     let (Ok(r), Ok(p)) = (r, p) else {
         return Some(Validated {

@@ -30,7 +30,10 @@ pub use settings::{Progress, SolveSettings, StartOutcome};
 pub use starts::{coarsen, refine, starts, SplitMix};
 pub use sweep::{sweep, sweep_apriori, sweep_until};
 
-use crate::bound::{bounds, BoundFigures, BoundSettings, Eq16, ScalingSettings, Theorem1};
+use crate::bound::{
+    bounds, trajectory_rounding, BoundFigures, BoundSettings, Eq16, ScalingSettings, Theorem1,
+    TrajectoryRounding,
+};
 use crate::error::{Error, Result};
 use crate::integrate::{simulate, Method, Trajectory};
 use crate::lognorm::Norm;
@@ -163,7 +166,7 @@ pub fn solve<S: System + ?Sized>(
     settings: &SolveSettings,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solution> {
-    solve_nlp(sys, problem, settings, None, progress)?.finish(sys, problem, settings)
+    solve_nlp(sys, problem, settings, None, true, progress)?.finish(sys, problem, settings, None)
 }
 
 /// A solve up to its NLP's outcomes (the bounds still to come: [`Solved::finish`]).
@@ -175,23 +178,41 @@ struct Solved {
     /// Seconds so far, and per phase.
     seconds: f64,
     phases: Vec<(String, f64)>,
+    /// The reference's enclosed rounding for the validated bound, computed while the NLP ran
+    /// (None: by the bounds).
+    reference_rounding: Option<Result<TrajectoryRounding>>,
 }
 
-/// The reference and the NLP of a solve (`nested`: as [`nlp`]).
+/// The reference and the NLP of a solve (`nested`: as [`nlp`]; `enclose_reference`: the
+/// reference's part of the validated bound too, alongside the NLP).
 fn solve_nlp<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
     settings: &SolveSettings,
     nested: Option<&Pwc>,
+    enclose_reference: bool,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solved> {
     let clock = Instant::now();
     let (method, xr) = prepare(sys, problem, settings)?;
     let x_aim = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
     let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
-    let (outcomes, best) = nlp(
-        sys, problem, settings, &xr, &x_aim, method, nested, progress,
-    )?;
+    // The reference's part of the validated bound depends on the reference alone: enclosed
+    // while the NLP runs, it fills the cores the NLP's last starts leave idle.
+    let (nlp, reference_rounding) = race::join_if(
+        settings.parallel,
+        || {
+            nlp(
+                sys, problem, settings, &xr, &x_aim, method, nested, progress,
+            )
+        },
+        || {
+            enclose_reference
+                .then(|| trajectory_rounding(sys, method, &xr, &problem.reference))
+                .flatten()
+        },
+    );
+    let (outcomes, best) = nlp?;
     phases.push(("nlp".into(), clock.elapsed().as_secs_f64() - phases[0].1));
     Ok(Solved {
         method,
@@ -200,16 +221,19 @@ fn solve_nlp<S: System + ?Sized>(
         best,
         seconds: clock.elapsed().as_secs_f64(),
         phases,
+        reference_rounding,
     })
 }
 
 impl Solved {
-    /// The solution of the best start, with its bounds.
+    /// The solution of the best start, with its bounds (`reference_rounding`: the reference's
+    /// part of the validated bound if enclosed already, else this solve's own or none).
     fn finish<S: System + ?Sized>(
         self,
         sys: &S,
         problem: &PwcProblem,
         settings: &SolveSettings,
+        reference_rounding: Option<&Result<TrajectoryRounding>>,
     ) -> Result<Solution> {
         let b = &self.outcomes[self.best];
         let (pwc, label, iterations) = (b.pwc.clone().unwrap(), b.label.clone(), b.iterations);
@@ -218,7 +242,10 @@ impl Solved {
             problem,
             settings,
             self.method,
-            self.xr,
+            (
+                self.xr,
+                reference_rounding.or(self.reference_rounding.as_ref()),
+            ),
             pwc,
             self.outcomes,
             label,
@@ -278,7 +305,7 @@ pub fn evaluate<S: System + ?Sized>(
         problem,
         settings,
         method,
-        xr,
+        (xr, None),
         pwc,
         vec![],
         "given control".into(),
@@ -295,7 +322,7 @@ fn finish<S: System + ?Sized>(
     problem: &PwcProblem,
     settings: &SolveSettings,
     method: Method,
-    xr: Trajectory,
+    (xr, reference_rounding): (Trajectory, Option<&Result<TrajectoryRounding>>),
     pwc: Pwc,
     starts: Vec<StartOutcome>,
     best_start: String,
@@ -313,8 +340,7 @@ fn finish<S: System + ?Sized>(
     let b = bounds(
         sys,
         &problem.norm,
-        &xr,
-        &problem.reference,
+        (&xr, &problem.reference, reference_rounding),
         &xp,
         &up,
         &pwc.switching_times,

@@ -256,6 +256,7 @@ impl Staged {
                 ("reference".into(), self.reference_s),
                 ("nlp".into(), seconds - self.reference_s),
             ],
+            reference_rounding: None,
         })
     }
 }

@@ -24,14 +24,14 @@
 
 use super::race::join_if;
 use super::{refine, solve_nlp, Progress, PwcProblem, Solution, SolveSettings, Solved, Staged};
-use crate::bound::{eq16_apriori, Eq16Apriori, ScalingSettings};
+use crate::bound::{eq16_apriori, trajectory_rounding, Eq16Apriori, ScalingSettings};
 use crate::error::Result;
 use crate::guess::enforce_dwell;
 use crate::integrate::simulate;
 use crate::signal::Pwc;
 use crate::system::System;
 use rayon::prelude::*;
-use std::sync::Mutex;
+use std::sync::{Mutex, OnceLock};
 
 /// One count's result.
 type Counted = (usize, Result<Solution>);
@@ -206,6 +206,8 @@ fn pass<S: System + ?Sized>(
     let mut prev: Option<(usize, Pwc, f64)> = below.as_ref().map(|b| (b.0, b.2.clone(), b.3));
     let mut last = None;
     let n_counts = solved.len();
+    // The reference's part of the validated bound, enclosed once for all the counts.
+    let reference_rounding = OnceLock::new();
     rayon::scope(|sc| {
         for (i, (s, p, mut cur)) in solved.into_iter().enumerate() {
             if let Some((b, start, prev_cost)) = &prev {
@@ -228,9 +230,13 @@ fn pass<S: System + ?Sized>(
                     }
                 }
             }
-            let (slot, inner) = (&slots[i], &inner);
+            let (slot, inner, rounding) = (&slots[i], &inner, &reference_rounding);
             sc.spawn(move |_| {
-                let r = cur.and_then(|x| x.finish(sys, &p, inner));
+                let r = cur.and_then(|x| {
+                    let rr = rounding
+                        .get_or_init(|| trajectory_rounding(sys, x.method, &x.xr, &p.reference));
+                    x.finish(sys, &p, inner, rr.as_ref())
+                });
                 *slot.lock().unwrap() = Some((s, r));
             });
         }
@@ -394,7 +400,7 @@ fn refined<S: System + ?Sized>(
         only_starts: vec!["warm-start".into()],
         ..settings.clone()
     };
-    solve_nlp(sys, problem, &st, None, &|_| {}).ok()
+    solve_nlp(sys, problem, &st, None, false, &|_| {}).ok()
 }
 
 /// One solve per switching count (see the module doc). The results are sorted by count,
