@@ -198,14 +198,16 @@ fn solve_nlp<S: System + ?Sized>(
     let x_aim = DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
     let mut phases = vec![("reference".to_string(), clock.elapsed().as_secs_f64())];
     // The reference's part of the validated bound depends on the reference alone: enclosed
-    // while the NLP runs, it fills the cores the NLP's last starts leave idle.
-    let (nlp, reference_rounding) = race::join_if(
-        settings.parallel,
-        || {
-            nlp(
-                sys, problem, settings, &xr, &x_aim, method, nested, progress,
-            )
-        },
+    // beside the NLP's continued starts, it fills the cores they leave idle.
+    let (nlp, reference_rounding) = nlp(
+        sys,
+        problem,
+        settings,
+        &xr,
+        &x_aim,
+        method,
+        nested,
+        progress,
         || {
             enclose_reference
                 .then(|| trajectory_rounding(sys, method, &xr, &problem.reference))

@@ -20,9 +20,11 @@ use std::time::Instant;
 /// best control found for sigma + 1 switchings (itself solved the same way, one level less):
 /// a control with one more switching finds better basins, and merging two of its pieces keeps
 /// it there. `nested`: that best control, already known (a sweep's result for sigma + 1, see
-/// [`sweep`]), in place of the nested solve. Returns the outcomes and the best index.
+/// [`sweep`]), in place of the nested solve. Returns the outcomes and the best index, and what
+/// `alongside` returns: work run beside the last stage (the few continued starts, which leave
+/// cores idle), e.g. the part of the bounds that does not need the result.
 #[allow(clippy::too_many_arguments)]
-pub(super) fn nlp<S: System + ?Sized>(
+pub(super) fn nlp<S: System + ?Sized, R: Send>(
     sys: &S,
     problem: &PwcProblem,
     settings: &SolveSettings,
@@ -31,11 +33,20 @@ pub(super) fn nlp<S: System + ?Sized>(
     method: Method,
     nested: Option<&Pwc>,
     progress: &(dyn Fn(Progress) + Sync),
-) -> Result<(Vec<StartOutcome>, usize)> {
+    alongside: impl FnOnce() -> R + Send,
+) -> (Result<(Vec<StartOutcome>, usize)>, R) {
     let outcomes = screened_nlp(
         sys, problem, settings, xr, x_ref_t, method, nested, progress,
-    )?;
-    Racer::new(sys, problem, settings, x_ref_t, method).finish(outcomes, progress)
+    );
+    join_if(
+        settings.parallel,
+        || {
+            outcomes.and_then(|o| {
+                Racer::new(sys, problem, settings, x_ref_t, method).finish(o, progress)
+            })
+        },
+        alongside,
+    )
 }
 
 /// The starts of [`nlp`] screened, before the best go on (see there), in the order: the
