@@ -22,6 +22,7 @@ use crate::integrate::Trajectory;
 use crate::lognorm::Norm;
 use crate::signal::Signal;
 use crate::system::{eval, state_jacobian, System};
+use rayon::prelude::*;
 
 /// The Theorem-1 bound over time.
 #[derive(Debug, Clone, serde::Serialize)]
@@ -107,47 +108,69 @@ impl Theorem1Samples {
         let ts = grid(horizon, ur, up, n_uniform.max(1));
         let n = xr.x[0].len();
         let diff = |a: &[f64], b: &[f64]| a.iter().zip(b).map(|(x, y)| x - y).collect::<Vec<f64>>();
-        let mut jac = Vec::with_capacity(ts.len() - 1);
-        let mut dvec = Vec::with_capacity(ts.len() - 1);
-        let mut err = vec![diff(&xr.sample(0.0), &xp.sample(0.0))];
-        // The samples at an interval's end are those at the next one's start where both
-        // controls are the same there (they are functions of t and the controls): reused.
-        let mut prev: Option<(&[f64], &[f64])> = None;
-        let mut shared = Vec::with_capacity(ts.len() - 1);
-        for w in ts.windows(2) {
-            let (t0, t1) = (w[0], w[1]);
-            let tm = 0.5 * (t0 + t1);
-            // The controls of the interval (constant on it: the grid holds every knot).
-            let (u_ref, u_pwc) = (ur.value_at(tm), up.value_at(tm));
-            let mut js = Vec::with_capacity(PER_INTERVAL * n * n);
-            let mut ds = Vec::with_capacity(3 * n);
-            let mut xi = vec![0.0; n];
-            let reuse = prev == Some((u_ref, u_pwc));
-            prev = Some((u_ref, u_pwc));
-            shared.push(reuse);
-            for (which, t) in [t0, tm, t1].into_iter().enumerate() {
-                if which == 0 && reuse {
-                    let (pj, pd): (&Vec<f64>, &Vec<f64>) =
-                        (jac.last().unwrap(), dvec.last().unwrap());
-                    let per = SEGMENT.len() * n * n;
-                    js.extend_from_slice(&pj[pj.len() - per..]);
-                    ds.extend_from_slice(&pd[pd.len() - n..]);
-                    continue;
-                }
-                let (a, b) = (xr.sample(t), xp.sample(t));
-                for s in SEGMENT {
-                    for i in 0..n {
-                        xi[i] = a[i] + s * (b[i] - a[i]);
+        // The controls of each interval (constant on it: the grid holds every knot). The samples
+        // at an interval's end are those at the next one's start where both controls are the
+        // same there (they are functions of t and the controls): evaluated once, copied after.
+        let controls: Vec<(&[f64], &[f64])> = ts
+            .windows(2)
+            .map(|w| {
+                let tm = 0.5 * (w[0] + w[1]);
+                (ur.value_at(tm), up.value_at(tm))
+            })
+            .collect();
+        let shared: Vec<bool> = (0..controls.len())
+            .map(|k| k > 0 && controls[k - 1] == controls[k])
+            .collect();
+        // Every interval's own samples, on all cores (the first error by interval, as in order).
+        let own: Vec<Result<(Vec<f64>, Vec<f64>)>> = ts
+            .par_windows(2)
+            .enumerate()
+            .with_min_len(8)
+            .map(|(k, w)| {
+                let (t0, t1) = (w[0], w[1]);
+                let tm = 0.5 * (t0 + t1);
+                let (u_ref, u_pwc) = controls[k];
+                let mut js = Vec::with_capacity(PER_INTERVAL * n * n);
+                let mut ds = Vec::with_capacity(3 * n);
+                let mut xi = vec![0.0; n];
+                for (which, t) in [t0, tm, t1].into_iter().enumerate() {
+                    if which == 0 && shared[k] {
+                        continue;
                     }
-                    js.extend(row_major(&state_jacobian(sys, &xi, u_ref, t)?));
+                    let (a, b) = (xr.sample(t), xp.sample(t));
+                    for s in SEGMENT {
+                        for i in 0..n {
+                            xi[i] = a[i] + s * (b[i] - a[i]);
+                        }
+                        js.extend(row_major(&state_jacobian(sys, &xi, u_ref, t)?));
+                    }
+                    let fd = eval(sys, &b, u_ref, t)? - eval(sys, &b, u_pwc, t)?;
+                    ds.extend(fd.iter());
                 }
-                let fd = eval(sys, &b, u_ref, t)? - eval(sys, &b, u_pwc, t)?;
-                ds.extend(fd.iter());
-            }
+                Ok((js, ds))
+            })
+            .collect();
+        let mut jac: Vec<Vec<f64>> = Vec::with_capacity(own.len());
+        let mut dvec: Vec<Vec<f64>> = Vec::with_capacity(own.len());
+        for (k, o) in own.into_iter().enumerate() {
+            let (js, ds) = o?;
+            let (js, ds) = if shared[k] {
+                let (pj, pd) = (&jac[k - 1], &dvec[k - 1]);
+                let per = SEGMENT.len() * n * n;
+                (
+                    [&pj[pj.len() - per..], &js[..]].concat(),
+                    [&pd[pd.len() - n..], &ds[..]].concat(),
+                )
+            } else {
+                (js, ds)
+            };
             jac.push(js);
             dvec.push(ds);
-            err.push(diff(&xr.sample(t1), &xp.sample(t1)));
         }
+        let err = std::iter::once(0.0)
+            .chain(ts[1..].iter().copied())
+            .map(|t| diff(&xr.sample(t), &xp.sample(t)))
+            .collect();
         Ok(Theorem1Samples {
             n,
             t: ts,
@@ -177,7 +200,25 @@ impl Theorem1Samples {
 
     fn run(&self, metric: &Metric) -> Theorem1 {
         let n = self.n;
-        let mut work = Work::new(n * n);
+        // The mu of every interval's samples (but the start samples it shares with the previous
+        // interval's end): independent small eigenvalue problems, on all cores; the recursion
+        // below is sequential and cheap.
+        let mus: Vec<Vec<f64>> = self
+            .jac
+            .par_iter()
+            .enumerate()
+            .with_min_len(16)
+            .map_init(
+                || Work::new(n * n),
+                |work, (k, js)| {
+                    let skip = if self.shared[k] { SEGMENT.len() } else { 0 };
+                    js.chunks(n * n)
+                        .skip(skip)
+                        .map(|a| metric.mu(a, n, work))
+                        .collect()
+                },
+            )
+            .collect();
         let mut gamma = metric.vector(&self.err[0]);
         let mut out = Theorem1 {
             t: vec![0.0],
@@ -199,9 +240,7 @@ impl Theorem1Samples {
             };
             ls.clear();
             ls.extend_from_slice(&start);
-            for a in self.jac[k].chunks(n * n).skip(start.len()) {
-                ls.push(metric.mu(a, n, &mut work));
-            }
+            ls.extend_from_slice(&mus[k]);
             let ds: Vec<f64> = self.dvec[k].chunks(n).map(|v| metric.vector(v)).collect();
             let l = ls.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
             let d = ds.iter().cloned().fold(0.0, f64::max);
