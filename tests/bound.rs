@@ -442,8 +442,7 @@ fn solve_reports_scaled_and_unscaled_bounds() {
     let b = bounds(
         &sys,
         &Norm::Two,
-        &xr,
-        &reference,
+        (&xr, &reference, None),
         &xp,
         &up,
         &sol.pwc.switching_times,
@@ -464,8 +463,7 @@ fn solve_reports_scaled_and_unscaled_bounds() {
     let b0 = bounds(
         &sys,
         &Norm::Two,
-        &xr,
-        &reference,
+        (&xr, &reference, None),
         &xp,
         &up,
         &sol.pwc.switching_times,
