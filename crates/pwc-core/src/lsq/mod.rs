@@ -393,8 +393,12 @@ impl LmRun {
             evaluations,
             done,
         } = self;
+        // The step for the damping a rejected trial leads to (lambda nu), computed on a core
+        // that would otherwise idle while the trial point is evaluated: (lambda's bits, step).
+        let mut ahead: Option<(u64, Result<DVector<f64>>)> = None;
         while !*done && *iterations < until && *cost > 0.0 {
             if let Some((sv, rel_cut)) = pending.take() {
+                ahead = None;
                 // r is that of the residuals alone (the same numbers); a Jacobian that cannot be
                 // evaluated where the residuals could ends the run at this (admissible) point.
                 let Ok((_, jt)) = f.jacobian(p) else {
@@ -426,18 +430,47 @@ impl LmRun {
             if *lambda < 0.0 {
                 *lambda = settings.lambda0 * d2.iter().cloned().fold(0.0, f64::max);
             }
-            let gauss_newton;
-            let model = match &*structured {
-                Some(sm) if !sm.usable(bm, d2, *lambda) => {
-                    gauss_newton = j.transpose() * &*j;
-                    &gauss_newton
+            let gauss_newton = std::sync::OnceLock::new();
+            let model_at = |lambda: f64| -> &DMatrix<f64> {
+                match &*structured {
+                    Some(sm) if !sm.usable(bm, d2, lambda) => {
+                        gauss_newton.get_or_init(|| j.transpose() * &*j)
+                    }
+                    _ => &*bm,
                 }
-                _ => &*bm,
             };
-            let step = if settings.hybrid {
-                dense_step(model, grad, d2, *lambda, p, bounds, settings.step_qp)
-            } else {
-                lm_step(j, r, d2, *lambda, p, bounds)
+            let step_at = |lambda: f64| {
+                if settings.hybrid {
+                    dense_step(
+                        model_at(lambda),
+                        grad,
+                        d2,
+                        lambda,
+                        p,
+                        bounds,
+                        settings.step_qp,
+                    )
+                } else {
+                    lm_step(j, r, d2, lambda, p, bounds)
+                }
+            };
+            let model = model_at(*lambda);
+            // A step is a function of (p, J, r, the model, d2, lambda) alone, and none but lambda
+            // changes after a rejected trial: the step computed ahead is the one this iteration
+            // would compute, to the bit. It runs only where a core is free to take it (a job
+            // left to this thread is skipped), so it never delays a busy machine.
+            let (step, next) = match ahead.take() {
+                Some((bits, st)) if bits == lambda.to_bits() => (st, None),
+                _ => {
+                    let next_lambda = *lambda * *nu;
+                    rayon::join_context(
+                        |_| step_at(*lambda),
+                        |ctx| {
+                            ctx.migrated()
+                                .then(|| (next_lambda.to_bits(), step_at(next_lambda)))
+                        },
+                    )
+                }
             };
             // A step that failed, or (from an inexact QP) leaves the linear constraints, is
             // rejected like a bad one: more damping.
@@ -446,6 +479,7 @@ impl LmRun {
                     if bounds
                         .satisfies_rows(&(0..np).map(|c| p[c] + dp[c]).collect::<Vec<f64>>()) =>
                 {
+                    ahead = next;
                     dp
                 }
                 _ => {
