@@ -458,9 +458,11 @@ impl LmRun {
             // A step is a function of (p, J, r, the model, d2, lambda) alone, and none but lambda
             // changes after a rejected trial: the step computed ahead is the one this iteration
             // would compute, to the bit. It runs only where a core is free to take it (a job
-            // left to this thread is skipped), so it never delays a busy machine.
+            // left to this thread is skipped), so it never delays a busy machine; and only on a
+            // thread of the pool (a call from outside would move every step into the pool).
             let (step, next) = match ahead.take() {
                 Some((bits, st)) if bits == lambda.to_bits() => (st, None),
+                _ if rayon::current_thread_index().is_none() => (step_at(*lambda), None),
                 _ => {
                     let next_lambda = *lambda * *nu;
                     rayon::join_context(
