@@ -380,7 +380,7 @@ pub(super) fn box_step_warm(
         n,
         p,
         jc: j.as_slice(),
-        jt: j.transpose().as_slice().to_vec(),
+        jt: j.transpose().data.into(),
         r: r.as_slice(),
         d2,
         lambda,

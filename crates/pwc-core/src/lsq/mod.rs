@@ -439,17 +439,10 @@ impl LmRun {
                     _ => &*bm,
                 }
             };
-            let step_at = |lambda: f64| {
+            // The step at `lambda` with the model at `lambda`.
+            let step_at = |model: &DMatrix<f64>, lambda: f64| {
                 if settings.hybrid {
-                    dense_step(
-                        model_at(lambda),
-                        grad,
-                        d2,
-                        lambda,
-                        p,
-                        bounds,
-                        settings.step_qp,
-                    )
+                    dense_step(model, grad, d2, lambda, p, bounds, settings.step_qp)
                 } else {
                     lm_step(j, r, d2, lambda, p, bounds)
                 }
@@ -462,14 +455,16 @@ impl LmRun {
             // thread of the pool (a call from outside would move every step into the pool).
             let (step, next) = match ahead.take() {
                 Some((bits, st)) if bits == lambda.to_bits() => (st, None),
-                _ if rayon::current_thread_index().is_none() => (step_at(*lambda), None),
+                _ if rayon::current_thread_index().is_none() => (step_at(model, *lambda), None),
                 _ => {
                     let next_lambda = *lambda * *nu;
                     rayon::join_context(
-                        |_| step_at(*lambda),
+                        |_| step_at(model, *lambda),
                         |ctx| {
-                            ctx.migrated()
-                                .then(|| (next_lambda.to_bits(), step_at(next_lambda)))
+                            ctx.migrated().then(|| {
+                                let st = step_at(model_at(next_lambda), next_lambda);
+                                (next_lambda.to_bits(), st)
+                            })
                         },
                     )
                 }
