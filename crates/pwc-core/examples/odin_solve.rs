@@ -2,7 +2,7 @@
 //! `valgrind --tool=callgrind`): `cargo run --release -p pwc-core --example odin_solve -- 2`
 //! solves sigma = 2, `-- sweep 1 12` sweeps 1..=12. Prints per start: label, initial error,
 //! screened cost, final error, iterations, whether continued (C) and dropped by the racing (d),
-//! seconds. Env knobs: PWC_SCREEN, PWC_MAXITER, PWC_KEEP, PWC_FTOL, PWC_ROUND, PWC_DROP (the
+//! seconds. Env knobs: PWC_SCREEN, PWC_MAXITER, PWC_KEEP, PWC_FTOL, PWC_ROUND, PWC_DROP, PWC_CHECK, PWC_CHECK_RATIO (the
 //! `SolveSettings` fields), PWC_QP=updated (`lsq::StepQp::Updated`).
 
 use pwc_core::integrate::Method;
@@ -54,6 +54,10 @@ fn main() {
         max_iter: env("PWC_MAXITER", d.max_iter),
         keep: env("PWC_KEEP", d.keep),
         race_round: env("PWC_ROUND", d.race_round),
+        screen_check_iter: env("PWC_CHECK", d.screen_check_iter),
+        screen_drop_ratio: std::env::var("PWC_CHECK_RATIO")
+            .ok()
+            .map_or(d.screen_drop_ratio, |v| v.parse().unwrap()),
         drop_ratio: std::env::var("PWC_DROP")
             .ok()
             .map_or(d.drop_ratio, |v| v.parse().unwrap()),

@@ -111,10 +111,12 @@ fn racing_in_rounds_drops_only_starts_behind_and_keeps_the_others_bitwise() {
     let odin = Odin::default();
     let r = odin_paper_reference(&odin, None, &|_| ()).unwrap();
     let problem = PwcProblem::new(&odin, vec![0.0; 12], r.t_min_s, r.signal, 2);
+    // Without the screening's check (its own test below).
     let settings = |race_round: usize, drop_ratio: f64| SolveSettings {
         method: Method::Rk4 { step_s: 0.2 },
         race_round,
         drop_ratio,
+        screen_drop_ratio: f64::INFINITY,
         ..Default::default()
     };
     let (odin, problem) = (&odin, &problem);
@@ -153,4 +155,63 @@ fn racing_in_rounds_drops_only_starts_behind_and_keeps_the_others_bitwise() {
         }
     }
     assert!(dropped >= 1, "no start was dropped");
+}
+
+/// The screening's check (`SolveSettings::screen_check_iter`) on the paper's ODIN problem with
+/// 2 switchings: at a ratio that drops none it changes nothing (the paused screenings take the
+/// uninterrupted steps); at the default every start it keeps ends bitwise where it ended
+/// without the check, every dropped one stopped at the check, never continued, behind the
+/// `keep` best screened; the same on one thread and on two.
+#[test]
+fn the_screening_check_drops_only_starts_far_behind_and_keeps_the_others_bitwise() {
+    let odin = Odin::default();
+    let r = odin_paper_reference(&odin, None, &|_| ()).unwrap();
+    let problem = PwcProblem::new(&odin, vec![0.0; 12], r.t_min_s, r.signal, 2);
+    let settings = |screen_drop_ratio: f64| SolveSettings {
+        method: Method::Rk4 { step_s: 0.2 },
+        screen_drop_ratio,
+        ..Default::default()
+    };
+    let (odin, problem) = (&odin, &problem);
+    let run = |st: SolveSettings| move || solve(odin, problem, &st, &|_| {}).unwrap();
+    let whole = on_threads(2, run(settings(f64::INFINITY)));
+    // Finite: the check runs and passes every start.
+    let none = on_threads(2, run(settings(1e200)));
+    assert_eq!(digest(&whole), digest(&none));
+    let d = SolveSettings::default();
+    let checked = on_threads(2, run(settings(d.screen_drop_ratio)));
+    assert_eq!(
+        digest(&checked),
+        digest(&on_threads(1, run(settings(d.screen_drop_ratio))))
+    );
+    assert_eq!(
+        checked.final_error_norm.to_bits(),
+        whole.final_error_norm.to_bits()
+    );
+    let mut screened: Vec<f64> = checked
+        .starts
+        .iter()
+        .filter(|o| !o.dropped || o.continued)
+        .map(|o| o.screened_cost)
+        .collect();
+    screened.sort_by(f64::total_cmp);
+    let kth = screened[d.keep - 1];
+    let mut dropped = 0;
+    for (c, w) in checked.starts.iter().zip(&whole.starts) {
+        assert_eq!(c.label, w.label);
+        if c.dropped && !c.continued {
+            dropped += 1;
+            assert_eq!(c.iterations, d.screen_check_iter, "{}", c.label);
+            assert!(c.screened_cost > kth, "{}", c.label);
+            assert!(!w.continued, "{} was continued without the check", c.label);
+        } else {
+            assert_eq!(
+                (c.final_error_norm.to_bits(), c.iterations, c.continued),
+                (w.final_error_norm.to_bits(), w.iterations, w.continued),
+                "{}",
+                c.label
+            );
+        }
+    }
+    assert!(dropped >= 1, "no start was dropped at the check");
 }

@@ -304,11 +304,120 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
         done: (&AtomicUsize, usize),
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Vec<StartOutcome> {
-        let (initial, phase) = (
-            |st: &Pwc| self.initial(st),
-            |o: &mut _, f: &_, i| self.phase(o, f, i),
-        );
-        self.race.screen(list, &initial, &phase, done, progress)
+        let st = self.settings;
+        let check = st.screen_check_iter;
+        let ceilings = self.sys.control_ceiling(&self.problem.x0, 0.0).is_some();
+        if check == 0 || check >= self.race.screen || !st.screen_drop_ratio.is_finite() || ceilings
+        {
+            let (initial, phase) = (
+                |st: &Pwc| self.initial(st),
+                |o: &mut _, f: &_, i| self.phase(o, f, i),
+            );
+            return self.race.screen(list, &initial, &phase, done, progress);
+        }
+        self.screen_in_two(list, done, progress)
+    }
+
+    /// [`Racer::screen`] with a check after `screen_check_iter` iterations: a start whose cost
+    /// then exceeds `screen_drop_ratio^2` times the `keep`-th least cost of the list stops there
+    /// (its outcome is where it stood, `dropped`). The others go on to `screen_iter` and take
+    /// exactly the steps of one uninterrupted screening ([`LmRun`]). A start so dropped is never
+    /// continued (at least `keep` starts of the list end screening below its cost); the racing
+    /// changes a result only where a start that far behind would have ended screening among the
+    /// `keep` best.
+    fn screen_in_two(
+        &self,
+        list: &[(String, Result<Pwc>)],
+        (done, total): (&AtomicUsize, usize),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Vec<StartOutcome> {
+        let st = self.settings;
+        let bounds = nlp_bounds(self.problem, self.problem.lower.len());
+        let lsq = &st.nlp.0;
+        let what = &self.race.what;
+        let first = |(label, start): &(String, Result<Pwc>)| -> Lap<S> {
+            let mut lap = Lap {
+                index: 0,
+                outcome: StartOutcome::new(label),
+                objective: StartObjective::new(self.sys, self.problem, self.x_ref_t, self.method),
+                run: None,
+                protected: false,
+                stopped: false,
+            };
+            match start {
+                Ok(from) => {
+                    lap.outcome.initial_error_norm = self.initial(from);
+                    lap.outcome.pwc = Some(from.clone());
+                    lap.advance(&bounds, lsq, st.screen_check_iter);
+                }
+                Err(e) => {
+                    lap.outcome.error = Some(e.to_string());
+                    lap.stopped = true;
+                }
+            }
+            lap
+        };
+        let mut laps: Vec<Lap<S>> = if self.race.parallel {
+            list.par_iter().map(first).collect()
+        } else {
+            list.iter().map(first).collect()
+        };
+        let mut costs: Vec<f64> = laps
+            .iter()
+            .filter(|l| l.run.is_some())
+            .map(Lap::cost)
+            .collect();
+        costs.sort_by(f64::total_cmp);
+        let ratio = st.screen_drop_ratio.max(1.0);
+        let bar = costs.get(self.race.keep.max(1)).map_or(f64::INFINITY, |_| {
+            ratio * ratio * costs[self.race.keep.max(1) - 1]
+        });
+        // The best own start at the check goes on (see `Race::own`).
+        if let Some(own) = self.race.own {
+            let best = (0..laps.len())
+                .filter(|&i| own(&laps[i].outcome.label) && laps[i].run.is_some())
+                .min_by(|&a, &b| laps[a].cost().total_cmp(&laps[b].cost()));
+            if let Some(i) = best {
+                laps[i].protected = true;
+            }
+        }
+        let screen = self.race.screen;
+        let second = |l: &mut Lap<S>| {
+            let behind = l.run.is_some() && !l.protected && l.cost() > bar;
+            if !behind {
+                l.advance(&bounds, lsq, screen);
+            }
+            if l.run.is_none() {
+                // Not evaluable at its start: no control, as `Racer::phase` leaves it.
+                l.outcome.pwc = None;
+            }
+            l.close(self);
+            let o = &mut l.outcome;
+            o.continued = false;
+            o.dropped = behind;
+            o.screened_cost = o.cost;
+            let k = done.fetch_add(1, Ordering::SeqCst) + 1;
+            progress(Progress {
+                done: k,
+                total,
+                message: format!(
+                    "screened start {}: {what} {:.4e}{}",
+                    o.label,
+                    o.final_error_norm,
+                    if behind {
+                        " (dropped behind the best)"
+                    } else {
+                        ""
+                    }
+                ),
+            });
+        };
+        if self.race.parallel {
+            laps.par_iter_mut().for_each(second);
+        } else {
+            laps.iter_mut().for_each(second);
+        }
+        laps.into_iter().map(|l| l.outcome).collect()
     }
 
     /// The best screened starts continued ([`Race::chosen`]), in rounds with the poor ones
@@ -509,19 +618,7 @@ impl Race {
     ) -> Vec<StartOutcome> {
         let what = &self.what;
         let screened = |(label, start): &(String, Result<Pwc>)| -> StartOutcome {
-            let mut o = StartOutcome {
-                label: label.clone(),
-                initial_error_norm: f64::NAN,
-                final_error_norm: f64::NAN,
-                iterations: 0,
-                seconds: 0.0,
-                error: None,
-                pwc: None,
-                cost: f64::INFINITY,
-                screened_cost: f64::INFINITY,
-                continued: false,
-                dropped: false,
-            };
+            let mut o = StartOutcome::new(label);
             match start {
                 Ok(st) => {
                     o.initial_error_norm = initial(st);
