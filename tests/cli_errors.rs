@@ -449,9 +449,11 @@ fn step_qp_updated_solves_what_the_default_solves() {
         errors.push(r["final_error_norm"].as_f64().unwrap());
         std::fs::remove_dir_all(&d).unwrap();
     }
+    // Both reach the target (to 1e-12 here): equal to 1e-6 relative, or both below 1e-9 (the
+    // rounding of a reached target differs with the QP and with which starts go on).
     let (a, b) = (errors[0], errors[1]);
     assert!(
-        (a - b).abs() <= 1e-6 * (a + 1e-9),
+        (a - b).abs() <= 1e-6 * a.max(b) || a.max(b) <= 1e-9,
         "refactored {a} vs updated {b}"
     );
 }

@@ -384,7 +384,8 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
         let screen = self.race.screen;
         let second = |l: &mut Lap<S>| {
             let behind = l.run.is_some() && !l.protected && l.cost() > bar;
-            if !behind {
+            // (A start that could not be evaluated is not tried again.)
+            if !behind && l.run.is_some() {
                 l.advance(&bounds, lsq, screen);
             }
             if l.run.is_none() {
