@@ -457,8 +457,11 @@ fn a_sweep_gives_every_count_at_least_its_own_solve() {
         };
         let own = solve(&sys, &p, &settings, &quiet).unwrap().objective_norm;
         eprintln!("sigma {s}: sweep {swept:e}, own solve {own:e}");
+        // A reached target (both errors at rounding, e.g. 3e-12 against 5e-14 at sigma 2) is
+        // no worse: the screening check (optimize/race.rs) may drop a different start at rounding
+        // level in the sweep's lists than in the count's own.
         assert!(
-            swept <= own * (1.0 + 1e-9) + 1e-15,
+            swept <= own * (1.0 + 1e-9) + 1e-15 || swept <= 1e-10,
             "sigma {s}: sweep {swept} > solve {own}"
         );
     }
