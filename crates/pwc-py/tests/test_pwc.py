@@ -114,10 +114,12 @@ def test_settings_and_sweep():
     assert all(s[k].ok for k in (1, 2, 3))
     with pytest.raises(ValueError, match="solver.setp_s"):
         pwc.solve(p, setp_s=0.1)
-    # The step QP by factor updates ends where the default does on this easy problem.
-    q = pwc.solve(p, switchings=2, step_qp="updated").report
-    d = pwc.solve(p, switchings=2).report
-    assert abs(q["final_error_norm"] - d["final_error_norm"]) <= 1e-6 * d["final_error_norm"]
+    # The step QP by factor updates ends where the default does on this easy problem: equal to
+    # 1e-6 relative, or both below 1e-9 (the target reached to rounding, where the screening's
+    # check can keep another start: 7.452e-13 against 7.447e-13).
+    q = pwc.solve(p, switchings=2, step_qp="updated").report["final_error_norm"]
+    d = pwc.solve(p, switchings=2).report["final_error_norm"]
+    assert abs(q - d) <= 1e-6 * max(q, d) or max(q, d) <= 1e-9, (q, d)
     with pytest.raises(ValueError, match="unknown variant"):
         pwc.solve(p, switchings=2, step_qp="fast")
 
