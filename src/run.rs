@@ -123,11 +123,34 @@ pub fn final_state_report(p: &Problem, pwc: &Pwc, final_state: &[f64]) -> Value 
 
 /// The reference and the problem with the reference's horizon (T* for a time-optimal one).
 pub fn reference_of(p: &Problem, log: &dyn Fn(&str)) -> Result<(Problem, Reference)> {
-    let r = p.reference(log).map_err(|e| blame(p, e))?;
+    let mut r = p.reference(log).map_err(|e| blame(p, e))?;
     let mut q = p.clone();
     q.horizon_s = r.horizon_s;
+    if let Some(to) = &r.time_optimal {
+        // The report's reference trajectory is on the solve's grid: its miss there, and a
+        // warning where the target is reached only on the construction's finer grid.
+        let method = settings_of(&q).method_for(q.horizon_s);
+        if let Ok(xr) = integrate(&q.model, &q.x0, &r.signal, q.horizon_s, method) {
+            let keys = crate::problem::time_optimal_keys(to, xr.final_state());
+            let miss = keys["reference_target_miss"].as_f64().unwrap_or(f64::NAN);
+            let d = crate::reference::TimeOptimalSettings::default();
+            let construction_steps = (d.intervals * d.substeps) as f64;
+            if miss > TARGET_MISS_WARN {
+                log(&format!(
+                    "warning: the time-optimal reference reaches its target to {:.1e} on its own grid (RK4 steps of {:.3e} s) but misses it by {miss:.3e} on the solve's (solver.step_s): use a solver.step_s of at most the former",
+                    to.miss,
+                    q.horizon_s / construction_steps,
+                ));
+            }
+            r.extra.extend(keys);
+        }
+    }
     Ok((q, r))
 }
+
+/// The target miss (state units, unweighted) of a time-optimal reference on the solve's grid
+/// above which [`reference_of`] warns.
+const TARGET_MISS_WARN: f64 = 1e-3;
 
 /// The norm of the bounds.
 pub fn norm_of(p: &Problem) -> Norm {

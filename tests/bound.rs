@@ -303,6 +303,43 @@ fn eq16_a_priori_bounds_its_own_control_and_the_sweep_errors() {
 }
 
 #[test]
+fn eq16_a_priori_keeps_a_pwc_references_own_times_for_more_switchings_than_it_has() {
+    // A reference of 4 pieces (3 switchings): for 3 switchings and more the a-priori times are
+    // the reference's own switchings (plus splits of its pieces), where u* is constant on every
+    // piece, so eq. (16) is 0, and they are labelled as the segmentation they are (they used to
+    // be evenly spaced, labelled "segmentation", with bounds above the fewer count's 0).
+    let sys = Pendulum::default();
+    let t_end = 3.0;
+    let reference = Signal::new(
+        vec!["u".into()],
+        vec![0.0, 0.4, 1.1, 2.0, 3.0],
+        vec![vec![1.0], vec![-1.5], vec![0.5], vec![-0.5]],
+    )
+    .unwrap();
+    let problem = PwcProblem::new(&sys, vec![0.3, 0.0], t_end, reference, 0);
+    let counts = [3, 4, 5, 8];
+    let apriori = sweep_apriori(&sys, &problem, &counts, &SolveSettings::default()).unwrap();
+    assert_eq!(apriori.len(), counts.len());
+    for a in &apriori {
+        assert_eq!(a.times_kind, "segmentation", "sigma {}", a.switchings);
+        assert!(a.bound.abs() < 1e-12, "sigma {}: {}", a.switchings, a.bound);
+        for t in [0.4, 1.1, 2.0] {
+            assert!(
+                a.switching_times_s.iter().any(|&s| (s - t).abs() < 1e-12),
+                "sigma {}: {:?} lacks the reference's switching at {t}",
+                a.switchings,
+                a.switching_times_s
+            );
+        }
+        assert!(a.switching_times_s.windows(2).all(|w| w[0] < w[1]));
+    }
+    // By increasing count, each once, whatever order the counts are asked in.
+    let again = sweep_apriori(&sys, &problem, &[8, 3, 3], &SolveSettings::default()).unwrap();
+    let order: Vec<usize> = again.iter().map(|a| a.switchings).collect();
+    assert_eq!(order, vec![3, 8]);
+}
+
+#[test]
 fn eq16_lbar_is_the_mean_of_a_constant_l_and_factors_are_exponential() {
     // Linear: dF/dx = A everywhere, so l-bar = int l / Delta = mu(A) on every piece, k_g = ||B||.
     let sys = skewed_linear();

@@ -392,3 +392,53 @@ fn demo_float_runs_on_embedded_defaults() {
     assert!(r["miss_m"].as_f64().is_some());
     std::fs::remove_dir_all(&d).unwrap();
 }
+
+#[test]
+fn the_time_optimal_target_miss_is_the_reported_final_states_distance_from_the_target() {
+    // docs/report.md: reference_target_miss is the distance of reference_final_state (on the
+    // solve's step_s grid) from the target; the construction's own miss (its finer grid) is
+    // reference_target_miss_construction. They used to be one number, the construction's.
+    let d = scratch("to-miss");
+    let text = std::fs::read_to_string(examples().join("double_integrator.toml"))
+        .unwrap()
+        .replace(
+            "csv = \"bang_bang.csv\"",
+            "kind = \"time-optimal\"\ntarget = [1.0, 0.0]",
+        )
+        .replace("step_s = 0.01", "step_s = 0.3");
+    assert!(text.contains("time-optimal") && text.contains("step_s = 0.3"));
+    let p = d.join("to.toml");
+    std::fs::write(&p, text).unwrap();
+    for cmd in ["reference", "solve"] {
+        let j = d.join(format!("{cmd}.json"));
+        let o = run(&[
+            cmd,
+            p.to_str().unwrap(),
+            "--json",
+            j.to_str().unwrap(),
+            "--quiet",
+        ]);
+        assert_eq!(o.status.code(), Some(0), "{cmd}: {}", stderr(&o));
+        let r = read_json(&j);
+        let (x, target) = (
+            nums(&r["reference_final_state"]),
+            nums(&r["reference_target"]),
+        );
+        let distance = x
+            .iter()
+            .zip(&target)
+            .map(|(a, b)| (a - b) * (a - b))
+            .sum::<f64>()
+            .sqrt();
+        let miss = r["reference_target_miss"].as_f64().unwrap();
+        assert!(
+            (miss - distance).abs() <= 1e-12 * (1.0 + distance),
+            "{cmd}: {miss} vs {distance}"
+        );
+        let own = r["reference_target_miss_construction"].as_f64().unwrap();
+        assert!(
+            own <= 1e-5,
+            "{cmd}: the construction reached its target to {own}"
+        );
+    }
+}

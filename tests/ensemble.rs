@@ -427,3 +427,54 @@ fn the_library_solve_returns_every_member_and_its_trajectory() {
     // The top level is the nominal member under the ensemble schedule.
     assert_eq!(s.solution.final_state, e.robust.members[0].final_state);
 }
+
+#[test]
+fn ensembles_too_large_for_memory_are_refused_before_any_member_is_built() {
+    let dir = scratch("too-many");
+    // A million sampled members, a hundred thousand generated current errors, a hundred million
+    // modes: each refused at once (exit 2, the field named), where they used to run out of memory.
+    let text = std::fs::read_to_string(common::examples().join("integrator_ensemble.toml"))
+        .unwrap()
+        .replace(
+            "members = [ { \"b[0][0]\" = 0.5 }, { \"b[0][0]\" = 2.0 } ]",
+            "perturb = { \"b[0][0]\" = 0.1 }\ncount = 1000000",
+        );
+    assert!(text.contains("count = 1000000"));
+    let sampled = dir.join("sampled.toml");
+    std::fs::write(&sampled, &text).unwrap();
+    let generated = float_file(
+        &dir,
+        "current_error = { std_m_s = 0.05, length_km = 20, time_h = 24, count = 100000 }",
+    );
+    let g = std::fs::read_to_string(&generated).unwrap();
+    let moded = dir.join("modes.toml");
+    std::fs::write(
+        &moded,
+        g.replace("count = 100000 }", "count = 4, modes = 100000000 }"),
+    )
+    .unwrap();
+    for (f, field) in [
+        (&sampled, "ensemble.count"),
+        (&generated, "ensemble.current_error.count"),
+        (&moded, "ensemble.current_error.modes"),
+    ] {
+        let t = std::time::Instant::now();
+        let o = run(&["solve", f.to_str().unwrap(), "--quiet"]);
+        let msg = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{msg}");
+        assert!(msg.contains(field), "{field}: {msg}");
+        assert!(t.elapsed().as_secs_f64() < 30.0, "{field}: refused late");
+    }
+    // Members that fit one by one but not together (a fine step): refused by their memory.
+    let fine = dir.join("fine.toml");
+    std::fs::write(
+        &fine,
+        text.replace("count = 1000000", "count = 5000")
+            .replace("step_s = 0.01", "step_s = 1e-5"),
+    )
+    .unwrap();
+    let o = run(&["solve", fine.to_str().unwrap(), "--quiet"]);
+    let msg = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    assert!(msg.contains("ensemble") && msg.contains("memory"), "{msg}");
+}

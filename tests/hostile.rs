@@ -481,3 +481,138 @@ starts = 0
         prop_assert!(!stderr(&o).contains("panicked"), "{}", stderr(&o));
     }
 }
+
+#[test]
+fn a_long_line_of_garbage_gets_a_short_message() {
+    // 4 MB of base64 on one line: the toml crate would echo it whole with a caret line as wide.
+    let d = scratch("garbage-line");
+    let line: String = (0..4_000_000u32)
+        .map(|i| char::from(b"abcdefghijklmnopqrstuvwxyz0123456789+/"[(i * 7919 % 38) as usize]))
+        .collect();
+    let p = d.join("g.toml");
+    std::fs::write(&p, &line).unwrap();
+    let o = run(&["solve", p.to_str().unwrap(), "--quiet"]);
+    no_panic(&o);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    let msg = stderr(&o);
+    assert!(msg.len() < 400, "{} bytes: {}", msg.len(), &msg[..400]);
+    assert!(msg.contains("line 1, column"), "{msg}");
+}
+
+#[test]
+fn an_output_onto_the_problem_file_or_the_control_is_refused_and_leaves_it_as_it_was() {
+    let d = scratch("onto-input");
+    let p = di(&d, "self.toml", &[]);
+    let before = std::fs::read(&p).unwrap();
+    let link = d.join("link.json");
+    #[cfg(unix)]
+    std::os::unix::fs::symlink(&p, &link).unwrap();
+    let ctl = d.join("bang_bang.csv");
+    let ctl_before = std::fs::read(&ctl).unwrap();
+    let (ps, cs) = (p.to_str().unwrap(), ctl.to_str().unwrap());
+    let dotted = d.join(".").join("self.toml");
+    let mut cases = vec![
+        vec!["solve", ps, "--json", ps, "--quiet"],
+        vec!["solve", ps, "--json", dotted.to_str().unwrap(), "--quiet"],
+        vec!["sweep", ps, "--switchings", "1..2", "--json", ps, "--quiet"],
+        vec!["reference", ps, "--json", ps, "--quiet"],
+        vec!["simulate", ps, "--control", cs, "--json", cs, "--quiet"],
+    ];
+    if cfg!(unix) {
+        cases.push(vec![
+            "solve",
+            ps,
+            "--json",
+            link.to_str().unwrap(),
+            "--quiet",
+        ]);
+    }
+    for args in cases {
+        let o = run(&args);
+        no_panic(&o);
+        let msg = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {msg}");
+        assert!(msg.contains("is the input file"), "{args:?}: {msg}");
+        assert_eq!(std::fs::read(&p).unwrap(), before, "{args:?}");
+        assert_eq!(std::fs::read(&ctl).unwrap(), ctl_before, "{args:?}");
+        assert!(temporaries(&d).is_empty(), "{args:?}");
+    }
+}
+
+#[test]
+fn a_time_optimal_guess_above_1000_s_is_searched_down_from() {
+    // The search's cap was a fixed 1000 s, and a larger first guess was refused naming a key
+    // (reference.t_cap_s) that no problem file has; the cap is now 10 times the guess.
+    let d = scratch("to-guess");
+    let p = di(
+        &d,
+        "to.toml",
+        &[
+            ("horizon = 4.0", "horizon = 2000.0"),
+            (
+                "csv = \"bang_bang.csv\"",
+                "kind = \"time-optimal\"\ntarget = [1.0, 0.0]",
+            ),
+        ],
+    );
+    let j = d.join("r.json");
+    let o = run(&[
+        "reference",
+        p.to_str().unwrap(),
+        "--json",
+        j.to_str().unwrap(),
+        "--quiet",
+    ]);
+    no_panic(&o);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    // Rest to rest over 1 m with |u| <= 1 m/s^2: T* = 2 s.
+    let t = read_json(&j)["reference_time_optimal_s"].as_f64().unwrap();
+    assert!((t - 2.0).abs() < 2e-3 * 2.0, "T* = {t}");
+}
+
+#[test]
+fn a_sweep_whose_a_priori_times_cannot_keep_the_dwell_still_reports_every_count() {
+    // The reference's 0.5 .. 0.8 s piece holds no 0.5 s dwell: no segmentation for 5 or more
+    // switchings; pwc solve of such a count works, so the sweep must too (the count's a-priori
+    // figure from even times, or none).
+    let d = scratch("sweep-dwell");
+    let p = di(
+        &d,
+        "dwell.toml",
+        &[("[control]\n", "[control]\nmin_dwell = 0.5\n")],
+    );
+    let j = d.join("sweep.json");
+    let o = run(&[
+        "sweep",
+        p.to_str().unwrap(),
+        "--switchings",
+        "4..7",
+        "--json",
+        j.to_str().unwrap(),
+        "--quiet",
+    ]);
+    no_panic(&o);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let r = read_json(&j);
+    let apriori = r["apriori"].as_array().unwrap();
+    let counts: Vec<u64> = apriori
+        .iter()
+        .map(|a| a["switchings"].as_u64().unwrap())
+        .collect();
+    assert_eq!(counts, vec![4, 5, 6, 7], "{apriori:?}");
+    for a in apriori {
+        let times: Vec<f64> = a["switching_times_s"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|t| t.as_f64().unwrap())
+            .collect();
+        let mut knots = vec![0.0];
+        knots.extend(&times);
+        knots.push(4.0);
+        assert!(
+            knots.windows(2).all(|w| w[1] - w[0] >= 0.5 - 1e-9),
+            "{a}: pieces shorter than the dwell"
+        );
+    }
+}

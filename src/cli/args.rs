@@ -46,9 +46,9 @@ pub enum Demo {
 /// Options shared by the solving commands.
 #[derive(Debug, Clone, Args)]
 pub struct SolveArgs {
-    /// Number of switchings (interior switching instants), or `auto`: the fewest that meet the
-    /// tolerance (float: problem.tolerance_m; others: [objective] tolerance); overrides
-    /// problem.switchings.
+    /// Number of switchings (interior switching instants), or `auto` (pwc solve only; a demo
+    /// takes a count): the fewest that meet the tolerance (float: problem.tolerance_m; others:
+    /// [objective] tolerance); overrides problem.switchings.
     #[arg(long, value_name = "N|auto", value_parser = parse_switchings)]
     pub switchings: Option<Switchings>,
     /// Folder for report.json, pwc.csv, reference.csv, trajectory.csv and the plots (SVG, PNG).

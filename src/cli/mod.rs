@@ -101,6 +101,7 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             run_demo(files, which, &sweep, &args)
         }
         Command::Solve { problem, args } => {
+            files.protect(&problem);
             let p = Problem::load(&problem)?;
             run_solve(files, &p, &args)
         }
@@ -109,27 +110,34 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             out,
             json,
             quiet,
-        } => run_reference(
-            files,
-            &Problem::load(&problem)?,
-            out.as_deref(),
-            json.as_deref(),
-            quiet,
-        ),
+        } => {
+            files.protect(&problem);
+            run_reference(
+                files,
+                &Problem::load(&problem)?,
+                out.as_deref(),
+                json.as_deref(),
+                quiet,
+            )
+        }
         Command::Simulate {
             problem,
             control,
             json,
             out,
             quiet,
-        } => run_simulate(
-            files,
-            &Problem::load(&problem)?,
-            &control,
-            out.as_deref(),
-            json.as_deref(),
-            quiet,
-        ),
+        } => {
+            files.protect(&problem);
+            files.protect(&control);
+            run_simulate(
+                files,
+                &Problem::load(&problem)?,
+                &control,
+                out.as_deref(),
+                json.as_deref(),
+                quiet,
+            )
+        }
         Command::Sweep {
             problem,
             switchings,
@@ -137,6 +145,7 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             json,
             quiet,
         } => {
+            files.protect(&problem);
             let p = Problem::load(&problem)?;
             let sigmas = parse_range(&switchings, "--switchings")?;
             run_sweep(files, &p, &sigmas, out.as_deref(), json.as_deref(), quiet)
@@ -149,15 +158,20 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             shard_count,
             jsonl,
             quiet,
-        } => run_batch(
-            files,
-            manifest.as_deref(),
-            &merge,
-            out.as_deref(),
-            (shard.as_deref(), shard_count),
-            jsonl.as_deref(),
-            quiet,
-        ),
+        } => {
+            if let Some(m) = &manifest {
+                files.protect(m);
+            }
+            run_batch(
+                files,
+                manifest.as_deref(),
+                &merge,
+                out.as_deref(),
+                (shard.as_deref(), shard_count),
+                jsonl.as_deref(),
+                quiet,
+            )
+        }
     }
 }
 
@@ -205,7 +219,7 @@ fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
     // A step that cannot fit in memory is refused before any integration.
     check_work(p, 0, None, true)?;
     let pb = progress_bar(quiet, "reference");
-    let r = pwc::run::reference_of(p, &|m: &str| pb.set_message(m.to_string()));
+    let r = pwc::run::reference_of(p, &log_fn(&pb, quiet));
     pb.finish_and_clear();
     Ok(r?)
 }

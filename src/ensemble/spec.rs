@@ -2,6 +2,7 @@
 //! signs); the members are built from it by [`super::members`].
 
 use crate::error::{Error, Result};
+use crate::limits::check_members;
 use pwc_ocean::perturb::ForecastError;
 
 /// The keys of `[ensemble]`.
@@ -128,6 +129,9 @@ impl EnsembleSpec {
             None => 16,
             Some(v) => count_of(v, "ensemble.count")?,
         };
+        if !perturb.is_empty() {
+            check_members(count, None, "ensemble.count")?;
+        }
         if t.contains_key("count") && perturb.is_empty() {
             return Err(Error::input(
                 "ensemble.count",
@@ -193,6 +197,7 @@ impl EnsembleSpec {
                     None => 16,
                     Some(v) => count_of(v, "ensemble.current_error.count")?,
                 };
+                check_members(n, None, "ensemble.current_error.count")?;
                 let s = match c.get("seed") {
                     None => seed,
                     Some(v) => seed_of(v, "ensemble.current_error.seed")?,
@@ -237,6 +242,15 @@ impl EnsembleSpec {
                 "has no members: give members = [...], perturb = {...} with count, currents = [...] (float), ensemble_dimension = \"realization\" (float, a CF ensemble file) or current_error = {...} (float)",
             ));
         }
+        // Every source together (the members of an ensemble dimension are counted when its
+        // file is read: they are bounded by its size).
+        let sampled = if perturb.is_empty() { 0 } else { count };
+        let generated = current_error.as_ref().map_or(0, |c| c.1);
+        check_members(
+            members.len() + sampled + currents.len() + generated,
+            None,
+            "ensemble",
+        )?;
         Ok(EnsembleSpec {
             members,
             perturb,

@@ -382,14 +382,7 @@ fn planner_reference(
         .lonlat_to_grid(goal)
         .map_err(|e| Error::input("problem.goal", e.to_string()))?;
     let r = plan(f, s, g, &sc, progress)?;
-    let mut extra = Map::new();
-    extra.insert("reference_miss_m".into(), json!(r.miss_m));
-    extra.insert("reference_final_lonlat".into(), json!(r.final_lonlat));
-    extra.insert("reference_reached".into(), json!(r.reached));
-    extra.insert(
-        "reference_waypoints_lonlat".into(),
-        json!(r.waypoints_lonlat),
-    );
+    let extra = planner_keys(&r);
     let mut signal = r.depths.clone();
     signal.names = p.control_names();
     Ok(Reference {
@@ -399,6 +392,20 @@ fn planner_reference(
         time_optimal: None,
         planner: Some((sc, r)),
     })
+}
+
+/// The planner reference's report keys (docs/report.md): its miss (m, the field's distance),
+/// final position and waypoints (lon, lat in degrees) and whether it reached the goal.
+fn planner_keys(r: &FloatReference) -> Map<String, Value> {
+    let mut m = Map::new();
+    m.insert("reference_miss_m".into(), json!(r.miss_m));
+    m.insert("reference_final_lonlat".into(), json!(r.final_lonlat));
+    m.insert("reference_reached".into(), json!(r.reached));
+    m.insert(
+        "reference_waypoints_lonlat".into(),
+        json!(r.waypoints_lonlat),
+    );
+    m
 }
 
 /// The float keys of the report (interface.md): `start_lonlat`, `goal_lonlat`, `final_lonlat`,
@@ -430,10 +437,7 @@ pub fn float_report_keys(
         m.insert("miss_m".into(), json!(float.miss_m(&sol.final_state, g)?));
     }
     match planner {
-        Some(r) => {
-            m.insert("reference_miss_m".into(), json!(r.miss_m));
-            m.insert("reference_final_lonlat".into(), json!(r.final_lonlat));
-        }
+        Some(r) => m.extend(planner_keys(r)),
         None => {
             if let Some(g) = goal {
                 m.insert(

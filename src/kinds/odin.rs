@@ -81,9 +81,11 @@ pub fn odin_report_keys(
     );
     m.insert("generalized_force_names".into(), json!(FORCE_NAMES));
     if let Some(r) = reference {
-        m.insert("reference_time_optimal_s".into(), json!(r.t_min_s));
+        m.extend(crate::problem::time_optimal_keys(
+            r,
+            &sol.reference_final_state,
+        ));
         m.insert("paper_time_optimal_s".into(), json!(ODIN_PAPER_TIME_S));
-        m.insert("reference_target_miss".into(), json!(r.miss));
     }
     m.insert(
         "final_error_paper_units".into(),

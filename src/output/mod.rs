@@ -77,12 +77,41 @@ struct Staged {
 #[derive(Default)]
 pub struct OutputBatch {
     staged: Vec<Staged>,
+    /// The files the command reads that no output may replace ([`OutputBatch::protect`]),
+    /// canonical.
+    inputs: Vec<PathBuf>,
 }
 
 impl OutputBatch {
     /// An empty batch.
     pub fn new() -> OutputBatch {
         OutputBatch::default()
+    }
+
+    /// Refuses, from now on, any output that would replace `input` (a file the command reads:
+    /// the problem file, a control CSV), however it is named (a link, a relative path). A path
+    /// that does not exist protects nothing.
+    pub fn protect(&mut self, input: &Path) {
+        if let Ok(real) = std::fs::canonicalize(input) {
+            self.inputs.push(real);
+        }
+    }
+
+    /// An error if `dest` is one of the protected inputs.
+    fn check_not_input(&self, target: &Path, dest: &Path) -> Result<()> {
+        let Ok(real) = std::fs::canonicalize(dest) else {
+            return Ok(());
+        };
+        match self.inputs.iter().find(|i| **i == real) {
+            Some(i) => Err(Error::input(
+                target.display().to_string(),
+                format!(
+                    "is the input file {}: writing there would replace it; give the output another name or folder",
+                    i.display()
+                ),
+            )),
+            None => Ok(()),
+        }
     }
 
     /// The targets staged so far, in order.
@@ -147,6 +176,7 @@ impl OutputBatch {
         if through {
             return Err(WriteError::Through);
         }
+        self.check_not_input(target, &dest)?;
         let (tmp, ()) = filled(&dest, target, |tmp| {
             fill(tmp)?;
             File::open(tmp)?.sync_all()

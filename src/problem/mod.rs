@@ -55,7 +55,7 @@ pub use keys::{did_you_mean, PROBLEM_KEYS};
 pub use model::build_model;
 pub use objective::{NormKind, TargetSpec};
 pub use read::SolverSection;
-pub use reference::{build_reference, Reference, ReferenceSpec};
+pub use reference::{build_reference, time_optimal_keys, Reference, ReferenceSpec};
 
 use crate::error::{Error, Result};
 use crate::kinds::{BuildContext, ModelKind, Registry};
@@ -151,7 +151,7 @@ impl Problem {
         dir: &Path,
         registry: &Registry,
     ) -> Result<Problem> {
-        let table: toml::Table = toml::from_str(text).map_err(|e| toml_error(file, &e))?;
+        let table: toml::Table = toml::from_str(text).map_err(|e| toml_error(file, text, &e))?;
         let mut model_table = check_sections(&table)?;
         // `[ensemble] ensemble_dimension` names the dimension in the [model]'s own file too.
         if let Some(d) = table
@@ -164,7 +164,7 @@ impl Problem {
                 model_table.insert("ensemble_dimension".into(), d.clone());
             }
         }
-        let raw: RawFile = toml::from_str(text).map_err(|e| toml_error(file, &e))?;
+        let raw: RawFile = toml::from_str(text).map_err(|e| toml_error(file, text, &e))?;
 
         let kind = registry.lookup(&kind_name(&model_table, registry)?)?;
         let start_time = match table.get("problem").and_then(|p| p.get("start_time")) {

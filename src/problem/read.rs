@@ -106,8 +106,44 @@ pub(super) struct RawFile {
     pub(super) ensemble: Option<toml::Value>,
 }
 
-pub(super) fn toml_error(file: &str, e: &toml::de::Error) -> Error {
+pub(super) fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> Error {
     let msg = e.to_string();
     let msg = msg.trim_end();
-    Error::input(file, msg.replace("TOML parse error", "TOML error"))
+    if msg
+        .lines()
+        .all(|l| l.chars().count() <= MAX_ERROR_LINE_CHARS)
+    {
+        return Error::input(file, msg.replace("TOML parse error", "TOML error"));
+    }
+    // A long line (garbage, a minified table): the toml crate echoes it whole with a caret line
+    // as wide; say where instead, with a few characters either side.
+    let at = e.span().map_or(0, |s| s.start.min(text.len()));
+    let at = (0..=at)
+        .rev()
+        .find(|&i| text.is_char_boundary(i))
+        .unwrap_or(0);
+    let line_start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let line = text[..at].matches('\n').count() + 1;
+    let column = text[line_start..at].chars().count() + 1;
+    let line_end = text[at..].find('\n').map_or(text.len(), |i| at + i);
+    let before: String = text[line_start..at]
+        .chars()
+        .rev()
+        .take(30)
+        .collect::<Vec<_>>()
+        .into_iter()
+        .rev()
+        .collect();
+    let after: String = text[at..line_end].chars().take(30).collect();
+    Error::input(
+        file,
+        format!(
+            "TOML error at line {line}, column {column}: {} (near {:?})",
+            e.message().trim_end(),
+            format!("{before}{after}")
+        ),
+    )
 }
+
+/// The longest line of a TOML error message echoed as the toml crate writes it (characters).
+const MAX_ERROR_LINE_CHARS: usize = 200;

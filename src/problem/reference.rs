@@ -239,6 +239,33 @@ pub fn build_reference(
     }
 }
 
+/// The report keys of a time-optimal reference `r` (docs/report.md) whose trajectory, as the
+/// report integrates it (the solve's `step_s` grid), ends at `final_state`:
+/// `reference_target_miss` is that end's distance from the target (state units, unweighted),
+/// `reference_target_miss_construction` the time-optimal solve's own, on its finer grid.
+pub fn time_optimal_keys(
+    r: &crate::reference::TimeOptimal,
+    final_state: &[f64],
+) -> serde_json::Map<String, serde_json::Value> {
+    use serde_json::json;
+    let miss = final_state
+        .iter()
+        .zip(&r.target)
+        .map(|(a, b)| (a - b) * (a - b))
+        .sum::<f64>()
+        .sqrt();
+    let mut keys = serde_json::Map::new();
+    keys.insert("reference_time_optimal_s".into(), json!(r.t_min_s));
+    keys.insert(
+        "reference_time_optimal_lower_bound_s".into(),
+        json!(r.lower_bound_s),
+    );
+    keys.insert("reference_target".into(), json!(r.target));
+    keys.insert("reference_target_miss".into(), json!(miss));
+    keys.insert("reference_target_miss_construction".into(), json!(r.miss));
+    keys
+}
+
 /// `[reference] kind = "time-optimal"`: the minimum-time control to the target (the file's or the
 /// kind's default), with `reference_time_optimal_s` and friends as report keys.
 fn time_optimal_reference(
@@ -246,7 +273,6 @@ fn time_optimal_reference(
     target: Option<&[f64]>,
     progress: &dyn Fn(&str),
 ) -> Result<Reference> {
-    use serde_json::json;
     let target = match target
         .map(|t| t.to_vec())
         .or_else(|| p.kind.default_time_optimal_target())
@@ -259,19 +285,27 @@ fn time_optimal_reference(
             ))
         }
     };
+    // The search gives up beyond 10 times the first guess (at least the library's 1000 s).
+    let defaults = crate::reference::TimeOptimalSettings::default();
+    let t_cap_s = defaults.t_cap_s.max(10.0 * p.horizon_s);
+    if !t_cap_s.is_finite() {
+        return Err(Error::input(
+            "problem.horizon",
+            format!(
+                "with a time-optimal reference it is the first guess of the minimum time, and the search ends at 10 times it: give a guess in seconds below 1e300, got {:e}",
+                p.horizon_s
+            ),
+        ));
+    }
     let settings = crate::reference::TimeOptimalSettings {
         t_guess_s: p.horizon_s,
-        ..Default::default()
+        t_cap_s,
+        ..defaults
     };
     let r = crate::reference::time_optimal(&p.model, &p.x0, &target, &settings, progress)?;
-    let mut extra = serde_json::Map::new();
-    extra.insert("reference_time_optimal_s".into(), json!(r.t_min_s));
-    extra.insert(
-        "reference_time_optimal_lower_bound_s".into(),
-        json!(r.lower_bound_s),
-    );
-    extra.insert("reference_target".into(), json!(target));
-    extra.insert("reference_target_miss".into(), json!(r.miss));
+    // The miss on the solve's grid replaces this one once the reference is integrated there
+    // (crate::run::reference_of).
+    let extra = time_optimal_keys(&r, &r.final_state);
     let mut signal = r.signal.clone();
     signal.names = p.control_names();
     Ok(Reference {

@@ -20,6 +20,7 @@ use crate::optimize::{self, Progress, PwcProblem};
 use crate::problem::{Problem, TargetSpec};
 use crate::report::build_report;
 use crate::signal::Pwc;
+use crate::system::System;
 use serde_json::{json, Value};
 
 /// An ensemble and one or two schedules evaluated on it: the report's `ensemble` block and
@@ -142,6 +143,22 @@ fn ensemble_problem(p: &Problem, problem: &PwcProblem, nominal: usize) -> Ensemb
     }
 }
 
+/// Refuses an ensemble of `members` members whose trajectories (of `pieces` control pieces
+/// each) cannot fit in memory together, or that has more members than pwc allows
+/// ([`crate::limits::check_members`], naming `ensemble`).
+fn check_members_memory(p: &Problem, members: usize, pieces: usize) -> Result<()> {
+    let settings = settings_of(p);
+    let one = crate::limits::Work::estimate(
+        p.horizon_s,
+        settings.method_for(p.horizon_s),
+        p.model.n_states(),
+        p.model.n_controls(),
+        pieces,
+        None,
+    );
+    crate::limits::check_members(members, Some(&one), "ensemble")
+}
+
 /// `pwc simulate` with an `[ensemble]`: the schedule `pwc` on every member of `p` (which
 /// carries the reference's horizon; `problem` is its synthesis problem).
 pub fn evaluate_ensemble(
@@ -151,6 +168,7 @@ pub fn evaluate_ensemble(
     pwc: &Pwc,
 ) -> Result<EnsembleRun> {
     let (members, infos, nominal) = ensemble::members(p, spec)?;
+    check_members_memory(p, members.len(), pwc.values.len())?;
     let ep = ensemble_problem(p, problem, nominal);
     let settings = settings_of(p);
     let (ev, _) =
@@ -183,8 +201,10 @@ pub fn solve_ensemble(
     no_auto_ensemble(p, switchings)?;
     p.sigma(switchings)?;
     let (members, infos, nominal) = ensemble::members(p, spec)?;
-    // A step that cannot fit in memory is refused before any integration.
+    // A step that cannot fit in memory is refused before any integration, for one member and
+    // for all of them.
     work_warning(p, 0, None)?;
+    check_members_memory(p, members.len(), 0)?;
     let (p, reference) = reference_of(p, log)?;
     let sigma = p.sigma(switchings)?;
     let problem = super::pwc_problem(&p, reference.signal.clone(), sigma)?;

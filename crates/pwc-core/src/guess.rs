@@ -382,11 +382,18 @@ pub fn segmentation_times<S: System + ?Sized>(
     if sigma == 0 {
         return Ok(vec![]);
     }
-    let c = candidates(ur, horizon, 240);
-    let cells = c.len() - 1;
-    if cells < sigma + 1 {
-        return Ok(even_times(sigma, horizon));
+    let mut c = candidates(ur, horizon, 240);
+    // Fewer cells than pieces (more switchings than the reference has): the longest cells are
+    // halved until there are enough. u* is constant on a cell between its knots, so the split
+    // costs no misfit and the times keep the reference's own (eq. 16 then stays 0 for a PWC
+    // reference), where evenly spaced times would ignore them.
+    while c.len() - 1 < sigma + 1 {
+        let k = (0..c.len() - 1)
+            .max_by(|&a, &b| (c[a + 1] - c[a]).total_cmp(&(c[b + 1] - c[b])))
+            .expect("at least one cell");
+        c.insert(k + 1, 0.5 * (c[k] + c[k + 1]));
     }
+    let cells = c.len() - 1;
     let m = ur.dim();
     let n = sys.n_states();
     let dw = weights_of(norm, n);

@@ -25,6 +25,39 @@ pub const MAX_MEMORY_BYTES: f64 = 4.0 * (1u64 << 30) as f64;
 pub const WARN_MEMORY_BYTES: f64 = (1u64 << 30) as f64;
 /// The estimated solve time above which a warning is given (s).
 pub const WARN_SECONDS: f64 = 60.0;
+/// The most members an ensemble may have: every NLP iteration simulates each of them with its
+/// sensitivities, and the report keeps each one's trajectory (10 000 members of the double
+/// integrator at its default step already take ~1 GB and minutes per iteration).
+pub const MAX_ENSEMBLE_MEMBERS: usize = 10_000;
+
+/// Refuses (as bad input naming `field`) an ensemble of `members` members, more than
+/// [`MAX_ENSEMBLE_MEMBERS`], or whose trajectories (`work_one`: the work of simulating one)
+/// would take more than [`MAX_MEMORY_BYTES`] together.
+pub fn check_members(members: usize, work_one: Option<&Work>, field: &str) -> Result<()> {
+    if members > MAX_ENSEMBLE_MEMBERS {
+        return Err(Error::input(
+            field,
+            format!(
+                "asks for {members} members, more than the {MAX_ENSEMBLE_MEMBERS} pwc allows in one ensemble: use fewer (a few hundred already resolve the spread of the errors), or split the study into batch runs"
+            ),
+        ));
+    }
+    if let Some(w) = work_one {
+        let bytes = w.bytes * members as f64;
+        if bytes.is_nan() || bytes > MAX_MEMORY_BYTES {
+            return Err(Error::input(
+                field,
+                format!(
+                    "{members} members need about {} of memory for their trajectories ({} each), more than the {} pwc allows: use fewer members, a larger solver.step_s or a shorter horizon",
+                    fmt_bytes(bytes),
+                    fmt_bytes(w.bytes),
+                    fmt_bytes(MAX_MEMORY_BYTES)
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
 
 /// Reads the text of `path`, refusing (as bad input naming `field`) a file larger than
 /// `max_bytes` without reading past the cap.
@@ -185,8 +218,10 @@ fn fmt_bytes(b: f64) -> String {
         format!("{:.1} TB", b / 1e12)
     } else if b >= 1e9 {
         format!("{:.1} GB", b / 1e9)
-    } else {
+    } else if b >= 1e6 {
         format!("{:.0} MB", b / 1e6)
+    } else {
+        format!("{:.0} kB", b / 1e3)
     }
 }
 

@@ -74,8 +74,14 @@ impl ForecastError {
                 ));
             }
         }
-        if self.modes == 0 {
-            return Err(Error::input(format!("{f}.modes"), "must be at least 1"));
+        if self.modes == 0 || self.modes > MAX_MODES {
+            return Err(Error::input(
+                format!("{f}.modes"),
+                format!(
+                    "must be from 1 to {MAX_MODES} (each evaluation of the currents sums every mode; 64, the default, resolves the spectrum), got {}",
+                    self.modes
+                ),
+            ));
         }
         Ok(())
     }
@@ -90,6 +96,9 @@ struct Mode {
     w: f64,
     phase: f64,
 }
+
+/// The most Fourier modes a generated forecast error may sum ([`ForecastError::modes`]).
+pub const MAX_MODES: usize = 4096;
 
 /// A nominal field plus a generated perturbation (see the module doc).
 #[derive(Debug, Clone)]

@@ -57,7 +57,9 @@ fn eq16_at<S: System + ?Sized>(
 
 /// Eq. (16) a priori for `sigma` switchings along the reference trajectory `xr` under `ur`
 /// (module doc): the smaller of the bounds at the eq. (19) segmentation times (pieces at least
-/// `min_dwell` s long) and at evenly spaced times; `n_samples` eq. (16) samples per piece.
+/// `min_dwell` s long) and at evenly spaced times (if they keep the dwell); `n_samples` eq. (16)
+/// samples per piece. None where neither placement keeps the dwell (the reference's candidate
+/// times hold no segmentation with pieces that long, and sigma + 1 even pieces are shorter).
 #[allow(clippy::too_many_arguments)]
 pub fn eq16_apriori<S: System + ?Sized>(
     sys: &S,
@@ -69,16 +71,17 @@ pub fn eq16_apriori<S: System + ?Sized>(
     min_dwell: f64,
     n_samples: usize,
     scaling: &ScalingSettings,
-) -> Result<Eq16Apriori> {
-    let placements = [
-        (
-            "segmentation",
-            segmentation_times(sys, norm, xr, ur, sigma, horizon, min_dwell)?,
-        ),
-        ("even", even_times(sigma, horizon)),
-    ];
+) -> Result<Option<Eq16Apriori>> {
+    let segmentation = match segmentation_times(sys, norm, xr, ur, sigma, horizon, min_dwell) {
+        Ok(times) => Some(("segmentation", times)),
+        // No segmentation keeps the dwell (control.min_dwell): no such placement.
+        Err(e) if e.is_bad_input() => None,
+        Err(e) => return Err(e),
+    };
+    let even_fits = (sigma + 1) as f64 * min_dwell <= horizon * (1.0 + 1e-12);
+    let even = even_fits.then(|| ("even", even_times(sigma, horizon)));
     let mut best: Option<Eq16Apriori> = None;
-    for (kind, times) in placements {
+    for (kind, times) in segmentation.into_iter().chain(even) {
         let e = eq16_at(sys, norm, xr, ur, &times, horizon, n_samples, scaling)?;
         if best.as_ref().is_none_or(|b| e.bound < b.bound) {
             best = Some(Eq16Apriori {
@@ -90,5 +93,5 @@ pub fn eq16_apriori<S: System + ?Sized>(
             });
         }
     }
-    Ok(best.expect("two placements"))
+    Ok(best)
 }

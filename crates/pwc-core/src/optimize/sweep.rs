@@ -420,9 +420,10 @@ pub fn sweep<S: System + ?Sized>(
 }
 
 /// Eq. (16) a priori ([`crate::bound::apriori`]) for every count of `sigmas`, from the reference
-/// alone (nothing is solved): the sweep's a-priori curve, in the order of `sigmas`, counts in
-/// parallel. Sampled like a solve's `bound_eq16` (at least `guess_samples` per piece, as dense
-/// as the Theorem-1 grid).
+/// alone (nothing is solved): the sweep's a-priori curve, by increasing count (each once, as
+/// [`sweep`] returns its results), counts in parallel; a count where no placement keeps the
+/// dwell ([`eq16_apriori`]) is left out. Sampled like a solve's `bound_eq16` (at least
+/// `guess_samples` per piece, as dense as the Theorem-1 grid).
 pub fn sweep_apriori<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
@@ -437,7 +438,10 @@ pub fn sweep_apriori<S: System + ?Sized>(
         t,
         settings.method_for(t),
     )?;
-    sigmas
+    let mut sorted = sigmas.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let each: Vec<Option<Eq16Apriori>> = sorted
         .par_iter()
         .map(|&s| {
             let per_piece = settings.guess_samples.max(settings.bound_grid / (s + 1));
@@ -453,7 +457,8 @@ pub fn sweep_apriori<S: System + ?Sized>(
                 &ScalingSettings::default(),
             )
         })
-        .collect()
+        .collect::<Result<_>>()?;
+    Ok(each.into_iter().flatten().collect())
 }
 
 /// The counts of `sigmas` in increasing order, `chunk` counts at a time (one pass each), each with

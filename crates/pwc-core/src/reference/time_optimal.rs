@@ -142,9 +142,13 @@ pub struct TimeOptimal {
     /// The largest horizon found infeasible (s), 0 if none: T* lies in (lower_bound_s, t_min_s]
     /// for the local optimum the method follows (infeasibility is a local verdict of the LSQ).
     pub lower_bound_s: f64,
-    /// x(T*) under `signal` (state units).
+    /// The target state (state units).
+    pub target: Vec<f64>,
+    /// x(T*) under `signal` (state units), by RK4 on the solve's own grid (`substeps` steps per
+    /// control interval, T* / (intervals substeps) each).
     pub final_state: Vec<f64>,
-    /// || x(T*) - target || (state units, unweighted).
+    /// || x(T*) - target || (state units, unweighted) on that grid: a trajectory on another
+    /// grid (a solve's `step_s`) misses by its own distance, larger by the integration error.
     pub miss: f64,
     /// Number of bracketing steps (one least-squares solve each).
     pub iterations: usize,
@@ -498,6 +502,7 @@ fn time_optimal_inner<S: System>(
         signal,
         t_min_s: best.t,
         lower_bound_s,
+        target: target.to_vec(),
         final_state,
         miss,
         iterations,
@@ -619,7 +624,7 @@ impl Bracket {
             (Some(l), None) => {
                 if l.t >= cap * (1.0 - 1e-12) {
                     return Err(Error::Solve(format!(
-                        "time-optimal: the target is not reached within the horizon cap {cap} s (miss {:.3e} at T = {:.4} s): it may be unreachable with this control box, or raise reference.t_cap_s",
+                        "time-optimal: the target is not reached within the horizon cap {cap} s (miss {:.3e} at T = {:.4} s): it may be unreachable with this control box, or raise the cap (TimeOptimalSettings::t_cap_s; from a problem file: 10 times problem.horizon, at least 1000 s)",
                         l.miss, l.t
                     )));
                 }
