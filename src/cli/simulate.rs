@@ -35,9 +35,9 @@ pub(super) fn run_simulate(
             }
             write_report(files, &s.report, out, json_out)?;
             let summary = format!(
-                "{}: given control with {} switchings, final state {}",
+                "{}: given control with {}, final state {}",
                 s.problem.model.name(),
-                s.pwc.sigma(),
+                switchings(s.pwc.sigma()),
                 fmt_vec(s.trajectory.final_state())
             );
             finish(quiet, out, json_out, "", &summary)?;
@@ -59,9 +59,9 @@ pub(super) fn run_simulate(
             write_report(files, &v, out, json_out)?;
             let sol = &s.solution;
             let summary = format!(
-                "{}: given control with {} switchings, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})",
+                "{}: given control with {}, final error {:.4e} (bound eq. (3) {:.3e}, eq. (16) {:.3e})",
                 s.problem.model.name(),
-                sol.pwc.sigma(),
+                switchings(sol.pwc.sigma()),
                 sol.final_error_norm,
                 sol.bounds.bound_theorem1,
                 sol.bounds.bound_eq16

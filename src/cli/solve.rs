@@ -34,8 +34,8 @@ pub(super) fn solve_and_write(
     pb.finish_and_clear();
     let what = match (auto, &p.ensemble) {
         (true, _) => "solving with switchings = auto".to_string(),
-        (false, None) => format!("solving with {sigma} switchings"),
-        (false, Some(_)) => format!("solving the ensemble with {sigma} switchings"),
+        (false, None) => format!("solving with {}", switchings(sigma)),
+        (false, Some(_)) => format!("solving the ensemble with {}", switchings(sigma)),
     };
     let mut solved = solved.with_context(|| format!("{}: {what}", p.file.display()))?;
     let sigma = solved.solution.pwc.sigma();

@@ -173,9 +173,8 @@ pub(super) fn run_sweep(
     }
     finish(quiet, out, json_out, "", &summary)?;
     if let Some((s, e)) = failed.into_iter().next() {
-        return Err(
-            anyhow::Error::new(e).context(format!("sweep: the solve with {s} switchings failed"))
-        );
+        return Err(anyhow::Error::new(e)
+            .context(format!("sweep: the solve with {} failed", switchings(s))));
     }
     Ok(())
 }

@@ -102,6 +102,11 @@ pub fn note(text: &str) {
     let _ = std::io::stderr().lock().write_all(text.as_bytes());
 }
 
+/// "1 switching", "2 switchings".
+pub(super) fn switchings(n: usize) -> String {
+    format!("{n} switching{}", if n == 1 { "" } else { "s" })
+}
+
 /// A duration in s, in hours beyond 3 h.
 pub(super) fn fmt_duration(s: f64) -> String {
     if s > 3.0 * 3600.0 {

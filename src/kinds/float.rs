@@ -67,7 +67,10 @@ struct Raw {
 
 /// `model.w_max`: a speed (m/s) or "inf".
 #[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "model.w_max must be a vertical speed in m/s (e.g. 0.1) or \"inf\""
+)]
 enum Speed {
     MetresPerSecond(f64),
     Text(String),
@@ -94,7 +97,10 @@ fn w_max_m_s(w: &Option<Speed>) -> Result<f64> {
 
 /// `model.currents`: one file (or pattern) or a list of them.
 #[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "model.currents must be a file name (or a pattern such as \"roms_*.nc\") or a list of them"
+)]
 enum Files {
     One(String),
     Many(Vec<String>),

@@ -176,7 +176,9 @@ impl Registry {
 pub(crate) fn typed<T: serde::de::DeserializeOwned>(table: &toml::Table) -> Result<T> {
     toml::Value::Table(table.clone())
         .try_into()
-        .map_err(|e: toml::de::Error| Error::input("model", e.message().to_string()))
+        .map_err(|e: toml::de::Error| {
+            Error::input("model", crate::problem::plain_types(e.message()))
+        })
 }
 
 /// A list of key names.

@@ -54,6 +54,7 @@ pub(crate) use keys::check_keys;
 pub use keys::{did_you_mean, PROBLEM_KEYS};
 pub use model::build_model;
 pub use objective::{NormKind, TargetSpec};
+pub(crate) use read::plain_types;
 pub use read::SolverSection;
 pub use reference::{build_reference, time_optimal_keys, Reference, ReferenceSpec};
 

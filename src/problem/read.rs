@@ -27,7 +27,10 @@ pub struct SolverSection {
 }
 
 #[derive(Debug, Clone, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "a duration must be a number of seconds or a string with a unit, e.g. 4.0 or \"72h\""
+)]
 pub(super) enum Horizon {
     Seconds(f64),
     Text(String),
@@ -47,7 +50,10 @@ pub(super) struct RawProblem {
 
 /// `problem.switchings`: a count or `"auto"`.
 #[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "problem.switchings must be a whole number of switchings >= 0 or \"auto\""
+)]
 pub(super) enum RawSwitchings {
     Count(i64),
     Word(String),
@@ -75,7 +81,10 @@ pub(super) struct RawReference {
 
 /// A row of `reference.u`: the values of all controls, or a number for a single control.
 #[derive(Debug, Deserialize)]
-#[serde(untagged)]
+#[serde(
+    untagged,
+    expecting = "reference.u must have a number per row for one control, else a row of numbers [u1, u2, ...]"
+)]
 pub(super) enum RawRow {
     One(f64),
     Row(Vec<f64>),
@@ -107,7 +116,7 @@ pub(super) struct RawFile {
 }
 
 pub(super) fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> Error {
-    let msg = e.to_string();
+    let msg = plain_types(&e.to_string());
     let msg = msg.trim_end();
     if msg
         .lines()
@@ -139,7 +148,7 @@ pub(super) fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> Error {
         file,
         format!(
             "TOML error at line {line}, column {column}: {} (near {:?})",
-            e.message().trim_end(),
+            plain_types(e.message().trim_end()),
             format!("{before}{after}")
         ),
     )
@@ -147,3 +156,16 @@ pub(super) fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> Error {
 
 /// The longest line of a TOML error message echoed as the toml crate writes it (characters).
 const MAX_ERROR_LINE_CHARS: usize = 200;
+
+/// serde's words for Rust types in a message ("expected usize") as a problem file's reader says
+/// them ("expected a whole number >= 0").
+pub(crate) fn plain_types(msg: &str) -> String {
+    [
+        ("expected usize", "expected a whole number >= 0"),
+        ("expected u64", "expected a whole number >= 0"),
+        ("expected i64", "expected a whole number"),
+        ("expected f64", "expected a number"),
+    ]
+    .iter()
+    .fold(msg.to_string(), |m, (a, b)| m.replace(a, b))
+}

@@ -75,6 +75,19 @@ pub(super) fn read_netcdf(
     }
     let mut label = nc.label.to_string();
     let member = match &ens {
+        // Member 0 of a file without members is the file itself; any other is a mistake.
+        None if window.member > 0 => {
+            return Err(Error::input(
+                "model.realization",
+                format!(
+                    "is {}, but {} has no CF ensemble dimension (variable '{}' has dimensions ({})): leave realization out, or give the ensemble file",
+                    window.member,
+                    nc.label,
+                    u.name,
+                    dim_names(u)
+                ),
+            ))
+        }
         None => None,
         Some((k, name, size)) => {
             if window.member >= *size {

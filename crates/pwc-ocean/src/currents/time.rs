@@ -124,6 +124,14 @@ pub(super) fn parse_datetime(s: &str) -> Option<f64> {
     } else {
         return None;
     };
+    // Real offsets run from -12:00 to +14:00; minutes below 60 (whole: "+05:30", "+05:45").
+    if !(th.fract() == 0.0
+        && (0.0..=14.0).contains(&th)
+        && tm.fract() == 0.0
+        && (0.0..60.0).contains(&tm))
+    {
+        return None;
+    }
     Some(secs - sign * (th * 3600.0 + tm * 60.0))
 }
 
@@ -202,6 +210,19 @@ mod tests {
         assert!(parse_cf_time_units("months since 2000-01-01").is_err());
         assert!(parse_cf_time_units("seconds since 2016-02-30").is_err());
         assert_eq!(parse_utc("2016-02-01T12:00:00Z").unwrap(), 1_454_328_000.0);
+        // Offsets: real ones only (-12:00 .. +14:00, minutes below 60).
+        assert_eq!(
+            parse_utc("2016-02-01T17:45:00+05:45").unwrap(),
+            1_454_328_000.0
+        );
+        assert_eq!(
+            parse_utc("2016-02-01T02:00:00-1000").unwrap(),
+            1_454_328_000.0
+        );
+        for bad in ["+25:00", "+23:99", "-00:60", "+15", "+1.5"] {
+            let t = format!("2016-02-01T12:00:00{bad}");
+            assert!(parse_utc(&t).is_err(), "{t}");
+        }
         assert_eq!(format_utc(1_454_328_000.0), "2016-02-01T12:00:00Z");
         for d in [-800_000i64, -1, 0, 1, 16_832, 2_000_000] {
             let (y, m, dd) = civil_from_days(d);
