@@ -616,3 +616,26 @@ fn a_sweep_whose_a_priori_times_cannot_keep_the_dwell_still_reports_every_count(
         );
     }
 }
+
+#[test]
+fn an_output_into_a_folder_that_does_not_exist_names_the_folder_not_a_temporary() {
+    let d = scratch("no-folder");
+    let p = di(&d, "p.toml", &[]);
+    let target = d.join("missing").join("r.json");
+    let o = run(&[
+        "solve",
+        p.to_str().unwrap(),
+        "--json",
+        target.to_str().unwrap(),
+        "--quiet",
+    ]);
+    no_panic(&o);
+    let msg = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    assert!(
+        msg.contains("does not exist") && msg.contains("missing"),
+        "{msg}"
+    );
+    assert!(!msg.contains(".pwc-tmp-"), "{msg}");
+    assert!(!d.join("missing").exists());
+}

@@ -3,7 +3,7 @@
 
 use super::io_err;
 use super::targets::folder_of;
-use crate::error::Result;
+use crate::error::{Error, Result};
 use std::collections::BTreeSet;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -76,9 +76,20 @@ fn temporary_for(files: &mut BTreeSet<PathBuf>, dest: &Path, target: &Path) -> R
         use std::os::unix::fs::PermissionsExt;
         builder.permissions(std::fs::Permissions::from_mode(0o666));
     }
-    let f = builder
-        .tempfile_in(folder_of(dest))
-        .map_err(|e| io_err(target, e))?;
+    let folder = folder_of(dest);
+    if !folder.is_dir() {
+        return Err(Error::input(
+            target.display().to_string(),
+            format!(
+                "its folder {} does not exist: create it first, or give a path in a folder that does",
+                folder.display()
+            ),
+        ));
+    }
+    let f = builder.tempfile_in(&folder).map_err(|e| {
+        // The temporary's name says nothing to the user: the target and the reason.
+        io_err(target, std::io::Error::new(e.kind(), e.kind().to_string()))
+    })?;
     let p = f.into_temp_path();
     files.insert(p.to_path_buf());
     Ok(Temporary(Some(p)))
