@@ -131,8 +131,15 @@ impl Signal {
                 let slack = 1e-9 * (upper[j] - lower[j]).abs().max(1.0);
                 if v[j] < lower[j] - slack || v[j] > upper[j] + slack {
                     return Err(Error::input(
-                        format!("{what}: value {k}, control '{}'", self.names[j]),
-                        format!("{} is outside the box [{}, {}]", v[j], lower[j], upper[j]),
+                        format!("{what}: control '{}'", self.names[j]),
+                        format!(
+                            "{} (piece {k}, from t = {} s: a CSV's row {}) is outside the box [{}, {}] (control.lower / control.upper)",
+                            v[j],
+                            self.knots[k],
+                            k + 2,
+                            lower[j],
+                            upper[j]
+                        ),
                     ));
                 }
             }
@@ -296,7 +303,7 @@ impl Signal {
         }
         if knots.len() < 2 {
             return Err(csv_err(
-                knots.len() + 2,
+                knots.len() + 1,
                 "t",
                 "needs at least two rows: the signal's start and its end (last row at t = end)"
                     .into(),

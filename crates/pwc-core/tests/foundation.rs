@@ -307,6 +307,27 @@ fn bad_signals_get_their_own_errors() {
     }
     let e = csv_err("t,u\n0,1\n1,oops\n").to_string();
     assert!(e.contains("row 3") && e.contains("'u'"), "{e}");
+    // One data row: the error is at that row (2), the last there is.
+    let e = csv_err("t,u\n0,1\n").to_string();
+    assert!(
+        e.contains("row 2") && e.contains("at least two rows"),
+        "{e}"
+    );
+    // A value outside the box: its piece, time and CSV row.
+    let two = Signal::new(
+        vec!["u".into()],
+        vec![0.0, 1.0, 2.0],
+        vec![vec![0.1], vec![0.9]],
+    )
+    .unwrap();
+    let e = two
+        .check_in_box(&[-0.5], &[0.5], "reference.csv")
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("piece 1, from t = 1 s") && e.contains("row 3") && e.contains("'u'"),
+        "{e}"
+    );
     // A reference that ends before the horizon.
     let s = constant(&["u"], vec![1.0], 2.0);
     let e = s.check_covers(3.0, "reference").unwrap_err().to_string();
