@@ -128,18 +128,20 @@ pub fn reference_of(p: &Problem, log: &dyn Fn(&str)) -> Result<(Problem, Referen
     q.horizon_s = r.horizon_s;
     if let Some(to) = &r.time_optimal {
         // The report's reference trajectory is on the solve's grid: its miss there, and a
-        // warning where the target is reached only on the construction's finer grid.
+        // warning where the target is reached only on the construction's finer grid. Only
+        // where that grid fits in memory: otherwise the caller's work check refuses it.
         let method = settings_of(&q).method_for(q.horizon_s);
-        if let Ok(xr) = integrate(&q.model, &q.x0, &r.signal, q.horizon_s, method) {
+        let fits = work_warning(&q, r.signal.values.len(), None).is_ok();
+        if let Some(xr) = fits
+            .then(|| integrate(&q.model, &q.x0, &r.signal, q.horizon_s, method).ok())
+            .flatten()
+        {
             let keys = crate::problem::time_optimal_keys(to, xr.final_state());
-            let miss = keys["reference_target_miss"].as_f64().unwrap_or(f64::NAN);
-            let d = crate::reference::TimeOptimalSettings::default();
-            let construction_steps = (d.intervals * d.substeps) as f64;
-            if miss > TARGET_MISS_WARN {
+            let miss = to.miss_of(xr.final_state());
+            if !(miss <= TARGET_MISS_WARN) {
                 log(&format!(
                     "warning: the time-optimal reference reaches its target to {:.1e} on its own grid (RK4 steps of {:.3e} s) but misses it by {miss:.3e} on the solve's (solver.step_s): use a solver.step_s of at most the former",
-                    to.miss,
-                    q.horizon_s / construction_steps,
+                    to.miss, to.step_s,
                 ));
             }
             r.extra.extend(keys);

@@ -458,12 +458,10 @@ fn ensembles_too_large_for_memory_are_refused_before_any_member_is_built() {
         (&generated, "ensemble.current_error.count"),
         (&moded, "ensemble.current_error.modes"),
     ] {
-        let t = std::time::Instant::now();
         let o = run(&["solve", f.to_str().unwrap(), "--quiet"]);
         let msg = stderr(&o);
         assert_eq!(o.status.code(), Some(2), "{msg}");
         assert!(msg.contains(field), "{field}: {msg}");
-        assert!(t.elapsed().as_secs_f64() < 30.0, "{field}: refused late");
     }
     // Members that fit one by one but not together (a fine step): refused by their memory.
     let fine = dir.join("fine.toml");

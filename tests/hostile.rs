@@ -495,7 +495,12 @@ fn a_long_line_of_garbage_gets_a_short_message() {
     no_panic(&o);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     let msg = stderr(&o);
-    assert!(msg.len() < 400, "{} bytes: {}", msg.len(), &msg[..400]);
+    assert!(
+        msg.len() < 600,
+        "{} bytes: {}",
+        msg.len(),
+        msg.chars().take(600).collect::<String>()
+    );
     assert!(msg.contains("line 1, column"), "{msg}");
 }
 
@@ -537,6 +542,51 @@ fn an_output_onto_the_problem_file_or_the_control_is_refused_and_leaves_it_as_it
         assert_eq!(std::fs::read(&ctl).unwrap(), ctl_before, "{args:?}");
         assert!(temporaries(&d).is_empty(), "{args:?}");
     }
+}
+
+#[test]
+fn a_solves_pwc_csv_simulated_into_the_same_folder_is_written_again() {
+    // docs/report.md's workflow: pwc.csv passed back to simulate, --out the same folder; the
+    // control it rewrites is the one it read, so the protection of inputs lets it through.
+    let d = scratch("resimulate");
+    let p = di(&d, "p.toml", &[]);
+    let out = d.join("out");
+    let (ps, os) = (p.to_str().unwrap(), out.to_str().unwrap());
+    let o = run(&["solve", ps, "--out", os, "--quiet"]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    let ctl = out.join("pwc.csv");
+    let before = std::fs::read(&ctl).unwrap();
+    let o = run(&[
+        "simulate",
+        ps,
+        "--control",
+        ctl.to_str().unwrap(),
+        "--out",
+        os,
+        "--quiet",
+    ]);
+    assert_eq!(o.status.code(), Some(0), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&ctl).unwrap(), before);
+    // A CSV reference is an input too: a solve whose reference is an earlier run's
+    // reference.csv may not replace it with its own.
+    let q = di(
+        &d,
+        "q.toml",
+        &[("csv = \"bang_bang.csv\"", "csv = \"out/pwc.csv\"")],
+    );
+    let o = run(&[
+        "solve",
+        q.to_str().unwrap(),
+        "--switchings",
+        "1",
+        "--out",
+        os,
+        "--quiet",
+    ]);
+    let msg = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{msg}");
+    assert!(msg.contains("is the input file"), "{msg}");
+    assert_eq!(std::fs::read(&ctl).unwrap(), before);
 }
 
 #[test]

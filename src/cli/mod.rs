@@ -82,6 +82,25 @@ pub fn run(cli: Cli) -> Result<()> {
     Ok(files.commit()?)
 }
 
+/// The problem file `path` loaded, with the files it reads protected from the command's
+/// outputs ([`OutputBatch::protect`]) and the `targets` named on the command line checked
+/// against them before any work.
+fn load_protected(
+    files: &mut OutputBatch,
+    path: &Path,
+    targets: &[Option<&Path>],
+) -> Result<Problem> {
+    files.protect(path);
+    let p = Problem::load(path)?;
+    for f in p.input_files() {
+        files.protect(&f);
+    }
+    for t in targets.iter().flatten() {
+        files.check_target(t)?;
+    }
+    Ok(p)
+}
+
 fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
     match cli.command {
         Command::Demo {
@@ -101,8 +120,7 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             run_demo(files, which, &sweep, &args)
         }
         Command::Solve { problem, args } => {
-            files.protect(&problem);
-            let p = Problem::load(&problem)?;
+            let p = load_protected(files, &problem, &[args.json.as_deref()])?;
             run_solve(files, &p, &args)
         }
         Command::Reference {
@@ -111,14 +129,8 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             json,
             quiet,
         } => {
-            files.protect(&problem);
-            run_reference(
-                files,
-                &Problem::load(&problem)?,
-                out.as_deref(),
-                json.as_deref(),
-                quiet,
-            )
+            let p = load_protected(files, &problem, &[json.as_deref()])?;
+            run_reference(files, &p, out.as_deref(), json.as_deref(), quiet)
         }
         Command::Simulate {
             problem,
@@ -127,16 +139,9 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             out,
             quiet,
         } => {
-            files.protect(&problem);
             files.protect(&control);
-            run_simulate(
-                files,
-                &Problem::load(&problem)?,
-                &control,
-                out.as_deref(),
-                json.as_deref(),
-                quiet,
-            )
+            let p = load_protected(files, &problem, &[json.as_deref()])?;
+            run_simulate(files, &p, &control, out.as_deref(), json.as_deref(), quiet)
         }
         Command::Sweep {
             problem,
@@ -145,8 +150,7 @@ fn run_command(cli: Cli, files: &mut OutputBatch) -> Result<()> {
             json,
             quiet,
         } => {
-            files.protect(&problem);
-            let p = Problem::load(&problem)?;
+            let p = load_protected(files, &problem, &[json.as_deref()])?;
             let sigmas = parse_range(&switchings, "--switchings")?;
             run_sweep(files, &p, &sigmas, out.as_deref(), json.as_deref(), quiet)
         }

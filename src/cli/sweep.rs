@@ -67,6 +67,8 @@ pub(super) fn run_sweep(
     for (s, r) in &results {
         let a = apriori_of(*s);
         let a_bound = a.map_or(f64::NAN, |a| a.bound);
+        // The CSV cell: empty where the count has no a-priori figure (docs/report.md).
+        let a_cell = a.map_or(String::new(), |a| format!("{:?}", a.bound));
         match r {
             Ok(sol) => {
                 table.push_str(&format!(
@@ -85,7 +87,7 @@ pub(super) fn run_sweep(
                     format!("{:?}", sol.solve_seconds),
                     sol.iterations.to_string(),
                     String::new(),
-                    format!("{a_bound:?}"),
+                    a_cell.clone(),
                 ]);
                 let pr = PwcProblem {
                     sigma: *s,
@@ -114,7 +116,7 @@ pub(super) fn run_sweep(
                 let mut row = vec![String::new(); 8];
                 row[0] = s.to_string();
                 row[6] = e.to_string();
-                row[7] = format!("{a_bound:?}");
+                row[7] = a_cell.clone();
                 csv_rows.push(row);
                 failed.push((*s, e.clone()));
             }

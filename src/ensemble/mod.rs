@@ -274,6 +274,8 @@ fn current_sources(p: &Problem, spec: &EnsembleSpec) -> Result<Vec<CurrentSource
                 field,
             }),
             Some((d, n)) => {
+                // Refused before one member of the file is read.
+                crate::limits::check_members(out.len() + n, None, "ensemble.ensemble_dimension")?;
                 for k in 0..n {
                     let mut t = table.clone();
                     t.insert("ensemble_dimension".into(), d.clone().into());

@@ -130,7 +130,8 @@ impl EnsembleSpec {
             Some(v) => count_of(v, "ensemble.count")?,
         };
         if !perturb.is_empty() {
-            check_members(count, None, "ensemble.count")?;
+            // With the nominal member.
+            check_members(count + 1, None, "ensemble.count")?;
         }
         if t.contains_key("count") && perturb.is_empty() {
             return Err(Error::input(
@@ -197,7 +198,7 @@ impl EnsembleSpec {
                     None => 16,
                     Some(v) => count_of(v, "ensemble.current_error.count")?,
                 };
-                check_members(n, None, "ensemble.current_error.count")?;
+                check_members(n + 1, None, "ensemble.current_error.count")?;
                 let s = match c.get("seed") {
                     None => seed,
                     Some(v) => seed_of(v, "ensemble.current_error.seed")?,
@@ -246,8 +247,10 @@ impl EnsembleSpec {
         // file is read: they are bounded by its size).
         let sampled = if perturb.is_empty() { 0 } else { count };
         let generated = current_error.as_ref().map_or(0, |c| c.1);
+        // Without `currents` the [model] as written is a member too (the nominal one).
+        let as_written = usize::from(currents.is_empty());
         check_members(
-            members.len() + sampled + currents.len() + generated,
+            as_written + members.len() + sampled + currents.len() + generated,
             None,
             "ensemble",
         )?;

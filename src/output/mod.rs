@@ -97,12 +97,24 @@ impl OutputBatch {
         }
     }
 
-    /// An error if `dest` is one of the protected inputs.
-    fn check_not_input(&self, target: &Path, dest: &Path) -> Result<()> {
+    /// Refuses now, before any work, a `target` that is one of the protected inputs (the
+    /// staging refuses it again, whatever it would hold).
+    pub fn check_target(&self, target: &Path) -> Result<()> {
+        match destination(target) {
+            Ok((dest, false)) => self.check_not_input(target, &dest, None),
+            _ => Ok(()),
+        }
+    }
+
+    /// An error if `dest` is one of the protected inputs, unless `bytes` are what it holds
+    /// already (a `pwc simulate --control out/pwc.csv --out out/` writes the control it read).
+    fn check_not_input(&self, target: &Path, dest: &Path, bytes: Option<&[u8]>) -> Result<()> {
         let Ok(real) = std::fs::canonicalize(dest) else {
             return Ok(());
         };
+        let unchanged = || bytes.is_some_and(|b| std::fs::read(&real).is_ok_and(|old| old == b));
         match self.inputs.iter().find(|i| **i == real) {
+            Some(_) if unchanged() => Ok(()),
             Some(i) => Err(Error::input(
                 target.display().to_string(),
                 format!(
@@ -121,7 +133,7 @@ impl OutputBatch {
 
     /// Stages `bytes` for `target` (replacing an earlier staging of the same target).
     pub fn write(&mut self, target: &Path, bytes: &[u8]) -> Result<()> {
-        self.write_with(target, |tmp| {
+        self.write_with(target, Some(bytes), |tmp| {
             let mut f = File::create(tmp)?;
             f.write_all(bytes)?;
             Ok(())
@@ -148,7 +160,7 @@ impl OutputBatch {
         draw: impl FnOnce(&Path) -> std::result::Result<(), String>,
     ) -> Result<()> {
         let mut draw = Some(draw);
-        let r = self.write_with(target, |tmp| {
+        let r = self.write_with(target, None, |tmp| {
             (draw.take().expect("called once"))(tmp).map_err(std::io::Error::other)
         });
         match r {
@@ -170,13 +182,14 @@ impl OutputBatch {
     fn write_with(
         &mut self,
         target: &Path,
+        bytes: Option<&[u8]>,
         fill: impl FnOnce(&Path) -> std::io::Result<()>,
     ) -> std::result::Result<(), WriteError> {
         let (dest, through) = destination(target)?;
         if through {
             return Err(WriteError::Through);
         }
-        self.check_not_input(target, &dest)?;
+        self.check_not_input(target, &dest, bytes)?;
         let (tmp, ()) = filled(&dest, target, |tmp| {
             fill(tmp)?;
             File::open(tmp)?.sync_all()

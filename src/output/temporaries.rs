@@ -78,10 +78,15 @@ fn temporary_for(files: &mut BTreeSet<PathBuf>, dest: &Path, target: &Path) -> R
     }
     let folder = folder_of(dest);
     if !folder.is_dir() {
+        let what = if folder.exists() {
+            "is not a folder"
+        } else {
+            "does not exist"
+        };
         return Err(Error::input(
             target.display().to_string(),
             format!(
-                "its folder {} does not exist: create it first, or give a path in a folder that does",
+                "its folder {} {what}: create it first, or give a path in a folder that exists",
                 folder.display()
             ),
         ));

@@ -128,6 +128,16 @@ pub struct Problem {
 }
 
 impl Problem {
+    /// The files this problem reads that a command's outputs must not replace: the problem file
+    /// and a CSV reference (resolved).
+    pub fn input_files(&self) -> Vec<PathBuf> {
+        let mut files = vec![self.file.clone()];
+        if let Some(ReferenceSpec::Csv(c)) = &self.reference {
+            files.push(c.clone());
+        }
+        files
+    }
+
     /// Reads and checks a problem file.
     pub fn load(path: &Path) -> Result<Problem> {
         let text = crate::limits::read_text_capped(

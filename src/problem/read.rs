@@ -116,46 +116,32 @@ pub(super) struct RawFile {
 }
 
 pub(super) fn toml_error(file: &str, text: &str, e: &toml::de::Error) -> Error {
+    use pwc_core::error::{excerpt_at, ECHO_MAX_CHARS};
     let msg = plain_types(&e.to_string());
     let msg = msg.trim_end();
-    if msg
-        .lines()
-        .all(|l| l.chars().count() <= MAX_ERROR_LINE_CHARS)
-    {
+    if msg.lines().all(|l| l.chars().count() <= ECHO_MAX_CHARS) {
         return Error::input(file, msg.replace("TOML parse error", "TOML error"));
     }
     // A long line (garbage, a minified table): the toml crate echoes it whole with a caret line
-    // as wide; say where instead, with a few characters either side.
+    // as wide; say where instead, with an excerpt around that place.
     let at = e.span().map_or(0, |s| s.start.min(text.len()));
     let at = (0..=at)
         .rev()
         .find(|&i| text.is_char_boundary(i))
         .unwrap_or(0);
     let line_start = text[..at].rfind('\n').map_or(0, |i| i + 1);
+    let line_end = text[at..].find('\n').map_or(text.len(), |i| at + i);
     let line = text[..at].matches('\n').count() + 1;
     let column = text[line_start..at].chars().count() + 1;
-    let line_end = text[at..].find('\n').map_or(text.len(), |i| at + i);
-    let before: String = text[line_start..at]
-        .chars()
-        .rev()
-        .take(30)
-        .collect::<Vec<_>>()
-        .into_iter()
-        .rev()
-        .collect();
-    let after: String = text[at..line_end].chars().take(30).collect();
     Error::input(
         file,
         format!(
             "TOML error at line {line}, column {column}: {} (near {:?})",
             plain_types(e.message().trim_end()),
-            format!("{before}{after}")
+            excerpt_at(&text[line_start..line_end], column)
         ),
     )
 }
-
-/// The longest line of a TOML error message echoed as the toml crate writes it (characters).
-const MAX_ERROR_LINE_CHARS: usize = 200;
 
 /// serde's words for Rust types in a message ("expected usize") as a problem file's reader says
 /// them ("expected a whole number >= 0").

@@ -248,12 +248,7 @@ pub fn time_optimal_keys(
     final_state: &[f64],
 ) -> serde_json::Map<String, serde_json::Value> {
     use serde_json::json;
-    let miss = final_state
-        .iter()
-        .zip(&r.target)
-        .map(|(a, b)| (a - b) * (a - b))
-        .sum::<f64>()
-        .sqrt();
+    let miss = r.miss_of(final_state);
     let mut keys = serde_json::Map::new();
     keys.insert("reference_time_optimal_s".into(), json!(r.t_min_s));
     keys.insert(
@@ -292,7 +287,7 @@ fn time_optimal_reference(
         return Err(Error::input(
             "problem.horizon",
             format!(
-                "with a time-optimal reference it is the first guess of the minimum time, and the search ends at 10 times it: give a guess in seconds below 1e300, got {:e}",
+                "with a time-optimal reference it is the first guess of the minimum time, and the search ends at 10 times it, which overflows: give a smaller guess (s), got {:e}",
                 p.horizon_s
             ),
         ));

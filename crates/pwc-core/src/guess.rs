@@ -383,15 +383,23 @@ pub fn segmentation_times<S: System + ?Sized>(
         return Ok(vec![]);
     }
     let mut c = candidates(ur, horizon, 240);
-    // Fewer cells than pieces (more switchings than the reference has): the longest cells are
-    // halved until there are enough. u* is constant on a cell between its knots, so the split
-    // costs no misfit and the times keep the reference's own (eq. 16 then stays 0 for a PWC
-    // reference), where evenly spaced times would ignore them.
-    while c.len() - 1 < sigma + 1 {
-        let k = (0..c.len() - 1)
-            .max_by(|&a, &b| (c[a + 1] - c[a]).total_cmp(&(c[b + 1] - c[b])))
-            .expect("at least one cell");
-        c.insert(k + 1, 0.5 * (c[k] + c[k + 1]));
+    if c.len() - 1 < sigma + 1 {
+        // Fewer cells than pieces (more switchings than the reference has): the longest cells
+        // are halved until there are as many as pieces, one piece each (all the dynamic
+        // programme below could choose). u* is constant on a cell between its knots, so the
+        // split costs no misfit and the times keep the reference's own (eq. 16 then stays 0 for
+        // a PWC reference), where evenly spaced times ignore them. Should a halved cell be
+        // shorter than the dwell, evenly spaced times, as before.
+        while c.len() - 1 < sigma + 1 {
+            let k = (0..c.len() - 1)
+                .max_by(|&a, &b| (c[a + 1] - c[a]).total_cmp(&(c[b + 1] - c[b])))
+                .expect("at least one cell");
+            c.insert(k + 1, 0.5 * (c[k] + c[k + 1]));
+        }
+        if c.windows(2).any(|w| w[1] - w[0] < min_dwell) {
+            return Ok(even_times(sigma, horizon));
+        }
+        return Ok(c[1..=sigma].to_vec());
     }
     let cells = c.len() - 1;
     let m = ur.dim();

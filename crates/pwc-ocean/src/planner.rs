@@ -287,6 +287,18 @@ struct Node {
     parent: u32,
 }
 
+/// What a planner error adds when the float is kept above the sea floor: that clearance may be
+/// what leaves no depth.
+fn clearance_hint(floor_clearance_m: f64) -> String {
+    if floor_clearance_m > 0.0 {
+        format!(
+            " (model.floor_clearance_m = {floor_clearance_m} m keeps every depth that far above the sea floor: a smaller one leaves more depths)"
+        )
+    } else {
+        String::new()
+    }
+}
+
 /// Time-expanded graph search (see the module doc): returns the waypoints, one per decision
 /// time after the start (the last one the position at the horizon closest to the goal), and the
 /// number of graph nodes expanded.
@@ -391,9 +403,10 @@ fn search<C: CurrentField>(
             }
             if next.is_empty() {
                 return Err(Error::Model(format!(
-                    "planner: no depth schedule keeps the float in the ocean data after {:.0} h ({})",
+                    "planner: no depth schedule keeps the float in the ocean data after {:.0} h ({}){}",
                     t_next / 3600.0,
-                    format_utc(float.epoch_unix_s + t_next)
+                    format_utc(float.epoch_unix_s + t_next),
+                    clearance_hint(sc.floor_clearance_m)
                 )));
             }
             if k % 12 == 11 {
@@ -408,9 +421,10 @@ fn search<C: CurrentField>(
         }
     }
     let Some((_, mut idx, _, qf)) = best_final else {
-        return Err(Error::Model(
-            "planner: no depth schedule stays in the ocean data until the horizon".into(),
-        ));
+        return Err(Error::Model(format!(
+            "planner: no depth schedule stays in the ocean data until the horizon{}",
+            clearance_hint(sc.floor_clearance_m)
+        )));
     };
     let mut wps = vec![qf];
     for k in (1..n_dec).rev() {

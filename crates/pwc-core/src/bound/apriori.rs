@@ -11,7 +11,7 @@
 //! (16) itself it is a sampled estimate (l and k_g sampled on the reference), not a proof.
 
 use super::{Eq16, Eq16Samples, ScalingSettings};
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::guess::{even_times, segmentation_times};
 use crate::integrate::Trajectory;
 use crate::lognorm::Norm;
@@ -72,14 +72,17 @@ pub fn eq16_apriori<S: System + ?Sized>(
     n_samples: usize,
     scaling: &ScalingSettings,
 ) -> Result<Option<Eq16Apriori>> {
+    let even = even_times(sigma, horizon);
     let segmentation = match segmentation_times(sys, norm, xr, ur, sigma, horizon, min_dwell) {
+        // Where the segmentation falls back to even times they are labelled so.
+        Ok(times) if times == even => None,
         Ok(times) => Some(("segmentation", times)),
-        // No segmentation keeps the dwell (control.min_dwell): no such placement.
-        Err(e) if e.is_bad_input() => None,
+        // No segmentation keeps the dwell: no such placement.
+        Err(Error::Input { field, .. }) if field == "control.min_dwell" => None,
         Err(e) => return Err(e),
     };
     let even_fits = (sigma + 1) as f64 * min_dwell <= horizon * (1.0 + 1e-12);
-    let even = even_fits.then(|| ("even", even_times(sigma, horizon)));
+    let even = even_fits.then_some(("even", even));
     let mut best: Option<Eq16Apriori> = None;
     for (kind, times) in segmentation.into_iter().chain(even) {
         let e = eq16_at(sys, norm, xr, ur, &times, horizon, n_samples, scaling)?;

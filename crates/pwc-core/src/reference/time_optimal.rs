@@ -148,8 +148,11 @@ pub struct TimeOptimal {
     /// control interval, T* / (intervals substeps) each).
     pub final_state: Vec<f64>,
     /// || x(T*) - target || (state units, unweighted) on that grid: a trajectory on another
-    /// grid (a solve's `step_s`) misses by its own distance, larger by the integration error.
+    /// grid (a solve's `step_s`) misses by its own distance, larger by the integration error
+    /// ([`TimeOptimal::miss_of`]).
     pub miss: f64,
+    /// The RK4 step of that grid (s).
+    pub step_s: f64,
     /// Number of bracketing steps (one least-squares solve each).
     pub iterations: usize,
     /// Levenberg-Marquardt iterations over all solves.
@@ -505,10 +508,22 @@ fn time_optimal_inner<S: System>(
         target: target.to_vec(),
         final_state,
         miss,
+        step_s: match prob.method(best.t) {
+            Method::Rk4 { step_s } => step_s,
+            _ => unreachable!("the residuals are integrated by RK4"),
+        },
         iterations,
         lsq_iterations,
         seconds: start.elapsed().as_secs_f64(),
     })
+}
+
+impl TimeOptimal {
+    /// The distance (state units, unweighted) of a final state of this reference, e.g. on
+    /// another integration grid, from its target.
+    pub fn miss_of(&self, final_state: &[f64]) -> f64 {
+        distance(final_state, &self.target)
+    }
 }
 
 /// Euclidean distance of two states.

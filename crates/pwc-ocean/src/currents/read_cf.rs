@@ -173,6 +173,17 @@ pub(super) fn ensemble_dim(
     };
     if let Some(w) = wanted {
         return match u.dimensions.iter().position(|d| d.name == w) {
+            // With 4 dimensions the velocity has none to spare: each is time, depth, y or x.
+            Some(_) if u.dimensions.len() <= 4 => Err(Error::input(
+                "ensemble_dimension",
+                format!(
+                    "'{w}' is one of the {} dimensions ({}) that the velocity '{}' in {} needs as time, depth, y and x: the file has no ensemble dimension; leave ensemble_dimension out",
+                    u.dimensions.len(),
+                    dim_names(u),
+                    u.name,
+                    nc.label
+                ),
+            )),
             Some(k) => Ok(at(k)),
             None => Err(Error::input(
                 "ensemble_dimension",
@@ -358,6 +369,26 @@ fn coordinate<'n>(
     stds: &[&str],
 ) -> Result<&'n NcVariable> {
     if let Some(v) = nc.explicit(key, n)? {
+        // A named 1-D coordinate must run along the dimension it stands for (a name such as
+        // "X" for the depth would otherwise surface later as a count of values of u).
+        let want = u.dimensions.iter().find(|d| d.name == dim).map(|d| d.size);
+        if let (1, Some(want)) = (v.dimensions.len(), want) {
+            if v.dimensions[0].size != want {
+                return Err(Error::input(
+                    format!("model.{key}"),
+                    format!(
+                        "{}: '{}' has {} values (along '{}'), but dimension '{dim}' of '{}' has {want}: name the coordinate of that dimension (the dimensions of '{}': {})",
+                        nc.label,
+                        v.name,
+                        v.dimensions[0].size,
+                        v.dimensions[0].name,
+                        u.name,
+                        u.name,
+                        dim_names(u)
+                    ),
+                ));
+            }
+        }
         return Ok(v);
     }
     if let Some(v) = nc.vars.iter().find(|v| v.is_coordinate_variable_for(dim)) {

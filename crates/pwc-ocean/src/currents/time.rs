@@ -124,11 +124,13 @@ pub(super) fn parse_datetime(s: &str) -> Option<f64> {
     } else {
         return None;
     };
-    // Real offsets run from -12:00 to +14:00; minutes below 60 (whole: "+05:30", "+05:45").
+    // Real offsets run from -12:00 to +14:00, in whole minutes below 60 ("+05:30", "+05:45").
+    let most_min = if sign > 0.0 { 14.0 * 60.0 } else { 12.0 * 60.0 };
     if !(th.fract() == 0.0
-        && (0.0..=14.0).contains(&th)
         && tm.fract() == 0.0
-        && (0.0..60.0).contains(&tm))
+        && (0.0..60.0).contains(&tm)
+        && th >= 0.0
+        && th * 60.0 + tm <= most_min)
     {
         return None;
     }
@@ -219,7 +221,13 @@ mod tests {
             parse_utc("2016-02-01T02:00:00-1000").unwrap(),
             1_454_328_000.0
         );
-        for bad in ["+25:00", "+23:99", "-00:60", "+15", "+1.5"] {
+        assert_eq!(
+            parse_utc("2016-02-01T00:00:00-12:00").unwrap(),
+            1_454_328_000.0
+        );
+        for bad in [
+            "+25:00", "+23:99", "-00:60", "+15", "+1.5", "-13:00", "+14:30",
+        ] {
             let t = format!("2016-02-01T12:00:00{bad}");
             assert!(parse_utc(&t).is_err(), "{t}");
         }
