@@ -2,12 +2,12 @@
 //! `valgrind --tool=callgrind`): `cargo run --release -p pwc-core --example odin_solve -- 2`
 //! solves sigma = 2, `-- sweep 1 12` sweeps 1..=12. Prints per start: label, initial error,
 //! screened cost, final error, iterations, whether continued (C) and dropped by the racing (d),
-//! seconds. Env knobs: PWC_SCREEN, PWC_MAXITER, PWC_KEEP, PWC_FTOL, PWC_ROUND, PWC_DROP, PWC_CHECK, PWC_CHECK_RATIO (the
+//! seconds. Env knobs: PWC_SCREEN, PWC_MAXITER, PWC_KEEP, PWC_FTOL, PWC_ROUND, PWC_DROP, PWC_CHECKS (the
 //! `SolveSettings` fields), PWC_QP=updated (`lsq::StepQp::Updated`).
 
 use pwc_core::integrate::Method;
 use pwc_core::models::odin::Odin;
-use pwc_core::optimize::{solve, sweep, PwcProblem, Solution, SolveSettings};
+use pwc_core::optimize::{solve, sweep, PwcProblem, ScreenCheck, Solution, SolveSettings};
 use pwc_core::reference::odin_paper_reference;
 use std::time::Instant;
 
@@ -54,10 +54,20 @@ fn main() {
         max_iter: env("PWC_MAXITER", d.max_iter),
         keep: env("PWC_KEEP", d.keep),
         race_round: env("PWC_ROUND", d.race_round),
-        screen_check_iter: env("PWC_CHECK", d.screen_check_iter),
-        screen_drop_ratio: std::env::var("PWC_CHECK_RATIO")
+        // PWC_CHECKS="5:15,10:5": the screening's checks as iteration:ratio pairs ("": none).
+        screen_checks: std::env::var("PWC_CHECKS")
             .ok()
-            .map_or(d.screen_drop_ratio, |v| v.parse().unwrap()),
+            .map_or(d.screen_checks.clone(), |v| {
+                (v.split(',').filter(|c| !c.is_empty()))
+                    .map(|c| {
+                        let (i, r) = c.split_once(':').expect("PWC_CHECKS: iteration:ratio");
+                        ScreenCheck {
+                            iter: i.parse().unwrap(),
+                            ratio: r.parse().unwrap(),
+                        }
+                    })
+                    .collect()
+            }),
         drop_ratio: std::env::var("PWC_DROP")
             .ok()
             .map_or(d.drop_ratio, |v| v.parse().unwrap()),

@@ -4,7 +4,7 @@
 //! give bitwise the same numbers on one thread and on two.
 use pwc::integrate::{final_sensitivities, Method};
 use pwc::models::odin::Odin;
-use pwc::optimize::{solve, sweep, PwcProblem, Solution, SolveSettings};
+use pwc::optimize::{solve, sweep, PwcProblem, ScreenCheck, Solution, SolveSettings};
 use pwc::reference::odin_paper_reference;
 use pwc::signal::{Pwc, Signal};
 use pwc_core as pwc;
@@ -116,7 +116,7 @@ fn racing_in_rounds_drops_only_starts_behind_and_keeps_the_others_bitwise() {
         method: Method::Rk4 { step_s: 0.2 },
         race_round,
         drop_ratio,
-        screen_drop_ratio: f64::INFINITY,
+        screen_checks: vec![],
         ..Default::default()
     };
     let (odin, problem) = (&odin, &problem);
@@ -157,32 +157,36 @@ fn racing_in_rounds_drops_only_starts_behind_and_keeps_the_others_bitwise() {
     assert!(dropped >= 1, "no start was dropped");
 }
 
-/// The screening's check (`SolveSettings::screen_check_iter`) on the paper's ODIN problem with
-/// 2 switchings: at a ratio that drops none it changes nothing (the paused screenings take the
-/// uninterrupted steps); at the default every start it keeps ends bitwise where it ended
-/// without the check, every dropped one stopped at the check, never continued, behind the
-/// `keep` best screened; the same on one thread and on two.
+/// The screening's checks (`SolveSettings::screen_checks`) on the paper's ODIN problem with
+/// 2 switchings: at ratios that drop none they change nothing (the paused screenings take the
+/// uninterrupted steps); at the default every start they keep ends bitwise where it ended
+/// without them, every dropped one stopped at one of the checks, never continued, behind the
+/// `keep` best screened, and each check drops some; the same on one thread and on two.
 #[test]
-fn the_screening_check_drops_only_starts_far_behind_and_keeps_the_others_bitwise() {
+fn the_screening_checks_drop_only_starts_far_behind_and_keep_the_others_bitwise() {
     let odin = Odin::default();
     let r = odin_paper_reference(&odin, None, &|_| ()).unwrap();
     let problem = PwcProblem::new(&odin, vec![0.0; 12], r.t_min_s, r.signal, 2);
-    let settings = |screen_drop_ratio: f64| SolveSettings {
+    let settings = |screen_checks: Vec<ScreenCheck>| SolveSettings {
         method: Method::Rk4 { step_s: 0.2 },
-        screen_drop_ratio,
+        screen_checks,
         ..Default::default()
     };
     let (odin, problem) = (&odin, &problem);
     let run = |st: SolveSettings| move || solve(odin, problem, &st, &|_| {}).unwrap();
-    let whole = on_threads(2, run(settings(f64::INFINITY)));
-    // Finite: the check runs and passes every start.
-    let none = on_threads(2, run(settings(1e200)));
-    assert_eq!(digest(&whole), digest(&none));
+    let whole = on_threads(2, run(settings(vec![])));
     let d = SolveSettings::default();
-    let checked = on_threads(2, run(settings(d.screen_drop_ratio)));
+    // Finite: the checks run and pass every start.
+    let lax = d
+        .screen_checks
+        .iter()
+        .map(|c| ScreenCheck { ratio: 1e200, ..*c });
+    let none = on_threads(2, run(settings(lax.collect())));
+    assert_eq!(digest(&whole), digest(&none));
+    let checked = on_threads(2, run(settings(d.screen_checks.clone())));
     assert_eq!(
         digest(&checked),
-        digest(&on_threads(1, run(settings(d.screen_drop_ratio))))
+        digest(&on_threads(1, run(settings(d.screen_checks.clone()))))
     );
     assert_eq!(
         checked.final_error_norm.to_bits(),
@@ -196,14 +200,15 @@ fn the_screening_check_drops_only_starts_far_behind_and_keeps_the_others_bitwise
         .collect();
     screened.sort_by(f64::total_cmp);
     let kth = screened[d.keep - 1];
-    let mut dropped = 0;
+    let mut dropped_at = vec![0; d.screen_checks.len()];
     for (c, w) in checked.starts.iter().zip(&whole.starts) {
         assert_eq!(c.label, w.label);
         if c.dropped && !c.continued {
-            dropped += 1;
-            assert_eq!(c.iterations, d.screen_check_iter, "{}", c.label);
+            let at = d.screen_checks.iter().position(|k| k.iter == c.iterations);
+            let at = at.unwrap_or_else(|| panic!("{} stopped at {}", c.label, c.iterations));
+            dropped_at[at] += 1;
             assert!(c.screened_cost > kth, "{}", c.label);
-            assert!(!w.continued, "{} was continued without the check", c.label);
+            assert!(!w.continued, "{} was continued without the checks", c.label);
         } else {
             assert_eq!(
                 (c.final_error_norm.to_bits(), c.iterations, c.continued),
@@ -213,5 +218,8 @@ fn the_screening_check_drops_only_starts_far_behind_and_keeps_the_others_bitwise
             );
         }
     }
-    assert!(dropped >= 1, "no start was dropped at the check");
+    assert!(
+        dropped_at.iter().all(|&n| n >= 1),
+        "drops at the checks: {dropped_at:?}"
+    );
 }

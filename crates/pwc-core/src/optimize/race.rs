@@ -2,7 +2,7 @@
 //! feasible set), and the racing loop over labelled starts that the single solve and the ensemble
 //! solve share: every start screened for a few iterations, the best few continued.
 
-use super::{Progress, PwcProblem, SolveSettings, StartOutcome};
+use super::{Progress, PwcProblem, ScreenCheck, SolveSettings, StartOutcome};
 use crate::ceiling;
 use crate::error::{Error, Result};
 use crate::integrate::{
@@ -297,97 +297,59 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
         error_norm(self.sys, self.problem, self.x_ref_t, st, self.method).unwrap_or(f64::NAN)
     }
 
-    /// Every start of `list` screened ([`Race::screen`]; `done` of `total` for the progress).
+    /// Every start of `list` screened ([`Race::screen`]; `done` of `total` for the progress),
+    /// with the checks of `SolveSettings::screen_checks` ([`Racer::screen_in_stages`]).
     pub fn screen(
         &self,
         list: &[(String, Result<Pwc>)],
         done: (&AtomicUsize, usize),
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Vec<StartOutcome> {
-        let st = self.settings;
-        let check = st.screen_check_iter;
-        let ceilings = self.sys.control_ceiling(&self.problem.x0, 0.0).is_some();
-        if check == 0 || check >= self.race.screen || !st.screen_drop_ratio.is_finite() || ceilings
-        {
+        let checks = self.checks();
+        if checks.is_empty() {
             let (initial, phase) = (
                 |st: &Pwc| self.initial(st),
                 |o: &mut _, f: &_, i| self.phase(o, f, i),
             );
             return self.race.screen(list, &initial, &phase, done, progress);
         }
-        self.screen_in_two(list, done, progress)
+        self.screen_in_stages(list, &checks, done, progress)
     }
 
-    /// [`Racer::screen`] with a check after `screen_check_iter` iterations: a start whose cost
-    /// then exceeds `screen_drop_ratio^2` times the `keep`-th least cost of the list stops there
-    /// (its outcome is where it stood, `dropped`). The others go on to `screen_iter` and take
-    /// exactly the steps of one uninterrupted screening ([`LmRun`]). A start so dropped is never
-    /// continued (at least `keep` starts of the list end screening below its cost); the racing
-    /// changes a result only where a start that far behind would have ended screening among the
-    /// `keep` best.
-    fn screen_in_two(
+    /// The screening's checks that apply: those after 1 .. `screen_iter` - 1 iterations with a
+    /// finite ratio, in order, once each; none for models with ceilings (screened in one go).
+    fn checks(&self) -> Vec<ScreenCheck> {
+        if self.sys.control_ceiling(&self.problem.x0, 0.0).is_some() {
+            return vec![];
+        }
+        let mut checks: Vec<ScreenCheck> = (self.settings.screen_checks.iter())
+            .filter(|c| c.iter > 0 && c.iter < self.race.screen && c.ratio.is_finite())
+            .copied()
+            .collect();
+        checks.sort_by_key(|c| c.iter);
+        checks.dedup_by_key(|c| c.iter);
+        checks
+    }
+
+    /// [`Racer::screen`] in stages between the `checks`: at each, a start whose cost then
+    /// exceeds ratio^2 times the `keep`-th least cost of the list's starts still screening stops
+    /// there (its outcome is where it stood, `dropped`). The others go on to the next check,
+    /// and after the last to `screen_iter`, taking exactly the steps of one uninterrupted
+    /// screening ([`LmRun`]). A start so dropped is never continued (at least `keep` starts of
+    /// the list end screening below its cost); the checks change a result only where a start
+    /// that far behind would have ended screening among the `keep` best.
+    fn screen_in_stages(
         &self,
         list: &[(String, Result<Pwc>)],
+        checks: &[ScreenCheck],
         (done, total): (&AtomicUsize, usize),
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Vec<StartOutcome> {
-        let st = self.settings;
         let bounds = nlp_bounds(self.problem, self.problem.lower.len());
-        let lsq = &st.nlp.0;
+        let lsq = &self.settings.nlp.0;
         let what = &self.race.what;
-        let first = |(label, start): &(String, Result<Pwc>)| -> Lap<S> {
-            let mut lap = Lap {
-                index: 0,
-                outcome: StartOutcome::new(label),
-                objective: StartObjective::new(self.sys, self.problem, self.x_ref_t, self.method),
-                run: None,
-                protected: false,
-                stopped: false,
-            };
-            match start {
-                Ok(from) => {
-                    lap.outcome.initial_error_norm = self.initial(from);
-                    lap.outcome.pwc = Some(from.clone());
-                    lap.advance(&bounds, lsq, st.screen_check_iter);
-                }
-                Err(e) => {
-                    lap.outcome.error = Some(e.to_string());
-                    lap.stopped = true;
-                }
-            }
-            lap
-        };
-        let mut laps: Vec<Lap<S>> = if self.race.parallel {
-            list.par_iter().map(first).collect()
-        } else {
-            list.iter().map(first).collect()
-        };
-        let mut costs: Vec<f64> = laps
-            .iter()
-            .filter(|l| l.run.is_some())
-            .map(Lap::cost)
-            .collect();
-        costs.sort_by(f64::total_cmp);
-        let ratio = st.screen_drop_ratio.max(1.0);
-        let bar = costs.get(self.race.keep.max(1)).map_or(f64::INFINITY, |_| {
-            ratio * ratio * costs[self.race.keep.max(1) - 1]
-        });
-        // The best own start at the check goes on (see `Race::own`).
-        if let Some(own) = self.race.own {
-            let best = (0..laps.len())
-                .filter(|&i| own(&laps[i].outcome.label) && laps[i].run.is_some())
-                .min_by(|&a, &b| laps[a].cost().total_cmp(&laps[b].cost()));
-            if let Some(i) = best {
-                laps[i].protected = true;
-            }
-        }
-        let screen = self.race.screen;
-        let second = |l: &mut Lap<S>| {
-            let behind = l.run.is_some() && !l.protected && l.cost() > bar;
-            // (A start that could not be evaluated is not tried again.)
-            if !behind && l.run.is_some() {
-                l.advance(&bounds, lsq, screen);
-            }
+        // A start's screening ended: its outcome where it stands (`behind`: dropped at a check).
+        let end = |l: &mut Lap<S>, behind: bool| {
             if l.run.is_none() {
                 // Not evaluable at its start: no control, as `Racer::phase` leaves it.
                 l.outcome.pwc = None;
@@ -413,12 +375,84 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
                 ),
             });
         };
-        if self.race.parallel {
-            laps.par_iter_mut().for_each(second);
+        // Up to the first check; a start that cannot be evaluated ends there (its run is None
+        // from then on, as is every ended start's).
+        let first = |(label, start): &(String, Result<Pwc>)| -> Lap<S> {
+            let mut lap = Lap {
+                index: 0,
+                outcome: StartOutcome::new(label),
+                objective: StartObjective::new(self.sys, self.problem, self.x_ref_t, self.method),
+                run: None,
+                protected: false,
+                stopped: false,
+            };
+            match start {
+                Ok(from) => {
+                    lap.outcome.initial_error_norm = self.initial(from);
+                    lap.outcome.pwc = Some(from.clone());
+                    lap.advance(&bounds, lsq, checks[0].iter);
+                }
+                Err(e) => lap.outcome.error = Some(e.to_string()),
+            }
+            if lap.run.is_none() {
+                end(&mut lap, false);
+            }
+            lap
+        };
+        let mut laps: Vec<Lap<S>> = if self.race.parallel {
+            list.par_iter().map(first).collect()
         } else {
-            laps.iter_mut().for_each(second);
+            list.iter().map(first).collect()
+        };
+        for (k, check) in checks.iter().enumerate() {
+            let until = checks.get(k + 1).map_or(self.race.screen, |c| c.iter);
+            let bar = self.screening_bar(&mut laps, check.ratio);
+            let stage = |l: &mut Lap<S>| {
+                if l.run.is_none() {
+                    return;
+                }
+                let behind = !l.protected && l.cost() > bar;
+                if !behind {
+                    l.advance(&bounds, lsq, until);
+                }
+                if behind || k + 1 == checks.len() {
+                    end(l, behind);
+                }
+            };
+            if self.race.parallel {
+                laps.par_iter_mut().for_each(stage);
+            } else {
+                laps.iter_mut().for_each(stage);
+            }
         }
         laps.into_iter().map(|l| l.outcome).collect()
+    }
+
+    /// At a check of [`Racer::screen_in_stages`]: the cost above which a start still screening
+    /// stops (`ratio`^2 times the `keep`-th least of their costs; infinite with `keep` or fewer
+    /// of them), and the best own start among them protected (see `Race::own`).
+    fn screening_bar(&self, laps: &mut [Lap<S>], ratio: f64) -> f64 {
+        let keep = self.race.keep.max(1);
+        let mut costs: Vec<f64> = (laps.iter().filter(|l| l.run.is_some()))
+            .map(Lap::cost)
+            .collect();
+        costs.sort_by(f64::total_cmp);
+        let ratio = ratio.max(1.0);
+        let bar = costs
+            .get(keep)
+            .map_or(f64::INFINITY, |_| ratio * ratio * costs[keep - 1]);
+        for l in laps.iter_mut() {
+            l.protected = false;
+        }
+        if let Some(own) = self.race.own {
+            let best = (0..laps.len())
+                .filter(|&i| own(&laps[i].outcome.label) && laps[i].run.is_some())
+                .min_by(|&a, &b| laps[a].cost().total_cmp(&laps[b].cost()));
+            if let Some(i) = best {
+                laps[i].protected = true;
+            }
+        }
+        bar
     }
 
     /// The best screened starts continued ([`Race::chosen`]), in rounds with the poor ones

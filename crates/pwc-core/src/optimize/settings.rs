@@ -4,6 +4,15 @@ use crate::integrate::Method;
 use crate::lsq::{LevenbergMarquardt, LsqSettings};
 use crate::signal::Pwc;
 
+/// A check of the screening ([`SolveSettings::screen_checks`]): after `iter` iterations a start
+/// whose weighted final error exceeds `ratio` times the `keep`-th best of its list's starts
+/// still screening stops there (a ratio below 1 counts as 1).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ScreenCheck {
+    pub iter: usize,
+    pub ratio: f64,
+}
+
 /// Solver settings (kept apart from the problem data).
 #[derive(Debug, Clone)]
 pub struct SolveSettings {
@@ -14,20 +23,18 @@ pub struct SolveSettings {
     /// Racing: every start first runs this many iterations, then only the `keep` best go on
     /// to `max_iter` (most starts end in poor local minima; screening saves their cost).
     pub screen_iter: usize,
-    /// Screening checks every start after this many iterations (0, or `screen_iter` or more:
-    /// no check): a start whose weighted final error then exceeds `screen_drop_ratio` times
-    /// the `keep`-th best of its list stops there, dropped (its outcome is where it stood). The
+    /// Screening checks every start after some of its iterations ([`ScreenCheck`]; none where
+    /// the list is empty or `screen_iter` or more, or the ratio is infinite or NaN): a start
+    /// whose weighted final error then exceeds the check's ratio times the `keep`-th best of its
+    /// list's starts still screening stops there, dropped (its outcome is where it stood). The
     /// others take exactly the steps of one uninterrupted screening ([`crate::lsq::LmRun`]).
-    /// Models with state-dependent ceilings (the float) screen in one go.
-    pub screen_check_iter: usize,
-    /// See `screen_check_iter` (a ratio of weighted error norms; below 1 it counts as 1,
-    /// infinite or NaN drops none). Measured on the ODIN solves of 2 and 10 switchings and the
-    /// sweep 1..12 (252 screenings, nested solves included): of the starts that ended screening
-    /// among the 3 best of their list, the one furthest behind at iteration 5 was 9.1x the 3rd
-    /// best's error there (sigma = 3, the eq. 19 start that ended first); 5.5 dropped it and
-    /// changed the solve of 2 switchings. 15 drops 40 of the 252 (mostly the `full` and
-    /// `warm-start` starts), every result to the bit as without the check.
-    pub screen_drop_ratio: f64,
+    /// Models with state-dependent ceilings (the float) screen in one go. The default, 15 after
+    /// 5 iterations and 5 after 10, measured on the ODIN solves of 2, 3, 5, 10 and 12
+    /// switchings and the sweep 1..12 (nested solves included): of the starts that ended
+    /// screening among the 3 best of their list, the one furthest behind at iteration 5 was
+    /// 9.1x the 3rd best's error there (sigma = 3, the eq. 19 start that ended first), and at
+    /// iteration 10 2.4x (sigma = 5, the `zero` start). See docs/method.md.
+    pub screen_checks: Vec<ScreenCheck>,
     /// How many starts go on after screening.
     pub keep: usize,
     /// The continued starts race in rounds of this many iterations (0: each in one go); after
@@ -79,8 +86,16 @@ impl Default for SolveSettings {
             method: Method::Rk4 { step_s: 0.0 },
             max_iter: 300,
             screen_iter: 15,
-            screen_check_iter: 5,
-            screen_drop_ratio: 15.0,
+            screen_checks: vec![
+                ScreenCheck {
+                    iter: 5,
+                    ratio: 15.0,
+                },
+                ScreenCheck {
+                    iter: 10,
+                    ratio: 5.0,
+                },
+            ],
             keep: 3,
             race_round: 10,
             drop_ratio: 1.25,
@@ -166,8 +181,8 @@ pub struct StartOutcome {
     pub screened_cost: f64,
     /// True if the start survived screening and was optimised to the end.
     pub continued: bool,
-    /// True if it was dropped by the racing, at the screening's check
-    /// (`SolveSettings::screen_check_iter`) or while continued (`SolveSettings::race_round`):
+    /// True if it was dropped by the racing, at one of the screening's checks
+    /// (`SolveSettings::screen_checks`) or while continued (`SolveSettings::race_round`):
     /// it stopped where it stood, behind the best.
     #[serde(skip_serializing_if = "std::ops::Not::not")]
     pub dropped: bool,

@@ -14,6 +14,7 @@ use crate::signal::Pwc;
 use crate::system::System;
 use nalgebra::DVector;
 use std::sync::atomic::AtomicUsize;
+use std::sync::OnceLock;
 use std::time::Instant;
 
 /// The NLP of one problem: its starts, plus (with `coarsen_levels` > 0) every coarsening of the
@@ -50,9 +51,11 @@ pub(super) fn nlp<S: System + ?Sized, R: Send>(
 }
 
 /// The starts of [`nlp`] screened, before the best go on (see there), in the order: the
-/// problem's own starts, then the coarsened ones. The nested solve's starts are screened first
-/// (while this problem's starts are made), then its one continued start runs while this
-/// problem's own starts are screened, so that neither waits for the other on an idle core.
+/// problem's own starts, then the coarsened ones. The two lists are screened side by side: the
+/// own starts from the beginning, while the nested solve screens its starts, continues its best
+/// and the coarsenings of that best are screened, a chain in which the own starts fill whatever
+/// core it leaves idle. Each list is screened as it would be alone (its checks compare its own
+/// starts), so the order of the work changes no outcome.
 #[allow(clippy::too_many_arguments)]
 fn screened_nlp<S: System + ?Sized>(
     sys: &S,
@@ -75,19 +78,27 @@ fn screened_nlp<S: System + ?Sized>(
         return Ok(racer.screen(&list, (&done, list.len()), progress));
     }
     let up = Nested::new(problem, settings);
-    let (list, above) = join_if(
+    // For the progress: the own starts' count, once known, plus the sigma + 1 coarsenings.
+    let own_count = OnceLock::new();
+    let total = |own: usize| own + problem.sigma + 1;
+    let (own, more) = join_if(
         settings.parallel,
-        || start_list(sys, problem, settings, xr),
-        || up.screened(sys, xr, x_ref_t, method),
+        || {
+            start_list(sys, problem, settings, xr).map(|list| {
+                let n = *own_count.get_or_init(|| list.len());
+                racer.screen(&list, (&done, total(n)), progress)
+            })
+        },
+        || {
+            let above = (up.screened(sys, xr, x_ref_t, method))
+                .and_then(|o| up.best(sys, x_ref_t, method, o));
+            let more = coarsened(above);
+            let n = own_count.get().copied().unwrap_or(0);
+            racer.screen(&more, (&done, total(n)), progress)
+        },
     );
-    let list = list?;
-    let (above, mut outcomes) = join_if(
-        settings.parallel,
-        || above.and_then(|o| up.best(sys, x_ref_t, method, o)),
-        || racer.screen(&list, (&done, list.len()), progress),
-    );
-    let more = coarsened(above);
-    outcomes.extend(racer.screen(&more, (&done, list.len() + more.len()), progress));
+    let mut outcomes = own?;
+    outcomes.extend(more);
     Ok(outcomes)
 }
 
