@@ -181,6 +181,7 @@ fn closed_and_full_stdout() {
         vec!["solve", p.to_str().unwrap()],
         vec!["solve", p.to_str().unwrap(), "--json", "-"],
         vec!["reference", p.to_str().unwrap()],
+        vec!["--help"],
     ] {
         let mut c = bin()
             .args(&args)
@@ -193,10 +194,14 @@ fn closed_and_full_stdout() {
         no_panic(&o);
         assert_eq!(o.status.code(), Some(0), "{args:?}: {}", stderr(&o));
     }
-    // A full device: exit 2 with the reason.
+    // A full device: exit 2 with the reason (clap's help and version too, whose own exit
+    // ignored the failed write and gave 0).
     for args in [
         vec!["solve", p.to_str().unwrap()],
         vec!["solve", p.to_str().unwrap(), "--json", "-"],
+        vec!["--help"],
+        vec!["demo", "--help"],
+        vec!["--version"],
     ] {
         let full = std::fs::OpenOptions::new()
             .write(true)
@@ -207,12 +212,12 @@ fn closed_and_full_stdout() {
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains("No space left"), "{}", stderr(&o));
     }
-    // --json into /dev/full: the same, and no file of the run appears.
+    // --json into /dev/full: the same, no file of the run appears, and no summary says
+    // "outputs in" (it waits for the outputs).
     let out = d.join("out");
     let o = run(&[
         "solve",
         p.to_str().unwrap(),
-        "--quiet",
         "--json",
         "/dev/full",
         "--out",
@@ -221,6 +226,8 @@ fn closed_and_full_stdout() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(!out.join("report.json").exists());
     assert!(temporaries(&out).is_empty());
+    let said = String::from_utf8_lossy(&o.stdout);
+    assert!(!said.contains("outputs in"), "{said}");
     std::fs::remove_dir_all(&d).unwrap();
 }
 

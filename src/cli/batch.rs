@@ -84,11 +84,8 @@ pub(super) fn run_batch(
                 format!(", in {}", written.join(", "))
             }
         );
-        if stdout {
-            note(&summary);
-        } else {
-            print_stdout(&summary)?;
-        }
+        // It names the files written: said once they are ([`say_after_commit`]).
+        say_after_commit(stdout, summary);
     }
     Ok(())
 }

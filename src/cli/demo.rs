@@ -167,6 +167,6 @@ pub(super) fn run_demo(
         args.json.as_deref(),
         &solution_text(&names, &sol),
         &summary,
-    )?;
+    );
     Ok(())
 }

@@ -79,7 +79,9 @@ pub fn run(cli: Cli) -> Result<()> {
     // Every output file of the command appears together at the end, or none does.
     let mut files = OutputBatch::new();
     run_command(cli, &mut files)?;
-    Ok(files.commit()?)
+    files.commit()?;
+    // The summaries, which name the outputs, once these are there.
+    Ok(said_after_commit()?)
 }
 
 /// The problem file `path` loaded, with the files it reads protected from the command's

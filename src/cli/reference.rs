@@ -62,6 +62,6 @@ pub(super) fn run_reference(
         switchings.len(),
         fmt_vec(xr.final_state())
     );
-    finish(quiet, out, json_out, &details, &summary)?;
+    finish(quiet, out, json_out, &details, &summary);
     Ok(())
 }

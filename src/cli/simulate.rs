@@ -40,7 +40,7 @@ pub(super) fn run_simulate(
                 switchings(s.pwc.sigma()),
                 fmt_vec(s.trajectory.final_state())
             );
-            finish(quiet, out, json_out, "", &summary)?;
+            finish(quiet, out, json_out, "", &summary);
         }
         Simulation::Evaluated(s) => {
             let mut report = s.report.clone();
@@ -67,7 +67,7 @@ pub(super) fn run_simulate(
                 sol.bounds.bound_eq16
             );
             let details = solution_text(&s.problem.control_names(), sol);
-            finish(quiet, out, json_out, &details, &summary)?;
+            finish(quiet, out, json_out, &details, &summary);
         }
     }
     Ok(())

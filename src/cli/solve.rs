@@ -88,7 +88,7 @@ pub(super) fn solve_and_write(
         args.json.as_deref(),
         &details,
         &summary,
-    )?;
+    );
     Ok(value)
 }
 

@@ -173,7 +173,7 @@ pub(super) fn run_sweep(
     if !quiet && !to_stdout(json_out) {
         print_stdout(&table)?;
     }
-    finish(quiet, out, json_out, "", &summary)?;
+    finish(quiet, out, json_out, "", &summary);
     if let Some((s, e)) = failed.into_iter().next() {
         return Err(anyhow::Error::new(e)
             .context(format!("sweep: the solve with {} failed", switchings(s))));

@@ -2,6 +2,7 @@
 //! summary on stdout (or stderr), notes, and the number formats they use.
 
 use super::*;
+use std::sync::Mutex;
 
 pub(super) fn with_unit(q: &pwc::system::Quantity) -> String {
     if q.unit.is_empty() {
@@ -63,13 +64,12 @@ pub(super) fn finish(
     json: Option<&Path>,
     details: &str,
     summary: &str,
-) -> pwc::Result<()> {
+) {
     if quiet {
-        return Ok(());
+        return;
     }
     if to_stdout(json) {
-        note(&format!("{summary}\n"));
-        Ok(())
+        say_after_commit(true, format!("{summary}\n"));
     } else {
         let mut text = String::new();
         if !details.is_empty() && out.is_none() && json.is_none() {
@@ -77,8 +77,34 @@ pub(super) fn finish(
         }
         text.push_str(summary);
         text.push('\n');
-        print_stdout(&text)
+        say_after_commit(false, text);
     }
+}
+
+/// What a command says once its outputs are there: the summaries name them ("outputs in
+/// out/"), so they wait for [`super::run`] to commit the outputs and are dropped if that fails
+/// (`--json /dev/full` printed "outputs in out/" and then failed with nothing written).
+/// `(on stderr, text)`, in order.
+static AFTER_COMMIT: Mutex<Vec<(bool, String)>> = Mutex::new(Vec::new());
+
+/// Queues `text` for [`said_after_commit`] (on stderr if `stderr`, else on stdout).
+pub(super) fn say_after_commit(stderr: bool, text: String) {
+    let mut q = AFTER_COMMIT.lock().unwrap_or_else(|e| e.into_inner());
+    q.push((stderr, text));
+}
+
+/// Says what [`say_after_commit`] queued (after the commit): stdout's part may fail as
+/// [`print_stdout`] does.
+pub(super) fn said_after_commit() -> pwc::Result<()> {
+    let q = std::mem::take(&mut *AFTER_COMMIT.lock().unwrap_or_else(|e| e.into_inner()));
+    for (stderr, text) in q {
+        if stderr {
+            note(&text);
+        } else {
+            print_stdout(&text)?;
+        }
+    }
+    Ok(())
 }
 
 /// Prints `text` on stdout. A reader that went away (`| head`) is not an error: nobody is left
