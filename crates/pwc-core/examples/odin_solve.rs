@@ -54,16 +54,18 @@ fn main() {
         max_iter: env("PWC_MAXITER", d.max_iter),
         keep: env("PWC_KEEP", d.keep),
         race_round: env("PWC_ROUND", d.race_round),
-        // PWC_CHECKS="5:15,10:5": the screening's checks as iteration:ratio pairs ("": none).
+        // PWC_CHECKS="5:15,10:5:o": the screening's checks as iteration:ratio, ":o" for a check
+        // with the other starts ("": none).
         screen_checks: std::env::var("PWC_CHECKS")
             .ok()
             .map_or(d.screen_checks.clone(), |v| {
                 (v.split(',').filter(|c| !c.is_empty()))
                     .map(|c| {
-                        let (i, r) = c.split_once(':').expect("PWC_CHECKS: iteration:ratio");
+                        let f: Vec<&str> = c.split(':').collect();
                         ScreenCheck {
-                            iter: i.parse().unwrap(),
-                            ratio: r.parse().unwrap(),
+                            iter: f[0].parse().unwrap(),
+                            ratio: f[1].parse().unwrap(),
+                            with_others: f.get(2) == Some(&"o"),
                         }
                     })
                     .collect()

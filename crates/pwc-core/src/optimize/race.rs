@@ -298,22 +298,16 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
     }
 
     /// Every start of `list` screened ([`Race::screen`]; `done` of `total` for the progress),
-    /// with the checks of `SolveSettings::screen_checks` ([`Racer::screen_in_stages`]).
+    /// with the checks of `SolveSettings::screen_checks` ([`Racer::screen_paused`]), comparing
+    /// its starts with one another only.
     pub fn screen(
         &self,
         list: &[(String, Result<Pwc>)],
         done: (&AtomicUsize, usize),
         progress: &(dyn Fn(Progress) + Sync),
     ) -> Vec<StartOutcome> {
-        let checks = self.checks();
-        if checks.is_empty() {
-            let (initial, phase) = (
-                |st: &Pwc| self.initial(st),
-                |o: &mut _, f: &_, i| self.phase(o, f, i),
-            );
-            return self.race.screen(list, &initial, &phase, done, progress);
-        }
-        self.screen_in_stages(list, &checks, done, progress)
+        let paused = self.screen_paused(list, done, progress);
+        self.resume(paused, &[], done, progress)
     }
 
     /// The screening's checks that apply: those after 1 .. `screen_iter` - 1 iterations with a
@@ -331,61 +325,39 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
         checks
     }
 
-    /// [`Racer::screen`] in stages between the `checks`: at each, a start whose cost then
-    /// exceeds ratio^2 times the `keep`-th least cost of the list's starts still screening stops
-    /// there (its outcome is where it stood, `dropped`). The others go on to the next check,
-    /// and after the last to `screen_iter`, taking exactly the steps of one uninterrupted
-    /// screening ([`LmRun`]). A start so dropped is never continued (at least `keep` starts of
-    /// the list end screening below its cost); the checks change a result only where a start
-    /// that far behind would have ended screening among the `keep` best.
-    fn screen_in_stages(
+    /// The screening of `list` in stages between its checks, paused before the first check
+    /// that also compares with the solve's other starts ([`ScreenCheck::with_others`]), to be
+    /// finished by [`Racer::resume`] once those are screened. At each check a start whose cost
+    /// then exceeds ratio^2 times the `keep`-th least cost of the list's starts still
+    /// screening (and, `with_others`, of the other starts' screened costs) stops there (its
+    /// outcome is where it stood, `dropped`). The others go on to the next check, and after
+    /// the last to `screen_iter`, taking exactly the steps of one uninterrupted screening
+    /// ([`LmRun`]). A start so dropped is never continued (at least `keep` starts end
+    /// screening below its cost); the checks change a result only where a start that far
+    /// behind would have ended screening among the `keep` best.
+    pub fn screen_paused(
         &self,
         list: &[(String, Result<Pwc>)],
-        checks: &[ScreenCheck],
         (done, total): (&AtomicUsize, usize),
         progress: &(dyn Fn(Progress) + Sync),
-    ) -> Vec<StartOutcome> {
+    ) -> PausedScreening {
+        let checks = self.checks();
+        if checks.is_empty() {
+            let (initial, phase) = (
+                |st: &Pwc| self.initial(st),
+                |o: &mut _, f: &_, i| self.phase(o, f, i),
+            );
+            let outcomes = self
+                .race
+                .screen(list, &initial, &phase, (done, total), progress);
+            return PausedScreening::ended(outcomes);
+        }
         let bounds = nlp_bounds(self.problem, self.problem.lower.len());
         let lsq = &self.settings.nlp.0;
-        let what = &self.race.what;
-        // A start's screening ended: its outcome where it stands (`behind`: dropped at a check).
-        let end = |l: &mut Lap<S>, behind: bool| {
-            if l.run.is_none() {
-                // Not evaluable at its start: no control, as `Racer::phase` leaves it.
-                l.outcome.pwc = None;
-            }
-            l.close(self);
-            let o = &mut l.outcome;
-            o.continued = false;
-            o.dropped = behind;
-            o.screened_cost = o.cost;
-            let k = done.fetch_add(1, Ordering::SeqCst) + 1;
-            progress(Progress {
-                done: k,
-                total,
-                message: format!(
-                    "screened start {}: {what} {:.4e}{}",
-                    o.label,
-                    o.final_error_norm,
-                    if behind {
-                        " (dropped behind the best)"
-                    } else {
-                        ""
-                    }
-                ),
-            });
-        };
         // Up to the first check; a start that cannot be evaluated ends there (its run is None
         // from then on, as is every ended start's).
         let first = |(label, start): &(String, Result<Pwc>)| -> Lap<S> {
-            let mut lap = Lap {
-                index: 0,
-                outcome: StartOutcome::new(label),
-                objective: StartObjective::new(self.sys, self.problem, self.x_ref_t, self.method),
-                run: None,
-                protected: false,
-                stopped: false,
-            };
+            let mut lap = self.lap(StartOutcome::new(label), None);
             match start {
                 Ok(from) => {
                     lap.outcome.initial_error_norm = self.initial(from);
@@ -395,7 +367,7 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
                 Err(e) => lap.outcome.error = Some(e.to_string()),
             }
             if lap.run.is_none() {
-                end(&mut lap, false);
+                self.end_screening(&mut lap, false, (done, total), progress);
             }
             lap
         };
@@ -404,37 +376,131 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
         } else {
             list.iter().map(first).collect()
         };
-        for (k, check) in checks.iter().enumerate() {
-            let until = checks.get(k + 1).map_or(self.race.screen, |c| c.iter);
-            let bar = self.screening_bar(&mut laps, check.ratio);
-            let stage = |l: &mut Lap<S>| {
-                if l.run.is_none() {
-                    return;
-                }
-                let behind = !l.protected && l.cost() > bar;
-                if !behind {
-                    l.advance(&bounds, lsq, until);
-                }
-                if behind || k + 1 == checks.len() {
-                    end(l, behind);
-                }
-            };
-            if self.race.parallel {
-                laps.par_iter_mut().for_each(stage);
-            } else {
-                laps.iter_mut().for_each(stage);
-            }
+        let pause = checks
+            .iter()
+            .position(|c| c.with_others)
+            .unwrap_or(checks.len());
+        for k in 0..pause {
+            self.screening_stage(&mut laps, &checks, k, &[], (done, total), progress);
+        }
+        PausedScreening {
+            laps: laps.into_iter().map(|l| (l.outcome, l.run)).collect(),
+            checks: checks[pause..].to_vec(),
+        }
+    }
+
+    /// A [`Racer::screen_paused`] screening finished: its remaining checks, those
+    /// `with_others` also comparing with the `others`' screened costs (the solve's other
+    /// starts, e.g. the coarsened ones); the outcomes in the list's order.
+    pub fn resume(
+        &self,
+        paused: PausedScreening,
+        others: &[f64],
+        done: (&AtomicUsize, usize),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) -> Vec<StartOutcome> {
+        let checks = paused.checks;
+        let mut laps: Vec<Lap<S>> = (paused.laps.into_iter())
+            .map(|(outcome, run)| self.lap(outcome, run))
+            .collect();
+        for k in 0..checks.len() {
+            self.screening_stage(&mut laps, &checks, k, others, done, progress);
         }
         laps.into_iter().map(|l| l.outcome).collect()
     }
 
-    /// At a check of [`Racer::screen_in_stages`]: the cost above which a start still screening
-    /// stops (`ratio`^2 times the `keep`-th least of their costs; infinite with `keep` or fewer
-    /// of them), and the best own start among them protected (see `Race::own`).
-    fn screening_bar(&self, laps: &mut [Lap<S>], ratio: f64) -> f64 {
+    /// A lap of the screening: `outcome` so far, `run` paused (None: not started or ended).
+    fn lap(&self, outcome: StartOutcome, run: Option<LmRun>) -> Lap<'a, S> {
+        Lap {
+            index: 0,
+            outcome,
+            objective: StartObjective::new(self.sys, self.problem, self.x_ref_t, self.method),
+            run,
+            protected: false,
+            stopped: false,
+        }
+    }
+
+    /// Check `k` of `checks` on the screening `laps` (see [`Racer::screen_paused`]), then the
+    /// starts it keeps advanced to the next check or, after the last, to `screen_iter` and
+    /// ended.
+    fn screening_stage(
+        &self,
+        laps: &mut [Lap<S>],
+        checks: &[ScreenCheck],
+        k: usize,
+        others: &[f64],
+        done: (&AtomicUsize, usize),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) {
+        let bounds = nlp_bounds(self.problem, self.problem.lower.len());
+        let lsq = &self.settings.nlp.0;
+        let until = checks.get(k + 1).map_or(self.race.screen, |c| c.iter);
+        let others = if checks[k].with_others { others } else { &[] };
+        let bar = self.screening_bar(laps, checks[k].ratio, others);
+        let stage = |l: &mut Lap<S>| {
+            if l.run.is_none() {
+                return;
+            }
+            let behind = !l.protected && l.cost() > bar;
+            if !behind {
+                l.advance(&bounds, lsq, until);
+            }
+            if behind || k + 1 == checks.len() {
+                self.end_screening(l, behind, done, progress);
+            }
+        };
+        if self.race.parallel {
+            laps.par_iter_mut().for_each(stage);
+        } else {
+            laps.iter_mut().for_each(stage);
+        }
+    }
+
+    /// A start's screening ended: its outcome where it stands (`behind`: dropped at a check).
+    fn end_screening(
+        &self,
+        l: &mut Lap<S>,
+        behind: bool,
+        (done, total): (&AtomicUsize, usize),
+        progress: &(dyn Fn(Progress) + Sync),
+    ) {
+        if l.run.is_none() {
+            // Not evaluable at its start: no control, as `Racer::phase` leaves it.
+            l.outcome.pwc = None;
+        }
+        l.close(self);
+        let o = &mut l.outcome;
+        o.continued = false;
+        o.dropped = behind;
+        o.screened_cost = o.cost;
+        let k = done.fetch_add(1, Ordering::SeqCst) + 1;
+        progress(Progress {
+            done: k,
+            total,
+            message: format!(
+                "screened start {}: {} {:.4e}{}",
+                o.label,
+                self.race.what,
+                o.final_error_norm,
+                if behind {
+                    " (dropped behind the best)"
+                } else {
+                    ""
+                }
+            ),
+        });
+    }
+
+    /// At a check of [`Racer::screen_paused`]: the cost above which a start still screening
+    /// stops (`ratio`^2 times the `keep`-th least of their costs and the `others`; infinite
+    /// with `keep` or fewer in all), and the best own start among them protected (see
+    /// `Race::own`).
+    fn screening_bar(&self, laps: &mut [Lap<S>], ratio: f64, others: &[f64]) -> f64 {
         let keep = self.race.keep.max(1);
         let mut costs: Vec<f64> = (laps.iter().filter(|l| l.run.is_some()))
             .map(Lap::cost)
+            .chain(others.iter().copied().filter(|c| c.is_finite()))
             .collect();
         costs.sort_by(f64::total_cmp);
         let ratio = ratio.max(1.0);
@@ -521,7 +587,25 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
     }
 }
 
-/// One continued start of [`Racer::finish`]: its outcome so far, objective and paused run.
+/// A list's screening paused by [`Racer::screen_paused`]: each start's outcome so far with its
+/// paused run (None: ended), and the checks still to come ([`Racer::resume`]).
+pub(super) struct PausedScreening {
+    laps: Vec<(StartOutcome, Option<LmRun>)>,
+    checks: Vec<ScreenCheck>,
+}
+
+impl PausedScreening {
+    /// A screening already over: these outcomes.
+    pub fn ended(outcomes: Vec<StartOutcome>) -> Self {
+        PausedScreening {
+            laps: outcomes.into_iter().map(|o| (o, None)).collect(),
+            checks: vec![],
+        }
+    }
+}
+
+/// One continued start of [`Racer::finish`] (or a start of a screening): its outcome so far,
+/// objective and paused run.
 struct Lap<'a, S: System + ?Sized> {
     index: usize,
     outcome: StartOutcome,

@@ -6,11 +6,14 @@ use crate::signal::Pwc;
 
 /// A check of the screening ([`SolveSettings::screen_checks`]): after `iter` iterations a start
 /// whose weighted final error exceeds `ratio` times the `keep`-th best of its list's starts
-/// still screening stops there (a ratio below 1 counts as 1).
+/// still screening stops there (a ratio below 1 counts as 1). `with_others`: the `keep`-th
+/// best of those and of the solve's other starts that have ended screening, where a solve has
+/// them when its list gets there (its own starts against its coarsened ones).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScreenCheck {
     pub iter: usize,
     pub ratio: f64,
+    pub with_others: bool,
 }
 
 /// Solver settings (kept apart from the problem data).
@@ -26,14 +29,19 @@ pub struct SolveSettings {
     /// Screening checks every start after some of its iterations ([`ScreenCheck`]; none where
     /// the list is empty or `screen_iter` or more, or the ratio is infinite or NaN): a start
     /// whose weighted final error then exceeds the check's ratio times the `keep`-th best of its
-    /// list's starts still screening stops there, dropped (its outcome is where it stood). The
-    /// others take exactly the steps of one uninterrupted screening ([`crate::lsq::LmRun`]).
-    /// Models with state-dependent ceilings (the float) screen in one go. The default, 15 after
-    /// 5 iterations and 5 after 10, measured on the ODIN solves of 2, 3, 5, 10 and 12
-    /// switchings and the sweep 1..12 (nested solves included): of the starts that ended
-    /// screening among the 3 best of their list, the one furthest behind at iteration 5 was
-    /// 9.1x the 3rd best's error there (sigma = 3, the eq. 19 start that ended first), and at
-    /// iteration 10 2.4x (sigma = 5, the `zero` start). See docs/method.md.
+    /// list's starts still screening (and of the solve's coarsened starts, `with_others`) stops
+    /// there, dropped (its outcome is where it stood). The others take exactly the steps of one
+    /// uninterrupted screening ([`crate::lsq::LmRun`]). Models with state-dependent ceilings
+    /// (the float) screen in one go. The default: 15 after 5 iterations within the list, and 5
+    /// after 10 against the coarsened starts too. Measured on the ODIN solves of 2, 3, 5, 10 and
+    /// 12 switchings and the sweep 1..12 (nested solves included), of the starts that ended
+    /// screening among the 3 best: at iteration 5 the one furthest behind was 9.1x the 3rd best
+    /// error of its list there (sigma = 3, the eq. 19 start that ended first); at 10, 1.5x the
+    /// 3rd best of its list and the coarsened starts (sigma = 3, the same start), and 1.0x over
+    /// the sweeps 1..8 of examples/pendulum, linear, double_integrator and drag.toml. Against
+    /// the coarsened starts at 5 instead it would be unsafe: where a target is reached to
+    /// rounding their costs end near 1e-30 while a start that also gets there is still
+    /// 1e3x behind at 5. See docs/method.md.
     pub screen_checks: Vec<ScreenCheck>,
     /// How many starts go on after screening.
     pub keep: usize,
@@ -90,10 +98,12 @@ impl Default for SolveSettings {
                 ScreenCheck {
                     iter: 5,
                     ratio: 15.0,
+                    with_others: false,
                 },
                 ScreenCheck {
                     iter: 10,
                     ratio: 5.0,
+                    with_others: true,
                 },
             ],
             keep: 3,

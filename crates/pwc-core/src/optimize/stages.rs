@@ -6,7 +6,7 @@
 //! counts ([`Staged`], [`super::sweep`]). Every schedule gives the same outcomes, in the same
 //! order, as screening them all together would: whatever the number of threads.
 
-use super::race::{join_if, Racer};
+use super::race::{join_if, PausedScreening, Racer};
 use super::{coarsen, prepare, starts, Progress, PwcProblem, SolveSettings, Solved, StartOutcome};
 use crate::error::{Error, Result};
 use crate::integrate::{Method, Trajectory};
@@ -54,8 +54,9 @@ pub(super) fn nlp<S: System + ?Sized, R: Send>(
 /// problem's own starts, then the coarsened ones. The two lists are screened side by side: the
 /// own starts from the beginning, while the nested solve screens its starts, continues its best
 /// and the coarsenings of that best are screened, a chain in which the own starts fill whatever
-/// core it leaves idle. Each list is screened as it would be alone (its checks compare its own
-/// starts), so the order of the work changes no outcome.
+/// core it leaves idle. The own starts pause before their checks that compare with the
+/// coarsened ones ([`crate::optimize::ScreenCheck::with_others`]) and finish once those are
+/// screened, so the order of the work changes no outcome.
 #[allow(clippy::too_many_arguments)]
 fn screened_nlp<S: System + ?Sized>(
     sys: &S,
@@ -86,7 +87,7 @@ fn screened_nlp<S: System + ?Sized>(
         || {
             start_list(sys, problem, settings, xr).map(|list| {
                 let n = *own_count.get_or_init(|| list.len());
-                racer.screen(&list, (&done, total(n)), progress)
+                racer.screen_paused(&list, (&done, total(n)), progress)
             })
         },
         || {
@@ -97,9 +98,17 @@ fn screened_nlp<S: System + ?Sized>(
             racer.screen(&more, (&done, total(n)), progress)
         },
     );
-    let mut outcomes = own?;
+    let n = own_count.get().copied().unwrap_or(0);
+    let others = screened_costs(&more);
+    let mut outcomes = racer.resume(own?, &others, (&done, total(n)), progress);
     outcomes.extend(more);
     Ok(outcomes)
+}
+
+/// The screened costs of `outcomes`, for the checks of another list that compare with them
+/// ([`crate::optimize::ScreenCheck::with_others`]).
+fn screened_costs(outcomes: &[StartOutcome]) -> Vec<f64> {
+    outcomes.iter().map(|o| o.screened_cost).collect()
 }
 
 /// Whether the NLP of `problem` also starts from the coarsenings of a nested solve's best
@@ -193,15 +202,16 @@ impl Nested {
 }
 
 /// A solve's NLP in two stages, for a sweep that overlaps them across counts ([`sweep`]): the
-/// reference and the screening of the problem's own starts ([`Staged::own`]), then the
-/// coarsened starts and the racing ([`Staged::solve`]). The two give exactly [`solve_nlp`]'s
-/// outcomes.
+/// reference and the screening of the problem's own starts up to its checks with the coarsened
+/// starts ([`Staged::own`]), then the coarsened starts, the rest of the own starts' screening
+/// and the racing ([`Staged::solve`]). The two give exactly [`solve_nlp`]'s outcomes.
 pub(super) struct Staged {
     method: Method,
     xr: Trajectory,
     x_aim: DVector<f64>,
-    /// The starts screened so far.
-    outcomes: Vec<StartOutcome>,
+    /// The own starts' screening (paused before its checks with the coarsened starts, or
+    /// over, the coarsened starts among them, when `whole`).
+    own: PausedScreening,
     /// Whether the coarsened starts are among them already.
     whole: bool,
     /// Seconds so far, and of the reference.
@@ -223,18 +233,20 @@ impl Staged {
         let x_aim =
             DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
         let reference_s = clock.elapsed().as_secs_f64();
-        let outcomes = if whole || !nests(problem, settings) {
-            screened_nlp(sys, problem, settings, &xr, &x_aim, method, None, &|_| {})?
+        let own = if whole || !nests(problem, settings) {
+            let outcomes =
+                screened_nlp(sys, problem, settings, &xr, &x_aim, method, None, &|_| {})?;
+            PausedScreening::ended(outcomes)
         } else {
             let list = start_list(sys, problem, settings, &xr)?;
             let racer = Racer::new(sys, problem, settings, &x_aim, method);
-            racer.screen(&list, (&AtomicUsize::new(0), list.len()), &|_| {})
+            racer.screen_paused(&list, (&AtomicUsize::new(0), list.len()), &|_| {})
         };
         Ok(Staged {
             method,
             xr,
             x_aim,
-            outcomes,
+            own,
             whole: whole || !nests(problem, settings),
             seconds: clock.elapsed().as_secs_f64(),
             reference_s,
@@ -254,18 +266,20 @@ impl Staged {
         let (x_aim, method) = (&self.x_aim, self.method);
         // A sweep reuses its best own start's result as the nested solve of the count below.
         let racer = Racer::new(sys, problem, settings, x_aim, method).protecting_own();
-        let mut outcomes = self.outcomes;
-        if !self.whole {
+        let done = AtomicUsize::new(0);
+        let outcomes = if self.whole {
+            racer.resume(self.own, &[], (&done, 0), &|_| {})
+        } else {
             let above = nested.cloned().or_else(|| {
                 let up = Nested::new(problem, settings);
                 let screened = up.screened(sys, &self.xr, x_aim, method)?;
                 up.best(sys, x_aim, method, screened)
             });
-            let more = coarsened(above);
-            let total = outcomes.len() + more.len();
-            let done = AtomicUsize::new(outcomes.len());
-            outcomes.extend(racer.screen(&more, (&done, total), &|_| {}));
-        }
+            let more = racer.screen(&coarsened(above), (&done, 0), &|_| {});
+            let mut outcomes = racer.resume(self.own, &screened_costs(&more), (&done, 0), &|_| {});
+            outcomes.extend(more);
+            outcomes
+        };
         let (outcomes, best) = racer.finish(outcomes, &|_| {})?;
         let seconds = self.seconds + clock.elapsed().as_secs_f64();
         Ok(Solved {
