@@ -168,7 +168,11 @@ pub fn dense_qp(
 /// changes.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Factor {
-    /// A new factorization at every change (O(n^3) each).
+    /// A new factorization at every change, to the bit (nalgebra's `cholesky` of the new free
+    /// block), computed from the column where the free set changed on ([`factor_from`]; the
+    /// columns before it are the old factor's): O(n^3) at worst, about half of it on average.
+    /// ODIN's 10 switchings (98 parameters), one thread: these factorizations 8% -> 4.5% of
+    /// the solve; the sweep 1..12 1.07x faster (median of 6 alternating pairs, CPU too).
     Refactored,
     /// Updated (O(n^2) per change): a variable fixed at a bound removes its row and column, a
     /// freed one inserts them (nalgebra's `Cholesky::remove_column`, `insert_column`). The same
@@ -197,14 +201,10 @@ impl FreeFactor {
     }
 
     fn refactor(&mut self, h: &DMatrix<f64>) -> Option<()> {
-        let free = &self.free;
-        self.chol = if free.is_empty() {
+        self.chol = if self.free.is_empty() {
             None
         } else {
-            Some(
-                DMatrix::from_fn(free.len(), free.len(), |a, b| h[(free[a], free[b])])
-                    .cholesky()?,
-            )
+            Some(factor_from(h, &self.free, 0, None)?)
         };
         Some(())
     }
@@ -220,13 +220,16 @@ impl FreeFactor {
     fn remove(&mut self, h: &DMatrix<f64>, i: usize) -> Option<()> {
         let a = self.free.binary_search(&i).ok()?;
         self.free.remove(a);
-        self.chol = match self.chol.take() {
-            Some(c) if self.how == Factor::Updated && c.l_dirty().nrows() > 1 => {
-                Some(c.remove_column(a))
+        self.chol = match (self.chol.take(), self.how) {
+            (Some(c), Factor::Updated) if c.l_dirty().nrows() > 1 => Some(c.remove_column(a)),
+            // The columns before a stay (row a left out): the rest as a new factorization.
+            (Some(c), Factor::Refactored) if !self.free.is_empty() => {
+                let kept = Kept::Removed(c.unpack_dirty(), a);
+                Some(factor_from(h, &self.free, a, Some(kept))?)
             }
             _ => None,
         };
-        if self.how == Factor::Refactored || !self.sound() {
+        if self.chol.is_none() || !self.sound() {
             self.refactor(h)?;
         }
         Some(())
@@ -236,11 +239,16 @@ impl FreeFactor {
         let a = self.free.binary_search(&i).err()?;
         self.free.insert(a, i);
         let free = &self.free;
-        self.chol = match self.chol.take() {
-            Some(c) if self.how == Factor::Updated => {
+        self.chol = match (self.chol.take(), self.how) {
+            (Some(c), Factor::Updated) => {
                 let col = DVector::from_fn(free.len(), |b, _| h[(free[b], i)]);
                 // insert_column needs a positive pivot: h_ii > |l_i|^2 (else it takes a NaN root).
                 Some(c.insert_column(a, col))
+            }
+            // The columns before a stay (with the new row a): the rest as a new factorization.
+            (Some(c), Factor::Refactored) => {
+                let kept = Kept::Inserted(c.unpack_dirty(), a);
+                Some(factor_from(h, free, a, Some(kept))?)
             }
             _ => None,
         };
@@ -249,6 +257,91 @@ impl FreeFactor {
         }
         Some(())
     }
+}
+
+/// The columns of the old free block's factor that the new one keeps ([`factor_from`]): the
+/// old factor and the position at which the free set lost or gained a variable.
+enum Kept {
+    Removed(DMatrix<f64>, usize),
+    Inserted(DMatrix<f64>, usize),
+}
+
+/// The Cholesky factor of the free block H_FF (`free` sorted) as nalgebra's `cholesky` computes
+/// it, but from column `from` on, the columns before it taken from `kept`. nalgebra works by
+/// columns, left-looking: column j gets the updates -L_jk L_ik of the columns k < j in
+/// increasing k (its `axpy`, y = a x + y: the sums below add in that order, and IEEE addition
+/// is commutative), then its square root (None where that is not positive) and the
+/// division of the entries below it. Entry (i, j) therefore depends only on H and on the rows i
+/// and j of the columns before j, so the columns before the position where one variable left
+/// or joined the free set are those of the old factor (without that row, or with the new row
+/// computed by the same updates), and repeating nalgebra's operations, in its order, for the
+/// other columns gives its factor to the bit (the tests below check this) at the cost of those
+/// columns alone: on average about half a factorization per change of the working set.
+fn factor_from(
+    h: &DMatrix<f64>,
+    free: &[usize],
+    from: usize,
+    kept: Option<Kept>,
+) -> Option<Cholesky<f64, Dyn>> {
+    let f = free.len();
+    let mut m = DMatrix::zeros(f, f);
+    let from = if kept.is_some() { from.min(f) } else { 0 };
+    match &kept {
+        Some(Kept::Removed(old, a)) => {
+            for j in 0..from {
+                for i in j..f {
+                    m[(i, j)] = old[(if i < *a { i } else { i + 1 }, j)];
+                }
+            }
+        }
+        Some(Kept::Inserted(old, a)) => {
+            for j in 0..from {
+                for i in j..f {
+                    if i != *a {
+                        m[(i, j)] = old[(if i < *a { i } else { i - 1 }, j)];
+                    }
+                }
+            }
+            // The new row a of the kept columns, by the updates nalgebra gives it.
+            for j in 0..from {
+                let mut v = h[(free[*a], free[j])];
+                for k in 0..j {
+                    v += -m[(j, k)] * m[(*a, k)];
+                }
+                m[(*a, j)] = v / m[(j, j)];
+            }
+        }
+        None => {}
+    }
+    for j in from..f {
+        for i in j..f {
+            m[(i, j)] = h[(free[i], free[j])];
+        }
+    }
+    // Column-major: column j is data[j f .. (j + 1) f]; rows j.. of columns k < j update it.
+    let data = m.as_mut_slice();
+    for j in from..f {
+        let (before, rest) = data.split_at_mut(j * f);
+        let col_j = &mut rest[j..f];
+        for k in 0..j {
+            let col_k = &before[k * f + j..(k + 1) * f];
+            let factor = -col_k[0];
+            for (y, &x) in col_j.iter_mut().zip(col_k) {
+                *y += factor * x;
+            }
+        }
+        let diag = col_j[0];
+        // nalgebra's test: a zero diagonal, or one without a real square root (negative, NaN).
+        if diag.is_nan() || diag <= 0.0 {
+            return None;
+        }
+        let denom = diag.sqrt();
+        col_j[0] = denom;
+        for y in &mut col_j[1..] {
+            *y /= denom;
+        }
+    }
+    Some(Cholesky::pack_dirty(m))
 }
 
 /// What blocks a step.
@@ -317,4 +410,99 @@ fn subspace_minimum(
     let lambda = s.cholesky()?.solve(&(at.transpose() * gap));
     let target = &y - &yy * &lambda;
     Some((target.as_slice().to_vec(), lambda.as_slice().to_vec()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::SplitMix;
+
+    /// The lower triangle of `c`'s factor, as bits.
+    fn bits(c: &Cholesky<f64, Dyn>) -> Vec<u64> {
+        let l = c.l_dirty();
+        let n = l.nrows();
+        (0..n)
+            .flat_map(|j| (j..n).map(move |i| (i, j)))
+            .map(|(i, j)| l[(i, j)].to_bits())
+            .collect()
+    }
+
+    /// The factor of the free block by nalgebra, from scratch.
+    fn fresh(h: &DMatrix<f64>, free: &[usize]) -> Option<Cholesky<f64, Dyn>> {
+        DMatrix::from_fn(free.len(), free.len(), |a, b| h[(free[a], free[b])]).cholesky()
+    }
+
+    /// A symmetric matrix B B' + shift I of random entries (indefinite for a negative shift).
+    fn random_symmetric(n: usize, shift: f64, rng: &mut SplitMix) -> DMatrix<f64> {
+        let b = DMatrix::from_fn(n, n, |_, _| rng.next_f64() * 2.0 - 1.0);
+        &b * b.transpose() + DMatrix::identity(n, n) * shift
+    }
+
+    #[test]
+    fn the_kept_factor_is_nalgebras_new_factorization_to_the_bit() {
+        let mut rng = SplitMix(7);
+        for (n, shift) in [
+            (1, 0.5),
+            (2, 0.1),
+            (12, 1e-3),
+            (40, 1e-2),
+            (30, -2.0),
+            (25, -0.2),
+        ] {
+            let h = random_symmetric(n, shift, &mut rng);
+            let mut ff = FreeFactor {
+                free: (0..n).filter(|_| rng.next_f64() < 0.6).collect(),
+                chol: None,
+                how: Factor::Refactored,
+            };
+            let (mut agree, mut failed) = (0, 0);
+            for _ in 0..200 {
+                let i = ((rng.next_f64() * n as f64) as usize).min(n - 1);
+                let outcome = if ff.free.binary_search(&i).is_ok() {
+                    ff.remove(&h, i)
+                } else {
+                    ff.insert(&h, i)
+                };
+                let expected = fresh(&h, &ff.free);
+                match (outcome, &ff.chol, &expected) {
+                    (Some(()), Some(c), Some(e)) => {
+                        assert_eq!(bits(c), bits(e), "n = {n}, free {:?}", ff.free);
+                        agree += 1;
+                    }
+                    (Some(()), None, _) => assert!(ff.free.is_empty()),
+                    (None, _, None) => {
+                        // Not positive definite there, as nalgebra finds: start again.
+                        failed += 1;
+                        ff.free.clear();
+                        ff.chol = None;
+                    }
+                    (o, c, e) => panic!(
+                        "n = {n}: outcome {o:?}, factor {}, nalgebra's {}",
+                        c.is_some(),
+                        e.is_some()
+                    ),
+                }
+            }
+            assert!(agree > 20, "n = {n}: {agree} factors compared");
+            if shift < 0.0 && n > 2 {
+                assert!(failed > 0, "n = {n}: never indefinite");
+            }
+        }
+    }
+
+    #[test]
+    fn a_new_factorization_is_nalgebras_to_the_bit() {
+        let mut rng = SplitMix(3);
+        for n in [1, 3, 17, 64] {
+            let h = random_symmetric(n, 1e-6, &mut rng);
+            let free: Vec<usize> = (0..n).collect();
+            let ours = factor_from(&h, &free, 0, None).unwrap();
+            assert_eq!(bits(&ours), bits(&fresh(&h, &free).unwrap()), "n = {n}");
+        }
+        let mut h = DMatrix::identity(3, 3);
+        h[(1, 1)] = 0.0;
+        assert!(factor_from(&h, &[0, 1, 2], 0, None).is_none());
+        h[(1, 1)] = f64::NAN;
+        assert!(factor_from(&h, &[0, 1, 2], 0, None).is_none());
+    }
 }
