@@ -53,7 +53,7 @@ pub fn solve_qp_duals(qp: &Qp) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
         pj.push(j);
         pv.push(v);
     }
-    let p = CscMatrix::new_from_triplets(n, n, pi, pj, pv);
+    let p = csc_from_triplets(n, n, &pi, &pj, &pv);
     let (mut ai, mut aj, mut av, mut b) = (vec![], vec![], vec![], vec![]);
     let mut row = 0;
     // Equalities first (the zero cone), then inequalities (the nonnegative cone).
@@ -96,7 +96,7 @@ pub fn solve_qp_duals(qp: &Qp) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
             row += 1;
         }
     }
-    let a = CscMatrix::new_from_triplets(row, n, ai, aj, av);
+    let a = csc_from_triplets(row, n, &ai, &aj, &av);
     let mut cones = vec![];
     if n_eq > 0 {
         cones.push(SupportedConeT::ZeroConeT(n_eq));
@@ -150,6 +150,45 @@ pub fn solve_qp_duals(qp: &Qp) -> Result<(Vec<f64>, Vec<Vec<f64>>)> {
     }
 }
 
+/// Clarabel's `CscMatrix::new_from_triplets(m, n, i, j, v)`, the same matrix to the bit (entries
+/// by column, then row, repeated ones added in the order given), by a counting sort of the
+/// columns instead of its general sort of all entries by (column, row), which was ~2% of the
+/// ODIN solves (our rows come in order within each column: one pass each).
+fn csc_from_triplets(m: usize, n: usize, i: &[usize], j: &[usize], v: &[f64]) -> CscMatrix<f64> {
+    let mut start = vec![0usize; n + 1];
+    for &c in j {
+        start[c + 1] += 1;
+    }
+    for c in 0..n {
+        start[c + 1] += start[c];
+    }
+    let mut order = vec![0usize; v.len()];
+    let mut next = start.clone();
+    for (t, &c) in j.iter().enumerate() {
+        order[next[c]] = t;
+        next[c] += 1;
+    }
+    let (mut colptr, mut rowval, mut nzval) = (vec![0; n + 1], vec![], vec![]);
+    for c in 0..n {
+        let col = &mut order[start[c]..start[c + 1]];
+        // Stable: repeated entries keep their order.
+        col.sort_by_key(|&t| i[t]);
+        for &t in col.iter() {
+            match nzval.last_mut() {
+                Some(last) if rowval.len() > colptr[c] && rowval.last() == Some(&i[t]) => {
+                    *last += v[t];
+                }
+                _ => {
+                    rowval.push(i[t]);
+                    nzval.push(v[t]);
+                }
+            }
+        }
+        colptr[c + 1] = rowval.len();
+    }
+    CscMatrix::new(m, n, colptr, rowval, nzval)
+}
+
 /// min 0.5 x' H x + g' x  s.t.  lo <= x <= hi, for a dense symmetric positive definite H:
 /// [`dense_qp`] without rows, from the origin clamped to the box. Returns None if H is not
 /// positive definite on a free set or the iteration limit is reached.
@@ -162,4 +201,32 @@ pub fn box_qp(
 ) -> Option<Vec<f64>> {
     let x0: Vec<f64> = (0..g.len()).map(|i| 0.0f64.clamp(lo[i], hi[i])).collect();
     dense_qp(h, g, lo, hi, &[], &x0, factor)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::optimize::SplitMix;
+
+    #[test]
+    fn triplets_give_clarabels_matrix_to_the_bit() {
+        let mut rng = SplitMix(11);
+        for (m, n, len) in [(1, 1, 0), (1, 1, 3), (7, 5, 40), (30, 20, 300), (5, 60, 90)] {
+            let mut draw = |k: usize| ((rng.next_f64() * k as f64) as usize).min(k - 1);
+            let (mut i, mut j, mut v) = (vec![], vec![], vec![]);
+            for _ in 0..len {
+                i.push(draw(m));
+                j.push(draw(n));
+                // Values whose sums round differently in another order.
+                v.push((draw(1000) as f64 - 500.0) * 1e-3 + 1e16 * (draw(3) as f64 - 1.0));
+            }
+            let ours = csc_from_triplets(m, n, &i, &j, &v);
+            let theirs = CscMatrix::new_from_triplets(m, n, i.clone(), j.clone(), v.clone());
+            assert_eq!((ours.m, ours.n), (theirs.m, theirs.n));
+            assert_eq!(ours.colptr, theirs.colptr, "{m} x {n}, {len}");
+            assert_eq!(ours.rowval, theirs.rowval, "{m} x {n}, {len}");
+            let bits = |x: &[f64]| x.iter().map(|y| y.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&ours.nzval), bits(&theirs.nzval), "{m} x {n}, {len}");
+        }
+    }
 }
