@@ -110,6 +110,14 @@ fn bytes_per_step(n: usize) -> f64 {
 /// the starts and iterations of a typical solve. Fitted on the double integrator with
 /// step_s = 1e-3 s: sigma = 50 in 1.7 s, sigma = 100 in 5.2 s (1000 in about 10 min).
 const US_PER_NLP_UNIT: f64 = 0.031 / 8.0;
+/// Microseconds per unit of the rest of a solve's work, which does not grow with the unknowns:
+/// its simulations and sensitivity runs, per integration step and per component of the
+/// augmented state, summed over the starts and iterations of a typical solve. Fitted on the
+/// double integrator with sigma = 2 at step_s = 1e-5 s (4e5 steps: 11.2 s, which the first term
+/// alone put at 0.3 s); with both terms ODIN's 2 and 10 switchings (86 steps of 252
+/// components) come out at 0.13 and 1.0 s against 0.11-0.2 and 1.15 s on one thread, the
+/// double integrator at step_s = 1e-4 s at 1.3 and 1.7 s against 1.1 and 1.1 s.
+const US_PER_STEP_UNIT: f64 = 3.5;
 /// Microseconds per reference piece of a solve (the reference trajectory, the Theorem-1 samples
 /// of eq. (3) on every piece, the report): a 2-million-piece reference takes about 30 s.
 const US_PER_PIECE_SOLVED: f64 = 15.0;
@@ -162,8 +170,7 @@ impl Work {
             // The fit is for the default starts and iterations; scaled by the settings given.
             let effort = (starts.max(1) * max_iter.max(1)) as f64 / (5.0 * 300.0);
             seconds += 1e-6
-                * (US_PER_NLP_UNIT
-                    * (unknowns as f64).powi(2)
+                * ((US_PER_NLP_UNIT * (unknowns as f64).powi(2) + US_PER_STEP_UNIT)
                     * (grid + sigma as f64)
                     * components
                     * effort
@@ -264,6 +271,29 @@ mod tests {
             Some((2, 5, 300)),
         );
         assert_eq!(ok.check("solver.step_s").unwrap(), None);
+    }
+
+    /// The solve time of the double integrator (2 states, 1 control, 5 starts of 300
+    /// iterations) at small steps, where the steps and not the unknowns decide it: measured
+    /// 11.2 s for sigma = 2 at step_s = 1e-5 s (4e5 steps), ten times that at 1e-6 s; the
+    /// estimate must not put them at a tenth, as it did without `US_PER_STEP_UNIT`.
+    #[test]
+    fn the_solve_time_follows_the_steps_at_few_switchings() {
+        let at = |step_s: f64| {
+            Work::estimate(4.0, Method::Rk4 { step_s }, 2, 1, 5, Some((2, 5, 300))).seconds
+        };
+        assert!((5.0..25.0).contains(&at(1e-5)), "{}", at(1e-5));
+        assert!((50.0..250.0).contains(&at(1e-6)), "{}", at(1e-6));
+        let w = Work::estimate(
+            4.0,
+            Method::Rk4 { step_s: 1e-6 },
+            2,
+            1,
+            5,
+            Some((2, 5, 300)),
+        );
+        let warning = w.check("solver.step_s").unwrap().expect("a warning");
+        assert!(warning.contains("min to solve"), "{warning}");
     }
 
     #[test]
