@@ -495,7 +495,12 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
     /// At a check of [`Racer::screen_paused`]: the cost above which a start still screening
     /// stops (`ratio`^2 times the `keep`-th least of their costs and the `others`; infinite
     /// with `keep` or fewer in all), and the best own start among them protected (see
-    /// `Race::own`).
+    /// `Race::own`). With `others`, also never below `ratio`^2 times the best own start's
+    /// cost: the others may all be far ahead, and the best own start at the end of screening
+    /// is continued whatever they are (and is the nested solve that a sweep hands the count
+    /// below, [`super::sweep`], which that count's own nested solve finds checking its own
+    /// starts alone, against the best of them), so a start only that far behind the best own
+    /// one may stop.
     fn screening_bar(&self, laps: &mut [Lap<S>], ratio: f64, others: &[f64]) -> f64 {
         let keep = self.race.keep.max(1);
         let mut costs: Vec<f64> = (laps.iter().filter(|l| l.run.is_some()))
@@ -504,7 +509,7 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
             .collect();
         costs.sort_by(f64::total_cmp);
         let ratio = ratio.max(1.0);
-        let bar = costs
+        let mut bar = costs
             .get(keep)
             .map_or(f64::INFINITY, |_| ratio * ratio * costs[keep - 1]);
         for l in laps.iter_mut() {
@@ -516,6 +521,9 @@ impl<'a, S: System + ?Sized> Racer<'a, S> {
                 .min_by(|&a, &b| laps[a].cost().total_cmp(&laps[b].cost()));
             if let Some(i) = best {
                 laps[i].protected = true;
+                if !others.is_empty() {
+                    bar = bar.max(ratio * ratio * laps[i].cost());
+                }
             }
         }
         bar

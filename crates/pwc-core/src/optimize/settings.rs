@@ -29,8 +29,9 @@ pub struct SolveSettings {
     /// Screening checks every start after some of its iterations ([`ScreenCheck`]; none where
     /// the list is empty or `screen_iter` or more, or the ratio is infinite or NaN): a start
     /// whose weighted final error then exceeds the check's ratio times the `keep`-th best of its
-    /// list's starts still screening (and of the solve's coarsened starts, `with_others`) stops
-    /// there, dropped (its outcome is where it stood). The others take exactly the steps of one
+    /// list's starts still screening (and of the solve's coarsened starts, `with_others`, but
+    /// never less than the ratio times the best own start) stops there, dropped (its outcome is
+    /// where it stood). The others take exactly the steps of one
     /// uninterrupted screening ([`crate::lsq::LmRun`]). Models with state-dependent ceilings
     /// (the float) screen in one go. The default: 15 after 5 iterations within the list, and 5
     /// after 10 against the coarsened starts too. Measured on the ODIN solves of 2, 3, 5, 10 and

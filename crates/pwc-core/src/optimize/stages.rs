@@ -1,10 +1,11 @@
 //! The NLP of one problem in stages ([`nlp`]): its own starts ([`super::starts`]) and the
 //! coarsenings of the best control of a nested solve for sigma + 1 switchings, screened, then
 //! the best raced to the end ([`super::race`]). The stages are scheduled so that no core waits
-//! on another: the nested solve's starts are screened first, then its one continued start runs
-//! while the problem's own starts are screened; a sweep overlaps the stages of neighbouring
-//! counts ([`Staged`], [`super::sweep`]). Every schedule gives the same outcomes, in the same
-//! order, as screening them all together would: whatever the number of threads.
+//! on another: the problem's own starts are screened beside the nested solve (its starts
+//! screened, its best continued, the coarsenings screened), pausing before their check that
+//! compares with the coarsened starts; a sweep overlaps the stages of neighbouring counts
+//! ([`Staged`], [`super::sweep`]). Every schedule gives the same outcomes, in the same order:
+//! whatever the number of threads.
 
 use super::race::{join_if, PausedScreening, Racer};
 use super::{coarsen, prepare, starts, Progress, PwcProblem, SolveSettings, Solved, StartOutcome};
