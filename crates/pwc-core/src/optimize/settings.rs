@@ -8,7 +8,8 @@ use crate::signal::Pwc;
 /// whose weighted final error exceeds `ratio` times the `keep`-th best of its list's starts
 /// still screening stops there (a ratio below 1 counts as 1). `with_others`: the `keep`-th
 /// best of those and of the solve's other starts that have ended screening, where a solve has
-/// them when its list gets there (its own starts against its coarsened ones).
+/// them when its list gets there (its own starts against its coarsened ones), and never less
+/// than `ratio` times the best own start (which is always continued).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ScreenCheck {
     pub iter: usize,
