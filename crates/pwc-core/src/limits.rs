@@ -6,9 +6,10 @@
 //! - [`Work::estimate`] counts the integration steps of one simulation (the RK4 grid of
 //!   `solver.step_s` plus one step per control knot, Section III.B integrates piece by piece),
 //!   the memory of the trajectories and of the Theorem-1 samples (eq. 3) kept for the report, and
-//!   the size of the NLP (sigma switching times and (sigma + 1) m values, whose linear algebra
-//!   grows with the cube of the unknowns). [`Work::check`] refuses what cannot fit in memory and
-//!   returns a warning with the figures for what will take long.
+//!   the time of a solve: the NLP's linear algebra, which grows with the square of its unknowns
+//!   (sigma switching times and (sigma + 1) m values) per integration step, and its simulations
+//!   and sensitivities, which grow with the steps alone. [`Work::check`] refuses what cannot fit
+//!   in memory and returns a warning with the figures for what will take long.
 
 use crate::error::{Error, Result};
 use crate::integrate::Method;
