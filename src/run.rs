@@ -267,9 +267,8 @@ pub fn extra_keys(
 }
 
 /// The work of simulating `p` under `pieces` control pieces and (with `Some(sigma)`) of solving
-/// it with sigma switchings ([`crate::limits::Work`]): an error for what cannot fit in memory, a
-/// warning with the figures for what will take long.
-pub fn work_warning(p: &Problem, pieces: usize, sigma: Option<usize>) -> Result<Option<String>> {
+/// it with sigma switchings ([`crate::limits::Work`]).
+pub fn work_of(p: &Problem, pieces: usize, sigma: Option<usize>) -> crate::limits::Work {
     let settings = settings_of(p);
     crate::limits::Work::estimate(
         p.horizon_s,
@@ -279,7 +278,12 @@ pub fn work_warning(p: &Problem, pieces: usize, sigma: Option<usize>) -> Result<
         pieces,
         sigma.map(|s| (s, settings.random_starts + 3, settings.max_iter)),
     )
-    .check("solver.step_s")
+}
+
+/// [`work_of`] checked: an error for what cannot fit in memory, a warning with the figures for
+/// what will take long.
+pub fn work_warning(p: &Problem, pieces: usize, sigma: Option<usize>) -> Result<Option<String>> {
+    work_of(p, pieces, sigma).check("solver.step_s")
 }
 
 /// `pwc solve`: the reference, then the PWC control with `switchings` (default: the problem's

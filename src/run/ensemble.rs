@@ -12,7 +12,7 @@
 //! `ensemble` block and every member's trajectory under both schedules. Nothing here writes
 //! files.
 
-use super::{blame, extra_keys, reference_of, settings_of, work_warning, Solved};
+use super::{blame, extra_keys, reference_of, settings_of, work_of, work_warning, Solved};
 use crate::ensemble::{self, EnsembleProblem, EnsembleSpec, Evaluation, Member, MemberInfo, Stats};
 use crate::error::{Error, Result};
 use crate::models::AnyModel;
@@ -20,7 +20,6 @@ use crate::optimize::{self, Progress, PwcProblem};
 use crate::problem::{Problem, TargetSpec};
 use crate::report::build_report;
 use crate::signal::Pwc;
-use crate::system::System;
 use serde_json::{json, Value};
 
 /// An ensemble and one or two schedules evaluated on it: the report's `ensemble` block and
@@ -147,15 +146,7 @@ fn ensemble_problem(p: &Problem, problem: &PwcProblem, nominal: usize) -> Ensemb
 /// each) cannot fit in memory together, or that has more members than pwc allows
 /// ([`crate::limits::check_members`], naming `ensemble`).
 fn check_members_memory(p: &Problem, members: usize, pieces: usize) -> Result<()> {
-    let settings = settings_of(p);
-    let one = crate::limits::Work::estimate(
-        p.horizon_s,
-        settings.method_for(p.horizon_s),
-        p.model.n_states(),
-        p.model.n_controls(),
-        pieces,
-        None,
-    );
+    let one = work_of(p, pieces, None);
     crate::limits::check_members(members, Some(&one), "ensemble")
 }
 
