@@ -374,6 +374,19 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("problem.switchings"), "{}", stderr(&o));
+    // A sweep with such a count among others: refused before solving any, nothing written
+    // (it solved the others, then failed on it and wrote nothing).
+    let o = run(&[
+        "sweep",
+        examples().join("double_integrator.toml").to_str().unwrap(),
+        "--switchings",
+        "1,2,400",
+        "--out",
+        d.join("sweep").to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("400 switchings"), "{}", stderr(&o));
+    assert!(o.stdout.is_empty() && !d.join("sweep").exists(), "{}", stderr(&o));
     // A float starting on land.
     let text = std::fs::read_to_string(examples().join("float.toml"))
         .unwrap()

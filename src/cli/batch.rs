@@ -73,7 +73,9 @@ pub(super) fn run_batch(
         _ => {}
     }
     if stdout {
-        print_stdout(&text)?;
+        // After the files are in place, as the summary that names them: a stdout of lines
+        // whose files then failed to appear would be read as a finished batch.
+        say_after_commit(false, text.clone());
     }
     if !quiet {
         let summary = format!(

@@ -15,7 +15,8 @@
 //!
 //! Exit codes: 0 success, 2 bad input (the message names the field), 1 a solve that failed.
 //! Outputs are written only after the computation succeeded, each file atomically
-//! ([`pwc::output`]), so a failed run leaves no report behind.
+//! ([`pwc::output`]), so a failed run leaves no report behind; a sweep in which some counts
+//! failed writes the solved ones' results (and the failures) before it exits with the error.
 //!
 //! Streams: progress bars (indicatif) on stderr, hidden with `--quiet` or when stderr is not a
 //! terminal; a human-readable result on stdout (unless `--json -` puts the report there) ending
@@ -78,11 +79,39 @@ pub fn exit_code(e: &anyhow::Error) -> u8 {
 pub fn run(cli: Cli) -> Result<()> {
     // Every output file of the command appears together at the end, or none does.
     let mut files = OutputBatch::new();
-    run_command(cli, &mut files)?;
+    let ran = run_command(cli, &mut files);
+    conclude(files, ran)
+}
+
+/// A command's end: its outputs committed and its summaries said if it succeeded or failed
+/// with complete outputs ([`AfterOutputs`], whose error it then returns); nothing written else.
+fn conclude(files: OutputBatch, ran: Result<()>) -> Result<()> {
+    let failed = match ran {
+        Ok(()) => None,
+        Err(e) => match e.downcast::<AfterOutputs>() {
+            Ok(AfterOutputs(e)) => Some(e),
+            Err(e) => return Err(e),
+        },
+    };
     files.commit()?;
     // The summaries, which name the outputs, once these are there.
-    Ok(said_after_commit()?)
+    said_after_commit()?;
+    failed.map_or(Ok(()), Err)
 }
+
+/// A command's failure that comes with complete outputs, which are written before it exits with
+/// the error: a sweep in which some counts failed (its files list them, `failed` in sweep.json
+/// and the `error` column of sweep.csv) beside the counts that were solved.
+#[derive(Debug)]
+struct AfterOutputs(anyhow::Error);
+
+impl std::fmt::Display for AfterOutputs {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:#}", self.0)
+    }
+}
+
+impl std::error::Error for AfterOutputs {}
 
 /// The problem file `path` loaded, with the files it reads protected from the command's
 /// outputs ([`OutputBatch::protect`]) and the `targets` named on the command line checked
@@ -273,6 +302,24 @@ mod tests {
             previous: 1.0,
         });
         assert_eq!(exit_code(&nan), 1);
+    }
+
+    /// A failure with complete outputs writes them and returns its own error (exit code
+    /// included); any other failure writes nothing.
+    #[test]
+    fn outputs_are_written_before_a_failure_that_comes_with_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.csv"), dir.path().join("b.csv"));
+        let solve_failed = || anyhow::Error::new(Error::Solve("no progress".into()));
+        let mut files = OutputBatch::new();
+        files.write(&a, b"sigma\n1\n").unwrap();
+        let e = conclude(files, Err(AfterOutputs(solve_failed()).into())).unwrap_err();
+        assert_eq!(std::fs::read(&a).unwrap(), b"sigma\n1\n");
+        assert_eq!((exit_code(&e), e.to_string()), (1, "solve failed: no progress".into()));
+        let mut files = OutputBatch::new();
+        files.write(&b, b"sigma\n1\n").unwrap();
+        let e = conclude(files, Err(solve_failed())).unwrap_err();
+        assert!(!b.exists() && std::fs::read_dir(dir.path()).unwrap().count() == 1, "{e}");
     }
 
     #[test]

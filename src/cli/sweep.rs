@@ -21,6 +21,7 @@ pub(super) fn run_sweep(
     }
     let problem = pwc_problem(p, reference.signal.clone(), sigmas[0])?;
     problem.validate(&p.model)?;
+    optimize::check_counts(&problem, &settings_of(p), sigmas)?;
     let largest = sigmas.iter().copied().max().unwrap_or(0);
     let solvable = Some(largest).filter(|&s| s <= optimize::MAX_SWITCHINGS);
     check_work(p, reference.signal.values.len(), solvable, quiet)?;
@@ -171,12 +172,14 @@ pub(super) fn run_sweep(
             .unwrap_or_default()
     );
     if !quiet && !to_stdout(json_out) {
-        print_stdout(&table)?;
+        say_after_commit(false, table);
     }
     finish(quiet, out, json_out, "", &summary);
     if let Some((s, e)) = failed.into_iter().next() {
-        return Err(anyhow::Error::new(e)
-            .context(format!("sweep: the solve with {} failed", switchings(s))));
+        // The solved counts' results are written all the same (and the summary said).
+        let e = anyhow::Error::new(e)
+            .context(format!("sweep: the solve with {} failed", switchings(s)));
+        return Err(AfterOutputs(e).into());
     }
     Ok(())
 }

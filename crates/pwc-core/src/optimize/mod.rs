@@ -78,23 +78,29 @@ pub struct Solution {
 
 /// More pieces than integration steps over the horizon cannot be resolved (and the NLP's cost
 /// grows with the cube of sigma): such a count is refused, naming the fix.
-fn check_resolution(problem: &PwcProblem, method: Method) -> Result<()> {
+fn check_resolution(sigma: usize, horizon_s: f64, method: Method) -> Result<()> {
     let max_sigma = match method {
-        Method::Rk4 { step_s } => ((problem.horizon_s / step_s).floor() as usize)
+        Method::Rk4 { step_s } => ((horizon_s / step_s).floor() as usize)
             .saturating_sub(1)
             .min(MAX_SWITCHINGS),
         Method::Dopri { .. } => MAX_SWITCHINGS,
     };
-    if problem.sigma > max_sigma {
+    if sigma > max_sigma {
         return Err(Error::input(
             "problem.switchings",
             format!(
-                "{} switchings are more than this problem resolves (at most {max_sigma}: one per integration step of solver.step_s, and never more than {MAX_SWITCHINGS}): use fewer switchings or a smaller solver.step_s",
-                problem.sigma
+                "{sigma} switchings are more than this problem resolves (at most {max_sigma}: one per integration step of solver.step_s, and never more than {MAX_SWITCHINGS}): use fewer switchings or a smaller solver.step_s"
             ),
         ));
     }
     Ok(())
+}
+
+/// Whether every count of `sigmas` can be resolved with `settings`' integration (the check
+/// every solve makes first, [`check_resolution`]), before a sweep spends its work on the others.
+pub fn check_counts(problem: &PwcProblem, settings: &SolveSettings, sigmas: &[usize]) -> Result<()> {
+    let method = settings.method_for(problem.horizon_s);
+    (sigmas.iter()).try_for_each(|&sigma| check_resolution(sigma, problem.horizon_s, method))
 }
 
 /// The largest number of switchings pwc accepts.
@@ -148,7 +154,7 @@ fn prepare<S: System + ?Sized>(
     problem.validate(sys)?;
     let method = settings.method_for(problem.horizon_s);
     method.check()?;
-    check_resolution(problem, method)?;
+    check_resolution(problem.sigma, problem.horizon_s, method)?;
     let xr = simulate(
         sys,
         &problem.x0,
