@@ -65,6 +65,32 @@ fn planner_on_the_analytic_current() {
     assert!(r.miss_m < 400.0, "miss {} m", r.miss_m);
 }
 
+/// Cells far smaller than the drift's spread make the search keep every path (the nodes grow
+/// with the number of depths to the power of the layer): it stops at `MAX_SEARCH_NODES` with an
+/// error naming `reference.cell_m`, where it ran for hours and without bound on memory.
+#[test]
+fn planner_refuses_cells_that_would_keep_every_path() {
+    let c = ShearedCurrent::default();
+    let t0 = c.t0;
+    let sc = FloatScenario {
+        horizon_s: 24.0 * 3600.0,
+        start_time: format_utc(t0),
+        cell_m: 1e-3,
+        ..Default::default()
+    };
+    let f = Float::new(c, t0).unwrap();
+    let e = plan(&f, [0.0, 0.0], [10_000.0, 5_000.0], &sc, &|_| {}).unwrap_err();
+    assert!(e.is_bad_input(), "{e}");
+    let text = e.to_string();
+    assert!(
+        text.starts_with("reference.cell_m") && text.contains(&MAX_SEARCH_NODES.to_string()),
+        "{text}"
+    );
+    // The default cells (1 km) plan the same problem.
+    let sc = FloatScenario { cell_m: 1000.0, ..sc };
+    assert!(plan(&f, [0.0, 0.0], [10_000.0, 5_000.0], &sc, &|_| {}).is_ok());
+}
+
 #[test]
 fn planner_on_a_lonlat_grid() {
     // The linear lon/lat field: from (10.2, 68.6), 12 h, to where 6 h at 0 m then 6 h at 100 m ends.

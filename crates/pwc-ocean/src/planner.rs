@@ -299,9 +299,28 @@ fn clearance_hint(floor_clearance_m: f64) -> String {
     }
 }
 
+/// The most graph nodes one search keeps (all layers): its memory (~50 bytes a node with the
+/// cell maps) and its time (one drift per depth and node, ~65 us a node on the shipped
+/// currents: ~2 min) stay bounded. Cells smaller than the drift's spread multiply the nodes by
+/// the number of depths at every layer: on the default scenario 1 km cells keep 6.6e3 nodes
+/// (0.4 s), 500 m 5.8e4 (3.6 s), 250 m 2.9e5 (19 s), 1 m would need ~8^72.
+pub const MAX_SEARCH_NODES: usize = 2_000_000;
+
+/// The search's error when it passes [`MAX_SEARCH_NODES`] after `t_s` of the horizon.
+fn too_many_nodes(sc: &FloatScenario, cell_m: f64, t_s: f64, layer: usize) -> Error {
+    Error::input(
+        "reference.cell_m",
+        format!(
+            "the planner's search passed {MAX_SEARCH_NODES} graph nodes after {:.1} h of the {:.1} h horizon ({layer} in the last layer) with cells of {cell_m} m: give a larger [reference] cell_m (without it, the cells are 2.5 problem.tolerance_m, at most 1 km), a longer reference.decision_interval_s or a shorter horizon",
+            t_s / 3600.0,
+            sc.horizon_s / 3600.0
+        ),
+    )
+}
+
 /// Time-expanded graph search (see the module doc): returns the waypoints, one per decision
 /// time after the start (the last one the position at the horizon closest to the goal), and the
-/// number of graph nodes expanded.
+/// number of graph nodes expanded. Fails as bad input beyond [`MAX_SEARCH_NODES`].
 fn search<C: CurrentField>(
     float: &Float<C>,
     start: [f64; 2],
@@ -331,6 +350,8 @@ fn search<C: CurrentField>(
     }]];
     let mut vmax: f64 = 0.0;
     let mut expanded = 0usize;
+    // Nodes in the layers so far.
+    let mut kept = 1usize;
     let mut best_final: Option<(f64, u32, f64, [f64; 2])> = None;
     for k in 0..n_dec {
         let t = k as f64 * sc.decision_interval_s;
@@ -378,6 +399,9 @@ fn search<C: CurrentField>(
                         }
                     }
                     None => {
+                        if kept + next.len() >= MAX_SEARCH_NODES {
+                            return Err(too_many_nodes(sc, cell_m, t_next, next.len()));
+                        }
                         cells.insert(key, next.len());
                         next.push(cand);
                     }
@@ -417,6 +441,7 @@ fn search<C: CurrentField>(
                     next.len()
                 ));
             }
+            kept += next.len();
             layers.push(next);
         }
     }
