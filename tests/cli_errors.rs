@@ -228,6 +228,13 @@ fn division_by_zero_stops_naming_time_and_state() {
             "divides by zero",
         ],
     );
+    // u/0 is infinite from the first step on, and x' = v makes x infinite in the same step:
+    // the state named is v, whose expression divides (x, the first state, was named).
+    bad_input(
+        "div0-first-step",
+        &DI.replace("rhs = [\"v\", \"u\"]", "rhs = [\"v\", \"u/0\"]"),
+        &["model.rhs", "state 'v' became", "divides by zero"],
+    );
 }
 
 #[test]

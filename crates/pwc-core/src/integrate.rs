@@ -530,7 +530,8 @@ where
         } else {
             *tr.f_start.last_mut().unwrap() = f0;
         }
-        integrate_segment(
+        let mut failed_step = None;
+        let ran = integrate_segment(
             &mut rhs,
             a,
             b,
@@ -538,16 +539,61 @@ where
             method,
             &mut work,
             |t, y, f, previous| {
-                check_finite(y, n, t, &names, previous)?;
+                let t0 = *tr.t.last().expect("x0 recorded");
+                check_finite(y, n, t, &names, previous)
+                    .inspect_err(|_| failed_step = Some((t0, t, previous.to_vec())))?;
                 tr.t.push(t);
                 tr.x.push(y.to_vec());
                 tr.f_start.push(f.to_vec());
                 tr.f_end.push(f.to_vec());
                 Ok(())
             },
-        )?;
+        );
+        match (ran, failed_step) {
+            (Err(e @ Error::NonFinite { .. }), Some((t0, t1, y0))) => {
+                // Name the state whose own derivative failed, not the first one it spread to
+                // (`x`: the state at the step's end).
+                return Err(match nonfinite_origin(&mut rhs, t0, t1 - t0, &y0, n) {
+                    Some(i) if !x[i].is_finite() => Error::NonFinite {
+                        t_s: t1,
+                        state: names(i),
+                        value: x[i],
+                        previous: y0[i],
+                    },
+                    _ => e,
+                });
+            }
+            (ran, _) => ran?,
+        }
     }
     Ok(tr)
+}
+
+/// The state whose derivative became NaN or infinite first in the RK4 step from `y0` at `t0`
+/// over `h`, its stages replayed in order, if one did from a finite stage point: the one whose
+/// expression divided by zero or left its domain. The step's end spreads that to the states
+/// that read it (x' = v makes x infinite with v, and x comes first). For error messages only.
+fn nonfinite_origin<R>(rhs: &mut R, t0: f64, h: f64, y0: &[f64], n: usize) -> Option<usize>
+where
+    R: FnMut(f64, &[f64], &mut [f64]) -> Result<()>,
+{
+    let mut k = vec![0.0; y0.len()];
+    let mut point = y0.to_vec();
+    for (dt, weight) in [(0.0, 0.0), (0.5, 0.5), (0.5, 0.5), (1.0, 1.0)] {
+        if weight > 0.0 {
+            for ((p, y), d) in point.iter_mut().zip(y0).zip(&k) {
+                *p = y + weight * h * d;
+            }
+        }
+        if point.iter().any(|v| !v.is_finite()) {
+            return None;
+        }
+        rhs(t0 + dt * h, &point, &mut k).ok()?;
+        if let Some(i) = k[..n].iter().position(|v| !v.is_finite()) {
+            return Some(i);
+        }
+    }
+    None
 }
 
 /// The final state x(T) of a PWC control and its exact derivatives.
