@@ -172,7 +172,7 @@ pub fn solve<S: System + ?Sized>(
     settings: &SolveSettings,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solution> {
-    solve_nlp(sys, problem, settings, None, true, progress)?.finish(sys, problem, settings, None)
+    solve_nlp(sys, problem, settings, true, progress)?.finish(sys, problem, settings, None)
 }
 
 /// A solve up to its NLP's outcomes (the bounds still to come: [`Solved::finish`]).
@@ -189,13 +189,12 @@ struct Solved {
     reference_rounding: Option<Result<TrajectoryRounding>>,
 }
 
-/// The reference and the NLP of a solve (`nested`: as [`nlp`]; `enclose_reference`: the
-/// reference's part of the validated bound too, alongside the NLP).
+/// The reference and the NLP of a solve (`enclose_reference`: the reference's part of the
+/// validated bound too, alongside the NLP).
 fn solve_nlp<S: System + ?Sized>(
     sys: &S,
     problem: &PwcProblem,
     settings: &SolveSettings,
-    nested: Option<&Pwc>,
     enclose_reference: bool,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Solved> {
@@ -212,7 +211,6 @@ fn solve_nlp<S: System + ?Sized>(
         &xr,
         &x_aim,
         method,
-        nested,
         progress,
         || {
             enclose_reference

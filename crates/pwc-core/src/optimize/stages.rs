@@ -21,8 +21,8 @@ use std::time::Instant;
 /// The NLP of one problem: its starts, plus (with `coarsen_levels` > 0) every coarsening of the
 /// best control found for sigma + 1 switchings (itself solved the same way, one level less):
 /// a control with one more switching finds better basins, and merging two of its pieces keeps
-/// it there. `nested`: that best control, already known (a sweep's result for sigma + 1, see
-/// [`sweep`]), in place of the nested solve. Returns the outcomes and the best index, and what
+/// it there (a sweep, which knows that control already, runs the stages itself: [`Staged`]).
+/// Returns the outcomes and the best index, and what
 /// `alongside` returns: work run beside the last stage (the few continued starts, which leave
 /// cores idle), e.g. the part of the bounds that does not need the result.
 #[allow(clippy::too_many_arguments)]
@@ -33,13 +33,10 @@ pub(super) fn nlp<S: System + ?Sized, R: Send>(
     xr: &Trajectory,
     x_ref_t: &DVector<f64>,
     method: Method,
-    nested: Option<&Pwc>,
     progress: &(dyn Fn(Progress) + Sync),
     alongside: impl FnOnce() -> R + Send,
 ) -> (Result<(Vec<StartOutcome>, usize)>, R) {
-    let outcomes = screened_nlp(
-        sys, problem, settings, xr, x_ref_t, method, nested, progress,
-    );
+    let outcomes = screened_nlp(sys, problem, settings, xr, x_ref_t, method, progress);
     join_if(
         settings.parallel,
         || {
@@ -66,17 +63,12 @@ fn screened_nlp<S: System + ?Sized>(
     xr: &Trajectory,
     x_ref_t: &DVector<f64>,
     method: Method,
-    nested: Option<&Pwc>,
     progress: &(dyn Fn(Progress) + Sync),
 ) -> Result<Vec<StartOutcome>> {
     let racer = Racer::new(sys, problem, settings, x_ref_t, method);
     let done = AtomicUsize::new(0);
-    let nests = nests(problem, settings);
-    if !nests || nested.is_some() {
-        let mut list = start_list(sys, problem, settings, xr)?;
-        if nests {
-            list.extend(coarsened(nested.cloned()));
-        }
+    if !nests(problem, settings) {
+        let list = start_list(sys, problem, settings, xr)?;
         return Ok(racer.screen(&list, (&done, list.len()), progress));
     }
     let up = Nested::new(problem, settings);
@@ -185,7 +177,7 @@ impl Nested {
         method: Method,
     ) -> Option<Vec<StartOutcome>> {
         let (p, st) = (&self.problem, &self.settings);
-        screened_nlp(sys, p, st, xr, x_ref_t, method, None, &|_| {}).ok()
+        screened_nlp(sys, p, st, xr, x_ref_t, method, &|_| {}).ok()
     }
 
     /// Its best control after the best screened start went on (None if every start failed).
@@ -236,7 +228,7 @@ impl Staged {
         let reference_s = clock.elapsed().as_secs_f64();
         let own = if whole || !nests(problem, settings) {
             let outcomes =
-                screened_nlp(sys, problem, settings, &xr, &x_aim, method, None, &|_| {})?;
+                screened_nlp(sys, problem, settings, &xr, &x_aim, method, &|_| {})?;
             PausedScreening::ended(outcomes)
         } else {
             let list = start_list(sys, problem, settings, &xr)?;

@@ -400,7 +400,7 @@ fn refined<S: System + ?Sized>(
         only_starts: vec!["warm-start".into()],
         ..settings.clone()
     };
-    solve_nlp(sys, problem, &st, None, false, &|_| {}).ok()
+    solve_nlp(sys, problem, &st, false, &|_| {}).ok()
 }
 
 /// One solve per switching count (see the module doc). The results are sorted by count,
