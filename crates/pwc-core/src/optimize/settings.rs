@@ -43,7 +43,9 @@ pub struct SolveSettings {
     /// the sweeps 1..8 of examples/pendulum, linear, double_integrator and drag.toml. Against
     /// the coarsened starts at 5 instead it would be unsafe: where a target is reached to
     /// rounding their costs end near 1e-30 while a start that also gets there is still
-    /// 1e3x behind at 5. See docs/method.md.
+    /// 1e3x behind at 5. See docs/method.md. Checks run in the order of their iterations; of
+    /// two at the same iteration only the first in this list runs, and checks at 0, at
+    /// `screen_iter` or beyond, or with a ratio that is not finite are none.
     pub screen_checks: Vec<ScreenCheck>,
     /// How many starts go on after screening.
     pub keep: usize,
