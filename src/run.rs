@@ -490,6 +490,7 @@ pub fn sweep_problem(
     let problem = pwc_problem(&p, reference.signal.clone(), sigmas[0])?;
     problem.validate(&p.model)?;
     let settings = settings_of(&p);
+    optimize::check_counts(&problem, &settings, sigmas)?;
     let results = optimize::sweep(&p.model, &problem, sigmas, &settings, progress)
         .into_iter()
         .map(|(s, r)| {

@@ -93,10 +93,17 @@ fn conclude(files: OutputBatch, ran: Result<()>) -> Result<()> {
             Err(e) => return Err(e),
         },
     };
-    files.commit()?;
     // The summaries, which name the outputs, once these are there.
-    said_after_commit()?;
-    failed.map_or(Ok(()), Err)
+    let written = files.commit().and_then(|()| said_after_commit());
+    match (written, failed) {
+        (Ok(()), failed) => failed.map_or(Ok(()), Err),
+        (Err(e), None) => Err(e.into()),
+        (Err(e), Some(failed)) => {
+            // Both are said: the command's own failure, then why its outputs are not there.
+            note(&format!("error: {failed:#}\n"));
+            Err(e.into())
+        }
+    }
 }
 
 /// A command's failure that comes with complete outputs, which are written before it exits with

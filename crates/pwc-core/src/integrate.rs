@@ -553,7 +553,9 @@ where
             (Err(e @ Error::NonFinite { .. }), Some((t0, t1, y0))) => {
                 // Name the state whose own derivative failed, not the first one it spread to
                 // (`x`: the state at the step's end).
-                return Err(match nonfinite_origin(&mut rhs, t0, t1 - t0, &y0, n) {
+                let rk4 = matches!(method, Method::Rk4 { .. });
+                let origin = rk4.then(|| nonfinite_origin(&mut rhs, t0, t1 - t0, &y0, n));
+                return Err(match origin.flatten() {
                     Some(i) if !x[i].is_finite() => Error::NonFinite {
                         t_s: t1,
                         state: names(i),

@@ -311,7 +311,7 @@ fn too_many_nodes(sc: &FloatScenario, cell_m: f64, t_s: f64, layer: usize) -> Er
     Error::input(
         "reference.cell_m",
         format!(
-            "the planner's search passed {MAX_SEARCH_NODES} graph nodes after {:.1} h of the {:.1} h horizon ({layer} in the last layer) with cells of {cell_m} m: give a larger [reference] cell_m (without it, the cells are 2.5 problem.tolerance_m, at most 1 km), a longer reference.decision_interval_s or a shorter horizon",
+            "the planner's search passed {MAX_SEARCH_NODES} graph nodes after {:.1} h of the {:.1} h horizon ({layer} in the layer it was building) with cells of {cell_m} m: give a larger [reference] cell_m (without it, the cells are 2.5 problem.tolerance_m, at most 1 km), a longer reference.decision_interval_s or a shorter horizon",
             t_s / 3600.0,
             sc.horizon_s / 3600.0
         ),
@@ -501,7 +501,16 @@ pub fn plan<C: CurrentField>(
             depths.len(),
             cell_m / 1e3
         ));
-        let (w, n) = search(float, start, goal, sc, &depths, cell_m, progress)?;
+        let (w, n) = match search(float, start, goal, sc, &depths, cell_m, progress) {
+            Ok(searched) => searched,
+            // The refinement only improves on a route found already: where it fails (beyond
+            // MAX_SEARCH_NODES, with cells the user never gave), the first route stands.
+            Err(e) if found.is_some() => {
+                progress(&format!("planner: the search with half the cells stopped ({e}); the first route stands"));
+                break;
+            }
+            Err(e) => return Err(e),
+        };
         let miss = dist(*w.last().unwrap(), goal);
         progress(&format!(
             "planner: {} waypoints from {n} graph nodes, predicted miss {miss:.0} m",
