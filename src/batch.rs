@@ -187,10 +187,10 @@ fn grid_jobs(grid: &toml::Table, dir: &Path, first: usize) -> Result<Vec<Job>> {
         }
     }
     let total: usize = axes.iter().map(|(_, a)| a.len()).product();
-    if total > 1_000_000 {
+    if total > MAX_JOBS {
         return Err(bad(
             "grid",
-            format!("{total} combinations: at most 1000000 jobs"),
+            format!("{total} combinations: at most {MAX_JOBS} jobs"),
         ));
     }
     Ok((0..total)
@@ -387,6 +387,9 @@ pub fn results_files(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(found)
 }
 
+/// The most jobs a batch may have (a manifest's grid, a merge's `jobs`).
+pub const MAX_JOBS: usize = 1_000_000;
+
 /// Joins shards' lines in job order; every job of the manifest must be there exactly once.
 pub fn merge(files: &[PathBuf]) -> Result<Vec<Value>> {
     let mut all: Vec<(usize, PathBuf, Value)> = vec![];
@@ -402,6 +405,15 @@ pub fn merge(files: &[PathBuf]) -> Result<Vec<Value>> {
                     format!("{}: not a pwc batch line (no job/jobs)", field()),
                 ));
             };
+            if jobs as usize > MAX_JOBS || job >= jobs {
+                return Err(bad(
+                    "--merge",
+                    format!(
+                        "{}: job {job} of {jobs}: a batch has at most {MAX_JOBS} jobs, numbered from 0: not a line pwc batch wrote",
+                        field()
+                    ),
+                ));
+            }
             match total {
                 None => total = Some(jobs as usize),
                 Some(t) if t != jobs as usize => {

@@ -250,6 +250,28 @@ fn bad_manifests_and_merges_exit_2() {
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("15 of 20 jobs missing"), "{err}");
+    // A merge never writes onto one of its shards' files (it replaced the shard).
+    let shard = std::fs::read_dir(&s).unwrap().next().unwrap().unwrap().path();
+    let file = shard.join("results.jsonl");
+    let before = std::fs::read(&file).unwrap();
+    let o = run(
+        &["batch", "--merge", s.to_str().unwrap(), "--jsonl", file.to_str().unwrap()],
+        &[],
+    );
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("is the input file"), "{}", stderr(&o));
+    assert_eq!(std::fs::read(&file).unwrap(), before);
+    // A line claiming 4e9 jobs is refused at once (the merge allocated for all of them: 20 GB).
+    let forged = d.join("forged");
+    std::fs::create_dir_all(forged.join("shard-0-of-2")).unwrap();
+    std::fs::write(
+        forged.join("shard-0-of-2/results.jsonl"),
+        "{\"job\":0,\"jobs\":4000000000}\n",
+    )
+    .unwrap();
+    let o = run(&["batch", "--merge", forged.to_str().unwrap()], &[]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("at most 1000000 jobs"), "{}", stderr(&o));
 }
 
 #[test]

@@ -381,6 +381,15 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("problem.switchings"), "{}", stderr(&o));
+    // Random starts by the hundred million (14.7 GB in a minute): refused.
+    let text = std::fs::read_to_string(examples().join("double_integrator.toml"))
+        .unwrap()
+        .replace("step_s = 0.01", "step_s = 0.01\nstarts = 100000000");
+    std::fs::write(d.join("bang_bang.csv"), std::fs::read(examples().join("bang_bang.csv")).unwrap()).unwrap();
+    std::fs::write(d.join("starts.toml"), text).unwrap();
+    let o = run(&["solve", d.join("starts.toml").to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("solver.starts") && stderr(&o).contains("at most 1000"), "{}", stderr(&o));
     // A sweep with such a count among others: refused before solving any, nothing written
     // (it solved the others, then failed on it and wrote nothing).
     let o = run(&[

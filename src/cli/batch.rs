@@ -28,6 +28,13 @@ pub(super) fn run_batch(
             for d in merge {
                 found.extend(pwc::batch::results_files(d)?);
             }
+            // The shards' files are inputs: no output may replace one.
+            for f in &found {
+                files.protect(f);
+            }
+            if let Some(j) = jsonl.filter(|j| !to_stdout(Some(j))) {
+                files.check_target(j)?;
+            }
             let lines = pwc::batch::merge(&found)?;
             let what = format!("merged {} results from {} files", lines.len(), found.len());
             (lines, what, None)

@@ -97,6 +97,10 @@ pub(super) fn horizon(h: Option<Horizon>) -> Result<f64> {
     Ok(horizon_s)
 }
 
+/// The most random starts a problem may ask for (`solver.starts`): 10 000 took 9 s on the
+/// double integrator, and each is a start of every solve.
+pub const MAX_RANDOM_STARTS: usize = 1000;
+
 /// `[solver]`, checked.
 pub(super) fn solver_section(solver: SolverSection) -> Result<SolverSection> {
     if let Some(h) = solver.step_s {
@@ -107,8 +111,15 @@ pub(super) fn solver_section(solver: SolverSection) -> Result<SolverSection> {
             ));
         }
     }
-    if solver.starts == Some(0) {
-        return Err(Error::input("solver.starts", "must be at least 1"));
+    match solver.starts {
+        Some(0) => return Err(Error::input("solver.starts", "must be at least 1")),
+        Some(n) if n > MAX_RANDOM_STARTS => {
+            return Err(Error::input(
+                "solver.starts",
+                format!("{n} random starts: at most {MAX_RANDOM_STARTS} (each is screened, and kept in the report; a few dozen already sample the basins)"),
+            ))
+        }
+        _ => {}
     }
     Ok(solver)
 }

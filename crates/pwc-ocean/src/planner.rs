@@ -108,6 +108,24 @@ impl FloatScenario {
         pos(self.decision_interval_s, "reference.decision_interval_s")?;
         pos(self.cell_m, "reference.cell_m")?;
         pos(self.step_s, "integrator.step_s")?;
+        // Cells of less than a millimetre: their indices (position / cell) overflow and
+        // every node falls into one cell (1e-20 m planned a route 13 km off, silently).
+        if self.cell_m < MIN_CELL_M {
+            return Err(Error::input(
+                "reference.cell_m",
+                format!("{:e} m: cells must be at least {MIN_CELL_M} m (the default is 2.5 problem.tolerance_m, at most 1 km)", self.cell_m),
+            ));
+        }
+        let decisions = self.horizon_s / self.decision_interval_s;
+        if decisions > MAX_DECISIONS as f64 {
+            return Err(Error::input(
+                "reference.decision_interval_s",
+                format!(
+                    "{:e} s makes {decisions:.3e} decisions over the horizon, more than {MAX_DECISIONS}: give a longer interval (the default: 10 min to 1 h)",
+                    self.decision_interval_s
+                ),
+            ));
+        }
         if !(self.floor_clearance_m.is_finite() && self.floor_clearance_m >= 0.0) {
             return Err(Error::input(
                 "model.floor_clearance_m",
@@ -305,6 +323,12 @@ fn clearance_hint(floor_clearance_m: f64) -> String {
 /// the number of depths at every layer: on the default scenario 1 km cells keep 6.6e3 nodes
 /// (0.4 s), 500 m 5.8e4 (3.6 s), 250 m 2.9e5 (19 s), 1 m would need ~8^72.
 pub const MAX_SEARCH_NODES: usize = 2_000_000;
+
+/// The smallest cell a search accepts (m).
+pub const MIN_CELL_M: f64 = 1e-3;
+
+/// The most decisions (graph layers) over a horizon: 10 000 (the default scenario has 72).
+pub const MAX_DECISIONS: usize = 10_000;
 
 /// The search's error when it passes [`MAX_SEARCH_NODES`] after `t_s` of the horizon.
 fn too_many_nodes(sc: &FloatScenario, cell_m: f64, t_s: f64, layer: usize) -> Error {
