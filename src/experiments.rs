@@ -141,6 +141,8 @@ pub fn odin(
         reference.signal.clone(),
         sigmas.first().copied().unwrap_or(2),
     );
+    // Every count is refused or solvable before any solve (at T*: the grid is known now).
+    crate::optimize::check_counts(&base, settings, sweep_sigmas)?;
     let mut solves = vec![];
     for &s in sigmas {
         let problem = PwcProblem {
@@ -256,6 +258,7 @@ pub fn float(
             sigma,
         )
     };
+    crate::optimize::check_counts(&problem, settings, sweep_sigmas)?;
     let solution = solve(&float, &problem, settings, progress)?;
     let mut report = build_report(&float, &problem, &solution);
     report.extra = crate::kinds::float_report_keys(

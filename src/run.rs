@@ -123,6 +123,10 @@ pub fn final_state_report(p: &Problem, pwc: &Pwc, final_state: &[f64]) -> Value 
 
 /// The reference and the problem with the reference's horizon (T* for a time-optimal one).
 pub fn reference_of(p: &Problem, log: &dyn Fn(&str)) -> Result<(Problem, Reference)> {
+    // A step that cannot fit in memory is refused before any integration (the planner's and
+    // the time-optimal construction's too: `pwc solve` of a float with step_s = 0.001 s ran
+    // the planner for hours).
+    work_warning(p, 0, None)?;
     let mut r = p.reference(log).map_err(|e| blame(p, e))?;
     let mut q = p.clone();
     q.horizon_s = r.horizon_s;

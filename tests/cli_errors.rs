@@ -381,6 +381,11 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("problem.switchings"), "{}", stderr(&o));
+    // The demo's sweep refuses such counts too, before its solves (it reported each as an
+    // error row with an a-priori bound of 0).
+    let o = run(&["demo", "odin", "--sweep", "85..86", "--out", d.join("demo").to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("85 switchings") && !d.join("demo").exists(), "{}", stderr(&o));
     // Random starts by the hundred million (14.7 GB in a minute): refused.
     let text = std::fs::read_to_string(examples().join("double_integrator.toml"))
         .unwrap()
@@ -403,6 +408,15 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("400 switchings"), "{}", stderr(&o));
     assert!(o.stdout.is_empty() && !d.join("sweep").exists(), "{}", stderr(&o));
+    // A float whose planner would integrate 2.6e8 steps: `pwc solve` refuses it as `pwc
+    // reference` does (it ran the planner for hours).
+    let text = std::fs::read_to_string(examples().join("float.toml"))
+        .unwrap()
+        .replace("[reference]", "[solver]\nstep_s = 0.001\n\n[reference]");
+    std::fs::write(d.join("tiny_step.toml"), text).unwrap();
+    let o = run(&["solve", d.join("tiny_step.toml").to_str().unwrap(), "--quiet"]);
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
+    assert!(stderr(&o).contains("solver.step_s"), "{}", stderr(&o));
     // A float starting on land.
     let text = std::fs::read_to_string(examples().join("float.toml"))
         .unwrap()

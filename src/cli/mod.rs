@@ -258,8 +258,6 @@ fn blame_expr(p: &Problem, e: Error) -> Error {
 /// The reference (with a spinner while it is computed) and the problem with the reference's
 /// horizon (T* for a time-optimal reference).
 fn reference_of(p: &Problem, quiet: bool) -> Result<(Problem, Reference)> {
-    // A step that cannot fit in memory is refused before any integration.
-    check_work(p, 0, None, true)?;
     let pb = progress_bar(quiet, "reference");
     let r = pwc::run::reference_of(p, &log_fn(&pb, quiet));
     pb.finish_and_clear();
