@@ -158,14 +158,16 @@ impl Work {
         };
         let steps = grid + pieces as f64;
         // The reference trajectory and, with a solve, the PWC one and the Theorem-1 samples
-        // (15 Jacobians of n x n and 4 vectors per grid interval).
+        // (15 Jacobians of n x n and 4 vectors per interval of its grid: BOUND_GRID steps and
+        // every knot; 300 states took 5 GB where this counted the knots alone, 95 MB).
         let sample = 8.0 * (15.0 * (n * n) as f64 + 4.0 * n as f64) + 3.0 * 40.0;
         let signal = pieces as f64 * (8.0 + 40.0 + 8.0 * m as f64);
         let mut bytes = steps * bytes_per_step(n) + signal;
         let mut unknowns = 0;
         let mut seconds = 1e-6 * US_PER_PIECE_SIMULATED * (steps * n as f64);
         if let Some((sigma, starts, max_iter)) = solve {
-            bytes += 2.0 * steps * bytes_per_step(n) + (pieces + sigma) as f64 * sample;
+            let intervals = (crate::optimize::BOUND_GRID + pieces + sigma) as f64;
+            bytes += 2.0 * steps * bytes_per_step(n) + intervals * sample;
             unknowns = sigma + (sigma + 1) * m;
             let components = (n + n * n + n * m) as f64;
             // The fit is for the default starts and iterations; scaled by the settings given.
@@ -272,6 +274,20 @@ mod tests {
             Some((2, 5, 300)),
         );
         assert_eq!(ok.check("solver.step_s").unwrap(), None);
+    }
+
+    /// The Theorem-1 samples (15 n x n Jacobians per interval of the bound's grid) decide the
+    /// memory of a large state: a linear model of 150 states, 4 s at step_s = 0.01 s, 2
+    /// switchings, peaked at 1.26 GB (RSS); 300 states at 5.0 GB, which the estimate (counting
+    /// the knots' intervals only) put at 95 MB.
+    #[test]
+    fn the_memory_follows_the_bounds_samples_of_a_large_state() {
+        let at = |n: usize| {
+            Work::estimate(4.0, Method::Rk4 { step_s: 0.01 }, n, 1, 7, Some((2, 5, 300)))
+        };
+        let gb = |n: usize| at(n).bytes / 1e9;
+        assert!((0.9..1.6).contains(&gb(150)), "{}", gb(150));
+        assert!(at(300).check("solver.step_s").is_err(), "{}", gb(300));
     }
 
     /// The solve time of the double integrator (2 states, 1 control, 5 starts of 300

@@ -26,7 +26,7 @@ mod sweep;
 pub use problem::PwcProblem;
 pub(crate) use race::Race;
 pub use race::{nlp_bounds, pack, unpack};
-pub use settings::{Progress, ScreenCheck, SolveSettings, StartOutcome};
+pub use settings::{Progress, ScreenCheck, SolveSettings, StartOutcome, BOUND_GRID};
 pub use starts::{coarsen, refine, starts, SplitMix};
 pub use sweep::{sweep, sweep_apriori, sweep_until};
 

@@ -17,6 +17,10 @@ pub struct ScreenCheck {
     pub with_others: bool,
 }
 
+/// The Theorem-1 bound's uniform grid steps ([`SolveSettings::bound_grid`]); the memory
+/// estimate counts its samples ([`crate::limits::Work::estimate`]).
+pub const BOUND_GRID: usize = 400;
+
 /// Solver settings (kept apart from the problem data).
 #[derive(Debug, Clone)]
 pub struct SolveSettings {
@@ -118,7 +122,7 @@ impl Default for SolveSettings {
             seed: 1,
             warm_start: None,
             guess_samples: 40,
-            bound_grid: 400,
+            bound_grid: BOUND_GRID,
             bound_full_matrix: 0,
             bound_tube_pieces: 1,
             parallel: true,
