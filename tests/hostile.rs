@@ -212,9 +212,10 @@ fn closed_and_full_stdout() {
         assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
         assert!(stderr(&o).contains("No space left"), "{}", stderr(&o));
     }
-    // --json into /dev/full: the same, no file of the run appears, and no summary says
-    // "outputs in" (it waits for the outputs).
-    let out = d.join("out");
+    // --json into /dev/full: the same, no file of the run appears, nor the --out folder it
+    // created (it stayed behind, empty), and no summary says "outputs in" (it waits for the
+    // outputs).
+    let out = d.join("out").join("deeper");
     let o = run(&[
         "solve",
         p.to_str().unwrap(),
@@ -224,8 +225,7 @@ fn closed_and_full_stdout() {
         out.to_str().unwrap(),
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(!out.join("report.json").exists());
-    assert!(temporaries(&out).is_empty());
+    assert!(!d.join("out").exists(), "{}", stderr(&o));
     let said = String::from_utf8_lossy(&o.stdout);
     assert!(!said.contains("outputs in"), "{said}");
     std::fs::remove_dir_all(&d).unwrap();

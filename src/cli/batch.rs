@@ -67,7 +67,7 @@ pub(super) fn run_batch(
             Some(f) => dir.join(f),
             None => dir.to_path_buf(),
         };
-        ensure_dir(&dir)?;
+        files.ensure_dir(&dir)?;
         let file = dir.join("results.jsonl");
         files.write(&file, text.as_bytes())?;
         written.push(file.display().to_string());

@@ -116,7 +116,7 @@ pub(super) fn run_demo(
     report.extra.insert("experiment".into(), experiment.clone());
     let value = serde_json::to_value(&report).context("serialising the report")?;
     if let Some(dir) = &args.out {
-        ensure_dir(dir)?;
+        files.ensure_dir(dir)?;
         extra_files(files, dir)?;
         files.write_json(&dir.join("experiment.json"), &experiment)?;
         if !sweep_rows.is_empty() {

@@ -31,7 +31,7 @@ use pwc::integrate::{simulate as integrate, Trajectory};
 use pwc::kinds::Run;
 use pwc::models::AnyModel;
 use pwc::optimize::{self, Progress, PwcProblem, Solution, SolveSettings};
-use pwc::output::{csv_table, ensure_dir, time_grid, trajectory_csv, OutputBatch};
+use pwc::output::{csv_table, time_grid, trajectory_csv, OutputBatch};
 use pwc::plot;
 use pwc::problem::{Problem, Reference, TargetSpec};
 use pwc::report::{build_report, Report};

@@ -42,7 +42,7 @@ pub(super) fn run_reference(
         }
     }
     if let Some(dir) = out {
-        ensure_dir(dir)?;
+        files.ensure_dir(dir)?;
         files.write(&dir.join("reference.csv"), ur.to_csv().as_bytes())?;
         let grid = time_grid(p.horizon_s, 500, &ur.knots);
         write_trajectories(files, &p.model, &grid, &[("", &xr, &ur)], "reference", dir)?;

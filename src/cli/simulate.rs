@@ -28,7 +28,7 @@ pub(super) fn run_simulate(
     match sim? {
         Simulation::Plain(s) => {
             if let Some(dir) = out {
-                ensure_dir(dir)?;
+                files.ensure_dir(dir)?;
                 let grid = time_grid(s.problem.horizon_s, 500, &s.signal.knots);
                 let runs = [("", &s.trajectory, &s.signal)];
                 write_trajectories(files, &s.problem.model, &grid, &runs, "simulated", dir)?;
@@ -48,7 +48,7 @@ pub(super) fn run_simulate(
                 .extra
                 .insert("control_file".into(), json!(control.display().to_string()));
             if let Some(dir) = out {
-                ensure_dir(dir)?;
+                files.ensure_dir(dir)?;
                 s.problem.kind.plots(files, &s.run(), dir)?;
                 write_solution_files(files, &s.problem.model, &s.pwc_problem, &s.solution, dir)?;
                 if let Some(e) = &s.ensemble {

@@ -49,7 +49,7 @@ pub(super) fn solve_and_write(
     let value = solved.report_json();
     // Everything is computed: only now are files written.
     if let Some(dir) = &args.out {
-        ensure_dir(dir)?;
+        files.ensure_dir(dir)?;
         p.kind.plots(files, &solved.run(), dir)?;
         write_solution_files(
             files,

@@ -132,7 +132,7 @@ pub(super) fn run_sweep(
         "failed": failed.iter().map(|(s, e)| json!({"switchings": s, "error": e.to_string()})).collect::<Vec<_>>(),
     });
     if let Some(dir) = out {
-        ensure_dir(dir)?;
+        files.ensure_dir(dir)?;
         files.write(&dir.join("sweep.csv"), &csv_table(&csv_header, &csv_rows))?;
         files.write_json(&dir.join("sweep.json"), &value)?;
         if !ok_s.is_empty() {

@@ -80,12 +80,38 @@ pub struct OutputBatch {
     /// The files the command reads that no output may replace ([`OutputBatch::protect`]),
     /// canonical.
     inputs: Vec<PathBuf>,
+    /// The folders [`OutputBatch::ensure_dir`] created, deepest first: removed again (if
+    /// empty) when the batch is dropped uncommitted.
+    created: Vec<PathBuf>,
+}
+
+impl Drop for OutputBatch {
+    fn drop(&mut self) {
+        // The temporaries first (they are in those folders), then the folders left empty: a
+        // failed run leaves no `--out` folder behind that it made itself.
+        self.staged.clear();
+        for d in std::mem::take(&mut self.created) {
+            let _ = std::fs::remove_dir(d);
+        }
+    }
 }
 
 impl OutputBatch {
     /// An empty batch.
     pub fn new() -> OutputBatch {
         OutputBatch::default()
+    }
+
+    /// Creates the output folder `dir` (and its missing parents) for files to be staged in;
+    /// those it created are removed again if the batch is not committed.
+    pub fn ensure_dir(&mut self, dir: &Path) -> Result<()> {
+        let missing: Vec<PathBuf> = (dir.ancestors())
+            .take_while(|a| !a.as_os_str().is_empty() && !a.exists())
+            .map(Path::to_path_buf)
+            .collect();
+        ensure_dir(dir)?;
+        self.created.extend(missing);
+        Ok(())
     }
 
     /// Refuses, from now on, any output that would replace `input` (a file the command reads:
@@ -268,6 +294,7 @@ impl OutputBatch {
                 let _ = f.sync_all();
             }
         }
+        self.created.clear();
         Ok(())
     }
 

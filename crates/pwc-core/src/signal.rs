@@ -276,12 +276,15 @@ impl Signal {
             for (j, cell) in rec.iter().enumerate() {
                 let v: f64 = cell
                     .parse()
-                    .map_err(|_| csv_err(row, &header[j], format!("'{cell}' is not a number")))?;
+                    .map_err(|_| {
+                        let cell = crate::error::excerpt(cell);
+                        csv_err(row, &header[j], format!("'{cell}' is not a number"))
+                    })?;
                 if !v.is_finite() {
                     return Err(csv_err(
                         row,
                         &header[j],
-                        format!("'{cell}' is not a finite number"),
+                        format!("'{}' is not a finite number", crate::error::excerpt(cell)),
                     ));
                 }
                 vals.push(v);
