@@ -23,7 +23,10 @@ pub fn parse_duration_s(text: &str, field: &str) -> Result<f64> {
     let (num, unit) = match t.parse::<f64>() {
         Ok(_) => (t.as_str(), ""),
         Err(_) => {
-            let split = t.find(|c: char| c.is_ascii_alphabetic()).unwrap_or(t.len());
+            // The unit is the trailing run of letters ("4e0s": 4e0 and s).
+            let split = (t.char_indices().rev())
+                .find(|(_, c)| !c.is_ascii_alphabetic())
+                .map_or(0, |(i, c)| i + c.len_utf8());
             (t[..split].trim(), t[split..].trim())
         }
     };
@@ -58,11 +61,15 @@ mod tests {
         assert_eq!(p("2 Hours"), 7200.0);
         assert_eq!(p("17.39"), 17.39);
         assert_eq!(p("1.5e3"), 1500.0);
+        // An exponent before the unit.
+        assert_eq!(p("4e0s"), 4.0);
+        assert_eq!(p("1e1 h"), 36_000.0);
+        assert_eq!(p("2.5E-1min"), 15.0);
     }
 
     #[test]
     fn bad_text_names_the_field() {
-        for bad in ["3 weeks", "-3h", "0", "h", "", "nan", "inf", "1e308d"] {
+        for bad in ["3 weeks", "-3h", "0", "h", "", "nan", "inf", "1e308d", "3 µs", "é"] {
             let e = parse_duration_s(bad, "problem.horizon")
                 .unwrap_err()
                 .to_string();
