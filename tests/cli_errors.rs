@@ -339,6 +339,18 @@ fn float_bad_input() {
         ),
         &["none.nc"],
     );
+    // Positions that are not degrees and clearances deeper than any ocean (1e308 went on to
+    // messages of its 309 digits).
+    bad_input(
+        "float-lon",
+        &text.replace("start = [10.637, 68.746]", "start = [1e308, 68.746]"),
+        &["problem.start", "[1e308, 68.746] is not [lon, lat] in degrees"],
+    );
+    bad_input(
+        "float-clearance",
+        &text.replace("kind = \"float\"", "kind = \"float\"\nfloor_clearance_m = 1e308"),
+        &["model.floor_clearance_m", "11000 m", "got 1e308"],
+    );
 }
 
 #[test]

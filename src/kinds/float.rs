@@ -231,9 +231,10 @@ impl ModelKind for Float {
     }
     fn initial_state(&self, model: &AnyModel, start: &[f64]) -> Option<Result<Vec<f64>>> {
         Some(match (model, start) {
-            (AnyModel::Float(f), &[lon, lat]) => f
-                .state_of_lonlat([lon, lat])
-                .map_err(|e| Error::input("problem.start", e.to_string())),
+            (AnyModel::Float(f), &[lon, lat]) => degrees("problem.start", [lon, lat]).and_then(|ll| {
+                f.state_of_lonlat(ll)
+                    .map_err(|e| Error::input("problem.start", e.to_string()))
+            }),
             _ => Err(Error::input(
                 "problem.start",
                 "must be [lon, lat] in degrees",
@@ -314,6 +315,18 @@ fn lonlat(v: &Option<Vec<f64>>) -> Option<[f64; 2]> {
     v.as_ref().map(|v| [v[0], v[1]])
 }
 
+/// `[lon, lat]` of `field` if they are degrees (lon in [-360, 360], lat in [-90, 90]): 1e308
+/// went on to a message of its 309 digits, "outside the model grid".
+fn degrees(field: &str, [lon, lat]: [f64; 2]) -> Result<[f64; 2]> {
+    if (-360.0..=360.0).contains(&lon) && (-90.0..=90.0).contains(&lat) {
+        return Ok([lon, lat]);
+    }
+    Err(Error::input(
+        field,
+        format!("[{lon:?}, {lat:?}] is not [lon, lat] in degrees (lon -360 .. 360, lat -90 .. 90)"),
+    ))
+}
+
 /// The planner's reference (`[reference] kind = "planner"`): the scenario from `[problem]`
 /// (start, goal, start time, horizon, tolerance), the depth box from `[control]`, the floor
 /// clearance from `model.floor_clearance_m` (m, default 0), the planner's decision interval (s)
@@ -331,7 +344,7 @@ fn planner_reference(
         ));
     };
     let (start, goal) = match (lonlat(&p.start), lonlat(&p.goal)) {
-        (Some(s), Some(g)) => (s, g),
+        (Some(s), Some(g)) => (degrees("problem.start", s)?, degrees("problem.goal", g)?),
         (None, _) => {
             return Err(Error::input(
                 "problem.start",

@@ -149,10 +149,10 @@ impl<C: CurrentField> Float<C> {
 
     /// With `clearance_m` (m, >= 0) kept above the sea floor.
     pub fn with_floor_clearance(mut self, clearance_m: f64) -> Result<Self> {
-        if !(clearance_m >= 0.0 && clearance_m.is_finite()) {
+        if !(0.0..=11_000.0).contains(&clearance_m) {
             return Err(Error::input(
                 "model.floor_clearance_m",
-                format!("must be a distance >= 0 m above the sea floor, got {clearance_m}"),
+                format!("must be a distance of 0 .. 11000 m above the sea floor (the deepest ocean is 11 km), got {clearance_m:?}"),
             ));
         }
         self.floor_clearance_m = clearance_m;

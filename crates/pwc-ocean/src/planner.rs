@@ -126,11 +126,11 @@ impl FloatScenario {
                 ),
             ));
         }
-        if !(self.floor_clearance_m.is_finite() && self.floor_clearance_m >= 0.0) {
+        if !(self.floor_clearance_m.is_finite() && (0.0..=11_000.0).contains(&self.floor_clearance_m)) {
             return Err(Error::input(
                 "model.floor_clearance_m",
                 format!(
-                    "must be a distance >= 0 m above the sea floor, got {}",
+                    "must be a distance of 0 .. 11000 m above the sea floor (the deepest ocean is 11 km), got {:?}",
                     self.floor_clearance_m
                 ),
             ));
