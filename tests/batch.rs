@@ -251,11 +251,22 @@ fn bad_manifests_and_merges_exit_2() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("15 of 20 jobs missing"), "{err}");
     // A merge never writes onto one of its shards' files (it replaced the shard).
-    let shard = std::fs::read_dir(&s).unwrap().next().unwrap().unwrap().path();
+    let shard = std::fs::read_dir(&s)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
     let file = shard.join("results.jsonl");
     let before = std::fs::read(&file).unwrap();
     let o = run(
-        &["batch", "--merge", s.to_str().unwrap(), "--jsonl", file.to_str().unwrap()],
+        &[
+            "batch",
+            "--merge",
+            s.to_str().unwrap(),
+            "--jsonl",
+            file.to_str().unwrap(),
+        ],
         &[],
     );
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
@@ -271,7 +282,11 @@ fn bad_manifests_and_merges_exit_2() {
     .unwrap();
     let o = run(&["batch", "--merge", forged.to_str().unwrap()], &[]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("at most 1000000 jobs"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("at most 1000000 jobs"),
+        "{}",
+        stderr(&o)
+    );
 }
 
 #[test]

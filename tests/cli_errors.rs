@@ -344,11 +344,17 @@ fn float_bad_input() {
     bad_input(
         "float-lon",
         &text.replace("start = [10.637, 68.746]", "start = [1e308, 68.746]"),
-        &["problem.start", "[1e308, 68.746] is not [lon, lat] in degrees"],
+        &[
+            "problem.start",
+            "[1e308, 68.746] is not [lon, lat] in degrees",
+        ],
     );
     bad_input(
         "float-clearance",
-        &text.replace("kind = \"float\"", "kind = \"float\"\nfloor_clearance_m = 1e308"),
+        &text.replace(
+            "kind = \"float\"",
+            "kind = \"float\"\nfloor_clearance_m = 1e308",
+        ),
         &["model.floor_clearance_m", "11000 m", "got 1e308"],
     );
 }
@@ -395,18 +401,38 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
     assert!(stderr(&o).contains("problem.switchings"), "{}", stderr(&o));
     // The demo's sweep refuses such counts too, before its solves (it reported each as an
     // error row with an a-priori bound of 0).
-    let o = run(&["demo", "odin", "--sweep", "85..86", "--out", d.join("demo").to_str().unwrap(), "--quiet"]);
+    let o = run(&[
+        "demo",
+        "odin",
+        "--sweep",
+        "85..86",
+        "--out",
+        d.join("demo").to_str().unwrap(),
+        "--quiet",
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("85 switchings") && !d.join("demo").exists(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("85 switchings") && !d.join("demo").exists(),
+        "{}",
+        stderr(&o)
+    );
     // Random starts by the hundred million (14.7 GB in a minute): refused.
     let text = std::fs::read_to_string(examples().join("double_integrator.toml"))
         .unwrap()
         .replace("step_s = 0.01", "step_s = 0.01\nstarts = 100000000");
-    std::fs::write(d.join("bang_bang.csv"), std::fs::read(examples().join("bang_bang.csv")).unwrap()).unwrap();
+    std::fs::write(
+        d.join("bang_bang.csv"),
+        std::fs::read(examples().join("bang_bang.csv")).unwrap(),
+    )
+    .unwrap();
     std::fs::write(d.join("starts.toml"), text).unwrap();
     let o = run(&["solve", d.join("starts.toml").to_str().unwrap(), "--quiet"]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
-    assert!(stderr(&o).contains("solver.starts") && stderr(&o).contains("at most 1000"), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("solver.starts") && stderr(&o).contains("at most 1000"),
+        "{}",
+        stderr(&o)
+    );
     // A sweep with such a count among others: refused before solving any, nothing written
     // (it solved the others, then failed on it and wrote nothing).
     let o = run(&[
@@ -419,14 +445,22 @@ fn too_many_switchings_a_start_on_land_and_mislabelled_columns_are_bad_input() {
     ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("400 switchings"), "{}", stderr(&o));
-    assert!(o.stdout.is_empty() && !d.join("sweep").exists(), "{}", stderr(&o));
+    assert!(
+        o.stdout.is_empty() && !d.join("sweep").exists(),
+        "{}",
+        stderr(&o)
+    );
     // A float whose planner would integrate 2.6e8 steps: `pwc solve` refuses it as `pwc
     // reference` does (it ran the planner for hours).
     let text = std::fs::read_to_string(examples().join("float.toml"))
         .unwrap()
         .replace("[reference]", "[solver]\nstep_s = 0.001\n\n[reference]");
     std::fs::write(d.join("tiny_step.toml"), text).unwrap();
-    let o = run(&["solve", d.join("tiny_step.toml").to_str().unwrap(), "--quiet"]);
+    let o = run(&[
+        "solve",
+        d.join("tiny_step.toml").to_str().unwrap(),
+        "--quiet",
+    ]);
     assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("solver.step_s"), "{}", stderr(&o));
     // A float starting on land.

@@ -87,14 +87,29 @@ fn planner_refuses_cells_that_would_keep_every_path() {
         "{text}"
     );
     // The default cells (1 km) plan the same problem.
-    let sc = FloatScenario { cell_m: 1000.0, ..sc };
+    let sc = FloatScenario {
+        cell_m: 1000.0,
+        ..sc
+    };
     assert!(plan(&f, [0.0, 0.0], [10_000.0, 5_000.0], &sc, &|_| {}).is_ok());
     // Cells so small that their indices overflow (1e-20 m merged every node into one cell and
     // planned a route 13 km off), and decision intervals that make millions of layers, are
     // refused at once, each naming its key.
     for (bad, key) in [
-        (FloatScenario { cell_m: 1e-20, ..sc.clone() }, "reference.cell_m"),
-        (FloatScenario { decision_interval_s: 1e-3, ..sc.clone() }, "reference.decision_interval_s"),
+        (
+            FloatScenario {
+                cell_m: 1e-20,
+                ..sc.clone()
+            },
+            "reference.cell_m",
+        ),
+        (
+            FloatScenario {
+                decision_interval_s: 1e-3,
+                ..sc.clone()
+            },
+            "reference.decision_interval_s",
+        ),
     ] {
         let e = plan(&f, [0.0, 0.0], [10_000.0, 5_000.0], &bad, &|_| {}).unwrap_err();
         assert!(e.is_bad_input() && e.to_string().starts_with(key), "{e}");

@@ -320,11 +320,17 @@ mod tests {
         files.write(&a, b"sigma\n1\n").unwrap();
         let e = conclude(files, Err(AfterOutputs(solve_failed()).into())).unwrap_err();
         assert_eq!(std::fs::read(&a).unwrap(), b"sigma\n1\n");
-        assert_eq!((exit_code(&e), e.to_string()), (1, "solve failed: no progress".into()));
+        assert_eq!(
+            (exit_code(&e), e.to_string()),
+            (1, "solve failed: no progress".into())
+        );
         let mut files = OutputBatch::new();
         files.write(&b, b"sigma\n1\n").unwrap();
         let e = conclude(files, Err(solve_failed())).unwrap_err();
-        assert!(!b.exists() && std::fs::read_dir(dir.path()).unwrap().count() == 1, "{e}");
+        assert!(
+            !b.exists() && std::fs::read_dir(dir.path()).unwrap().count() == 1,
+            "{e}"
+        );
     }
 
     #[test]

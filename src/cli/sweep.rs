@@ -21,11 +21,11 @@ pub(super) fn run_sweep(
     }
     let problem = pwc_problem(p, reference.signal.clone(), sigmas[0])?;
     problem.validate(&p.model)?;
-    optimize::check_counts(&problem, &settings_of(p), sigmas)?;
+    let settings = settings_of(p);
+    optimize::check_counts(&problem, &settings, sigmas)?;
     // (check_counts refused counts beyond optimize::MAX_SWITCHINGS.)
     let largest = sigmas.iter().copied().max();
     check_work(p, reference.signal.values.len(), largest, quiet)?;
-    let settings = settings_of(p);
     let pb = progress_bar(quiet, "sweep");
     pb.set_length(sigmas.len() as u64);
     let results: Vec<(usize, pwc::Result<Solution>)> =

@@ -231,10 +231,12 @@ impl ModelKind for Float {
     }
     fn initial_state(&self, model: &AnyModel, start: &[f64]) -> Option<Result<Vec<f64>>> {
         Some(match (model, start) {
-            (AnyModel::Float(f), &[lon, lat]) => degrees("problem.start", [lon, lat]).and_then(|ll| {
-                f.state_of_lonlat(ll)
-                    .map_err(|e| Error::input("problem.start", e.to_string()))
-            }),
+            (AnyModel::Float(f), &[lon, lat]) => {
+                degrees("problem.start", [lon, lat]).and_then(|ll| {
+                    f.state_of_lonlat(ll)
+                        .map_err(|e| Error::input("problem.start", e.to_string()))
+                })
+            }
             _ => Err(Error::input(
                 "problem.start",
                 "must be [lon, lat] in degrees",

@@ -69,7 +69,9 @@ mod tests {
 
     #[test]
     fn bad_text_names_the_field() {
-        for bad in ["3 weeks", "-3h", "0", "h", "", "nan", "inf", "1e308d", "3 µs", "é"] {
+        for bad in [
+            "3 weeks", "-3h", "0", "h", "", "nan", "inf", "1e308d", "3 µs", "é",
+        ] {
             let e = parse_duration_s(bad, "problem.horizon")
                 .unwrap_err()
                 .to_string();

@@ -283,7 +283,14 @@ mod tests {
     #[test]
     fn the_memory_follows_the_bounds_samples_of_a_large_state() {
         let at = |n: usize| {
-            Work::estimate(4.0, Method::Rk4 { step_s: 0.01 }, n, 1, 7, Some((2, 5, 300)))
+            Work::estimate(
+                4.0,
+                Method::Rk4 { step_s: 0.01 },
+                n,
+                1,
+                7,
+                Some((2, 5, 300)),
+            )
         };
         let gb = |n: usize| at(n).bytes / 1e9;
         assert!((0.9..1.6).contains(&gb(150)), "{}", gb(150));

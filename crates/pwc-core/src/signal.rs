@@ -274,12 +274,10 @@ impl Signal {
             }
             let mut vals = Vec::with_capacity(header.len());
             for (j, cell) in rec.iter().enumerate() {
-                let v: f64 = cell
-                    .parse()
-                    .map_err(|_| {
-                        let cell = crate::error::excerpt(cell);
-                        csv_err(row, &header[j], format!("'{cell}' is not a number"))
-                    })?;
+                let v: f64 = cell.parse().map_err(|_| {
+                    let cell = crate::error::excerpt(cell);
+                    csv_err(row, &header[j], format!("'{cell}' is not a number"))
+                })?;
                 if !v.is_finite() {
                     return Err(csv_err(
                         row,

@@ -126,7 +126,9 @@ impl FloatScenario {
                 ),
             ));
         }
-        if !(self.floor_clearance_m.is_finite() && (0.0..=11_000.0).contains(&self.floor_clearance_m)) {
+        if !(self.floor_clearance_m.is_finite()
+            && (0.0..=11_000.0).contains(&self.floor_clearance_m))
+        {
             return Err(Error::input(
                 "model.floor_clearance_m",
                 format!(
@@ -530,7 +532,9 @@ pub fn plan<C: CurrentField>(
             // The refinement only improves on a route found already: where it fails (beyond
             // MAX_SEARCH_NODES, with cells the user never gave), the first route stands.
             Err(e) if found.is_some() => {
-                progress(&format!("planner: the search with half the cells stopped ({e}); the first route stands"));
+                progress(&format!(
+                    "planner: the search with half the cells stopped ({e}); the first route stands"
+                ));
                 break;
             }
             Err(e) => return Err(e),

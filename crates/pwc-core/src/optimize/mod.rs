@@ -99,22 +99,15 @@ fn check_resolution(sigma: usize, horizon_s: f64, method: Method) -> Result<()> 
 /// Whether every count of `sigmas` can be resolved with `settings`' integration (the check
 /// every solve makes first, [`check_resolution`]) and fits its pieces of at least the dwell in
 /// the horizon, before a sweep spends its work on the others.
-pub fn check_counts(problem: &PwcProblem, settings: &SolveSettings, sigmas: &[usize]) -> Result<()> {
+pub fn check_counts(
+    problem: &PwcProblem,
+    settings: &SolveSettings,
+    sigmas: &[usize],
+) -> Result<()> {
     let method = settings.method_for(problem.horizon_s);
     sigmas.iter().try_for_each(|&sigma| {
         check_resolution(sigma, problem.horizon_s, method)?;
-        if (sigma as f64 + 1.0) * problem.min_dwell_s > problem.horizon_s {
-            return Err(Error::input(
-                "control.min_dwell",
-                format!(
-                    "{} pieces of at least {} s do not fit in the horizon {} s: fewer switchings or a shorter min_dwell",
-                    sigma + 1,
-                    problem.min_dwell_s,
-                    problem.horizon_s
-                ),
-            ));
-        }
-        Ok(())
+        problem.check_dwell(sigma)
     })
 }
 

@@ -55,6 +55,23 @@ impl PwcProblem {
         }
     }
 
+    /// Whether `sigma` + 1 pieces of at least the dwell fit in the horizon.
+    pub(crate) fn check_dwell(&self, sigma: usize) -> Result<()> {
+        if (sigma + 1) as f64 * self.min_dwell_s > self.horizon_s {
+            return Err(Error::input(
+                "problem.switchings",
+                format!(
+                    "{} pieces of at least {} s (control.min_dwell) do not fit in the horizon {} s: use at most {} switchings or a shorter min_dwell",
+                    sigma + 1,
+                    self.min_dwell_s,
+                    self.horizon_s,
+                    ((self.horizon_s / self.min_dwell_s).floor() as usize).saturating_sub(1)
+                ),
+            ));
+        }
+        Ok(())
+    }
+
     /// Checks the problem against the model (lengths, box, horizon, reference, dwell, weights).
     pub fn validate<S: System + ?Sized>(&self, sys: &S) -> Result<()> {
         let (n, m) = (sys.n_states(), sys.n_controls());
@@ -96,18 +113,7 @@ impl PwcProblem {
                 format!("must be >= 0 s, got {}", self.min_dwell_s),
             ));
         }
-        if (self.sigma + 1) as f64 * self.min_dwell_s > self.horizon_s {
-            return Err(Error::input(
-                "problem.switchings",
-                format!(
-                    "{} pieces of at least {} s (control.min_dwell) do not fit in the horizon {} s: use at most {} switchings or a shorter min_dwell",
-                    self.sigma + 1,
-                    self.min_dwell_s,
-                    self.horizon_s,
-                    ((self.horizon_s / self.min_dwell_s).floor() as usize).saturating_sub(1)
-                ),
-            ));
-        }
+        self.check_dwell(self.sigma)?;
         if self.weights.len() != n {
             return Err(Error::input(
                 "objective.weights",

@@ -227,8 +227,7 @@ impl Staged {
             DVector::from_column_slice(problem.target.as_deref().unwrap_or(xr.final_state()));
         let reference_s = clock.elapsed().as_secs_f64();
         let own = if whole || !nests(problem, settings) {
-            let outcomes =
-                screened_nlp(sys, problem, settings, &xr, &x_aim, method, &|_| {})?;
+            let outcomes = screened_nlp(sys, problem, settings, &xr, &x_aim, method, &|_| {})?;
             PausedScreening::ended(outcomes)
         } else {
             let list = start_list(sys, problem, settings, &xr)?;
